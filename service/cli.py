@@ -1,0 +1,93 @@
+"""The `quadftc` command line. Each subcommand imports its module lazily so that `quadftc --help`
+stays instant and a missing optional part only breaks its own subcommand."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _fmu_build(args: argparse.Namespace) -> int:
+    from service.plant.build import build_fmu
+
+    path = build_fmu(out=args.out, force=args.force)
+    print(path)  # contract: the built FMU's path is the last line
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from service.sim.cli_run import main as run_main
+
+    return run_main(args)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from service.bench.cli_bench import main as bench_main
+
+    return bench_main(args)
+
+
+def _plant(args: argparse.Namespace) -> int:
+    from service.bus.plant_node import main as plant_main
+
+    return plant_main(args)
+
+
+def _router(args: argparse.Namespace) -> int:
+    from service.bus.router import main as router_main
+
+    return router_main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="quadftc", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    fmu = sub.add_parser("fmu", help="the built-in quadrotor FMU").add_subparsers(dest="fmu_cmd", required=True)
+    build = fmu.add_parser("build", help="build the FMU from its C sources with the system C compiler")
+    build.add_argument("--out", default=None, help="where to write the .fmu (default: the user cache)")
+    build.add_argument("--force", action="store_true", help="rebuild even if a cached build matches")
+    build.set_defaults(func=_fmu_build)
+
+    run = sub.add_parser("run", help="fly a scenario and print its metrics as JSON")
+    run.add_argument("--scenario", default="paper-fault", help="preset name (see --list)")
+    run.add_argument("--list", action="store_true", help="list the scenario presets and exit")
+    run.add_argument("--no-adapt", action="store_true", help="adaptation off (the paper's comparison)")
+    run.add_argument("--json", default=None, help="write the metrics JSON to this file")
+    run.add_argument("--telemetry", default=None, help="write every inner-step sample to this CSV")
+    run.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    run.add_argument("--solver", choices=["fast", "ipopt"], default=None, help="MPC solver")
+    run.add_argument("--duration", type=float, default=None, help="override the scenario's duration [s]")
+    run.add_argument("--fmu", default=None, help="fly another FMU instead of the built-in one")
+    run.add_argument("--mapping", default=None, help="variable mapping (TOML/JSON) for --fmu")
+    run.add_argument("--connect", action="append", default=[], help="zenoh endpoint(s) to connect to")
+    run.add_argument("--listen", action="append", default=[], help="zenoh endpoint(s) to listen on")
+    run.set_defaults(func=_run)
+
+    bench = sub.add_parser("bench", help="benchmarks (median, p99 and ratios against a baseline)")
+    bench.add_argument("what", nargs="?", default="all", choices=["all", "mpc", "plant", "cosim"])
+    bench.add_argument("--json", default=None, help="write the results JSON to this file")
+    bench.add_argument("--quick", action="store_true", help="fewer samples (smoke test)")
+    bench.set_defaults(func=_bench)
+
+    plant = sub.add_parser("plant", help="host one FMU as a Zenoh plant node")
+    plant.add_argument("--fmu", default=None, help="FMU path (default: the built-in quadrotor)")
+    plant.add_argument("--mapping", default=None)
+    plant.add_argument("--name", default="quadrotor")
+    plant.add_argument("--connect", action="append", default=[])
+    plant.add_argument("--listen", action="append", default=[])
+    plant.set_defaults(func=_plant)
+
+    router = sub.add_parser("router", help="a Zenoh router for distributed set-ups")
+    router.add_argument("--listen", action="append", default=[])
+    router.set_defaults(func=_router)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""The plant interface every participant speaks: what goes in, what comes out, what can break.
+
+Plain frozen dataclasses of numpy arrays; no FMI or transport here, so the controller and the
+buses can depend on it without importing fmpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+
+def _vec(n: int, value: float) -> np.ndarray:
+    return np.full(n, float(value))
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial condition of eq. (1). p [m], v [m/s] inertial, q = (phi, theta, psi) [rad], omega [rad/s]."""
+
+    p: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    v: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    q: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    omega: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Actuator faults and disturbances, applied as (per paper-notes, eq. (5) and (2)):
+
+        rotor_i   = effectiveness_i * T_i,cmd                          (rotor-level loss)
+        [T, tau]  = diag(sigma_T, sigma_tau) M rotor + M bias + (sigma_T0, sigma_tau0)
+
+    so that the paper's fault (+1 N on rotors 1 and 4, 10 % loss on forces and torques) is
+    bias = (1, 0, 0, 1), sigma_T = sigma_tau = 0.9, giving T = 0.9 u_T + 2 N.
+    Units: bias [N], sigma_T0 [N], sigma_tau0 [N m], wind [N] (inertial force), mass_rate [kg/s].
+    """
+
+    effectiveness: np.ndarray = field(default_factory=lambda: _vec(4, 1.0))
+    bias: np.ndarray = field(default_factory=lambda: _vec(4, 0.0))
+    sigma_T: float = 1.0
+    sigma_tau: np.ndarray = field(default_factory=lambda: _vec(3, 1.0))
+    sigma_T0: float = 0.0
+    sigma_tau0: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    wind: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    mass_rate: float = 0.0
+
+    def with_(self, **changes) -> "Faults":
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """One sample of the plant at step k (time t = k * dt).
+
+    p [m], v [m/s], q [rad], omega [rad/s]; thrust [N] and torque [N m] are the wrench actually
+    applied after faults; sigma_* are the true equivalent wrench-level fault parameters of eq. (5)
+    (diagonal part where a rotor-level loss couples axes); mass [kg] the current mass.
+    """
+
+    k: int
+    t: float
+    p: np.ndarray
+    v: np.ndarray
+    q: np.ndarray
+    omega: np.ndarray
+    thrust: float = float("nan")
+    torque: np.ndarray = field(default_factory=lambda: _vec(3, float("nan")))
+    sigma_T: float = float("nan")
+    sigma_tau: np.ndarray = field(default_factory=lambda: _vec(3, float("nan")))
+    sigma_T0: float = float("nan")
+    sigma_tau0: np.ndarray = field(default_factory=lambda: _vec(3, float("nan")))
+    mass: float = float("nan")
+
+
+class PlantError(RuntimeError):
+    """A plant could not be loaded, set up or stepped. Carries what failed."""
+
+
+class FMICallError(PlantError):
+    """An FMI call returned a status other than OK."""
+
+    def __init__(self, call: str, status: str, detail: str = ""):
+        self.call = call
+        self.status = status
+        super().__init__(f"FMI call {call} returned {status}" + (f": {detail}" if detail else ""))
+
+
+class MappingError(PlantError):
+    """An FMU lacks a signal the plant interface needs, or a mapping file is malformed."""
