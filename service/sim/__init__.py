@@ -1,0 +1,1 @@
+"""Scenarios, fault schedules, metrics and the in-process co-simulation driver."""

@@ -1,0 +1,159 @@
+"""The in-process co-simulation driver: controller and FMU in one deterministic loop.
+
+This is the reference that every other transport (Zenoh, the service) must reproduce sample for
+sample. It is stepwise (`InProcessRun.step`) so that a service can fly it in a thread, inject
+faults while it flies and stop it; `fly(spec)` runs it to the end.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from service.plant.interface import Faults, InitialState, PlantError, PlantState
+from service.sim.binding import build_controller, controller_config, make_reference, metrics_bounds
+from service.sim.faults import FaultSchedule
+from service.sim.metrics import compute_metrics
+from service.sim.rows import telemetry_row
+from service.sim.scenario import FaultSpec, ScenarioSpec
+from service.sim.telemetry import Telemetry
+
+
+class RunStatus(str, Enum):
+    created = "created"
+    running = "running"
+    finished = "finished"
+    stopped = "stopped"
+    failed = "failed"
+
+
+@dataclass
+class RunResult:
+    spec: ScenarioSpec
+    telemetry: Telemetry
+    metrics: dict
+    status: RunStatus
+    error: str | None = None
+    events: list[dict] = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def initial_state(spec: ScenarioSpec) -> InitialState:
+    i = spec.initial
+    return InitialState(p=np.array(i.p, float), v=np.array(i.v, float), q=np.array(i.q, float), omega=np.array(i.omega, float))
+
+
+def _faults_key(f: Faults) -> tuple:
+    return (f.effectiveness.tobytes(), f.bias.tobytes(), f.sigma_T, f.sigma_tau.tobytes(), f.sigma_T0,
+            f.sigma_tau0.tobytes(), f.wind.tobytes(), f.mass_rate)
+
+
+def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
+    from service.plant.runner import FmuPlant  # I/O at the edge: only the driver touches the FMU
+
+    return FmuPlant(fmu_path, mapping=mapping, dt=dt, initial=initial_state(spec))
+
+
+class InProcessRun:
+    """One run: `step()` advances one inner step Δ; `add_fault()` schedules a fault while it flies."""
+
+    def __init__(self, spec: ScenarioSpec, plant=None, fmu_path=None, mapping=None):
+        self.spec = spec
+        self.cfg = controller_config(spec)
+        self.dt = self.cfg.dt
+        self.n_steps = int(round(spec.duration_s / self.dt))
+        self.reference = make_reference(spec.reference)
+        self.controller = build_controller(self.cfg, self.reference)
+        self.schedule = FaultSchedule(spec.faults, self.dt)
+        self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
+        self.telemetry = Telemetry(self.n_steps + 1)
+        self.events: list[dict] = [
+            {"kind": f.kind, "k": k, "t": k * self.dt, "params": f.model_dump(exclude={"kind", "at_s"})}
+            for f, k in zip(spec.faults, self.schedule.steps())
+        ]
+        self.status = RunStatus.created
+        self.error: str | None = None
+        self._state: PlantState = self.plant.state()
+        self._faults_key = _faults_key(Faults())
+        self._faults = Faults()
+        self._solves: list[tuple[float, bool, bool]] = []
+
+    @property
+    def k(self) -> int:
+        return self._state.k
+
+    @property
+    def done(self) -> bool:
+        return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
+
+    def add_fault(self, spec: FaultSpec) -> dict:
+        """Schedule a fault (now if at_s is None); returns its event record."""
+        k = self.schedule.add(spec, now_k=self.k)
+        event = {"kind": spec.kind, "k": k, "t": k * self.dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
+        self.events.append(event)
+        return event
+
+    def step(self) -> np.ndarray | None:
+        """Advance one inner step; returns the telemetry row of step k (None once done)."""
+        if self.done:
+            return None
+        self.status = RunStatus.running
+        k, state = self.k, self._state
+        faults = self.schedule.faults_at(k)
+        key = _faults_key(faults)
+        if key != self._faults_key:
+            self.plant.set_faults(faults)
+            self._faults_key, self._faults = key, faults
+        ctrl = self.controller.step(k, state.p, state.v, state.q, state.omega)
+        row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
+        self.telemetry.append(row)
+        if ctrl.outer_updated:
+            self._solves.append((ctrl.mpc.solve_ms, ctrl.mpc.fallback_used, ctrl.mpc.relaxed))
+        try:
+            self._state = self.plant.step(ctrl.rotor_cmd)
+        except PlantError as exc:  # the data so far is kept; the run ends as failed
+            self.fail(f"plant step {k} failed: {exc}")
+            return row
+        if self.k >= self.n_steps:
+            self.status = RunStatus.finished
+        return row
+
+    def fail(self, reason: str) -> None:
+        self.status, self.error = RunStatus.failed, reason
+        self.events.append({"kind": "run_failed", "k": self.k, "t": self.k * self.dt, "params": {"reason": reason}})
+
+    def stop(self) -> None:
+        if not self.done:
+            self.status = RunStatus.stopped
+
+    def metrics(self) -> dict:
+        tel = self.telemetry
+        solves = np.array(self._solves, float).reshape(-1, 3)
+        return compute_metrics(
+            t=tel.col("t"), p=tel.vec("p"), pd=tel.vec("pd"), uT=tel.col("uT"), u_tau=tel.vec("u_tau"),
+            q=tel.vec("q"), solve_ms=solves[:, 0], fallbacks=solves[:, 1], relaxed=solves[:, 2],
+            bounds=metrics_bounds(self.cfg), t_fault=self.spec.first_fault_s,
+        )
+
+    def close(self) -> None:
+        close = getattr(self.plant, "close", None)
+        if close:
+            close()
+
+    def run(self) -> RunResult:
+        start = time.perf_counter()
+        try:
+            while not self.done:
+                self.step()
+        finally:
+            self.close()
+        return RunResult(self.spec, self.telemetry, self.metrics(), self.status, self.error, self.events,
+                         time.perf_counter() - start)
+
+
+def fly(spec: ScenarioSpec, fmu_path=None, mapping=None, plant=None) -> RunResult:
+    """Fly `spec` to the end in-process and return telemetry and metrics."""
+    return InProcessRun(spec, plant=plant, fmu_path=fmu_path, mapping=mapping).run()

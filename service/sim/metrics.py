@@ -1,0 +1,96 @@
+"""Run metrics from a telemetry table. Pure numpy; the JSON keys are a contract other issues reuse.
+
+Keys: rmse_m, rmse_pre_fault_m, rmse_post_fault_m, max_err_post_fault_m, recovery_time_s,
+final_err_m, mpc_solves, mpc_fallbacks, mpc_solve_ms_median, mpc_solve_ms_p99,
+constraints_violated (a list of names, empty when none), plus a few extras.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+RECOVERY_BAND_M = 0.05  # "recovered" = the error stays within 5 cm (issue 3)
+# Constraint checks allow for round-off of the solvers' own feasibility tolerance.
+CONSTRAINT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Limits the run is checked against: |uT - mg| <= thrust [N], ||u_tau|| <= torque [N m],
+    ||q|| <= attitude [rad] (the tightened command sets (6) and the state set (4))."""
+
+    hover_thrust: float
+    thrust: float
+    torque: float
+    attitude: float
+
+
+def _rms(x: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(x**2))) if x.size else None
+
+
+def recovery_time(t: np.ndarray, err: np.ndarray, t_fault: float, band: float = RECOVERY_BAND_M) -> float | None:
+    """Time after t_fault until err stays within band for the rest of the run [s].
+
+    0 when it never leaves the band; None when it is outside the band at the end (not recovered).
+    """
+    after = t >= t_fault
+    outside = np.nonzero(after & (err > band))[0]
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    if last == len(t) - 1:
+        return None
+    return float(t[last + 1] - t_fault)
+
+
+def constraint_violations(uT, u_tau, q, bounds: Bounds) -> list[str]:
+    violated = []
+    if np.any(np.abs(uT - bounds.hover_thrust) > bounds.thrust + CONSTRAINT_TOL):
+        violated.append("thrust_command")
+    if np.any(np.linalg.norm(u_tau, axis=1) > bounds.torque + CONSTRAINT_TOL):
+        violated.append("torque_command")
+    if np.any(np.linalg.norm(q, axis=1) > bounds.attitude + CONSTRAINT_TOL):
+        violated.append("attitude")
+    return violated
+
+
+def compute_metrics(
+    t: np.ndarray,
+    p: np.ndarray,
+    pd: np.ndarray,
+    uT: np.ndarray,
+    u_tau: np.ndarray,
+    q: np.ndarray,
+    solve_ms: np.ndarray,
+    fallbacks: np.ndarray,
+    relaxed: np.ndarray,
+    bounds: Bounds,
+    t_fault: float | None,
+) -> dict:
+    """t [s] (n,), p/pd [m] (n,3), uT [N] (n,), u_tau [N m] (n,3), q [rad] (n,3); solve_ms,
+    fallbacks, relaxed: one entry per MPC solve."""
+    err = np.linalg.norm(p - pd, axis=1)
+    pre = err if t_fault is None else err[t < t_fault]
+    post = np.empty(0) if t_fault is None else err[t >= t_fault]
+    solve_ms = np.asarray(solve_ms, float)
+    return {
+        "rmse_m": _rms(err),
+        "rmse_pre_fault_m": _rms(pre),
+        "rmse_post_fault_m": _rms(post),
+        "max_err_post_fault_m": float(post.max()) if post.size else None,
+        "recovery_time_s": None if t_fault is None else recovery_time(t, err, t_fault),
+        "final_err_m": float(err[-1]) if err.size else None,
+        "max_err_m": float(err.max()) if err.size else None,
+        "mean_err_last_5s_m": float(err[t >= t[-1] - 5.0].mean()) if err.size else None,
+        "mpc_solves": int(solve_ms.size),
+        "mpc_fallbacks": int(np.sum(fallbacks)),
+        "mpc_relaxed": int(np.sum(relaxed)),
+        "mpc_solve_ms_median": float(np.median(solve_ms)) if solve_ms.size else None,
+        "mpc_solve_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms.size else None,
+        "constraints_violated": constraint_violations(uT, u_tau, q, bounds),
+        "fault_time_s": t_fault,
+        "sim_time_s": float(t[-1]) if t.size else 0.0,
+    }

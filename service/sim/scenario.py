@@ -1,0 +1,156 @@
+"""Scenario specifications: what to fly, from where, for how long, with which faults.
+
+One typed spec (pydantic, so the REST API validates it with the same model) flows from the API
+or the command line to the driver, which turns it into the controller's frozen config.
+Units are SI throughout: positions [m], velocities [m/s], angles [rad], forces [N], times [s].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+def _finite(values):
+    seq = values if isinstance(values, (list, tuple)) else [values]
+    for x in seq:
+        if isinstance(x, (int, float)) and not math.isfinite(x):
+            raise ValueError("must be finite (no NaN or infinity)")
+    return values
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ReferenceSpec(_Model):
+    """The desired path. `paper-spiral` is the CHOICE of paper-notes (Section 6 gives none)."""
+
+    kind: Literal["paper-spiral", "hover", "step", "circle", "figure-eight", "waypoints"] = "paper-spiral"
+    center: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0], description="hover point / circle centre [m]")
+    radius: float = Field(1.0, gt=0, description="circle / figure-eight size [m]")
+    period: float = Field(10.0, gt=0, description="circle / figure-eight period [s]")
+    step: Vec3 = Field(default_factory=lambda: [1.0, 0.0, 0.0], description="step size [m]")
+    step_time: float = Field(1.0, ge=0, description="time of the step [s]")
+    waypoints: list[Vec3] = Field(default_factory=list, description="waypoints [m], flown at constant speed")
+    speed: float = Field(1.0, gt=0, description="waypoint speed [m/s]")
+
+    _check = field_validator("center", "step", "radius", "period", "speed")(lambda cls, v: _finite(v))
+
+    @model_validator(mode="after")
+    def _waypoints_needed(self):
+        if self.kind == "waypoints" and len(self.waypoints) < 2:
+            raise ValueError("a waypoints reference needs at least two waypoints")
+        return self
+
+
+class InitialSpec(_Model):
+    p: Vec3 = Field(default_factory=lambda: [11.0, 0.0, 20.0])
+    v: Vec3 = Field(default_factory=lambda: [0.0, 2.0, 0.0])
+    q: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    omega: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    _check = field_validator("p", "v", "q", "omega")(lambda cls, v: _finite(v))
+
+
+class _FaultBase(_Model):
+    at_s: float | None = Field(None, ge=0, description="sim time the fault takes effect [s]; null = now")
+
+    _check_at = field_validator("at_s")(lambda cls, v: v if v is None else _finite(v))
+
+
+class RotorLoE(_FaultBase):
+    """Loss of effectiveness of one rotor: its thrust becomes effectiveness * command."""
+
+    kind: Literal["rotor_loe"] = "rotor_loe"
+    rotor: int = Field(ge=1, le=4)
+    effectiveness: float = Field(ge=0.0, le=1.0)
+
+
+class RotorBias(_FaultBase):
+    """Additive thrust bias on one rotor [N] (e.g. the paper's over-voltage +1 N)."""
+
+    kind: Literal["rotor_bias"] = "rotor_bias"
+    rotor: int = Field(ge=1, le=4)
+    bias_n: float = Field(ge=-20.0, le=20.0)
+
+
+class WrenchFault(_FaultBase):
+    """Wrench-level fault of eq. (5): T = sigma_T u_T + sigma_T0, tau = sigma_tau u_tau + sigma_tau0."""
+
+    kind: Literal["wrench"] = "wrench"
+    sigma_T: float = Field(1.0, ge=0.0, le=1.0)
+    sigma_tau: Vec3 = Field(default_factory=lambda: [1.0, 1.0, 1.0])
+    sigma_T0: float = Field(0.0, ge=-20.0, le=20.0)
+    sigma_tau0: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @field_validator("sigma_tau")
+    @classmethod
+    def _unit_interval(cls, v):
+        _finite(v)
+        if any(not 0.0 <= x <= 1.0 for x in v):
+            raise ValueError("each sigma_tau must lie in [0, 1]")
+        return v
+
+    _check = field_validator("sigma_tau0")(lambda cls, v: _finite(v))
+
+
+class Gust(_FaultBase):
+    """A wind gust: an inertial force pulse `peak_n * (1 - cos(2 pi s)) / 2`, s in [0, 1] over duration."""
+
+    kind: Literal["gust"] = "gust"
+    peak_n: Vec3 = Field(default_factory=lambda: [2.0, 0.0, 0.0])
+    duration_s: float = Field(5.0, gt=0.0, le=600.0)
+    profile: Literal["one-minus-cos", "step"] = "one-minus-cos"
+
+    _check = field_validator("peak_n")(lambda cls, v: _finite(v))
+
+
+class MassRate(_FaultBase):
+    """Mass changing during flight [kg/s] (negative: fuel burn / payload drop), inertia scaled."""
+
+    kind: Literal["mass_rate"] = "mass_rate"
+    rate_kg_s: float = Field(ge=-1.0, le=1.0)
+
+
+class ClearFaults(_FaultBase):
+    """Back to healthy actuators, no wind, constant mass."""
+
+    kind: Literal["clear"] = "clear"
+
+
+FaultSpec = Annotated[
+    Union[RotorLoE, RotorBias, WrenchFault, Gust, MassRate, ClearFaults], Field(discriminator="kind")
+]
+
+
+class ControllerOverrides(_Model):
+    adapt: bool = True
+    solver: Literal["fast", "ipopt"] = "fast"
+    T_bar: float | None = Field(None, gt=0, description="thrust bound T-bar of (3a) [N]; paper: 2")
+
+
+class ScenarioSpec(_Model):
+    name: str = "custom"
+    description: str = ""
+    duration_s: float = Field(30.0, gt=0.0, le=3600.0)
+    reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
+    initial: InitialSpec = Field(default_factory=InitialSpec)
+    faults: list[FaultSpec] = Field(default_factory=list)
+    controller: ControllerOverrides = Field(default_factory=ControllerOverrides)
+
+    @model_validator(mode="after")
+    def _faults_inside_run(self):
+        for f in self.faults:
+            if f.at_s is not None and f.at_s > self.duration_s:
+                raise ValueError(f"fault {f.kind} at {f.at_s} s lies after the run's end ({self.duration_s} s)")
+        return self
+
+    @property
+    def first_fault_s(self) -> float | None:
+        times = [f.at_s for f in self.faults if f.at_s is not None and f.kind != "clear"]
+        return min(times) if times else None
