@@ -39,6 +39,39 @@ def _router(args: argparse.Namespace) -> int:
     return router_main(args)
 
 
+def _service_settings(args: argparse.Namespace):
+    import os
+
+    if args.config:
+        os.environ["QUADFTC_CONFIG"] = args.config  # read by the settings' file source
+    from service.api.settings import Settings
+
+    given = {"host": args.host, "port": args.port, "data_dir": args.data, "viser_port": args.viser_port}
+    return Settings(**{k: v for k, v in given.items() if v is not None})
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from service.api.server import serve
+
+    return serve(_service_settings(args))
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from service.api.server import serve
+
+    return serve(_service_settings(args), demo=True)
+
+
+def _service_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--host", default=None, help="address to bind (default 127.0.0.1, $QUADFTC_HOST)")
+    p.add_argument("--port", type=int, default=None, help="HTTP port (default 8000; 0: any free port)")
+    p.add_argument("--data", default=None, help="data directory (default $QUADFTC_DATA or ~/.local/share/quadftc)")
+    p.add_argument("--viser-port", type=int, default=None, help="port of the 3D view (default 8080)")
+    p.add_argument("--config", default=None, help="TOML settings file (default $QUADFTC_CONFIG or "
+                                                  "~/.config/quadftc/settings.toml); the token goes there or in "
+                                                  "$QUADFTC_TOKEN")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadftc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -81,6 +114,14 @@ def build_parser() -> argparse.ArgumentParser:
     router = sub.add_parser("router", help="a Zenoh router for distributed set-ups")
     router.add_argument("--listen", action="append", default=[])
     router.set_defaults(func=_router)
+
+    serve = sub.add_parser("serve", help="the co-simulation service: HTTP API (/docs), dashboard, 3D view")
+    _service_options(serve)
+    serve.set_defaults(func=_serve)
+
+    demo = sub.add_parser("demo", help="serve, and fly the paper's fault scenario in real time")
+    _service_options(demo)
+    demo.set_defaults(func=_demo)
     return parser
 
 

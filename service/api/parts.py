@@ -1,0 +1,43 @@
+"""Seams for the long-lived parts other issues deliver: the 3D view (viser) and the embedded Zenoh peer.
+
+The app's lifespan owns each part: it builds it, calls `start()` (if it has one) before serving and
+`stop()` (if it has one) after every run has ended. Until the parts exist, the makers return None.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from service.api.settings import Settings
+
+log = logging.getLogger(__name__)
+
+
+@runtime_checkable
+class Viewer(Protocol):
+    """Live view of the runs. Hooks are called from the runs' worker threads and must return quickly
+    (queue the work); an exception is logged and counted, never allowed to end a run."""
+
+    url: str | None
+
+    def on_run_started(self, run) -> None:
+        """`run` is a service.api.runs.RunInfo (id, spec, mode, speed, dt, n_steps, plant)."""
+
+    def on_row(self, run_id: str, row: np.ndarray) -> None:
+        """One telemetry row of step k, in service.sim.telemetry.COLUMNS order."""
+
+    def on_event(self, run_id: str, event: dict) -> None:
+        """An event as the API publishes it (id, kind, k, t, params, source, created_at)."""
+
+
+def make_viewer(settings: Settings) -> Viewer | None:
+    """The viser view on settings.viser_port (another issue; None until it lands)."""
+    return None
+
+
+def make_bus(settings: Settings):
+    """The embedded Zenoh peer on settings.zenoh_listen / zenoh_connect (another issue; None until it lands)."""
+    return None

@@ -1,0 +1,41 @@
+"""Runs: create, list, get, stop, delete."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Response
+
+from service.api.deps import Authorized, Manager
+from service.api.schemas import RunCreate, RunPublic
+
+router = APIRouter(prefix="/runs", tags=["runs"])
+
+
+@router.post("", status_code=201, dependencies=[Authorized])
+def create_run(body: RunCreate, manager: Manager) -> RunPublic:
+    """Start a run: a preset (`{"scenario": "paper-fault"}`) or a full `spec`, with optional overrides."""
+    return RunPublic.from_record(manager.create(body))
+
+
+@router.get("")
+def list_runs(manager: Manager) -> list[RunPublic]:
+    """Every run, live or ended, oldest first."""
+    return [RunPublic.from_record(r) for r in manager.list()]
+
+
+@router.get("/{run_id}")
+def get_run(run_id: str, manager: Manager) -> RunPublic:
+    """Status, sim time and metrics (live while flying, final once ended)."""
+    return RunPublic.from_record(manager.get(run_id))
+
+
+@router.post("/{run_id}/stop", dependencies=[Authorized])
+def stop_run(run_id: str, manager: Manager) -> RunPublic:
+    """End a live run; it keeps its data and ends as `stopped`."""
+    return RunPublic.from_record(manager.stop(run_id))
+
+
+@router.delete("/{run_id}", status_code=204, dependencies=[Authorized])
+def delete_run(run_id: str, manager: Manager) -> Response:
+    """Delete a run and all its data (a live run is stopped first)."""
+    manager.delete(run_id)
+    return Response(status_code=204)

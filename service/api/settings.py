@@ -1,0 +1,67 @@
+"""Service settings: embedded defaults, overridden by a TOML settings file, then by QUADFTC_*
+environment variables, then by command-line options (highest).
+
+    QUADFTC_HOST, QUADFTC_PORT, QUADFTC_DATA (the data directory), QUADFTC_TOKEN, QUADFTC_VISER_PORT,
+    QUADFTC_MAX_LIVE_RUNS, QUADFTC_MAX_UPLOAD_BYTES, ...; QUADFTC_CONFIG names the settings file
+    (default ~/.config/quadftc/settings.toml, read only if it exists).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict, TomlConfigSettingsSource
+
+MIB = 1024 * 1024
+
+
+def default_data_dir() -> Path:
+    root = os.environ.get("XDG_DATA_HOME") or os.path.expanduser("~/.local/share")
+    return Path(root) / "quadftc"
+
+
+def settings_file() -> Path:
+    return Path(os.environ.get("QUADFTC_CONFIG") or os.path.expanduser("~/.config/quadftc/settings.toml"))
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="QUADFTC_", extra="ignore", validate_by_name=True)
+
+    host: str = Field("127.0.0.1", description="address the HTTP API binds to")
+    port: int = Field(8000, ge=0, le=65535, description="HTTP port (0: any free port, reported at start-up)")
+    data_dir: Path = Field(
+        default_factory=default_data_dir,
+        validation_alias="QUADFTC_DATA",
+        description="the database and uploaded FMUs",
+    )
+    token: SecretStr | None = Field(None, description="bearer token required by every state-changing endpoint")
+    viser_port: int | None = Field(8080, ge=0, le=65535, description="port of the 3D view (None: no view)")
+    zenoh_listen: list[str] = Field(default_factory=list, description="endpoints of the embedded Zenoh peer")
+    zenoh_connect: list[str] = Field(default_factory=list, description="Zenoh endpoints to connect to")
+    max_live_runs: int = Field(8, ge=1, le=256, description="runs flying at once")
+    max_body_bytes: int = Field(1 * MIB, ge=1024, description="largest JSON request body")
+    max_upload_bytes: int = Field(64 * MIB, ge=1024, description="largest FMU upload (base64 body)")
+    max_unpacked_bytes: int = Field(512 * MIB, ge=1024, description="largest total size an uploaded FMU unpacks to")
+    flush_rows: int = Field(50, ge=1, description="telemetry rows per database batch")
+    flush_interval_s: float = Field(1.0, gt=0, description="longest wall time between database batches [s]")
+    metrics_interval_s: float = Field(1.0, gt=0, description="how often live metrics are recomputed [s]")
+    fmu_check_timeout_s: float = Field(120.0, gt=0, description="time allowed to load an uploaded FMU [s]")
+    shutdown_timeout_s: float = Field(30.0, gt=0, description="time a run's worker gets to end at shutdown [s]")
+
+    @classmethod
+    def settings_customise_sources(cls, settings_cls, init_settings, env_settings, dotenv_settings, file_secret_settings):
+        return (init_settings, env_settings, TomlConfigSettingsSource(settings_cls, toml_file=settings_file()))
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "quadftc.sqlite3"
+
+    @property
+    def plants_dir(self) -> Path:
+        return self.data_dir / "plants"
+
+    @property
+    def auth_enabled(self) -> bool:
+        return self.token is not None and bool(self.token.get_secret_value())
