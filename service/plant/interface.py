@@ -49,6 +49,13 @@ class Faults:
     def with_(self, **changes) -> "Faults":
         return replace(self, **changes)
 
+    def is_healthy(self) -> bool:
+        """True when nothing is faulted or disturbed (== Faults(); dataclass == fails on arrays)."""
+        return (bool(np.all(np.asarray(self.effectiveness) == 1.0)) and not np.any(self.bias)
+                and self.sigma_T == 1.0 and bool(np.all(np.asarray(self.sigma_tau) == 1.0))
+                and self.sigma_T0 == 0.0 and not np.any(self.sigma_tau0) and not np.any(self.wind)
+                and self.mass_rate == 0.0)
+
 
 @dataclass(frozen=True)
 class PlantState:
