@@ -1,0 +1,1 @@
+"""Benchmarks: each module has run(quick=False) -> dict (median, p99 and ratios against a baseline)."""
