@@ -13,6 +13,8 @@ import logging
 from contextlib import AsyncExitStack, asynccontextmanager
 
 from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -26,6 +28,7 @@ from service.api.schemas import RunCreate
 from service.api.settings import Settings
 from service.api.streams import StreamHub
 from service.store import Store
+from service.store.sqlite import finite_json
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +80,7 @@ def create_app(settings: Settings | None = None, engine_factory: EngineFactory =
     app.include_router(plants.router, prefix="/api", max_body_size=upload_body)
     for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422)):
         app.add_exception_handler(error, _answer(code))
+    app.add_exception_handler(RequestValidationError, _invalid_request)
     _mount_dashboard(app)
     return app
 
@@ -86,6 +90,11 @@ def _answer(code: int):
         return JSONResponse({"detail": str(exc)}, status_code=code)
 
     return handler
+
+
+async def _invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """FastAPI's 422, but a NaN or infinity echoed back from the input does not break the JSON."""
+    return JSONResponse({"detail": finite_json(jsonable_encoder(exc.errors()))}, status_code=422)
 
 
 def _mount_dashboard(app: FastAPI) -> None:

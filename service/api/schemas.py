@@ -6,10 +6,9 @@ Create schemas take what a client may send; Public schemas are what the service 
 
 from __future__ import annotations
 
-import math
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from service.sim.presets import PRESETS
 from service.sim.scenario import ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
@@ -30,20 +29,13 @@ class RunCreate(_Body):
     scenario: str | None = Field(None, description="a preset name from GET /api/scenarios", examples=["paper-fault"])
     spec: ScenarioSpec | None = Field(None, description="a full scenario spec (instead of `scenario`)")
     mode: RunMode = Field("lockstep", description="lockstep: as fast as possible; realtime: paced to wall clock x speed")
-    speed: float = Field(1.0, gt=0.0, le=1000.0, description="real-time factor (realtime mode only)")
+    speed: float = Field(1.0, gt=0.0, le=1000.0, allow_inf_nan=False, description="real-time factor (realtime mode only)")
     plant: str = Field(BUILTIN_PLANT, description="`builtin` or the id of an uploaded plant (GET /api/plants)")
-    duration_s: float | None = Field(None, description="override the scenario's duration [s]")
+    duration_s: float | None = Field(None, allow_inf_nan=False, description="override the scenario's duration [s]")
     reference: ReferenceSpec | None = Field(None, description="override the scenario's reference")
     initial: InitialSpec | None = Field(None, description="override the scenario's initial state")
     faults: list[FaultSpec] | None = Field(None, description="override the scenario's scheduled faults")
     controller: ControllerOverrides | None = Field(None, description="override the controller (e.g. adapt: false)")
-
-    @field_validator("speed", "duration_s")
-    @classmethod
-    def _finite(cls, v):
-        if v is not None and not math.isfinite(v):
-            raise ValueError("must be finite (no NaN or infinity)")
-        return v
 
     @model_validator(mode="after")
     def _resolves(self):
