@@ -161,8 +161,8 @@ class FmuPlant:
             self._c = self._fmu.fmi2Instantiate(instance_name.encode(), 1, md.guid.encode(),
                                                 Path(self._unzipdir, "resources").as_uri().encode(),
                                                 ctypes.byref(self._callbacks), fmi2False, fmi2False)
-            if not self._c:
-                raise PlantError(f"fmi2Instantiate of {self.fmu_path} failed{self._log_detail(': ')}")
+            if not self._c:  # fmi2Instantiate has no status: NULL is its failure
+                raise FMICallError("fmi2Instantiate", "NULL", self._log_detail())
             self._fmu.component = self._c
             self._start(initial)
         except BaseException as e:

@@ -132,4 +132,4 @@ def test_step_not_a_multiple_of_h_ends_exactly_where_asked(raw):
     assert raw.fmu.getRealStatus(2) == pytest.approx(t, abs=1e-15)  # fmi2LastSuccessfulTime: no drift
     # exact up to rounding: RK4 integrates a quadratic exactly, partial substeps included
     assert raw.get("p_z")[0] == pytest.approx(10.0 - 0.5 * 9.81 * t * t, abs=1e-12)
-    assert raw.get("v_z")[0] == pytest.approx(-9.81 * t, abs=1e-12)
+    assert raw.get("v_z")[0] == pytest.approx(-9.81 * t, abs=1e-12)  # linear: exact up to rounding

@@ -51,8 +51,8 @@ def test_renamed_wrench_fmu_flies_like_the_quadrotor(rigidbody_fmu, quadrotor_fl
     # through mm/deg/datum conversions: agreement to rounding (1e-9 m over 2 s, observed ~1e-13)
     np.testing.assert_allclose(x, expected, rtol=0, atol=1e-9)
     assert states[-1].thrust == pytest.approx(native[-1].thrust, abs=1e-12)  # the wrench the runner sent
-    np.testing.assert_allclose(states[-1].torque, native[-1].torque, atol=1e-12)
-    assert states[-1].sigma_T0 == pytest.approx(2.0)
+    np.testing.assert_allclose(states[-1].torque, native[-1].torque, atol=1e-12)  # numpy vs C products: rounding
+    assert states[-1].sigma_T0 == pytest.approx(2.0, abs=1e-15)  # M bias = 1 + 1, computed by numpy: exact
 
 
 def test_fmu_without_the_signals_is_refused_naming_them(rigidbody_fmu):
@@ -131,7 +131,7 @@ def test_failing_do_step_ends_the_run_cleanly(rigidbody_fmu):
     err = e.value
     assert (err.call, err.status) == ("fmi2DoStep", "fmi2Error")
     assert "fail_time = 0.5 s reached" in str(err)  # the FMU's own log message travels with the error
-    assert len(kept) == 25 and kept[-1].t == pytest.approx(0.5)  # the caller keeps its data
+    assert len(kept) == 25 and kept[-1].t == 25 * 0.02  # the caller keeps its data (t = k dt, exact)
     assert plant.closed and plant.failure is err
     with pytest.raises(PlantError, match="closed.*fmi2DoStep"):
         plant.step(HOVER)

@@ -32,7 +32,7 @@ def fly(plant, cmd, n):
 
 def test_hover_stays_put(plant):
     s = fly(plant, HOVER, 500)
-    assert s.k == 500 and s.t == pytest.approx(10.0)
+    assert s.k == 500 and s.t == 500 * 0.02  # t = k dt from the integer count: exact, no tolerance
     # m g / 4 per rotor cancels gravity to rounding; 1e-12 m leaves room for 10^4 RK4 substeps of it
     np.testing.assert_allclose(s.p, [1.0, 2.0, 3.0], atol=1e-12)
     np.testing.assert_allclose(np.concatenate([s.v, s.q, s.omega]), 0.0, atol=1e-12)
@@ -51,9 +51,9 @@ def test_pure_yaw_torque_gives_the_analytic_rate(plant):
     d = 0.1  # rotor pattern d (-1, 1, -1, 1): no thrust change, tau = (0, 0, 4 l d) by eq. (2)
     s = fly(plant, HOVER + d * np.array([-1, 1, -1, 1]), 50)
     t, tau = 1.0, 4 * L * d
-    np.testing.assert_allclose(s.torque, [0.0, 0.0, tau], atol=1e-15)
+    np.testing.assert_allclose(s.torque, [0.0, 0.0, tau], atol=1e-15)  # a few sums of O(1) numbers: 1 ulp level
     # omega_z = tau t / Izz and psi = tau t^2 / (2 Izz) are polynomials RK4 integrates exactly
-    assert s.omega[2] == pytest.approx(tau * t / P.Izz, rel=1e-12)
+    assert s.omega[2] == pytest.approx(tau * t / P.Izz, rel=1e-12)  # rounding of 1000 substeps, ~1e-14 seen
     assert s.q[2] == pytest.approx(tau * t**2 / (2 * P.Izz), rel=1e-12)
     np.testing.assert_allclose(s.p, [1.0, 2.0, 3.0], atol=1e-12)  # yaw alone does not move the body
 
@@ -62,9 +62,9 @@ def test_pure_roll_torque_gives_the_analytic_rate(plant):
     d = 0.01  # pattern (0, -d, 0, d): tau_x = 2 l d, no thrust, pitch or yaw change
     s = fly(plant, HOVER + d * np.array([0, -1, 0, 1]), 25)
     t, tau = 0.5, 2 * L * d
-    np.testing.assert_allclose(s.torque, [tau, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(s.torque, [tau, 0.0, 0.0], atol=1e-15)  # a few sums of O(1) numbers: 1 ulp level
     assert s.omega[0] == pytest.approx(tau * t / P.Ixx, rel=1e-12)  # omega x I omega = 0 for one axis
-    assert s.q[0] == pytest.approx(tau * t**2 / (2 * P.Ixx), rel=1e-12)
+    assert s.q[0] == pytest.approx(tau * t**2 / (2 * P.Ixx), rel=1e-12)  # quadratic: RK4 exact, rounding only
 
 
 @pytest.mark.parametrize("rotor", range(4))
@@ -83,14 +83,15 @@ def test_paper_fault_wrench(plant):
     cmd = HOVER + 0.2 * np.array([1.0, -1.0, 0.5, 0.0])
     before = plant.state()
     s = plant.step(cmd)
-    assert before.thrust == pytest.approx(4 * MG4)  # the sample at k is not re-read: faults act from k+1
+    assert before.thrust == pytest.approx(4 * MG4, abs=1e-12)  # sample at k not re-read: faults act from k+1
     u = P.allocation @ cmd
     # T = 0.9 uT + 2 N, tau = 0.9 u_tau + [l, l, 0] (paper-notes); 1e-12 is rounding of a 4x4 product
     assert s.thrust == pytest.approx(0.9 * u[0] + 2.0, abs=1e-12)
     np.testing.assert_allclose(s.torque, 0.9 * u[1:] + [L, L, 0.0], atol=1e-12)
-    assert (s.sigma_T, s.sigma_T0) == (pytest.approx(0.9), pytest.approx(2.0))
-    np.testing.assert_allclose(s.sigma_tau, 0.9, rtol=1e-14)
-    np.testing.assert_allclose(s.sigma_tau0, [L, L, 0.0], atol=1e-15)
+    # the equivalent parameters are 4x4 products and a Gauss-Jordan inverse in C: rounding only
+    assert (s.sigma_T, s.sigma_T0) == (pytest.approx(0.9, abs=1e-13), pytest.approx(2.0, abs=1e-13))
+    np.testing.assert_allclose(s.sigma_tau, 0.9, atol=1e-13)
+    np.testing.assert_allclose(s.sigma_tau0, [L, L, 0.0], atol=1e-15)  # M bias: products with 0 and 1, exact up to 1 ulp
 
 
 def test_non_uniform_effectiveness_reports_the_diagonal(plant):
@@ -101,9 +102,9 @@ def test_non_uniform_effectiveness_reports_the_diagonal(plant):
     A = np.diag([1, 1, 0.95, 1]) @ P.allocation @ np.diag(f.effectiveness) @ np.linalg.inv(P.allocation)
     # diag(sigma) M diag(eff) M^-1 computed by numpy here, by Gauss-Jordan in C: rounding only
     np.testing.assert_allclose([s.sigma_T, *s.sigma_tau], np.diag(A), atol=1e-13)
-    np.testing.assert_allclose([s.sigma_T0, *s.sigma_tau0], P.allocation @ f.bias + [0.3, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose([s.sigma_T0, *s.sigma_tau0], P.allocation @ f.bias + [0.3, 0, 0, 0], atol=1e-15)  # 1 ulp
     eq = equivalent_faults(f, P.allocation)
-    np.testing.assert_allclose(eq.sigma, np.diag(A), atol=1e-13)
+    np.testing.assert_allclose(eq.sigma, np.diag(A), atol=1e-13)  # the runner's numpy helper: same rounding bound
 
 
 def _scenario(seed):
@@ -136,19 +137,20 @@ def test_agrees_with_an_independent_numpy_rk4(quadrotor_fmu, options, fmu_parame
             x = ref.step(cmd, 0.02, f)
     # 2 s of 1 ms RK4 in C vs numpy: same algorithm, different operation order -> rounding only
     np.testing.assert_allclose(np.concatenate([s.p, s.v, s.q, s.omega]), x, rtol=0, atol=1e-9)
-    assert s.mass == pytest.approx(ref.mass, abs=1e-12)
+    assert s.mass == pytest.approx(ref.mass, abs=1e-12)  # linear in t in both: rounding only
 
 
 def test_motor_lag_follows_the_first_order_response(quadrotor_fmu):
     tau_m = 0.05
     with FmuPlant(quadrotor_fmu, fmu_parameters={"tau_motor": tau_m}) as plant:
-        assert plant.state().thrust == pytest.approx(4 * MG4)  # the lag starts settled at hover
+        assert plant.state().thrust == pytest.approx(4 * MG4, abs=1e-12)  # lag settled at hover; sum of 4: rounding
         for k in range(1, 11):
             s = plant.step(HOVER + 1.0)
             # exact solution of the lag, evaluated by the FMU at the step ends: rounding only
             assert s.thrust == pytest.approx(4 * MG4 + 4.0 * (1 - np.exp(-0.02 * k / tau_m)), abs=1e-12)
     with FmuPlant(quadrotor_fmu) as plant:
-        assert plant.step(HOVER + 1.0).thrust == pytest.approx(4 * MG4 + 4.0)  # off by default: instantaneous
+        # off by default: instantaneous (sum of 4 thrusts: rounding only)
+        assert plant.step(HOVER + 1.0).thrust == pytest.approx(4 * MG4 + 4.0, abs=1e-12)
 
 
 def test_linear_drag_decays_the_velocity(quadrotor_fmu):
@@ -159,7 +161,7 @@ def test_linear_drag_decays_the_velocity(quadrotor_fmu):
     # v(t) = v0 exp(-c t / m); RK4 with h = 1 ms has relative error ~ (c h / m)^4 / 120, far below 1e-12
     np.testing.assert_allclose(s.v[:2], [2.0 * np.exp(-c / P.m), -np.exp(-c / P.m)], rtol=1e-12)
     with FmuPlant(quadrotor_fmu, initial=initial) as plant:
-        np.testing.assert_allclose(fly(plant, HOVER, 50).v[:2], [2.0, -1.0], rtol=1e-14)  # off by default
+        np.testing.assert_allclose(fly(plant, HOVER, 50).v[:2], [2.0, -1.0], rtol=1e-14)  # off: v' = 0, only ulps
 
 
 def _zyx_from_matrix(R):
@@ -184,7 +186,7 @@ def test_full_kinematics_matches_the_rotation_matrix(quadrotor_fmu):
     # RK4 global error ~ h^4 |q^(5)| t with h = 1 ms: < 1e-11; 1e-10 leaves margin
     np.testing.assert_allclose(s.q, _zyx_from_matrix(_rx(phi0) @ _ry(w * 1.0)), atol=1e-10)
     with FmuPlant(quadrotor_fmu, initial=initial) as plant:  # default q' = omega: theta = w t, phi constant
-        np.testing.assert_allclose(fly(plant, HOVER, 50).q, [phi0, w * 1.0, 0.0], atol=1e-12)
+        np.testing.assert_allclose(fly(plant, HOVER, 50).q, [phi0, w * 1.0, 0.0], atol=1e-12)  # linear: rounding
 
 
 def test_mass_rate_scales_mass_and_inertia_and_clamps(quadrotor_fmu):
@@ -193,7 +195,7 @@ def test_mass_rate_scales_mass_and_inertia_and_clamps(quadrotor_fmu):
         s = fly(plant, HOVER, 25)
         assert s.mass == pytest.approx(P.m - 0.05, abs=1e-12)  # linear in t, exact
         s = fly(plant, HOVER, 50)
-        assert s.mass == 2.5  # clamped at m_min
+        assert s.mass == 2.5  # clamped at m_min: max() returns it exactly
     d = 0.1  # pure yaw torque on a vehicle losing mass: omega_z' = tau / (Izz m(t) / m0)
     with FmuPlant(quadrotor_fmu) as plant:
         plant.set_faults(Faults(mass_rate=-0.2))
@@ -208,4 +210,5 @@ def test_wind_is_an_inertial_force(plant):
     plant.set_faults(Faults(wind=np.array([1.0, -2.0, 0.5])))
     s = fly(plant, HOVER, 50)
     # constant force: p = p0 + F t^2 / (2 m), quadratic -> exact
-    np.testing.assert_allclose(s.p, np.array([1.0, 2.0, 3.0]) + np.array([1.0, -2.0, 0.5]) / (2 * P.m), atol=1e-12)
+    expected = np.array([1.0, 2.0, 3.0]) + np.array([1.0, -2.0, 0.5]) / (2 * P.m)
+    np.testing.assert_allclose(s.p, expected, atol=1e-12)  # quadratic -> RK4 exact, rounding only

@@ -7,7 +7,7 @@ import pytest
 
 from service.params import QuadrotorParams
 from service.plant import mapping as sig
-from service.plant.interface import Faults, InitialState, MappingError, PlantError
+from service.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
 from service.plant.mapping import Mapping
 from service.plant.runner import FmuPlant
 
@@ -46,7 +46,8 @@ def test_steps_count_and_time(quadrotor_fmu):
         np.testing.assert_array_equal(s0.p, INITIAL.p)
         s = plant.step(HOVER)
         assert (plant.k, s.k, plant.t) == (1, 1, 0.01) and plant.state() is s
-        np.testing.assert_allclose(s.p, INITIAL.p + INITIAL.v * 0.01, atol=1e-12)  # hover: uniform motion
+        # hover: uniform motion, linear in t -> RK4 exact, rounding only
+        np.testing.assert_allclose(s.p, INITIAL.p + INITIAL.v * 0.01, atol=1e-12)
 
 
 def test_reset_repeats_the_run_and_heals_faults(quadrotor_fmu):
@@ -102,7 +103,7 @@ def test_explicit_params_reach_the_fmu(quadrotor_fmu):
     with FmuPlant(quadrotor_fmu, params=heavy, initial=InitialState(p=np.array([0.0, 0.0, 1.0]))) as plant:
         s = flight(plant, cmds=np.tile(np.full(4, 3.0 * P.g / 4), (50, 1)))[-1]
         assert s.mass == 3.0
-        np.testing.assert_allclose(s.p, [0.0, 0.0, 1.0], atol=1e-12)  # hovers at its own m g
+        np.testing.assert_allclose(s.p, [0.0, 0.0, 1.0], atol=1e-12)  # hovers at its own m g: rounding only
 
 
 def test_default_fmu_is_built_into_the_cache(tmp_path, monkeypatch):
@@ -122,8 +123,8 @@ def test_runner_side_rotor_faults_equal_the_native_ones(quadrotor_fmu):
     # eff*T + bias in numpy then M in C, vs all in C: rounding only
     np.testing.assert_allclose(xs(got), xs(expected), atol=1e-12)
     # equivalent faults computed by the runner from what it injected (same M) match the FMU's
-    np.testing.assert_allclose(got[-1].sigma_tau, expected[-1].sigma_tau, atol=1e-13)
-    np.testing.assert_allclose(got[-1].sigma_tau0, expected[-1].sigma_tau0, atol=1e-13)
+    np.testing.assert_allclose(got[-1].sigma_tau, expected[-1].sigma_tau, atol=1e-13)  # numpy inv vs C Gauss-Jordan
+    np.testing.assert_allclose(got[-1].sigma_tau0, expected[-1].sigma_tau0, atol=1e-13)  # same: rounding only
     assert np.isnan(got[-1].thrust) and np.isnan(got[-1].mass)  # unknown without the FMU's outputs
 
 
@@ -137,7 +138,7 @@ def test_native_sigmas_without_native_rotor_faults_keep_the_order(quadrotor_fmu)
     with FmuPlant(quadrotor_fmu, mapping=mapping) as p:
         got = flight(p, f)
     np.testing.assert_allclose(xs(got), xs(expected), atol=1e-12)  # rounding only
-    assert got[-1].thrust == pytest.approx(expected[-1].thrust, abs=1e-12)
+    assert got[-1].thrust == pytest.approx(expected[-1].thrust, abs=1e-12)  # same wrench, other operation order
 
 
 def test_unsupported_faults_are_refused_clearly(quadrotor_fmu):
@@ -149,3 +150,19 @@ def test_unsupported_faults_are_refused_clearly(quadrotor_fmu):
         with pytest.raises(PlantError, match="mass_rate"):
             p.set_faults(Faults(mass_rate=-0.1))
         assert p.step(HOVER).k == 1  # refusing a fault does not end the run
+
+
+def test_instantiate_failure_is_an_fmi_call_error(quadrotor_fmu, tmp_path):
+    """A GUID mismatch (modelDescription edited after the build) makes fmi2Instantiate return NULL."""
+    import zipfile
+
+    bad = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(quadrotor_fmu) as src, zipfile.ZipFile(bad, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'guid="{', b'guid="{0')
+            dst.writestr(item, data)
+    with pytest.raises(FMICallError) as e:
+        FmuPlant(bad)
+    assert e.value.call == "fmi2Instantiate" and "wrong GUID" in str(e.value)
