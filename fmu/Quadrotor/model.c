@@ -58,16 +58,19 @@ static int invert4(const double A[4][4], double R[4][4]) {
     return 1;
 }
 
-/* Healthy rotor thrust tau s after the start of a substep [N]. The command is held over the
- * substep, so the first-order lag has the exact solution; it is used at the RK4 stage times
- * instead of integrating the lag, which keeps any time constant (even << h) stable. */
+/* Healthy rotor thrust s after the start of a substep [N]. CHOICE: the lag acts on the command
+ * and the faults on its output (a damaged rotor loses thrust, its motor still responds), so a
+ * fault switched on acts at once. The command is held over the substep, so the first-order lag
+ * has an exact solution; it is used at the RK4 stage times instead of integrating the lag,
+ * which keeps any time constant (even << h) stable. */
 static double motor_at(const ModelInstance *comp, int i, double s) {
     const double cmd = comp->v[VR_CMD[i]], tm = V(tau_motor);
     if (tm <= 0.0) return cmd;
     return cmd + (comp->data.motor[i] - cmd) * exp(-s / tm);
 }
 
-/* Mass s after the start of a substep [kg]: linear at mass_rate, clamped to m_min > 0. */
+/* Mass s after the start of a substep [kg]: linear at mass_rate, clamped to m_min > 0.
+ * CHOICE: mass leaves with the vehicle's velocity (no thrust from the mass flow, no m' v term). */
 static double mass_at(const ModelInstance *comp, double s) {
     const double m = comp->data.mass + V(mass_rate) * s;
     return m > V(m_min) ? m : V(m_min);
@@ -91,7 +94,7 @@ static void derivatives(const ModelInstance *comp, const double x[NX], const dou
     const double *v = x + 3, *q = x + 6, *om = x + 9;
     const double sphi = sin(q[0]), cphi = cos(q[0]), sth = sin(q[1]), cth = cos(q[1]);
     const double spsi = sin(q[2]), cpsi = cos(q[2]);
-    /* inertia scales with mass (same shape, same radius of gyration) */
+    /* CHOICE: inertia scales with mass (same shape, same radii of gyration) */
     const double s = mass / V(m);
     const double I[3] = {V(Ixx) * s, V(Iyy) * s, V(Izz) * s};
     const double Iw[3] = {I[0] * om[0], I[1] * om[1], I[2] * om[2]};
@@ -101,7 +104,7 @@ static void derivatives(const ModelInstance *comp, const double x[NX], const dou
     int k;
     for (k = 0; k < 3; k++) {
         dx[k] = v[k];                                                        /* (1a) p' = v */
-        dx[3 + k] = (r[k] * w[0] + wind[k] - V(drag) * v[k]) / mass;         /* (1a) m v' = -m g + r T (+ wind, drag) */
+        dx[3 + k] = (r[k] * w[0] + wind[k] - V(drag) * v[k]) / mass; /* (1a) m v' = -m g + r T (+ wind, drag) */
     }
     dx[5] -= V(g);
     if (V(full_kinematics) != 0.0) {
