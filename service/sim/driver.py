@@ -113,7 +113,7 @@ class InProcessRun:
         if ctrl.outer_updated:
             self._solves.append((ctrl.mpc.solve_ms, ctrl.mpc.fallback_used, ctrl.mpc.relaxed))
         try:
-            self._state = self.plant.step(ctrl.rotor_cmd)
+            self._state = self.plant.step(ctrl.rotors)
         except PlantError as exc:  # the data so far is kept; the run ends as failed
             self.fail(f"plant step {k} failed: {exc}")
             return row
