@@ -1,0 +1,157 @@
+"""Closed loop on the simple numpy plant (tests/control/simple_plant.py): the figures that
+paper-notes says a correct implementation shows, constraints at every sample, determinism and
+the exact composition of the two loops. The integration tests repeat the figures on the FMU."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from service.control.config import ControllerConfig
+from service.control.controller import DualRateController, compose
+from service.control.inner import InnerLoop
+from service.control.outer import OuterLoop
+from service.control.reference import PaperSpiral
+from tests.control.simple_plant import PAPER_FAULT, Fault, SimplePlant, fly
+
+CFG = ControllerConfig.paper()
+MG = CFG.params.hover_thrust
+
+
+@pytest.fixture(scope="module")
+def free():
+    return fly(CFG)
+
+
+@pytest.fixture(scope="module")
+def faulty():
+    return fly(CFG, fault=PAPER_FAULT)
+
+
+@pytest.fixture(scope="module")
+def faulty_no_adapt():
+    return fly(CFG.with_(adapt=False), fault=PAPER_FAULT)
+
+
+def _check_constraints(flight, faulty_after=None):
+    b = CFG.bounds
+    for s in flight.steps:
+        # commands inside the tightened sets (6) and (4); 1e-9: the SQP's primal tolerance
+        assert abs(s.u_T - MG) <= b.uT_halfwidth + 1e-9
+        assert np.linalg.norm(s.u_tau) <= b.tau_max * (1 + 1e-12)
+        assert np.linalg.norm(s.q_r) <= b.q_bar + 1e-9
+    # the applied wrench inside (3) and the attitude inside (4) at every sample
+    assert np.all(np.abs(flight.thrust - MG) <= b.T_bar)
+    assert np.all(np.linalg.norm(flight.torque, axis=1) <= b.tau_bar)
+    assert np.all(np.linalg.norm(flight.q, axis=1) <= b.q_bar)
+
+
+def test_fault_free_tracking(free):
+    stats = free.mpc_stats()
+    assert len(stats) == 300  # one MPC solve per 0.1 s over 30 s
+    assert sum(s.fallback_used for s in stats) == 0
+    assert all(s.success for s in stats)
+    # paper-notes reports 2-3 mm; 5 mm leaves room for integrator and plant differences
+    assert free.rmse() <= 5e-3
+    _check_constraints(free)
+
+
+def test_paper_fault_with_adaptation(faulty):
+    stats = faulty.mpc_stats()
+    assert sum(s.fallback_used for s in stats) == 0
+    err, t = faulty.error, faulty.t
+    before = err[t < 15.0]
+    after = err[t >= 15.0]
+    assert before.max() < 0.02  # still the fault-free flight (start-up transient included)
+    peak = after.max()
+    # paper-notes: about 0.1 m a few seconds after the fault; 0.15 m is the brief's bound
+    assert 0.03 < peak <= 0.15
+    t_peak = t[t >= 15.0][np.argmax(after)]
+    assert t_peak > 15.5  # the error builds up after the fault, it is not a jump
+    late = err[t >= 27.0]
+    assert late.max() < 0.75 * peak  # decaying: measured ~0.5 of the peak over the last 3 s
+    _check_constraints(faulty)
+    # the estimates move towards the fault: sigma_p = m / 0.9 > m and sigma_q0 picks up the bias torque
+    last = faulty.steps[-1]
+    assert last.sigma_p > CFG.params.m
+    assert last.sigma_q0[0] > 0.1 and last.sigma_q0[1] > 0.1
+
+
+def test_paper_fault_without_adaptation_does_not_recover(faulty, faulty_no_adapt):
+    err, t = faulty_no_adapt.error, faulty_no_adapt.t
+    late = err[t >= 25.0]
+    # paper-notes: settles near 0.19 m and does not recover
+    assert late.min() > 0.15
+    assert late[-1] >= 0.95 * late.max()
+    assert late.min() > 2 * faulty.error[faulty.t >= 25.0].max()  # clearly worse than with adaptation
+    last = faulty_no_adapt.steps[-1]
+    assert last.sigma_p == CFG.params.m and np.all(last.sigma_q0 == 0)  # all kappa = 0
+    assert sum(s.fallback_used for s in faulty_no_adapt.mpc_stats()) == 0
+
+
+def _comparable(step):
+    """A ControlStep without the measured solve time, as nested tuples."""
+    d = dataclasses.asdict(step)
+    d["mpc"].pop("solve_ms")
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+
+
+def test_two_runs_are_identical():
+    fault = Fault(t_start=2.0)
+    a = fly(CFG, duration=4.0, fault=fault)
+    b = fly(CFG, duration=4.0, fault=fault)
+    assert np.array_equal(a.p, b.p) and np.array_equal(a.q, b.q)
+    assert [_comparable(s) for s in a.steps] == [_comparable(s) for s in b.steps]
+
+
+def test_composition_is_exactly_the_two_loops():
+    """The outer and inner loops run apart (as two bus participants would) give bitwise the
+    composed controller's numbers."""
+    ref = PaperSpiral()
+    ctrl = DualRateController(CFG, ref)
+    outer, inner = OuterLoop(CFG, ref), InnerLoop(CFG)
+    plant = SimplePlant(CFG.params)
+    plant.x = np.array([11.0, 0, 20, 0, 2, 0, 0, 0, 0, 0, 0, 0])
+    latest = None
+    for k in range(60):
+        x = plant.x
+        composed = ctrl.step(k, x[0:3], x[3:6], x[6:9], x[9:12], t=k * CFG.dt)
+        if k % CFG.N == 0:
+            latest = outer.step(k, x[0:3], x[3:6])
+        separate = compose(latest, inner.step(k, x[6:9], x[9:12], latest), k % CFG.N == 0)
+        assert _comparable(composed) == _comparable(separate)
+        assert composed.outer_updated == (k % CFG.N == 0)
+        plant.step(composed.rotors, k * CFG.dt, CFG.dt)
+
+
+def test_scheduling_is_by_integer_step():
+    ctrl = DualRateController(CFG)
+    z = np.zeros(3)
+    with pytest.raises(ValueError):
+        ctrl.step(1, z, z, z, z)  # the first step must be an outer step
+    ctrl.step(0, [11.0, 0, 20], [0, 2, 0], z, z)
+    with pytest.raises(ValueError):
+        ctrl.step(1, z, z, z, z, t=0.0201)  # t must be k * dt
+    with pytest.raises(ValueError):
+        ctrl.step(1.0, z, z, z, z)  # type: ignore[arg-type]  # no float steps
+    with pytest.raises(ValueError):
+        OuterLoop(CFG, PaperSpiral()).step(3, z, z)  # outer only at multiples of N
+    ctrl.reset()
+    assert ctrl.step(0, [11.0, 0, 20], [0, 2, 0], z, z).outer_updated
+
+
+def test_ipopt_gives_the_same_flight():
+    a = fly(CFG, duration=2.0)
+    b = fly(CFG.with_solver("ipopt"), duration=2.0)
+    assert all(s.success and s.solver == "ipopt" for s in b.mpc_stats())
+    # both solve to 1e-9 KKT tolerances; the flights agree to well below a micrometre
+    assert np.max(np.abs(a.p - b.p)) < 1e-6
+
+
+def test_fallbacks_are_counted_in_flight():
+    cfg = CFG.with_(mpc=dataclasses.replace(CFG.mpc, force_fail=True))
+    flight = fly(cfg, duration=1.0)
+    stats = flight.mpc_stats()
+    assert len(stats) == 10 and all(s.fallback_used and not s.success for s in stats)
+    # the Lemma-1 fallback alone still tracks over 1 s (it is what Lemma 1 guarantees feasible)
+    assert flight.error.max() < 0.05
