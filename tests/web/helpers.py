@@ -1,0 +1,28 @@
+"""Helpers of the view and dashboard tests."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from service.sim.telemetry import INDEX, span
+
+INJECT_AT_K = 400  # the test flight's injected fault: rotor 2 down to 70 % at step 400 (t = 8 s)
+
+
+def wait_for(predicate, timeout: float = 10.0, what: str = "condition", poll: float = 0.05):
+    """Wait on an event (polled), failing with `what` after `timeout` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(poll)
+
+
+def p_at(rows: np.ndarray, k: int) -> np.ndarray:
+    i = int(np.flatnonzero(rows[:, INDEX["k"]] == k)[0])
+    return rows[i, span("p")]
