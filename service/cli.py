@@ -47,7 +47,8 @@ def _service_settings(args: argparse.Namespace):
     from service.api.settings import Settings
 
     given = {"host": args.host, "port": args.port, "data_dir": args.data, "viser_port": args.viser_port}
-    return Settings(**{k: v for k, v in given.items() if v is not None})
+    settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    return settings.model_copy(update={"viser_port": None}) if args.no_view else settings
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -66,7 +67,8 @@ def _service_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default=None, help="address to bind (default 127.0.0.1, $QUADFTC_HOST)")
     p.add_argument("--port", type=int, default=None, help="HTTP port (default 8000; 0: any free port)")
     p.add_argument("--data", default=None, help="data directory (default $QUADFTC_DATA or ~/.local/share/quadftc)")
-    p.add_argument("--viser-port", type=int, default=None, help="port of the 3D view (default 8080)")
+    p.add_argument("--viser-port", type=int, default=None, help="port of the 3D view (default 8080; 0: any free port)")
+    p.add_argument("--no-view", action="store_true", help="serve without the 3D view")
     p.add_argument("--config", default=None, help="TOML settings file (default $QUADFTC_CONFIG or "
                                                   "~/.config/quadftc/settings.toml); the token goes there or in "
                                                   "$QUADFTC_TOKEN")

@@ -20,7 +20,7 @@ from fastapi.staticfiles import StaticFiles
 
 from service.api.engine import EngineFactory, in_process_engine
 from service.api.errors import Conflict, Invalid, NotFound
-from service.api.parts import Viewer, make_bus, make_viewer
+from service.api.parts import Viewer, make_bus, make_viewer, viewer_actions
 from service.api.plants import PlantRegistry
 from service.api.routes import faults, plants, runs, scenarios, system, telemetry
 from service.api.runs import RunManager
@@ -58,6 +58,8 @@ async def lifespan(app: FastAPI):
         stack.callback(hub.close)
         plant_registry = PlantRegistry(s, store, bus)
         manager = RunManager(s, store, hub, app.state.engine_factory, plant_registry.ref, viewer)
+        if viewer is not None and hasattr(viewer, "actions"):
+            viewer.actions = viewer_actions(manager)
         stack.push_async_callback(asyncio.to_thread, manager.shutdown)
         app.state.store, app.state.hub, app.state.viewer = store, hub, viewer
         app.state.plants, app.state.manager = plant_registry, manager

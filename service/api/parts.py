@@ -32,10 +32,27 @@ class Viewer(Protocol):
     def on_event(self, run_id: str, event: dict) -> None:
         """An event as the API publishes it (id, kind, k, t, params, source, created_at)."""
 
+    # Optional: on_run_ended(run_id, status) once a run has ended and its data are stored;
+    # an `actions` attribute, which the lifespan sets to the service's ViewerActions.
+
 
 def make_viewer(settings: Settings) -> Viewer | None:
-    """The viser view on settings.viser_port (another issue; None until it lands)."""
-    return None
+    """The viser view (service.viz) on settings.viser_port; None when it is off (viser_port None)."""
+    if settings.viser_port is None:
+        return None
+    try:
+        from service.viz.view import FlightView
+    except ImportError as exc:  # the view is its own issue: the service runs without it
+        log.warning("3D view unavailable (%s); serving without it", exc)
+        return None
+    return FlightView(host=settings.host, port=settings.viser_port, start=False)
+
+
+def viewer_actions(manager):
+    """What the view's GUI calls back into (start a preset, inject a fault, replay)."""
+    from service.viz.service_actions import RunManagerActions
+
+    return RunManagerActions(manager)
 
 
 def make_bus(settings: Settings):

@@ -229,6 +229,8 @@ class Run:
             self.buffer = None
         m.hub.publish(self.id, {"type": "status", "run_id": self.id, "status": status, "k": self.k,
                                 "metrics": self.metrics, "error": error}, end=True)
+        if hasattr(m.viewer, "on_run_ended"):
+            m.call_viewer("on_run_ended", self.id, status)
         m.ended(self)
 
 
@@ -306,10 +308,15 @@ class RunManager:
         with self._lock:
             return self._runs.get(run_id)
 
-    def get(self, run_id: str) -> dict:
+    def get_live(self, run_id: str) -> dict | None:
+        """The record of a live run, from memory (never blocks on the database); None otherwise."""
         run = self._live(run_id)
-        if run is not None:
-            return run.record()
+        return None if run is None else run.record()
+
+    def get(self, run_id: str) -> dict:
+        record = self.get_live(run_id)
+        if record is not None:
+            return record
         record = self.store.get_run(run_id)
         if record is None:
             raise NotFound(f"unknown run {run_id!r}")

@@ -53,10 +53,11 @@ class Server(uvicorn.Server):
         await super().shutdown(sockets)
 
 
-def make_server(settings: Settings, startup_runs: list[RunCreate] = (), on_started=None, **app_options) -> Server:
+def make_server(settings: Settings, startup_runs: list[RunCreate] = (), on_started=None, log_level: str = "info",
+                **app_options) -> Server:
     app = create_app(settings, startup_runs=startup_runs, **app_options)
     config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
-                            timeout_graceful_shutdown=GRACEFUL_S, log_level="info")
+                            timeout_graceful_shutdown=GRACEFUL_S, log_level=log_level)
     return Server(config, app, on_started=on_started)
 
 

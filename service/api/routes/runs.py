@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response
+from fastapi.concurrency import run_in_threadpool
 
 from service.api.deps import Authorized, Manager
 from service.api.schemas import RunCreate, RunPublic
@@ -23,9 +24,12 @@ def list_runs(manager: Manager) -> list[RunPublic]:
 
 
 @router.get("/{run_id}")
-def get_run(run_id: str, manager: Manager) -> RunPublic:
+async def get_run(run_id: str, manager: Manager) -> RunPublic:
     """Status, sim time and metrics (live while flying, final once ended)."""
-    return RunPublic.from_record(manager.get(run_id))
+    # A live run answers from memory on the event loop: no thread hop, which matters while a
+    # lock-step run keeps the interpreter busy; an ended run is read from the database in a thread.
+    record = manager.get_live(run_id) or await run_in_threadpool(manager.get, run_id)
+    return RunPublic.from_record(record)
 
 
 @router.post("/{run_id}/stop", dependencies=[Authorized])
