@@ -1,0 +1,83 @@
+"""Helpers of the service tests: a real uvicorn server in a thread, `quadftc serve` in a child, polling."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import httpx
+
+from service.api.server import make_server
+from service.api.settings import Settings
+
+TOKEN = "s3cret-test-token"
+REPO = Path(__file__).resolve().parents[2]
+
+
+@contextmanager
+def running_server(data_dir: Path, **settings):
+    """A real uvicorn server in a thread on 127.0.0.1:<free port>; yields (base URL, server)."""
+    s = Settings(data_dir=data_dir, port=0, viser_port=None, **settings)
+    server = make_server(s, log_level="warning")
+    thread = threading.Thread(target=server.run, name="test-uvicorn", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("the test server did not start")
+        time.sleep(0.01)
+    try:
+        yield server.url, server
+    finally:
+        server.should_exit = True
+        thread.join(60)
+        assert not thread.is_alive(), "the test server did not shut down"
+
+
+def wait_for(client: httpx.Client, run_id: str, done, timeout: float = 120.0) -> dict:
+    """Poll GET /api/runs/{id} until done(run) holds; the run."""
+    deadline = time.monotonic() + timeout
+    while True:
+        run = client.get(f"/api/runs/{run_id}").json()
+        if done(run):
+            return run
+        if time.monotonic() > deadline:
+            raise AssertionError(f"run {run_id} never reached the expected state: {run}")
+        time.sleep(0.02)
+
+
+def ended(run: dict) -> bool:
+    return run["status"] in ("finished", "stopped", "failed")
+
+
+def short_spec(duration_s: float = 2.0, **changes) -> dict:
+    """A short hover (cheap to fly: the tests share two cores)."""
+    spec = {"name": "test-hover", "duration_s": duration_s,
+            "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
+            "initial": {"p": [0.0, 0.0, 1.0], "v": [0.0, 0.0, 0.0]}}
+    spec.update(changes)
+    return spec
+
+
+def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
+    """`quadftc serve --port 0` in a child process; (process, base URL read from its start-up line)."""
+    cmd = [sys.executable, "-m", "service.cli", "serve", "--port", "0", "--viser-port", "0", "--data", str(data_dir), *extra]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if line.startswith("quadftc: serving on "):
+            threading.Thread(target=proc.stdout.read, daemon=True).start()  # keep the pipe drained
+            return proc, line.split()[-1]
+    proc.wait(10)
+    raise RuntimeError("quadftc serve ended without reporting its address:\n" + "".join(lines))
+
+
+def end_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 60) -> int:
+    proc.send_signal(sig)
+    return proc.wait(timeout)

@@ -1,0 +1,95 @@
+"""Durability: data survive a restart; SIGTERM stops runs cleanly; a killed service loses at most ~1 s;
+`quadftc demo` starts the paper's fault scenario in real time and says where to look."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+
+import httpx
+
+from tests.service.helpers import REPO, end_process, ended, running_server, short_spec, start_cli_server, wait_for
+
+
+def snapshot(c: httpx.Client, run_id: str) -> tuple:
+    run = c.get(f"/api/runs/{run_id}").json()
+    return (run, c.get(f"/api/runs/{run_id}/telemetry", params={"format": "csv"}).text,
+            c.get(f"/api/runs/{run_id}/events").json())
+
+
+def test_runs_survive_a_restart(tmp_path):
+    with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
+        done = c.post("/api/runs", json={"spec": short_spec(1.0, faults=[
+            {"kind": "rotor_loe", "rotor": 2, "effectiveness": 0.8, "at_s": 0.5}])}).json()["id"]
+        wait_for(c, done, ended)
+        stopped = c.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime", "speed": 2}).json()["id"]
+        wait_for(c, stopped, lambda r: r["k"] >= 10)
+        assert c.post(f"/api/runs/{stopped}/faults", json={"kind": "clear"}).status_code == 201
+        assert c.post(f"/api/runs/{stopped}/stop").json()["status"] == "stopped"
+        before = {i: snapshot(c, i) for i in (done, stopped)}
+
+    with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
+        assert [r["id"] for r in c.get("/api/runs").json()] == [done, stopped]
+        for run_id, (run, csv_text, events) in before.items():
+            assert snapshot(c, run_id) == (run, csv_text, events)
+        assert before[done][0]["status"] == "finished" and before[done][0]["metrics"]["rmse_m"] is not None
+        assert before[done][2][0]["kind"] == "rotor_loe" and before[done][2][0]["k"] == 25
+        run, csv_text, events = before[stopped]
+        assert run["error"] is None and csv_text.count("\n") == run["k"] + 1  # header + every row
+        assert [e["source"] for e in events] == ["api"]
+
+
+def test_sigterm_stops_runs_flushes_and_frees_the_port(tmp_path):
+    proc, url = start_cli_server(tmp_path)
+    port = int(url.rsplit(":", 1)[1])
+    with httpx.Client(base_url=url, timeout=60) as c:
+        run_id = c.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime"}).json()["id"]
+        wait_for(c, run_id, lambda r: r["k"] >= 60)
+    assert end_process(proc, signal.SIGTERM) in (0, -signal.SIGTERM)
+
+    with socket.socket() as s:  # the port is free again
+        s.bind(("127.0.0.1", port))
+    with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
+        run = c.get(f"/api/runs/{run_id}").json()
+        assert run["status"] == "stopped" and run["error"] == "service shutting down"
+        assert run["k"] >= 60 and run["metrics"]["sim_time_s"] == (run["k"] - 1) * 0.02
+        assert c.get(f"/api/runs/{run_id}/telemetry").json()["total"] == run["k"]
+
+
+def test_a_killed_service_loses_at_most_the_last_second(tmp_path):
+    proc, url = start_cli_server(tmp_path)
+    with httpx.Client(base_url=url, timeout=60) as c:
+        run_id = c.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime"}).json()["id"]
+        seen = wait_for(c, run_id, lambda r: r["k"] >= 120)["k"]
+    end_process(proc, signal.SIGKILL)
+
+    with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
+        run = c.get(f"/api/runs/{run_id}").json()
+        assert run["status"] == "failed" and run["error"] == "service restarted"
+        total = c.get(f"/api/runs/{run_id}/telemetry").json()["total"]
+        assert total >= seen - 50  # 50 rows = 1 s in real time: the batch not yet written
+        assert run["k"] == total
+        last = c.get(f"/api/runs/{run_id}/events").json()[-1]
+        assert last["kind"] == "run_failed" and last["params"] == {"reason": "service restarted"}
+
+
+def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_path):
+    demo = subprocess.Popen([sys.executable, "-m", "service.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        lines = []
+        for line in demo.stdout:
+            lines.append(line)
+            if line.strip().startswith("data"):
+                break
+        text = "".join(lines)
+        url = next(l.split()[-1] for l in lines if l.startswith("quadftc: serving on "))
+        assert f"{url}/docs" in text and "/stream" in text
+        run_url = next(l.split()[-1] for l in lines if l.strip().startswith("run "))
+        with httpx.Client(timeout=60) as c:
+            run = c.get(run_url).json()
+            assert run["name"] == "paper-fault" and run["mode"] == "realtime" and run["status"] in ("created", "running")
+    finally:
+        end_process(demo, signal.SIGINT)

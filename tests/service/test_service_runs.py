@@ -1,0 +1,196 @@
+"""Runs through the real service: the paper's fault run equals the in-process driver, faults injected
+into a flying real-time run act at the step their event names, several runs fly at once, streams."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import io
+import json
+import statistics
+import time
+
+import httpx
+import numpy as np
+import pytest
+from websockets.sync.client import connect
+
+from service.sim.driver import fly
+from service.sim.presets import preset
+from service.sim.telemetry import COLUMNS, INDEX
+
+from tests.service.helpers import ended, short_spec, wait_for
+
+# Wall-clock timings of the MPC solves: the only numbers two flights of one spec may not share.
+TIMING_METRICS = ("mpc_solve_ms_median", "mpc_solve_ms_p99")
+TIMING_COLUMNS = ("mpc_solve_ms",)
+TRUE_FAULT_COLUMNS = [c for c in COLUMNS if "_true" in c]
+
+
+def csv_table(text: str) -> tuple[list[str], np.ndarray]:
+    rows = list(csv.reader(io.StringIO(text)))
+    values = np.array([[float(x) if x else np.nan for x in r] for r in rows[1:]])
+    return rows[0], values
+
+
+def without_timing(table: np.ndarray) -> np.ndarray:
+    keep = [i for i, c in enumerate(COLUMNS) if c not in TIMING_COLUMNS]
+    return table[:, keep]
+
+
+def test_paper_fault_lockstep_equals_the_in_process_driver(client):
+    """The minimum contract, end to end; and GET latency measured while the run flies."""
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        reference = pool.submit(fly, preset("paper-fault"))  # flies beside the service run (2 cores)
+        r = client.post("/api/runs", json={"scenario": "paper-fault", "mode": "lockstep"})
+        assert r.status_code == 201, r.text
+        run_id, status = r.json()["id"], r.json()["status"]
+        assert status in ("created", "running")
+
+        latencies, run = [], None
+        while run is None or not ended(run):
+            t0 = time.perf_counter()
+            got = client.get(f"/api/runs/{run_id}")
+            latencies.append(time.perf_counter() - t0)
+            assert got.status_code == 200
+            run = got.json()
+            assert "metrics" in run
+            time.sleep(0.01)
+        expected = reference.result()
+
+    assert run["status"] == "finished", run["error"]
+    assert run["k"] == run["n_steps"] == expected.telemetry.n
+    for key, value in expected.metrics.items():
+        if key not in TIMING_METRICS:
+            assert run["metrics"][key] == value, key
+    assert set(run["metrics"]) == set(expected.metrics)
+
+    got = client.get(f"/api/runs/{run_id}/telemetry", params={"format": "csv"})
+    assert got.status_code == 200 and got.headers["content-type"].startswith("text/csv")
+    header, table = csv_table(got.text)
+    assert header == list(COLUMNS)
+    np.testing.assert_array_equal(without_timing(table), without_timing(expected.telemetry.data))
+
+    events = client.get(f"/api/runs/{run_id}/events").json()
+    assert [(e["kind"], e["k"], e["source"]) for e in events] == [
+        (e["kind"], e["k"], "scenario") for e in expected.events]
+
+    ms = sorted(1000 * x for x in latencies)
+    p99 = ms[min(len(ms) - 1, int(0.99 * len(ms)))]
+    print(f"\nGET /api/runs/{{id}} while a lock-step run flies: n={len(ms)} "
+          f"median={statistics.median(ms):.2f} ms p99={p99:.2f} ms max={ms[-1]:.2f} ms")
+    assert statistics.median(ms) < 50.0
+
+
+def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
+    r = client.post("/api/runs", json={"spec": short_spec(4.0), "mode": "realtime", "speed": 2.0})
+    assert r.status_code == 201, r.text
+    run_id = r.json()["id"]
+    wait_for(client, run_id, lambda run: run["k"] >= 25)
+
+    now = client.post(f"/api/runs/{run_id}/faults",
+                      json={"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": None})
+    assert now.status_code == 201, now.text
+    event = now.json()
+    assert event["kind"] == "rotor_loe" and event["source"] == "api"
+    assert event["params"] == {"rotor": 1, "effectiveness": 0.5}
+    assert 25 <= event["k"] < 200 and event["t"] == pytest.approx(event["k"] * 0.02)
+
+    later_s = round((event["k"] + 40) * 0.02, 2)
+    later = client.post(f"/api/runs/{run_id}/faults", json={"kind": "clear", "at_s": later_s})
+    assert later.status_code == 201, later.text
+    assert later.json()["k"] == event["k"] + 40
+
+    run = wait_for(client, run_id, ended)
+    assert run["status"] == "finished", run["error"]
+    page = client.get(f"/api/runs/{run_id}/telemetry", params={"limit": 1000}).json()
+    assert page["total"] == page["count"] == 200 and page["next"] is None
+    rows = page["rows"]
+    assert [row["k"] for row in rows] == list(range(200))
+
+    def faulty(row):
+        return any(row[c] != rows[0][c] for c in TRUE_FAULT_COLUMNS)
+
+    # Row k is the sample at the start of step k; a fault whose event says k acts over step k
+    # (service.sim.faults), so rows 0..k are healthy and row k + 1 is the first it shows in.
+    last_healthy = int(next(row["k"] for row in rows if faulty(row))) - 1
+    assert last_healthy == event["k"]
+    cleared = int(next(row["k"] for row in rows[last_healthy + 1:] if not faulty(row))) - 1
+    assert cleared == event["k"] + 40
+
+    kinds = [(e["kind"], e["k"]) for e in client.get(f"/api/runs/{run_id}/events").json()]
+    assert kinds == [("rotor_loe", event["k"]), ("clear", event["k"] + 40)]
+
+
+def test_several_runs_fly_at_once_and_list(client):
+    ids = []
+    for adapt in (True, False):
+        r = client.post("/api/runs", json={"spec": short_spec(1.0), "controller": {"adapt": adapt}})
+        assert r.status_code == 201, r.text
+        ids.append(r.json()["id"])
+    runs = [wait_for(client, i, ended) for i in ids]
+    assert [r["status"] for r in runs] == ["finished", "finished"]
+    assert runs[1]["spec"]["controller"]["adapt"] is False
+    listed = {r["id"]: r for r in client.get("/api/runs").json()}
+    assert set(ids) <= set(listed) and all(listed[i]["status"] == "finished" for i in ids)
+    assert all(r["progress"] == 1.0 and r["sim_time_s"] == pytest.approx(1.0) for r in runs)
+
+
+def test_stop_then_delete(client):
+    run_id = client.post("/api/runs", json={"spec": short_spec(30.0), "mode": "realtime"}).json()["id"]
+    wait_for(client, run_id, lambda run: run["k"] >= 5)
+    stopped = client.post(f"/api/runs/{run_id}/stop")
+    assert stopped.status_code == 200 and stopped.json()["status"] == "stopped"
+    k = stopped.json()["k"]
+    assert 5 <= k < 1500
+    assert client.get(f"/api/runs/{run_id}/telemetry").json()["total"] == k
+    assert client.post(f"/api/runs/{run_id}/stop").status_code == 409
+    assert client.post(f"/api/runs/{run_id}/faults", json={"kind": "clear"}).status_code == 409
+    assert client.delete(f"/api/runs/{run_id}").status_code == 204
+    assert client.get(f"/api/runs/{run_id}").status_code == 404
+    assert client.get(f"/api/runs/{run_id}/telemetry").status_code == 404
+    assert client.delete(f"/api/runs/{run_id}").status_code == 404
+
+
+def test_paging_json_and_csv(client):
+    run_id = client.post("/api/runs", json={"spec": short_spec(1.0)}).json()["id"]
+    wait_for(client, run_id, ended)
+    first = client.get(f"/api/runs/{run_id}/telemetry", params={"start": 0, "limit": 20}).json()
+    assert (first["count"], first["next"], first["total"]) == (20, 20, 50)
+    rest = client.get(f"/api/runs/{run_id}/telemetry", params={"start": 40, "limit": 20}).json()
+    assert [r["k"] for r in rest["rows"]] == list(range(40, 50)) and rest["next"] is None
+    header, part = csv_table(client.get(f"/api/runs/{run_id}/telemetry",
+                                        params={"format": "csv", "start": 10, "limit": 5}).text)
+    assert header == list(COLUMNS) and part[:, INDEX["k"]].tolist() == [10, 11, 12, 13, 14]
+    assert part[:, INDEX["p_z"]].tolist() == [r["p_z"] for r in first["rows"][10:15]]
+    mpc = client.get(f"/api/runs/{run_id}/mpc").json()
+    assert [s["k"] for s in mpc["solves"]] == list(range(0, 50, 5))
+    assert mpc["summary"]["mpc_solves"] == 10
+
+
+def test_live_stream_websocket_and_sse(client, service):
+    run_id = client.post("/api/runs", json={"spec": short_spec(2.0), "mode": "realtime", "speed": 4.0}).json()["id"]
+    ws_url = "ws" + service[len("http"):] + f"/api/runs/{run_id}/stream"
+    with httpx.stream("GET", f"{service}/api/runs/{run_id}/sse", params={"every": 10}, timeout=30) as sse:
+        assert sse.status_code == 200 and sse.headers["content-type"].startswith("text/event-stream")
+        with connect(ws_url, open_timeout=10) as ws:
+            hello = json.loads(ws.recv(timeout=10))
+            assert hello["type"] == "hello" and hello["run"]["id"] == run_id
+            messages = []
+            for text in ws:  # the server closes the socket once the run has ended
+                messages.append(json.loads(text))
+        rows = [m["row"] for m in messages if m["type"] == "row"]
+        ks = [r["k"] for r in rows]
+        assert ks == sorted(ks) and ks[-1] == 99 and len(ks) >= 50
+        assert set(rows[0]) == set(COLUMNS)
+        assert messages[-1]["type"] == "status" and messages[-1]["status"] == "finished"
+        assert messages[-1]["metrics"]["sim_time_s"] == pytest.approx(1.98)
+
+        kinds, sse_ks = [], []
+        for line in sse.iter_lines():
+            if line.startswith("event: "):
+                kinds.append(line[len("event: "):])
+            elif line.startswith("data: ") and kinds[-1] == "row":
+                sse_ks.append(json.loads(line[len("data: "):])["row"]["k"])
+        assert kinds[0] == "hello" and kinds[-1] == "status"
+        assert sse_ks and all(k % 10 == 0 for k in sse_ks) and sse_ks[-1] == 90
