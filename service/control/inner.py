@@ -14,13 +14,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from service.control.adaptive import inner_rates
 from service.control.config import ControllerConfig
 from service.control.mixer import Mixer
-from service.control.outer import OuterSample, _vec
+from service.control.outer import _vec
+
+
+class OuterCommand(Protocol):
+    """What the inner loop needs of the latest outer sample: `OuterSample` has it, and so may a
+    transport's own message type."""
+
+    k: int  # the outer step it was computed at
+    q_r: np.ndarray  # (3,) [rad]
+    u_T: float  # [N]
 
 
 @dataclass(frozen=True)
@@ -95,7 +105,7 @@ class InnerLoop:
         """f_q(omega) = -I^-1 (omega x I omega) of (23), with the nominal inertia of Table 1."""
         return -np.cross(omega, self._inertia * omega) / self._inertia
 
-    def step(self, k: int, q, omega, outer: OuterSample) -> InnerSample:
+    def step(self, k: int, q, omega, outer: OuterCommand) -> InnerSample:
         cfg, gn = self.cfg, self.cfg.gains
         if not isinstance(k, (int, np.integer)) or k < 0:
             raise ValueError(f"InnerLoop.step: k must be a non-negative integer, got {k!r}")
@@ -111,11 +121,12 @@ class InnerLoop:
         if not history or history[-1][0] != outer.k:  # a new outer sample: update the differences
             if history and outer.k < history[-1][0]:
                 raise ValueError(f"InnerLoop.step: outer sample of step {outer.k} is older than {history[-1][0]}")
-            history = (history + ((outer.k, outer.q_r.copy()),))[-3:]
+            history = (history + ((int(outer.k), np.array(outer.q_r, dtype=float)),))[-3:]
             q_r_dot, q_r_ddot = reference_derivatives(history, cfg.dt)  # Remark 3, held
 
         eps, lq, cq = gn.eps, gn.lambda_q, gn.c_q
-        e_q = q - outer.q_r
+        q_r = history[-1][1]
+        e_q = q - q_r
         e_w = omega - q_r_dot
         s_q = (lq / eps) * e_q + e_w  # (28)
         u_raw = st.sigma_q * (-(cq / eps) * s_q - (lq / eps) * e_w - self.f_q(omega) - st.sigma_q0 + q_r_ddot)  # (29)
@@ -134,13 +145,13 @@ class InnerLoop:
         return InnerSample(
             k=k,
             t=k * cfg.dt,
-            outer_k=outer.k,
+            outer_k=int(outer.k),
             rotors=self.mixer.rotors(outer.u_T, u_tau),
-            u_T=outer.u_T,
+            u_T=float(outer.u_T),
             u_tau=u_tau,
             u_tau_raw=u_raw,
             saturated=saturated,
-            q_r=outer.q_r,
+            q_r=q_r,
             q_r_dot=q_r_dot,
             q_r_ddot=q_r_ddot,
             e_q=e_q,

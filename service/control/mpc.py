@@ -67,6 +67,7 @@ class MPCStats:
     solver: str = "fast"
     retried: bool = False  # the warm-started attempt failed and a Lemma-1 start was tried
     reason: str = ""  # why an attempt failed (empty on a clean success)
+    contraction_active: bool = False  # (18e) holds with equality at the applied point (1e-8)
 
     @classmethod
     def empty(cls) -> "MPCStats":
@@ -579,6 +580,7 @@ class LyapunovMPC:
             solver=self.cfg.mpc.solver,
             retried=warm is not None and len(reasons) >= 1,
             reason="; ".join(reasons),
+            contraction_active=bool(self.contraction(zn, prep.pvec) >= -1e-8),
         )
         q = zn[: _NQ * Np].reshape(Np, _NQ).copy()
         u_T = zn[_NQ * Np :].copy()
@@ -616,6 +618,13 @@ class LyapunovMPC:
             return None, its, f"infeasible point returned (violation {violation:.1e})"
         return (z, lam_g, lam_x, f), its, ""
 
+    def contraction(self, z: np.ndarray, pvec: np.ndarray) -> float:
+        """Left minus right-hand side of the scaled (18e) at z (<= 0 where it holds)."""
+        Np = self.cfg.mpc.Np
+        e_v, sigma_p, sigma_p0, s_hat, rhs, pdd0 = pvec[3:6], pvec[6], pvec[7:10], pvec[10:13], pvec[13], pvec[14:17]
+        a0 = -self._gvec + thrust_direction(z[0:_NQ]) * (z[_NQ * Np] / sigma_p) + sigma_p0 - pdd0
+        return float(s_hat @ (self.cfg.gains.lambda_p * e_v + a0)) - rhs
+
     def violation(self, z: np.ndarray, pvec: np.ndarray) -> float:
         """Largest violation of (18d), (18e) at z: our own check, independent of the solver."""
         Np = self.cfg.mpc.Np
@@ -626,10 +635,7 @@ class LyapunovMPC:
         b, mg = self.cfg.bounds, self.cfg.params.hover_thrust
         v_q = math.sqrt(float(np.max(np.einsum("ij,ij->i", q, q)))) - b.q_bar
         v_T = float(np.max(np.abs(uT - mg))) - b.uT_halfwidth
-        e_v, sigma_p, sigma_p0, s_hat, rhs, pdd0 = pvec[3:6], pvec[6], pvec[7:10], pvec[10:13], pvec[13], pvec[14:17]
-        a0 = -self._gvec + thrust_direction(q[0]) * (uT[0] / sigma_p) + sigma_p0 - pdd0
-        v_c = float(s_hat @ (self.cfg.gains.lambda_p * e_v + a0)) - rhs
-        return max(v_q, v_T, v_c, 0.0)
+        return max(v_q, v_T, self.contraction(z, pvec), 0.0)
 
     # -- helpers for tests and benchmarks ----------------------------------------------------
     def cost(self, z: np.ndarray, prob: MPCProblem) -> float:
