@@ -21,13 +21,15 @@ and thrusts u_T,j of the Np outer intervals, z = [q_0, ..., q_{Np-1}, u_T,0, ...
 
 Two solvers solve the same NLP:
 - "fast": an SQP with the exact Hessian of the Lagrangian (convexified where indefinite) and an
-  l1-merit line search, each QP by CasADi's active-set `qrqp`, all `max_iter` iterations unrolled into one CasADi function (a converged iterate is held
-  through a Switch, so later iterations cost nothing) which is generated to C and compiled once
-  into the user cache (falls back to the interpreted function if the C compiler fails). One call
-  per solve, warm-started in primal and dual variables.
+  l1-merit line search, each QP by CasADi's active-set `qrqp`. All `max_iter` iterations are
+  unrolled into one CasADi function (a converged iterate is held through a Switch, so later
+  iterations cost nothing), generated to C and compiled once into the user cache (the
+  interpreted function is used if the C compiler fails). One call per solve through CasADi's
+  buffer interface, warm-started in primal and dual variables.
 - "ipopt": CasADi nlpsol + IPOPT, the robust reference.
-Either way the returned point is checked for feasibility here; on failure the solve is retried
-once from the Lemma-1 point and then the projected Lemma-1 point is used (fallback, counted).
+Either way the returned point is checked for feasibility here; a failed warm-started attempt is
+retried once from the Lemma-1 point, and if no attempt succeeds the projected Lemma-1 point is
+applied (fallback, counted in MPCStats).
 """
 
 from __future__ import annotations
@@ -159,38 +161,45 @@ def _key(cfg: ControllerConfig) -> tuple:
     )
 
 
-def nlp_expressions(cfg: ControllerConfig, z, p):
-    """Cost (18a) and constraints g(z, p) <= ub (18d, 18e) for symbols z (nz) and p (np_)."""
+def _residuals(cfg: ControllerConfig, z, p):
+    """The cost (18a) as a sum of squares: the weighted s_p at the quadrature points of each
+    interval, then sqrt(N Delta) Rq^(1/2) q_j and sqrt(N Delta RT) (u_T,j - m g), along the
+    prediction (18b) integrated exactly per interval from (18c)."""
     Np = cfg.mpc.Np
     h = cfg.outer_period
     lp = cfg.gains.lambda_p
     mg = cfg.params.hover_thrust
-    Q = np.diag(cfg.mpc.Q)
-    Rq = np.diag(cfg.mpc.Rq)
-    RT = cfg.mpc.RT
+    sq, sr = np.sqrt(np.asarray(cfg.mpc.Q)), np.sqrt(np.asarray(cfg.mpc.Rq))
     gvec = ca.DM([0.0, 0.0, cfg.params.g])
-    e_p, e_v = p[0:3], p[3:6]
+    e_p, e_v = p[0:3], p[3:6]  # (18c)
     sigma_p, sigma_p0 = p[6], p[7:10]
-    s_hat, rhs = p[10:13], p[13]
-    pdd = [p[14 + 3 * j : 17 + 3 * j] for j in range(Np)]
     x, w = np.polynomial.legendre.leggauss(cfg.mpc.quad_points)
     taus, weights = (x + 1.0) * h / 2.0, w * h / 2.0
-    cost = 0
-    g = []
+    res = []
     for j in range(Np):
         qj = z[_NQ * j : _NQ * j + _NQ]
         uT = z[_NQ * Np + j]
-        a = -gvec + _r(qj) * uT / sigma_p + sigma_p0 - pdd[j]  # (18b)
+        a = -gvec + _r(qj) * uT / sigma_p + sigma_p0 - p[14 + 3 * j : 17 + 3 * j]  # (18b)
         for tau, wq in zip(taus, weights):
             s = lp * (e_p + e_v * tau + 0.5 * a * tau**2) + e_v + a * tau  # s_p = lp e_p + e_v
-            cost = cost + wq * ca.dot(s, ca.mtimes(Q, s))  # (18a)
-        cost = cost + h * (ca.dot(qj, ca.mtimes(Rq, qj)) + RT * (uT - mg) ** 2)  # (18a)
+            res.append(math.sqrt(wq) * sq * s)  # int ||s_p||_Q^2 dt        (18a)
+        res.append(math.sqrt(h) * sr * qj)  # N Delta q_j^T Rq q_j            (18a)
+        res.append(math.sqrt(h * cfg.mpc.RT) * (uT - mg))  # N Delta RT (u_T - m g)^2
         e_p = e_p + e_v * h + 0.5 * a * h**2  # (18b) exact over the interval
         e_v = e_v + a * h
-        g.append(ca.dot(qj, qj))  # (18d) ||q_j||^2 <= q_bar^2
-    q0, uT0 = z[0:_NQ], z[_NQ * Np]
-    a0 = -gvec + _r(q0) * uT0 / sigma_p + sigma_p0 - pdd[0]
-    g.append(ca.dot(s_hat, lp * p[3:6] + a0) - rhs)  # (18e), scaled by 1/||s_p||
+    return ca.vertcat(*res)
+
+
+def nlp_expressions(cfg: ControllerConfig, z, p):
+    """Cost (18a) and constraints g(z, p) <= ub (18d, 18e) for symbols z (nz) and p (np_);
+    works with SX, MX and Opti variables."""
+    Np = cfg.mpc.Np
+    cost = ca.sumsqr(_residuals(cfg, z, p))  # (18a)
+    g = [ca.dot(z[_NQ * j : _NQ * j + _NQ], z[_NQ * j : _NQ * j + _NQ]) for j in range(Np)]  # (18d) ||q_j||^2
+    gvec = ca.DM([0.0, 0.0, cfg.params.g])
+    e_v, sigma_p, sigma_p0, s_hat, rhs = p[3:6], p[6], p[7:10], p[10:13], p[13]
+    a0 = -gvec + _r(z[0:_NQ]) * z[_NQ * Np] / sigma_p + sigma_p0 - p[14:17]
+    g.append(ca.dot(s_hat, cfg.gains.lambda_p * e_v + a0) - rhs)  # (18e) at ko, scaled by 1/||s_p||
     return cost, ca.vertcat(*g)
 
 
@@ -205,44 +214,18 @@ def _bounds(cfg: ControllerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 
 # --------------------------------------------------------------------------------------------
-# Fast solver: unrolled full-step SQP with qrqp, generated to C
+# Fast solver: an unrolled SQP with qrqp, generated to C
 # --------------------------------------------------------------------------------------------
 def _gauss_newton_hessian(cfg: ControllerConfig, z, p, lam_g):
-    """CHOICE (numerics, not the paper): the Hessian of the Lagrangian with the cost's
-    second-order residual terms and the curvature of (18e) dropped, i.e. the Gauss-Newton Hessian
-    of the least-squares cost (18a) plus the exact curvature 2 lam_j I of the convex bounds
-    ||q_j||^2 <= q_bar^2. It is positive definite by construction (the R_q, R_T terms), so every
-    QP is strictly convex; the dropped terms scale with ||s_p|| and the multiplier of (18e), both
-    small while tracking, where it matches the exact Hessian closely (2-4 SQP iterations)."""
+    """CHOICE (numerics, not the paper): the Gauss-Newton Hessian 2 J_r^T J_r of the
+    least-squares cost (18a) plus the exact curvature 2 lam_j I of the convex bounds
+    ||q_j||^2 <= q_bar^2, i.e. the Hessian of the Lagrangian without the residuals' curvature and
+    without that of (18e). Positive definite by construction (the R_q, R_T terms): the last
+    resort where even the shifted exact Hessian is not."""
+    jr = ca.jacobian(_residuals(cfg, z, p), z)
     Np = cfg.mpc.Np
-    h = cfg.outer_period
-    residuals = []
-    e_p, e_v = p[0:3], p[3:6]
-    sigma_p, sigma_p0 = p[6], p[7:10]
-    pdd = [p[14 + 3 * j : 17 + 3 * j] for j in range(Np)]
-    gvec = ca.DM([0.0, 0.0, cfg.params.g])
-    lp = cfg.gains.lambda_p
-    mg = cfg.params.hover_thrust
-    x, w = np.polynomial.legendre.leggauss(cfg.mpc.quad_points)
-    taus, weights = (x + 1.0) * h / 2.0, w * h / 2.0
-    sq = np.sqrt(np.asarray(cfg.mpc.Q))
-    sr = np.sqrt(np.asarray(cfg.mpc.Rq))
-    for j in range(Np):
-        qj = z[_NQ * j : _NQ * j + _NQ]
-        uT = z[_NQ * Np + j]
-        a = -gvec + _r(qj) * uT / sigma_p + sigma_p0 - pdd[j]
-        for tau, wq in zip(taus, weights):
-            s = lp * (e_p + e_v * tau + 0.5 * a * tau**2) + e_v + a * tau
-            residuals.append(np.sqrt(wq) * sq * s)
-        residuals.append(np.sqrt(h) * sr * qj)
-        residuals.append(np.sqrt(h * cfg.mpc.RT) * (uT - mg))
-        e_p = e_p + e_v * h + 0.5 * a * h**2
-        e_v = e_v + a * h
-    res = ca.vertcat(*residuals)
-    jr = ca.jacobian(res, z)
-    hess = 2 * ca.mtimes(jr.T, jr)
     curv = ca.vertcat(*[ca.fmax(0, lam_g[j]) * ca.DM.ones(_NQ) for j in range(Np)], ca.DM.zeros(Np))
-    return hess + 2 * ca.diag(curv)
+    return 2 * ca.mtimes(jr.T, jr) + 2 * ca.diag(curv)
 
 
 def _positive_definite(H, margin: float):
