@@ -1,0 +1,147 @@
+"""The dashboard and the 3D view in a real browser against the real service (FMU + controller).
+
+One paper-fault run is started from the dashboard's form, a fault is injected from its panel, and the
+run is followed to its end; the viser page is opened and seen to connect. Screenshots are saved under
+artifacts/web/<test>/ for a human to look at.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import httpx
+import numpy as np
+import pytest
+
+from service.sim.telemetry import COLUMNS, span
+from service.viz.geometry import rotor_colour
+from tests.web.helpers import wait_for
+
+SPEED = 3.0  # realtime x3: the 30 s paper run takes 10 s of wall time, time enough to inject a fault
+
+
+@pytest.fixture(scope="module")
+def dashboard_run(service, browser, tmp_path_factory):
+    """Drive the dashboard once: start paper-fault, inject rotor 3 at 90 % from the fault panel, wait for
+    the end. Returns what the later tests check (ids, the injected event, screenshots)."""
+    from tests.web.conftest import ARTIFACTS
+
+    out = ARTIFACTS / "dashboard"
+    out.mkdir(parents=True, exist_ok=True)
+    context = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+    page = context.new_page()
+    log = []
+    page.on("console", lambda m: log.append(f"{m.type}: {m.text}"))
+    page.on("pageerror", lambda e: log.append(f"pageerror: {e}"))
+    try:
+        page.goto(service.url + "/")
+        page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+        assert page.input_value("#scenario") == "paper-fault"  # the default
+        page.select_option("#mode", "realtime")
+        page.fill("#speed", str(SPEED))
+        page.click("#start-btn")
+        page.wait_for_function("document.querySelector('#run-status').textContent === 'running'", timeout=15_000)
+        run_id = page.inner_text("#run-id")
+        page.wait_for_function("document.querySelector('#stream-state').textContent === 'stream: live'",
+                               timeout=10_000)
+        page.wait_for_function("state.series.n > 20", timeout=15_000)  # rows arrive on the stream
+
+        page.select_option("#fault-kind", "rotor_loe")
+        page.select_option("#f-rotor", "3")
+        page.fill("#f-eff", "0.9")  # a 10 % loss: within what T-bar = 2 N lets the controller absorb
+        page.click("#fault-btn")
+        page.wait_for_selector("#events tbody tr[data-kind='rotor_loe']", timeout=10_000)
+        fault_msg = page.inner_text("#fault-msg")
+        page.wait_for_function("parseFloat(document.querySelector('#progress-bar').style.width) >= 40",
+                               timeout=30_000)
+        page.screenshot(path=str(out / "dashboard-running.png"), full_page=True)
+
+        page.wait_for_function("document.querySelector('#run-status').textContent === 'finished'", timeout=60_000)
+        page.wait_for_function("document.querySelector('#progress-bar').style.width === '100%'", timeout=10_000)
+        page.wait_for_timeout(400)  # one chart redraw (5 Hz)
+        page.screenshot(path=str(out / "dashboard-finished.png"), full_page=True)
+        with page.expect_download() as dl:
+            page.click("#csv-link")
+        csv_text = dl.value.path().read_text()
+        result = {
+            "run_id": run_id, "fault_msg": fault_msg, "csv": csv_text,
+            "events_text": page.inner_text("#events"), "series_n": page.evaluate("state.series.n"),
+            "metrics_text": page.inner_text("#metrics"), "log": log, "dir": out,
+        }
+    finally:
+        context.close()
+    return result
+
+
+def test_dashboard_starts_a_run_injects_a_fault_and_follows_it(dashboard_run, service):
+    r = dashboard_run
+    assert not [line for line in r["log"] if line.startswith(("pageerror", "error"))], r["log"]
+    assert r["fault_msg"].startswith("rotor_loe takes effect at k = ")
+    events = httpx.get(f"{service.url}/api/runs/{r['run_id']}/events").json()
+    injected = [e for e in events if e["source"] == "api"]
+    assert [(e["kind"], e["params"]["rotor"], e["params"]["effectiveness"]) for e in injected] == [("rotor_loe", 3, 0.9)]
+    assert f"k = {injected[0]['k']} " in r["fault_msg"] + " "
+    assert "rotor 3 effectiveness 0.90" in r["events_text"]  # the event list shows it ...
+    assert "rotor 1 bias +1.00 N" in r["events_text"]  # ... and the scenario's own faults
+    run = httpx.get(f"{service.url}/api/runs/{r['run_id']}").json()
+    assert run["status"] == "finished" and run["progress"] == 1.0
+    assert r["series_n"] >= 200  # the charts hold the whole run (history + stream)
+    assert "RMSE [m]" in r["metrics_text"]
+    # the downloaded CSV is the run's telemetry, every inner step
+    table = list(csv.reader(io.StringIO(r["csv"])))
+    assert tuple(table[0]) == COLUMNS and len(table) - 1 == run["n_steps"]
+
+
+def test_the_3d_scene_marks_the_injected_fault_and_recolours_its_rotor(dashboard_run, service):
+    view, run_id = service.view, dashboard_run["run_id"]
+    buf = view.run_buffer(run_id)
+    assert buf is not None and view.selected == run_id  # the view followed the newest run
+    wait_for(lambda: buf.status == "finished", 10, "the view to see the end")
+    rows = np.asarray(service.manager.telemetry(run_id, 0, None)[0])
+    events = buf.snapshot()[1]
+    i = next(j for j, e in enumerate(events) if e["kind"] == "rotor_loe")
+    wait_for(lambda: view.node(f"/run/events/{i}") is not None, 5, "the marker")
+    k = events[i]["k"]
+    np.testing.assert_allclose(view.node(f"/run/events/{i}").position, rows[k, span("p")])
+    assert view.node(f"/run/events/{i}/label").text.startswith("rotor_loe: rotor 3 effectiveness 0.90 @")
+    # at the end of the run rotor 3 shows its 10 % loss; rotors 1 and 4 the paper's +1 N bias
+    wait_for(lambda: tuple(view.node("/quad/rotor_3").color) == rotor_colour(0.9, 0.0), 5, "rotor 3's colour")
+    assert tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0)
+    assert tuple(view.node("/quad/rotor_2").color) == rotor_colour(1.0, 0.0)
+    assert not view.stats()["errors"]
+
+
+def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, artifacts):
+    view = service.view
+    info = httpx.get(f"{service.url}/api/info").json()
+    assert info["viewer_url"] == view.url
+    page.goto(view.url)
+    wait_for(lambda: any("Connected!" in line for line in page.console_log), 20, "viser's client to connect",
+             page=page)
+    wait_for(lambda: len(view.server.get_clients()) >= 1, 5, "the server to see the client", page=page)
+    page.get_by_text(dashboard_run["run_id"]).first.wait_for(timeout=10_000)  # status panel names the run
+    page.wait_for_timeout(1500)  # let the software renderer draw the scene
+    page.screenshot(path=str(artifacts / "viser-overview.png"))
+
+    # follow camera: the view moves the camera next to the quadrotor
+    box = page.get_by_text("Follow camera").first.bounding_box()
+    page.mouse.click(box["x"] + box["width"] + 30, box["y"] + box["height"] / 2)
+    wait_for(lambda: view.gui_follow.value, 5, "the follow checkbox", page=page)
+    page.wait_for_timeout(1500)
+    page.screenshot(path=str(artifacts / "viser-follow.png"))
+    client = next(iter(view.server.get_clients().values()))
+    wait_for(lambda: np.linalg.norm(client.camera.look_at - view.node("/quad").position) < 0.5, 5,
+             "the camera to look at the quadrotor", page=page)
+    assert not [line for line in page.console_log if line.startswith("pageerror")], page.console_log
+
+
+def test_dashboard_embeds_the_3d_view(service, dashboard_run, page, artifacts):
+    page.goto(service.url + "/")
+    page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+    page.click("#viewer-toggle")
+    frame = page.frame_locator("#viewer-frame")
+    frame.get_by_text("Show newest run").first.wait_for(timeout=20_000)
+    page.wait_for_timeout(1500)
+    page.locator("#viewer").scroll_into_view_if_needed()
+    page.screenshot(path=str(artifacts / "dashboard-embedded-view.png"), full_page=True)
