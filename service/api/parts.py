@@ -49,9 +49,12 @@ def make_viewer(settings: Settings) -> Viewer | None:
 
 
 def viewer_actions(manager):
-    """What the view's GUI calls back into (start a preset, inject a fault, replay)."""
-    from service.viz.service_actions import RunManagerActions
-
+    """What the view's GUI calls back into (start a preset, inject a fault, replay); None if unavailable."""
+    try:
+        from service.viz.service_actions import RunManagerActions
+    except ImportError as exc:
+        log.warning("3D view actions unavailable (%s): the view only watches", exc)
+        return None
     return RunManagerActions(manager)
 
 

@@ -12,6 +12,7 @@ decodes by name (missing columns read as NaN).
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import math
@@ -125,11 +126,13 @@ class Store:
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
         self.recovered: list[str] = []  # run ids marked failed at open
+        self._lock_file = None
 
     # -- life cycle ---------------------------------------------------------------------------
 
     def open(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._hold_lock()
         conn = _connect(self.path)
         mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
         if mode.lower() != "wal":
@@ -156,6 +159,17 @@ class Store:
             for conn in self._readers:
                 conn.close()
             self._readers.clear()
+        self._lock_file.close()  # releases the lock
+
+    def _hold_lock(self) -> None:
+        """One service per database: a second one would mark the first one's live runs failed."""
+        self._lock_file = open(self.path.with_suffix(".lock"), "a+")
+        try:
+            fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock_file.close()
+            raise RuntimeError(f"{self.path} is in use by another quadftc service "
+                               f"(lock {self.path.with_suffix('.lock')})") from None
 
     @staticmethod
     def _recover(conn: sqlite3.Connection) -> list[str]:

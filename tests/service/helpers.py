@@ -24,7 +24,14 @@ def running_server(data_dir: Path, **settings):
     """A real uvicorn server in a thread on 127.0.0.1:<free port>; yields (base URL, server)."""
     s = Settings(data_dir=data_dir, port=0, viser_port=None, **settings)
     server = make_server(s, log_level="warning")
-    thread = threading.Thread(target=server.run, name="test-uvicorn", daemon=True)
+
+    def run() -> None:
+        try:
+            server.run()
+        except SystemExit:  # uvicorn exits when start-up fails; the caller sees `started` stay False
+            pass
+
+    thread = threading.Thread(target=run, name="test-uvicorn", daemon=True)
     thread.start()
     deadline = time.monotonic() + 30
     while not server.started:
@@ -72,7 +79,8 @@ def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str
     for line in proc.stdout:
         lines.append(line)
         if line.startswith("quadftc: serving on "):
-            threading.Thread(target=proc.stdout.read, daemon=True).start()  # keep the pipe drained
+            proc.drain = threading.Thread(target=proc.stdout.read, daemon=True)  # keep the pipe from filling
+            proc.drain.start()
             return proc, line.split()[-1]
     proc.wait(10)
     raise RuntimeError("quadftc serve ended without reporting its address:\n" + "".join(lines))
@@ -80,4 +88,9 @@ def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str
 
 def end_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 60) -> int:
     proc.send_signal(sig)
-    return proc.wait(timeout)
+    code = proc.wait(timeout)
+    drain = getattr(proc, "drain", None)
+    if drain is not None:
+        drain.join(timeout)
+    proc.stdout.close()
+    return code

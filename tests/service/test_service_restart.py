@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import httpx
+import pytest
 
 from tests.service.helpers import REPO, end_process, ended, running_server, short_spec, start_cli_server, wait_for
 
@@ -93,3 +94,11 @@ def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_pa
             assert run["name"] == "paper-fault" and run["mode"] == "realtime" and run["status"] in ("created", "running")
     finally:
         end_process(demo, signal.SIGINT)
+
+
+def test_a_second_service_on_the_same_data_directory_is_refused(tmp_path):
+    with running_server(tmp_path) as (url, _):
+        with pytest.raises(RuntimeError, match="did not start"):
+            with running_server(tmp_path):
+                pass
+        assert httpx.get(f"{url}/api/health").json() == {"status": "ok"}  # the first one is untouched
