@@ -179,6 +179,11 @@ class ControllerConfig:
     # (27) CHOICE: the law read literally, sigma_q_dot = -eps kappa_q s_breve u / sigma with
     # s_breve = eps s_q, i.e. an eps^2 kappa factor on s_q. False uses eps^1.
     inner_adapt_literal: bool = True
+    # CHOICE (not in the paper; off = the paper's laws): anti-windup, hold the estimates while
+    # the inputs saturate: (17) when the MPC had to relax (18e) because the Lemma-1 point broke
+    # the input bounds, (27) when u_tau was scaled onto Omega_tau. Without it, large initial
+    # offsets wind the estimates up (sigma_p to 3 m) while u_T sits at its bound.
+    anti_windup: bool = False
     # CHOICE (not in the paper): keep sigma_p and sigma_q above this fraction of their nominal
     # values so that the divisions in (12), (17), (27) stay defined. Never active in Section 6.
     estimate_floor: float = 1e-3

@@ -136,6 +136,8 @@ class InnerLoop:
         u_tau = u_raw * (tau_max / n) if saturated else u_raw  # radial saturation onto Omega_tau (6b)
 
         _, _, kq, kq0 = cfg.kappa
+        if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated
+            kq = kq0 = 0.0
         rate_q, rate_q0 = inner_rates(s_q, u_tau, st.sigma_q, eps, kq, kq0, cfg.inner_adapt_literal)  # (27)
         floor = cfg.estimate_floor * self._inertia  # CHOICE: keep sigma_q positive
         sigma_q_next = np.maximum(st.sigma_q + cfg.dt * rate_q, floor)

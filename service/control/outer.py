@@ -95,6 +95,8 @@ class OuterLoop:
 
         # (17): rates at ko held over [ko, ko + N), explicit update with the values at ko
         kp, kp0, _, _ = cfg.kappa
+        if cfg.anti_windup and sol.stats.relaxed:  # CHOICE: hold the estimates while saturated
+            kp = kp0 = 0.0
         rate_p, rate_p0 = outer_rates(s_p, u_T, q_r, st.sigma_p, kp, kp0)
         h = cfg.outer_period
         sigma_p_next = max(st.sigma_p + h * rate_p, cfg.estimate_floor * cfg.params.m)  # CHOICE: floor

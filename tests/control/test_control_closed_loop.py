@@ -155,3 +155,16 @@ def test_fallbacks_are_counted_in_flight():
     assert len(stats) == 10 and all(s.fallback_used and not s.success for s in stats)
     # the Lemma-1 fallback alone still tracks over 1 s (it is what Lemma 1 guarantees feasible)
     assert flight.error.max() < 0.05
+
+
+def test_anti_windup_option_for_large_initial_offsets():
+    """10 m below the spiral, u_T sits at its bound for seconds. The paper's laws wind the
+    estimates up (off by default: the paper scenario never saturates, so it is unchanged); the
+    anti-windup CHOICE holds them while saturated and the flight converges."""
+    literal = fly(CFG, p0=(11.0, 0.0, 10.0))
+    held = fly(CFG.with_(anti_windup=True), p0=(11.0, 0.0, 10.0))
+    assert max(s.sigma_p for s in literal.steps) > 2 * CFG.params.m  # wound up
+    assert max(abs(s.sigma_p - CFG.params.m) for s in held.steps) < 0.05 * CFG.params.m
+    assert held.error[held.t >= 25.0].max() < 0.01  # measured ~2 mm at 30 s
+    assert literal.error[literal.t >= 25.0].max() > 0.1  # measured ~0.5 m at 30 s
+    assert sum(s.fallback_used for s in held.mpc_stats()) == 0
