@@ -150,7 +150,8 @@ class InitialEstimates:
 
     sigma_p: float | None = None  # sigma_p = m / sigma_T; None -> m
     sigma_p0: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # sigma_q = I sigma_tau^-1; None -> (Ixx, Iyy, Izz): the paper's "I" is the inertia.
+    # sigma_q = I sigma_tau^-1; None -> (Ixx, Iyy, Izz). CHOICE (paper-notes): the paper's
+    # sigma_hat_q(0) = "I" is the inertia, i.e. sigma_q with no fault.
     sigma_q: tuple[float, float, float] | None = None
     sigma_q0: tuple[float, float, float] = (0.0, 0.0, 0.0)
 

@@ -133,7 +133,7 @@ class InnerLoop:
         tau_max = cfg.bounds.tau_max
         n = math.sqrt(float(u_raw @ u_raw))
         saturated = n > tau_max
-        u_tau = u_raw * (tau_max / n) if saturated else u_raw  # radial saturation onto Omega_tau (6b)
+        u_tau = u_raw * (tau_max / n) if saturated else u_raw  # (6b) CHOICE (paper-notes): radial saturation onto Omega_tau
 
         _, _, kq, kq0 = cfg.kappa
         if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated

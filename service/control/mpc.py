@@ -199,7 +199,7 @@ def nlp_expressions(cfg: ControllerConfig, z, p):
     gvec = ca.DM([0.0, 0.0, cfg.params.g])
     e_v, sigma_p, sigma_p0, s_hat, rhs = p[3:6], p[6], p[7:10], p[10:13], p[13]
     a0 = -gvec + _r(z[0:_NQ]) * z[_NQ * Np] / sigma_p + sigma_p0 - p[14:17]
-    g.append(ca.dot(s_hat, cfg.gains.lambda_p * e_v + a0) - rhs)  # (18e) at ko, scaled by 1/||s_p||
+    g.append(ca.dot(s_hat, cfg.gains.lambda_p * e_v + a0) - rhs)  # (18e) CHOICE (paper-notes): at ko only; scaled by 1/||s_p||
     return cost, ca.vertcat(*g)
 
 
@@ -486,7 +486,7 @@ class LyapunovMPC:
         q0, u0T = lemma1_attitude(u_p, self.cfg.psi0)
         b, mg = self.cfg.bounds, self.cfg.params.hover_thrust
         nq = math.sqrt(float(q0 @ q0))
-        q_proj = q0 * (b.q_bar / nq) if nq > b.q_bar else q0  # radial projection onto Omega_q
+        q_proj = q0 * (b.q_bar / nq) if nq > b.q_bar else q0  # (4) CHOICE: radial projection onto Omega_q
         u_proj = min(max(u0T, mg - b.uT_halfwidth), mg + b.uT_halfwidth)  # onto Omega_T
         return q0, u0T, q_proj, u_proj
 
@@ -509,7 +509,7 @@ class LyapunovMPC:
         rhs = -gn.c_p * ns  # (18e), scaled by 1/||s_p||
         relaxed = (q_proj is not q0) or (u_proj != u0T)
         if relaxed:
-            # paper-notes: relax (18e) to what the projected Lemma-1 point achieves
+            # (18e) CHOICE (paper-notes): relax to what the projected Lemma-1 point achieves
             a0 = -self._gvec + thrust_direction(q_proj) * (u_proj / sigma_p) + sigma_p0 - pdd[0]
             rhs = max(rhs, float(s_hat @ (gn.lambda_p * e_v + a0)))
         pvec = np.concatenate([e_p, e_v, [sigma_p], sigma_p0, s_hat, [rhs], pdd.reshape(-1)])
