@@ -24,7 +24,7 @@ import numpy as np
 from service.api.engine import EngineFactory, PlantRef, RunEngine, status_value
 from service.api.errors import Conflict, Invalid, NotFound
 from service.api.parts import Viewer
-from service.api.schemas import RunCreate
+from service.api.schemas import RunCreate, row_json
 from service.api.settings import Settings
 from service.api.streams import StreamHub
 from service.sim.scenario import FaultSpec, ScenarioSpec
@@ -80,6 +80,8 @@ class Run:
         self.stop_requested = threading.Event()
         self.stop_reason: str | None = None
         self.thread = threading.Thread(target=self._work, name=f"quadftc-run-{run_id}", daemon=True)
+        self._spec_json = spec.model_dump(mode="json")  # immutable: dumped once, not on every GET
+        self._request_json = request.model_dump(mode="json", exclude_none=True)
 
     # -- views --------------------------------------------------------------------------------
 
@@ -87,8 +89,7 @@ class Run:
         """The run as the store keeps it (see service.store.sqlite)."""
         return {
             "id": self.id, "name": self.spec.name, "status": self.status, "mode": self.mode, "speed": self.speed,
-            "plant_id": self.plant.id, "spec": self.spec.model_dump(mode="json"),
-            "request": self.request.model_dump(mode="json", exclude_none=True), "columns": list(COLUMNS),
+            "plant_id": self.plant.id, "spec": self._spec_json, "request": self._request_json, "columns": list(COLUMNS),
             "dt": self.dt, "n_steps": self.n_steps, "k": self.k, "created_at": self.created_at,
             "started_at": self.started_at, "ended_at": self.ended_at, "metrics": self.metrics, "error": self.error,
         }
@@ -254,7 +255,7 @@ class RunManager:
 
     def publish_row(self, run_id: str, row: np.ndarray) -> None:
         if self.hub.wants(run_id):
-            self.hub.publish(run_id, {"type": "row", "run_id": run_id, "row": _row_dict(row)})
+            self.hub.publish(run_id, {"type": "row", "run_id": run_id, "row": row_json(row)})
         self.call_viewer("on_row", run_id, row)
 
     def publish_event(self, run_id: str, event: dict) -> None:
@@ -343,7 +344,7 @@ class RunManager:
             record = self.get(run_id)
             raise Conflict(f"run {run_id} is already {record['status']}")
         run.request_stop(reason)
-        run.thread.join(self.settings.shutdown_timeout_s)
+        _join(run, self.settings.shutdown_timeout_s)
         return self.get(run_id)
 
     def delete(self, run_id: str) -> None:
@@ -399,6 +400,10 @@ class RunManager:
                                       ended_at=time.time())
 
 
-def _row_dict(row: np.ndarray) -> dict:
-    return {name: (None if x != x else float(x)) for name, x in zip(COLUMNS, row.tolist())}
+def _join(run: Run, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while run.thread.ident is None and time.monotonic() < deadline:  # registered, worker about to start
+        time.sleep(0.005)
+    if run.thread.ident is not None:
+        run.thread.join(max(0.0, deadline - time.monotonic()))
 

@@ -6,12 +6,15 @@ Create schemas take what a client may send; Public schemas are what the service 
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from service.sim.presets import PRESETS
 from service.sim.scenario import ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
+from service.sim.telemetry import COLUMNS
 
 RunMode = Literal["lockstep", "realtime"]
 BUILTIN_PLANT = "builtin"
@@ -28,8 +31,10 @@ class RunCreate(_Body):
 
     scenario: str | None = Field(None, description="a preset name from GET /api/scenarios", examples=["paper-fault"])
     spec: ScenarioSpec | None = Field(None, description="a full scenario spec (instead of `scenario`)")
-    mode: RunMode = Field("lockstep", description="lockstep: as fast as possible; realtime: paced to wall clock x speed")
-    speed: float = Field(1.0, gt=0.0, le=1000.0, allow_inf_nan=False, description="real-time factor (realtime mode only)")
+    mode: RunMode = Field("lockstep",
+                          description="lockstep: as fast as possible; realtime: paced to wall clock x speed")
+    speed: float = Field(1.0, gt=0.0, le=1000.0, allow_inf_nan=False,
+                         description="real-time factor (realtime mode only)")
     plant: str = Field(BUILTIN_PLANT, description="`builtin` or the id of an uploaded plant (GET /api/plants)")
     duration_s: float | None = Field(None, allow_inf_nan=False, description="override the scenario's duration [s]")
     reference: ReferenceSpec | None = Field(None, description="override the scenario's reference")
@@ -83,7 +88,8 @@ class RunPublic(BaseModel):
     duration_s: float
     n_steps: int | None = None
     progress: float = Field(description="fraction of the run flown, 0..1")
-    metrics: dict[str, Any] | None = Field(None, description="live while flying, final once ended (service.sim.metrics keys)")
+    metrics: dict[str, Any] | None = Field(
+        None, description="live while flying, final once ended (service.sim.metrics keys)")
     error: str | None = None
     spec: ScenarioSpec
 
@@ -108,6 +114,11 @@ class EventPublic(BaseModel):
     params: dict[str, Any]
     source: Literal["scenario", "api", "engine", "service"]
     created_at: float
+
+
+def row_json(row: np.ndarray) -> dict[str, float | None]:
+    """One telemetry row as JSON: column name -> value, null where NaN (JSON has no NaN)."""
+    return {name: (x if math.isfinite(x) else None) for name, x in zip(COLUMNS, row.tolist())}
 
 
 class TelemetryPage(BaseModel):
@@ -148,7 +159,8 @@ class PlantCreate(_Body):
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
     fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
-    mapping: dict[str, Any] | None = Field(None, description="plant interface name -> FMU variable (see the plant runner)")
+    mapping: dict[str, Any] | None = Field(
+        None, description='{"signals": {standard signal: FMU variable}} (service.plant.mapping); null: standard names')
 
 
 class PlantPublic(BaseModel):

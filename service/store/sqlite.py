@@ -87,6 +87,8 @@ _RUN_FIELDS = (
     "created_at", "started_at", "ended_at", "metrics", "error",
 )
 _JSON_RUN_FIELDS = ("spec", "request", "columns", "metrics")
+_INSERT_EVENT = ("INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) "
+                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
 
 
 class StoreClosed(RuntimeError):
@@ -181,15 +183,14 @@ class Store:
             last_k = conn.execute("SELECT MAX(k) FROM telemetry WHERE run_id = ?", (run_id,)).fetchone()[0]
             k = 0 if last_k is None else last_k + 1
             dt = conn.execute("SELECT dt FROM runs WHERE id = ?", (run_id,)).fetchone()[0] or 0.0
-            next_id = conn.execute("SELECT COALESCE(MAX(id) + 1, 0) FROM events WHERE run_id = ?", (run_id,)).fetchone()[0]
+            next_id = conn.execute("SELECT COALESCE(MAX(id) + 1, 0) FROM events WHERE run_id = ?",
+                                   (run_id,)).fetchone()[0]
             conn.execute(
                 "UPDATE runs SET status = 'failed', error = ?, ended_at = ?, k = ? WHERE id = ?",
                 (RESTART_REASON, now, k, run_id),
             )
-            conn.execute(
-                "INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                (run_id, next_id, "run_failed", k, k * dt, _dumps({"reason": RESTART_REASON}), "service", now),
-            )
+            conn.execute(_INSERT_EVENT, (run_id, next_id, "run_failed", k, k * dt,
+                                         _dumps({"reason": RESTART_REASON}), "service", now))
         conn.execute("COMMIT")
         if ids:
             log.warning("marked %d run(s) left live by a previous service as failed: %s", len(ids), ", ".join(ids))
@@ -260,9 +261,7 @@ class Store:
             (run_id, e["id"], e["kind"], e["k"], e["t"], _dumps(e["params"]), e["source"], e["created_at"])
             for e in events
         ]
-        return self._submit(lambda conn: conn.executemany(
-            "INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            values))
+        return self._submit(lambda conn: conn.executemany(_INSERT_EVENT, values))
 
     def delete_run(self, run_id: str) -> Future:
         return self._submit(lambda conn: conn.execute("DELETE FROM runs WHERE id = ?", (run_id,)).rowcount)

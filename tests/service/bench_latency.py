@@ -47,9 +47,10 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--requests", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=300.0, help="sim seconds of the lock-step run")
+    ap.add_argument("--no-view", action="store_true", help="serve without the 3D view")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as data:
-        proc, url = start_cli_server(Path(data))
+        proc, url = start_cli_server(Path(data), *(["--no-view"] if args.no_view else []))
         try:
             with httpx.Client(base_url=url, timeout=30) as c:
                 idle_id = c.post("/api/runs", json={"scenario": "hover", "duration_s": 0.1}).json()["id"]

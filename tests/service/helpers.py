@@ -73,7 +73,8 @@ def short_spec(duration_s: float = 2.0, **changes) -> dict:
 
 def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
     """`quadftc serve --port 0` in a child process; (process, base URL read from its start-up line)."""
-    cmd = [sys.executable, "-m", "service.cli", "serve", "--port", "0", "--viser-port", "0", "--data", str(data_dir), *extra]
+    cmd = [sys.executable, "-m", "service.cli", "serve", "--port", "0", "--viser-port", "0",
+           "--data", str(data_dir), *extra]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []
     for line in proc.stdout:

@@ -23,7 +23,8 @@ UPLOAD_LIMIT = 2 * 1024 * 1024
 
 @pytest.fixture(scope="module")
 def guarded(tmp_path_factory):
-    with running_server(tmp_path_factory.mktemp("guarded-data"), token=TOKEN, max_upload_bytes=UPLOAD_LIMIT) as (url, _):
+    data = tmp_path_factory.mktemp("guarded-data")
+    with running_server(data, token=TOKEN, max_upload_bytes=UPLOAD_LIMIT) as (url, _):
         yield url
 
 

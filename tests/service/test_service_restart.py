@@ -77,21 +77,22 @@ def test_a_killed_service_loses_at_most_the_last_second(tmp_path):
 
 
 def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_path):
-    demo = subprocess.Popen([sys.executable, "-m", "service.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    cmd = [sys.executable, "-m", "service.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)]
+    demo = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         lines = []
-        for line in demo.stdout:
-            lines.append(line)
-            if line.strip().startswith("data"):
+        for line in demo.stdout:  # from the start-up line to the data directory's (the view prints too)
+            if lines or line.startswith("quadftc: serving on "):
+                lines.append(line.strip())
+            if lines and line.strip().startswith("data"):
                 break
-        text = "".join(lines)
-        url = next(l.split()[-1] for l in lines if l.startswith("quadftc: serving on "))
-        assert f"{url}/docs" in text and "/stream" in text
-        run_url = next(l.split()[-1] for l in lines if l.strip().startswith("run "))
+        url = lines[0].removeprefix("quadftc: serving on ")
+        last_word = {line.split()[0]: line.split()[-1] for line in lines[1:]}
+        assert last_word["API"] == f"{url}/docs" and last_word["live"].endswith("/stream")
         with httpx.Client(timeout=60) as c:
-            run = c.get(run_url).json()
-            assert run["name"] == "paper-fault" and run["mode"] == "realtime" and run["status"] in ("created", "running")
+            run = c.get(last_word["run"]).json()
+        assert (run["name"], run["mode"]) == ("paper-fault", "realtime")
+        assert run["status"] in ("created", "running")
     finally:
         end_process(demo, signal.SIGINT)
 

@@ -10,7 +10,6 @@ import math
 from collections.abc import AsyncIterator, Iterator
 from typing import Annotated, Literal
 
-import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, WebSocket, WebSocketException, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
@@ -19,7 +18,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from service.api.deps import Manager
 from service.api.errors import NotFound
 from service.api.runs import LIVE, RunManager
-from service.api.schemas import EventPublic, MpcSolve, MpcStats, RunPublic, TelemetryPage
+from service.api.schemas import EventPublic, MpcSolve, MpcStats, RunPublic, TelemetryPage, row_json
 from service.api.streams import StreamHub
 from service.sim.telemetry import COLUMNS, INDEX, Telemetry
 
@@ -39,10 +38,6 @@ def _cell(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def row_dicts(rows: np.ndarray) -> list[dict]:
-    return [dict(zip(COLUMNS, map(_cell, r))) for r in rows.tolist()]
-
-
 @router.get("/telemetry", response_model=TelemetryPage,
             responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}},
                              "description": "a JSON page, or CSV with one header line (the column names)"}})
@@ -59,7 +54,7 @@ def telemetry(run_id: str, manager: Manager, start: Start = 0, limit: Limit = No
     rows, total = manager.telemetry(run_id, start, start + limit)
     more = start + len(rows) < total or record["status"] in LIVE
     page = {"run_id": run_id, "columns": list(COLUMNS), "start": start, "count": len(rows), "total": total,
-            "next": start + len(rows) if more else None, "rows": row_dicts(rows)}
+            "next": start + len(rows) if more else None, "rows": [row_json(r) for r in rows]}
     return Response(json.dumps(page, allow_nan=False), media_type="application/json")
 
 
