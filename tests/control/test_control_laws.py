@@ -25,12 +25,12 @@ def _outer_sample(q_r, u_T=P.hover_thrust, k=0) -> OuterSample:
 
 
 def test_thrust_direction_hand_values():
-    assert np.allclose(thrust_direction(np.zeros(3)), [0, 0, 1], atol=1e-15)
+    assert np.allclose(thrust_direction(np.zeros(3)), [0, 0, 1], atol=1e-15)  # exact at zero angles up to rounding
     # pure pitch theta: [sin theta, 0, cos theta]; pure roll phi: [0, -sin phi, cos phi]
-    assert np.allclose(thrust_direction(np.array([0, 0.3, 0])), [math.sin(0.3), 0, math.cos(0.3)], atol=1e-15)
-    assert np.allclose(thrust_direction(np.array([0.3, 0, 0])), [0, -math.sin(0.3), math.cos(0.3)], atol=1e-15)
+    assert np.allclose(thrust_direction(np.array([0, 0.3, 0])), [math.sin(0.3), 0, math.cos(0.3)], atol=1e-15)  # closed form, rounding of sin/cos
+    assert np.allclose(thrust_direction(np.array([0.3, 0, 0])), [0, -math.sin(0.3), math.cos(0.3)], atol=1e-15)  # closed form, rounding of sin/cos
     r = thrust_direction(np.array([0.1, -0.2, 0.7]))
-    assert abs(np.linalg.norm(r) - 1) < 1e-15
+    assert abs(np.linalg.norm(r) - 1) < 1e-15  # unit vector up to rounding
 
 
 def test_virtual_control_and_lemma1_hand_values():
@@ -40,11 +40,11 @@ def test_virtual_control_and_lemma1_hand_values():
     e_p, e_v = np.array([0.1, 0.0, 0.0]), np.zeros(3)
     u_p = mpc.virtual_control(e_p, e_v, P.m, np.zeros(3), np.zeros(3))
     # s_p = 0.5 e_p = [0.05, 0, 0]; u_p = m(-7 s_p + g) = m [-0.35, 0, 9.81]
-    assert np.allclose(u_p, P.m * np.array([-0.35, 0.0, 9.81]), atol=1e-14)
+    assert np.allclose(u_p, P.m * np.array([-0.35, 0.0, 9.81]), atol=1e-14)  # a few multiplications of O(10) numbers
     q0, u0T = lemma1_attitude(u_p, 0.0)
     assert q0[0] == 0.0 and q0[2] == 0.0
-    assert q0[1] == pytest.approx(math.atan2(-0.35, 9.81), abs=1e-15)
-    assert u0T == pytest.approx(P.m * math.hypot(0.35, 9.81), rel=1e-15)
+    assert q0[1] == pytest.approx(math.atan2(-0.35, 9.81), abs=1e-15)  # same atan2 call
+    assert u0T == pytest.approx(P.m * math.hypot(0.35, 9.81), rel=1e-15)  # hypot vs norm: last-bit rounding
     # (21): r(q0) u0_T = u_p exactly, for any yaw psi0 and any direction (asin is the exact inverse)
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -52,21 +52,21 @@ def test_virtual_control_and_lemma1_hand_values():
         psi0 = rng.uniform(-1, 1)
         q, uT = lemma1_attitude(up, psi0)
         assert q[2] == psi0
-        assert np.allclose(thrust_direction(q) * uT, up, atol=1e-12)
+        assert np.allclose(thrust_direction(q) * uT, up, atol=1e-12)  # reconstruction of an O(25) N vector: rounding of asin/atan2 and products
 
 
 def test_mixer_inverts_allocation():
     mix = Mixer(P)
     M = P.allocation
-    assert np.allclose(mix.matrix_inverse @ M, np.eye(4), atol=1e-14)
+    assert np.allclose(mix.matrix_inverse @ M, np.eye(4), atol=1e-14)  # 4x4 inverse, entries O(1/l)
     rotors = mix.rotors(P.hover_thrust, np.zeros(3))
     assert np.allclose(rotors, P.hover_thrust / 4, atol=1e-14)  # hover: equal rotors
     u_tau = np.array([0.1, -0.2, 0.05])
     T, tau = mix.wrench(mix.rotors(26.0, u_tau))
-    assert T == pytest.approx(26.0, abs=1e-13) and np.allclose(tau, u_tau, atol=1e-14)
+    assert T == pytest.approx(26.0, abs=1e-13) and np.allclose(tau, u_tau, atol=1e-14)  # forward/back through M and M^-1: rounding of O(26) N
     # the paper's fault, +1 N on rotors 1 and 4, maps to sigma_T0 = 2, sigma_tau0 = [l, l, 0]
     T0, tau0 = mix.wrench(np.array([1.0, 0.0, 0.0, 1.0]))
-    assert T0 == 2.0 and np.allclose(tau0, [P.l, P.l, 0.0], atol=1e-15)
+    assert T0 == 2.0 and np.allclose(tau0, [P.l, P.l, 0.0], atol=1e-15)  # exact integer sums except l
 
 
 def test_outer_law_signs_decrease_Vp_on_a_frozen_instance():
@@ -90,12 +90,12 @@ def test_outer_law_signs_decrease_Vp_on_a_frozen_instance():
 
         h = 1e-6
         Vdot = (V(h) - V(-h)) / (2 * h)  # central difference: O(h^2) error, far below the 1e-6 tolerance
-        assert Vdot == pytest.approx(-cp * float(s_p @ s_p), abs=1e-6)
+        assert Vdot == pytest.approx(-cp * float(s_p @ s_p), abs=1e-6)  # central difference, h=1e-6: error ~1e-10
         assert Vdot < 0
         # with the signs of (17) flipped, the cross terms C are doubled instead of cancelled
         cross = float(s_p @ (thrust_direction(q_r) * u_T)) * (1 / sig_p - 1 / s_hat_p) + float(s_p @ (sig_p0 - s_hat_p0))
         Vdot_flipped = (V(h, -1.0) - V(-h, -1.0)) / (2 * h)
-        assert Vdot_flipped == pytest.approx(-cp * float(s_p @ s_p) + 2 * cross, abs=1e-6)
+        assert Vdot_flipped == pytest.approx(-cp * float(s_p @ s_p) + 2 * cross, abs=1e-6)  # central difference, h=1e-6: error ~1e-10
         assert abs(cross) > 1e-3  # so that the check above discriminates
 
 
@@ -116,10 +116,10 @@ def test_inner_law_and_its_adaptation_decrease_Vq_on_a_frozen_instance():
         # first outer sample: q_r_dot = q_r_ddot = 0 (CHOICE), so e_omega = omega
         e_q, e_w = q - q_r, w
         s_q = lq / eps * e_q + e_w
-        assert np.allclose(out.s_q, s_q, atol=1e-15)
+        assert np.allclose(out.s_q, s_q, atol=1e-15)  # same arithmetic as the loop
         f_q = -np.cross(w, I * w) / I
         u_hand = I * (-(cq / eps) * s_q - (lq / eps) * e_w - f_q)  # sigma_hat_q(0) = I, sigma_hat_q0(0) = 0
-        assert np.allclose(out.u_tau, u_hand, atol=1e-15)
+        assert np.allclose(out.u_tau, u_hand, atol=1e-15)  # same arithmetic as the loop
         rate_q = (inner.state.sigma_q - out.sigma_q) / CFG.dt
         rate_q0 = (inner.state.sigma_q0 - out.sigma_q0) / CFG.dt
         assert np.allclose(rate_q, -(eps**2) * kq * s_q * out.u_tau / I, rtol=1e-6, atol=1e-15)  # dt division rounding
@@ -139,20 +139,20 @@ def test_inner_law_eps_reading_switch():
     s, u, sig = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.5, -0.5]), np.array([0.04, 0.04, 0.06])
     lit_q, lit_q0 = inner_rates(s, u, sig, 0.2, 0.001, 5.0, literal=True)
     one_q, one_q0 = inner_rates(s, u, sig, 0.2, 0.001, 5.0, literal=False)
-    assert np.allclose(lit_q, 0.2 * one_q) and np.allclose(lit_q0, 0.2 * one_q0)
-    assert np.allclose(lit_q0, 0.04 * 5.0 * s)
+    assert np.allclose(lit_q, 0.2 * one_q) and np.allclose(lit_q0, 0.2 * one_q0)  # the two readings differ by exactly one factor eps
+    assert np.allclose(lit_q0, 0.04 * 5.0 * s)  # eps^2 kappa_q0 = 0.2^2 * 5
 
 
 def test_torque_saturation_is_radial():
     inner = InnerLoop(CFG)
     out = inner.step(0, np.array([0.3, -0.3, 0.1]), np.array([2.0, 1.0, 0.0]), _outer_sample(np.zeros(3)))
     assert out.saturated
-    assert np.linalg.norm(out.u_tau) == pytest.approx(CFG.bounds.tau_max, rel=1e-15)
-    assert np.allclose(out.u_tau / np.linalg.norm(out.u_tau), out.u_tau_raw / np.linalg.norm(out.u_tau_raw))
+    assert np.linalg.norm(out.u_tau) == pytest.approx(CFG.bounds.tau_max, rel=1e-15)  # scaling to the bound: rounding only
+    assert np.allclose(out.u_tau / np.linalg.norm(out.u_tau), out.u_tau_raw / np.linalg.norm(out.u_tau_raw))  # radial: the direction is kept up to rounding
     # the adaptive law uses the applied (saturated) torque
     rate_q = (inner.state.sigma_q - out.sigma_q) / CFG.dt
     expected = -(CFG.gains.eps**2) * CFG.gains.kappa_q * out.s_q * out.u_tau / out.sigma_q
-    assert np.allclose(rate_q, expected, rtol=1e-6)
+    assert np.allclose(rate_q, expected, rtol=1e-6)  # (sigma + dt rate - sigma)/dt loses ~1e-6 relative
 
 
 def test_reference_derivatives_are_backward_differences():
@@ -172,7 +172,7 @@ def test_inner_loop_holds_derivatives_between_outer_samples():
     inner.step(0, q, w, _outer_sample([0.0, 0.0, 0.0], k=0))
     o1 = inner.step(5, q, w, _outer_sample([0.01, 0.0, 0.0], k=5))
     o2 = inner.step(6, q, w, _outer_sample([0.01, 0.0, 0.0], k=5))
-    assert np.allclose(o1.q_r_dot, [0.1, 0, 0]) and np.array_equal(o1.q_r_dot, o2.q_r_dot)
+    assert np.allclose(o1.q_r_dot, [0.1, 0, 0]) and np.array_equal(o1.q_r_dot, o2.q_r_dot)  # (0.01 - 0)/0.1 up to rounding
     with pytest.raises(ValueError):
         inner.step(6, q, w, _outer_sample([0, 0, 0], k=5))  # k must increase
     with pytest.raises(ValueError):

@@ -70,7 +70,7 @@ def test_optimum_is_feasible_and_never_worse_than_lemma1(fast):
         assert np.all(np.abs(sol.u_T - CFG.params.hover_thrust) <= CFG.bounds.uT_halfwidth + 1e-12)
         lemma_cost = fast.cost(prep.z_lemma, prob)
         assert st.cost <= lemma_cost + 1e-12  # the Lemma-1 point is feasible, so the optimum is no worse
-        assert st.cost == pytest.approx(fast.cost(z, prob), rel=1e-12)
+        assert st.cost == pytest.approx(fast.cost(z, prob), rel=1e-12)  # the solver's cost and a re-evaluation: same function, rounding only
         assert 1 <= st.iterations <= CFG.mpc.max_iter
 
 
@@ -81,7 +81,7 @@ def test_fast_and_ipopt_agree(fast, ipopt):
         assert a.stats.success and b.stats.success
         # IPOPT stops at tol 1e-9 from the interior; the SQP at a KKT residual of 1e-9
         assert a.stats.cost == pytest.approx(b.stats.cost, rel=1e-6, abs=1e-10)
-        assert np.allclose(_z(a), _z(b), atol=1e-5)
+        assert np.allclose(_z(a), _z(b), atol=1e-5)  # 1e-9 KKT residuals; the optimum is well conditioned
 
 
 def test_warm_start_from_shifted_solution(fast):
@@ -97,7 +97,7 @@ def test_large_errors_relax_the_contraction_and_stay_feasible(fast):
     prob = MPCProblem(np.array([2.0, -1.0, 3.0]), np.array([1.0, 0.5, -2.0]), M, np.zeros(3), np.zeros((4, 3)))
     prep = fast.prepare(prob)
     assert prep.relaxed  # the Lemma-1 thrust needs far more than T_bar
-    assert abs(prep.u_proj - CFG.params.hover_thrust) == pytest.approx(CFG.bounds.uT_halfwidth)
+    assert abs(prep.u_proj - CFG.params.hover_thrust) == pytest.approx(CFG.bounds.uT_halfwidth)  # clipped exactly to the bound
     assert fast.violation(prep.z_lemma, prep.pvec) <= 1e-12  # the projected point is feasible by construction
     sol, _ = fast.solve(prob)
     assert sol.stats.relaxed
@@ -120,7 +120,7 @@ def test_fallback_is_used_and_counted(mpc_cfg):
     prep = bad.prepare(prob)
     assert np.array_equal(sol.q[0], prep.q_proj) and sol.u_T[0] == prep.u_proj
     assert np.all(sol.q[1:] == 0) and np.all(sol.u_T[1:] == CFG.params.hover_thrust)
-    assert st.cost == pytest.approx(bad.cost(prep.z_lemma, prob), rel=1e-12)
+    assert st.cost == pytest.approx(bad.cost(prep.z_lemma, prob), rel=1e-12)  # the same cost function at the same point
 
 
 def test_interpreted_solver_matches_compiled(fast):
