@@ -103,6 +103,7 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
 
     run = wait_for(client, run_id, ended)
     assert run["status"] == "finished", run["error"]
+    assert 1.95 <= run["ended_at"] - run["started_at"] <= 3.0  # 4 s of sim time at speed 2
     page = client.get(f"/api/runs/{run_id}/telemetry", params={"limit": 1000}).json()
     assert page["total"] == page["count"] == 200 and page["next"] is None
     rows = page["rows"]
@@ -138,7 +139,9 @@ def test_several_runs_fly_at_once_and_list(client):
 
 def test_stop_then_delete(client):
     run_id = client.post("/api/runs", json={"spec": short_spec(30.0), "mode": "realtime"}).json()["id"]
-    wait_for(client, run_id, lambda run: run["k"] >= 5)
+    live = wait_for(client, run_id, lambda run: run["metrics"] is not None)  # live metrics: every second
+    assert live["status"] == "running" and set(live["metrics"]) == set(fly_metrics_keys())
+    assert 0 < live["metrics"]["sim_time_s"] < live["sim_time_s"] + 1e-9
     stopped = client.post(f"/api/runs/{run_id}/stop")
     assert stopped.status_code == 200 and stopped.json()["status"] == "stopped"
     k = stopped.json()["k"]
@@ -150,6 +153,20 @@ def test_stop_then_delete(client):
     assert client.get(f"/api/runs/{run_id}").status_code == 404
     assert client.get(f"/api/runs/{run_id}/telemetry").status_code == 404
     assert client.delete(f"/api/runs/{run_id}").status_code == 404
+
+
+def fly_metrics_keys() -> list[str]:
+    return list(fly(preset("hover").model_copy(update={"duration_s": 0.1})).metrics)
+
+
+def test_openapi_docs_and_dashboard(client):
+    assert client.get("/docs").status_code == 200
+    paths = client.get("/openapi.json").json()["paths"]
+    assert {"/api/runs", "/api/runs/{run_id}", "/api/runs/{run_id}/faults", "/api/runs/{run_id}/telemetry",
+            "/api/runs/{run_id}/events", "/api/scenarios", "/api/plants"} <= set(paths)
+    assert "<html" in client.get("/").text.lower()
+    scenarios = {s["name"]: s for s in client.get("/api/scenarios").json()}
+    assert scenarios["paper-fault"]["spec"] == preset("paper-fault").model_dump(mode="json")
 
 
 def test_paging_json_and_csv(client):
