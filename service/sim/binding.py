@@ -15,7 +15,7 @@ from service.sim.scenario import ReferenceSpec, ScenarioSpec
 def controller_config(spec: ScenarioSpec, base: ControllerConfig | None = None) -> ControllerConfig:
     cfg = base or ControllerConfig.paper()
     over = spec.controller
-    cfg = cfg.with_(adapt=over.adapt).with_solver(over.solver)
+    cfg = cfg.with_(adapt=over.adapt, anti_windup=over.anti_windup).with_solver(over.solver)
     if over.T_bar is not None:
         cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=over.T_bar))
     return cfg

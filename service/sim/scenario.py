@@ -132,6 +132,9 @@ class ControllerOverrides(_Model):
     adapt: bool = True
     solver: Literal["fast", "ipopt"] = "fast"
     T_bar: float | None = Field(None, gt=0, description="thrust bound T-bar of (3a) [N]; paper: 2")
+    anti_windup: bool = Field(
+        False, description="hold the estimates while the inputs saturate (not in the paper; helps far starts)"
+    )
 
 
 class ScenarioSpec(_Model):
