@@ -481,7 +481,7 @@ class FlightView:
         if status == "running":
             status = self._infer_status(buf, rows, events, now)
         finished = status != "running"
-        self._update_replay_controls(rows, finished, now)
+        self._update_replay_controls(buf, rows, finished)
         if self.gui_pause.value and self._replay_t is None:
             return
         target = len(rows) if self._replay_t is None else self._replay_index(rows, self._replay_t)
@@ -557,12 +557,19 @@ class FlightView:
     def _replay_index(self, rows: np.ndarray, t: float) -> int:
         return int(np.searchsorted(rows[:, _T], t, side="right"))
 
-    def _update_replay_controls(self, rows: np.ndarray, finished: bool, now: float) -> None:
+    def _update_replay_controls(self, buf: RunBuffer, rows: np.ndarray, finished: bool) -> None:
         self.gui_replay.disabled = not finished
         self.gui_play.disabled = not finished
         if not finished or len(rows) == 0:
             if self._replay_t is not None and not finished:
                 self._replay_t = None
+            if len(rows):  # live: the (disabled) slider shows where the run is, at 0.5 s resolution
+                t = float(rows[-1, _T])
+                top = max(buf.duration_s or t, t, 0.02)
+                if self.gui_replay.max != top:
+                    self.gui_replay.max = top
+                if abs(self.gui_replay.value - t) >= 0.5:
+                    self.gui_replay.value = round(t, 2)
             return
         t_end = float(rows[-1, _T])
         if self.gui_replay.max != t_end:

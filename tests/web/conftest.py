@@ -114,8 +114,7 @@ def service(tmp_path_factory):
             raise RuntimeError("the service did not start within 30 s")
         time.sleep(0.05)
     manager = server.app.state.manager
-    if view.actions is None:
-        view.actions = RunManagerActions(manager)
+    assert isinstance(view.actions, RunManagerActions)  # the lifespan plugged the service's actions in
     try:
         yield SimpleNamespace(url=server.url, view=view, app=server.app, manager=manager)
     finally:

@@ -135,6 +135,42 @@ def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, art
              "the camera to look at the quadrotor", page=page)
     assert not [line for line in page.console_log if line.startswith("pageerror")], page.console_log
 
+    page.get_by_text("tracking error").first.scroll_into_view_if_needed()
+    page.wait_for_timeout(800)
+    page.screenshot(path=str(artifacts / "viser-estimator-panel.png"))
+
+
+def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page, artifacts):
+    """The view's own GUI drives the service through its actions: start a preset, inject a rotor bias."""
+    view, manager = service.view, service.manager
+    page.goto(view.url)
+    wait_for(lambda: len(view.server.get_clients()) >= 1, 20, "viser's client", page=page)
+    before = {r["id"] for r in manager.list()}
+    # dispatch the click: a pointer click first waits for the page to be "stable", which the software
+    # WebGL renderer of a headless chromium on two shared cores makes take 5-15 s
+    page.get_by_role("button", name="Start run").dispatch_event("click")  # paper-fault, realtime x1 (defaults)
+    new = wait_for(lambda: {r["id"] for r in manager.list()} - before, 10, "a new run", page=page).pop()
+    try:
+        wait_for(lambda: view.selected == new and view.run_buffer(new).n > 25, 10, "the view to show it", page=page)
+        page.get_by_role("button", name="Inject rotor bias").dispatch_event("click")  # rotor 1, +1 N (defaults)
+        ev = wait_for(lambda: [e for e in manager.events(new) if e["source"] == "api"], 10, "the injected event",
+                      page=page)[0]
+        assert (ev["kind"], ev["params"]) == ("rotor_bias", {"rotor": 1, "bias_n": 1.0})
+        def marker_index():  # the injected event's place in the view's event list
+            events = view.run_buffer(new).snapshot()[1]
+            return next(((j,) for j, e in enumerate(events) if e["kind"] == "rotor_bias" and e["k"] == ev["k"]), None)
+
+        (idx,) = wait_for(marker_index, 5, "the event in the view", page=page)
+        wait_for(lambda: view.node(f"/run/events/{idx}") is not None, 5, "its marker", page=page)
+        wait_for(lambda: tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0), 5, "rotor 1 purple",
+                 page=page)
+        page.get_by_text("rotor 1 bias +1.00 N").first.wait_for(timeout=5_000)  # the GUI's event list
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(artifacts / "viser-gui-injected.png"))
+    finally:
+        manager.stop(new, "test done")
+    wait_for(lambda: view.run_buffer(new).status == "stopped", 10, "the view to see the stop", page=page)
+
 
 def test_dashboard_embeds_the_3d_view(service, dashboard_run, page, artifacts):
     page.goto(service.url + "/")
