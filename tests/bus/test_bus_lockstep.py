@@ -1,0 +1,280 @@
+"""The lock-step protocol with the plant node and the controller in two threads of this process,
+each on its own Zenoh session (TCP loopback). The reference is the in-process loop."""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+
+import numpy as np
+import pytest
+from conftest import assert_same_flight
+
+from service.bus import codec, keys
+from service.bus.codec import Reject
+from service.bus.ctrl_node import ControllerRun, OuterNode, request_run, wait_for_plant
+from service.bus.lockstep import PlantUnavailable
+from service.bus.messages import (
+    FaultCommand,
+    Phase,
+    RotorCommand,
+    RunRequest,
+    SafetyPolicy,
+)
+from service.bus.plant_node import PlantNode
+from service.bus.session import loopback_peer, open_session, wait_matching
+from service.bus.toy import (
+    N_DEFAULT,
+    ToyController,
+    ToyQuadrotor,
+    fly_inprocess,
+    paper_like_faults,
+    toy_factory,
+)
+from service.plant.interface import Faults, InitialState
+
+INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
+# absolute fault inputs: the paper's fault plus 10 % loss on rotor 2
+ROTOR2_LOSS = FaultCommand(at_k=1200, faults=Faults(effectiveness=np.array([1.0, 0.9, 1.0, 1.0]),
+                                                    bias=np.array([1.0, 0, 0, 1.0]), sigma_T=0.9,
+                                                    sigma_tau=np.full(3, 0.9)))
+
+
+@contextlib.contextmanager
+def plant_node(session, name="toy", factory=toy_factory, **kw):
+    node = PlantNode(session, name, factory, **kw).start()
+    try:
+        yield node
+    finally:
+        node.close()
+
+
+def fly(session, request, plant="toy", controller=None, **kw):
+    ctl = controller or ToyController(dt=request.dt)
+    run = ControllerRun(session, request, ctl.inner, N_DEFAULT, outer=kw.pop("outer", ctl.outer), plant=plant, **kw)
+    try:
+        run.start(timeout=5.0)
+        return run.run()
+    finally:
+        run.close()
+
+
+def reference(request, faults_at=None):
+    ctl = ToyController(dt=request.dt)
+    plant = ToyQuadrotor(dt=request.dt, initial=request.initial)
+    return fly_inprocess(plant, ctl.outer, ctl.inner, N_DEFAULT, request.n_steps, faults_at=faults_at,
+                         schedule=request.faults)
+
+
+def test_two_threads_reproduce_the_inprocess_loop_bit_for_bit(pair):
+    a, b = pair
+    request = RunRequest(run_id="bitwise", dt=0.02, n_steps=1500, initial=INITIAL, faults=(ROTOR2_LOSS,))
+    faults_at = paper_like_faults(750)
+    with plant_node(a) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        outcome = fly(b, request, faults_at=faults_at)
+        assert node.wait_finished(1, 5.0)
+    ref = reference(request, faults_at)
+    assert outcome.phase is Phase.done and outcome.reason == "" and outcome.rejects == {}
+    assert_same_flight(outcome.states, ref.states)
+    assert [c.rotors.tobytes() for c in outcome.commands] == [c.rotors.tobytes() for c in ref.commands]
+    assert [o.u_T for o in outcome.outers] == [o.u_T for o in ref.outers] and len(outcome.outers) == 300
+    run = node.finished[0]
+    assert run.phase is Phase.done and run.stats.faults_applied >= 6 and run.rejects.total == 0
+    assert outcome.states[-1].k == 1500 and outcome.states[700].sigma_T == 1.0 and outcome.states[1300].sigma_T == 0.9
+
+
+def test_pacing_does_not_change_the_flight(pair):
+    a, b = pair
+    flights, walls = {}, {}
+    with plant_node(a) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        for i, speed in enumerate((None, 5.0, 1.0)):
+            request = RunRequest(run_id=f"pace{i}", dt=0.02, n_steps=25, initial=INITIAL, speed=speed)
+            t0 = time.monotonic()
+            outcome = fly(b, request)
+            walls[speed] = time.monotonic() - t0
+            assert outcome.phase is Phase.done
+            flights[speed] = outcome.states
+        assert node.wait_finished(3, 5.0)
+    assert_same_flight(flights[None], flights[5.0])
+    assert_same_flight(flights[None], flights[1.0])
+    assert walls[1.0] >= 25 * 0.02 and walls[5.0] >= 25 * 0.02 / 5  # the plant really kept the pace
+    jitter = node.finished[2].stats.jitter.report(whole=True)
+    assert jitter["n"] == 25
+
+
+def test_a_separate_outer_node_gives_the_same_flight(pair):
+    a, b = pair
+    request = RunRequest(run_id="split", dt=0.02, n_steps=300, initial=INITIAL)
+    ctl = ToyController()
+    outer_node = OuterNode(b, request.run_id, request.n_steps, ctl.outer, N_DEFAULT, plant="toy")
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(outer=outer_node.run()))
+    with plant_node(a):
+        assert wait_for_plant(b, "toy", 5.0)
+        thread.start()
+        outcome = fly(b, request, controller=ctl, outer=None)
+        thread.join(5.0)
+    outer_node.close()
+    assert result["outer"] == (Phase.done, "") and outer_node.published == 60
+    assert outcome.phase is Phase.done
+    assert_same_flight(outcome.states, reference(request).states)
+
+
+def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endpoint):
+    a, b = pair
+    request = RunRequest(run_id="evil", dt=0.02, n_steps=30, initial=INITIAL, speed=1.0)  # 20 ms a step: room to inject
+    with open_session(loopback_peer(endpoint)) as evil, plant_node(a) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        cmd_pub = evil.declare_publisher(keys.cmd(request.run_id))
+        state_pub = evil.declare_publisher(keys.state(request.run_id))
+        fault_pub = evil.declare_publisher(keys.fault(request.run_id))
+        injected = threading.Event()
+
+        def inject(sample):  # on the first command seen for k = 10: replay it, then the garbage
+            cmd = codec.decode_command(sample.payload.to_bytes())
+            if cmd.k != 10 or injected.is_set():
+                return
+            good = codec.encode_command(cmd)
+            cmd_pub.put(good)  # duplicate of k = 10
+            cmd_pub.put(codec.encode_command(RotorCommand(k=3, t=0.06, rotors=cmd.rotors)))  # out of order
+            cmd_pub.put(codec.encode_command(RotorCommand(k=500, t=10.0, rotors=cmd.rotors)))  # from the future
+            cmd_pub.put(good[:-8])  # wrong size
+            cmd_pub.put(b"JUNK" + good[4:])  # wrong magic
+            cmd_pub.put(good[:5] + b"\x07" + good[6:])  # wrong version
+            cmd_pub.put(good[:24] + np.array([np.nan, 1, 1, 1]).tobytes())  # NaN thrust
+            state_pub.put(b"\x00" * 224)  # garbage state
+            state_pub.put(codec.encode_command(cmd))  # a command where a state belongs
+            fault_pub.put(b'{"schema": "quadftc.fault", "version": 1, "at_k": 12, "faults": {"sigma_T": NaN}}')
+            injected.set()
+
+        spy = evil.declare_subscriber(keys.cmd(request.run_id), inject)
+        assert wait_matching(cmd_pub, 5.0)
+        outcome = fly(b, request)
+        assert injected.wait(5.0) and node.wait_finished(1, 5.0)
+        spy.undeclare()
+    assert outcome.phase is Phase.done
+    assert_same_flight(outcome.states, reference(request).states)
+    plant_rejects = node.finished[0].rejects.as_dict()
+    assert plant_rejects == {"bad_magic": 1, "bad_size": 1, "bad_version": 1, "duplicate": 1, "future": 1,
+                             "non_finite": 2, "out_of_order": 1}
+    assert outcome.rejects == {"bad_magic": 1, "bad_schema": 1}
+    final = outcome.plant_status or node.finished[0]
+    assert final is not None
+
+
+def test_realtime_mode_holds_the_last_command_when_one_is_late(pair):
+    a, b = pair
+    request = RunRequest(run_id="rt", dt=0.02, n_steps=30, initial=INITIAL, speed=1.0, realtime=True, status_every=10)
+    ctl = ToyController()
+
+    def slow_inner(k, q, omega, outer):
+        if k == 10:
+            time.sleep(0.05)  # a computation that overruns its step by 2.5 periods
+        return ctl.inner(k, q, omega, outer)
+
+    with plant_node(a) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        run = ControllerRun(b, request, slow_inner, N_DEFAULT, outer=ctl.outer, plant="toy")
+        try:
+            run.start(5.0)
+            outcome = run.run()
+            final = run.wait_plant_final(5.0)
+        finally:
+            run.close()
+        assert node.wait_finished(1, 5.0)
+    stats = node.finished[0].stats
+    assert outcome.phase is Phase.done and final is not None and final.phase is Phase.done
+    # at least steps 10 and 11 are flown on held commands (more if this box stalls us: that is what
+    # the real-time mode is there to show); every step is either on time or held
+    assert stats.held_steps >= 2 and stats.late_arrivals >= 1
+    assert final.stats["held_steps"] == stats.held_steps and final.stats["delay"]["n"] == 30 - stats.held_steps
+    assert final.stats["jitter"]["n"] == 30
+    ref = reference(request).states
+    assert outcome.states[-1].v.tobytes() != ref[-1].v.tobytes()  # the holds changed the flight, as they must
+
+
+def test_watchdog_stop_policy_ends_the_run_and_the_controller_hears_it(pair):
+    a, b = pair
+    request = RunRequest(run_id="dog", dt=0.02, n_steps=100, watchdog_s=0.2, safety=SafetyPolicy.stop)
+    ctl = ToyController()
+    release = threading.Event()
+
+    def hanging_inner(k, q, omega, outer):
+        if k == 10:
+            release.wait(5.0)  # the controller hangs
+        return ctl.inner(k, q, omega, outer)
+
+    with plant_node(a) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        run = ControllerRun(b, request, hanging_inner, N_DEFAULT, outer=ctl.outer, plant="toy")
+        result = {}
+        thread = threading.Thread(target=lambda: result.update(outcome=run.run()))
+        run.start(5.0)
+        thread.start()
+        assert node.wait_finished(1, 5.0)
+        release.set()
+        thread.join(5.0)
+        run.close()
+    plant_run = node.finished[0]
+    assert plant_run.phase is Phase.failed and plant_run.reason == "controller_lost"
+    assert [e.kind for e in plant_run.events] == ["watchdog", "run_failed"] and plant_run.events[0].k == 10
+    outcome = result["outcome"]
+    assert outcome.phase is Phase.failed and outcome.reason == "plant_failed: controller_lost"
+    assert len(outcome.states) == 11  # telemetry up to the loss is kept
+
+
+def test_watchdog_hover_then_the_controller_takes_control_back(pair):
+    a, b = pair
+    request = RunRequest(run_id="hover", dt=0.02, n_steps=40, speed=1.0, watchdog_s=0.1, safety=SafetyPolicy.hover)
+    ctl = ToyController()
+
+    def pausing_inner(k, q, omega, outer):
+        if k == 10:
+            time.sleep(0.25)  # a long stall: the watchdog trips, the plant hovers meanwhile
+        return ctl.inner(k, q, omega, outer)
+
+    with plant_node(a) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        run = ControllerRun(b, request, pausing_inner, N_DEFAULT, outer=ctl.outer, plant="toy")
+        try:
+            run.start(5.0)
+            outcome = run.run()
+        finally:
+            run.close()
+        assert node.wait_finished(1, 5.0)
+    plant_run = node.finished[0]
+    kinds = [e.kind for e in plant_run.events]
+    assert plant_run.phase is Phase.done and kinds[:2] == ["watchdog", "watchdog_recovered"] and kinds[-1] == "run_done"
+    assert plant_run.events[0].detail["policy"] == "hover"
+    assert 3 <= plant_run.stats.safety_steps <= 15
+    assert plant_run.rejects[Reject.out_of_order] >= 1  # the commands of the steps flown on hover came too late
+    assert outcome.phase is Phase.done
+
+
+def test_run_requests_that_cannot_be_served_are_refused_with_a_reason(pair):
+    a, b = pair
+
+    def broken_factory(request):
+        raise RuntimeError("no such FMU")
+
+    with plant_node(a, name="broken", factory=broken_factory):
+        assert wait_for_plant(b, "broken", 5.0)
+        with pytest.raises(PlantUnavailable, match="plant_error: RuntimeError: no such FMU"):
+            request_run(b, "broken", RunRequest(run_id="x", dt=0.02, n_steps=5), timeout=5.0)
+        replies = list(b.get(keys.plant_start("broken"), payload=b"{garbage", timeout=5.0))
+        assert len(replies) == 1 and "bad_request" in codec.decode_run_reply(replies[0].err.payload.to_bytes()).reason
+    with pytest.raises(PlantUnavailable, match="no plant 'nobody'"):
+        request_run(b, "nobody", RunRequest(run_id="x", dt=0.02, n_steps=5), timeout=1.0)
+    with plant_node(a, name="busy") as node:
+        assert wait_for_plant(b, "busy", 5.0)
+        slow = RunRequest(run_id="long", dt=0.02, n_steps=10_000, watchdog_s=30.0)
+        listener = b.declare_subscriber(keys.state("long"), lambda s: None)  # so the plant starts flying
+        request_run(b, "busy", slow, timeout=5.0)
+        with pytest.raises(PlantUnavailable, match="busy"):
+            request_run(b, "busy", RunRequest(run_id="second", dt=0.02, n_steps=5), timeout=5.0)
+        node.stop()  # ends the idle run (nobody sends commands) as stopped
+        listener.undeclare()
+    assert node.finished[0].reason == "stopped"
