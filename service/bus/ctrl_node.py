@@ -42,13 +42,18 @@ from service.bus.session import summarize_us
 from service.plant.interface import Faults, PlantState
 
 
-def wait_for_plant(session: zenoh.Session, name: str, timeout: float) -> bool:
-    """Block until plant `name`'s liveliness token is visible (event-driven); False on timeout."""
-    seen = threading.Event()
+def wait_for_plant(session: zenoh.Session, name: str, timeout: float, also: threading.Event | None = None) -> bool:
+    """Block until plant `name`'s liveliness token is visible (event-driven); False on timeout.
+    `also`, if given, is an event the caller sets to end the wait early (e.g. its child died); it
+    is set here too when the plant shows up."""
+    seen = also if also is not None else threading.Event()
+    found = []
     sub = session.liveliness().declare_subscriber(
-        keys.plant_token(name), lambda s: s.kind == zenoh.SampleKind.PUT and seen.set(), history=True)
+        keys.plant_token(name), lambda s: s.kind == zenoh.SampleKind.PUT and (found.append(1), seen.set()),
+        history=True)
     try:
-        return seen.wait(timeout)
+        seen.wait(timeout)
+        return bool(found)
     finally:
         sub.undeclare()
 

@@ -135,8 +135,8 @@ def measure_rtt_us(n: int = 1000, warmup: int = 100, payload_size: int = 224, lo
     """Ping/pong round trips [us] between two peer sessions of this process over TCP loopback.
 
     The echo side runs in a thread blocked on a FIFO channel; the pinger waits on its own FIFO.
-    Both sessions share one interpreter (and the GIL), so this is a pessimistic figure for the
-    in-process case; `service.bus.bench` measures the two-process lock-step.
+    This is the transport alone (no codec, no plant, no controller); `service.bus.bench` measures
+    the whole two-process lock-step.
     """
     ep = loopback_endpoint()
     a_cfg = BusConfig(listen=(ep,), low_latency=low_latency)
