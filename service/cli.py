@@ -39,6 +39,12 @@ def _router(args: argparse.Namespace) -> int:
     return router_main(args)
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    from service.reproduce.cli import main as reproduce_main
+
+    return reproduce_main(args)
+
+
 def _service_settings(args: argparse.Namespace):
     import os
 
@@ -116,6 +122,18 @@ def build_parser() -> argparse.ArgumentParser:
     router = sub.add_parser("router", help="a Zenoh router for distributed set-ups")
     router.add_argument("--listen", action="append", default=[])
     router.set_defaults(func=_router)
+
+    rep = sub.add_parser("reproduce", help="every Section 6 study of the paper: PNG figures, report.md, metrics.json")
+    rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
+    rep.add_argument("--quick", action="store_true", help="a small version: coarse sweep, fewer initial positions")
+    rep.add_argument("--jobs", type=int, default=None, help="worker processes (default: the usable cores)")
+    rep.add_argument("--transport", choices=["inproc", "zenoh"], default="zenoh",
+                     help="zenoh lock-step (default; falls back to inproc, with a note, when unavailable)")
+    rep.add_argument("--fmu", default=None, help="the quadrotor FMU to fly (default: the built-in one)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    rep.add_argument("--publish", default=None, metavar="REPO",
+                     help="also write the README figures (REPO/web/figures) and README section")
+    rep.set_defaults(func=_reproduce)
 
     serve = sub.add_parser("serve", help="the co-simulation service: HTTP API (/docs), dashboard, 3D view")
     _service_options(serve)
