@@ -1,0 +1,157 @@
+"""The pure parts of `quadftc reproduce`: study specs, the envelope's faults and bounds, the
+tolerance criterion, the sweep's interval logic, the transport choice, the README markers."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from service.control.config import ControllerConfig
+from service.params import QuadrotorParams
+from service.reproduce import runner
+from service.reproduce.envelope import Point, Sweep, Tolerance, bounds_for, hover_inputs, make_sweeps
+from service.reproduce.report import README_END, README_START, update_readme
+from service.reproduce.studies import AXES, anchor, envelope_faults, envelope_run, envelope_spec, figure_runs
+from service.sim.presets import paper_fault_events, preset
+from service.sim.scenario import RotorBias, WrenchFault
+
+P = QuadrotorParams()
+MG = P.m * P.g
+
+
+def test_study_names_are_unique_and_specs_validate():
+    runs = figure_runs(quick=False) + [envelope_run(s.axis, m, s.combined, s.T_bar)
+                                       for s in make_sweeps(quick=False) for m in s.grid]
+    names = [r.name for r in runs]
+    assert len(names) == len(set(names))
+    assert all(r.spec.name == r.name for r in runs)
+    assert {"paper-nominal", "paper-fault", "paper-fault-noadapt", "gust-noadapt", "mass-drop-noadapt"} <= set(names)
+
+
+def test_every_grid_holds_its_anchor():
+    for s in make_sweeps(quick=False) + make_sweeps(quick=True):
+        assert anchor(s.axis, s.combined) in s.grid, s.key
+
+
+def test_the_combined_sweep_at_its_anchor_is_the_paper_fault():
+    assert envelope_faults("loe", anchor("loe", True), True) == paper_fault_events()
+    assert envelope_faults("thrust", 0.0, True) == paper_fault_events()
+
+
+def test_alone_faults_are_one_wrench_fault_and_keep_the_other_fields_nominal():
+    (f,) = envelope_faults("thrust", -1.5, False)
+    assert isinstance(f, WrenchFault) and f.sigma_T0 == -1.5 and f.sigma_T == 1.0 and f.sigma_tau0 == [0.0] * 3
+    (f,) = envelope_faults("loe", 0.2, False)
+    assert f.sigma_T == pytest.approx(0.8) and f.sigma_tau == [pytest.approx(0.8)] * 3 and f.sigma_T0 == 0.0
+    faults = envelope_faults("torque", 1.0, True)
+    assert sum(isinstance(x, RotorBias) for x in faults) == 2
+    (w,) = [x for x in faults if isinstance(x, WrenchFault)]
+    assert w.sigma_T == 0.9 and w.sigma_tau0[0] == pytest.approx(2 ** -0.5) and w.sigma_tau0[2] == 0.0
+
+
+def test_envelope_spec_sets_T_bar_and_keeps_the_paper_set_up():
+    spec = envelope_spec("loe", 0.06, False, 6.0)
+    base = preset("paper-nominal")
+    assert spec.controller.T_bar == 6.0 and spec.first_fault_s == 15.0
+    assert spec.reference == base.reference and spec.initial == base.initial and spec.duration_s == base.duration_s
+
+
+def test_hover_bound_is_the_paper_notes_7_2_percent_at_T_bar_2():
+    sweep = next(s for s in make_sweeps(False) if s.key == "T=2/alone/loe")
+    b = bounds_for(sweep)
+    assert b["physical"][0] == 0.0
+    assert b["physical"][1] == pytest.approx(2.0 / (MG + 2.0), abs=1e-8)  # m g/(1 - L) - m g <= T-bar
+    assert round(100 * b["physical"][1], 1) == 7.2
+    assert b["command_set"][1] == pytest.approx(1.5 / (MG + 1.5), abs=1e-8)  # Omega_T: T-bar - 0.5 N
+
+
+def test_hover_bounds_of_the_thrust_and_of_the_paper_fault():
+    thrust = next(s for s in make_sweeps(False) if s.key == "T=2/alone/thrust")
+    assert bounds_for(thrust)["physical"] == pytest.approx((-2.0, 2.0), abs=1e-8)
+    # inside the paper fault (T = 0.9 u_T + 2 N) a loss below about 2 % asks for u_T < m g - 1.5 N
+    loe = next(s for s in make_sweeps(False) if s.key == "T=2/combined/loe")
+    lo, hi = bounds_for(loe)["command_set"]
+    assert lo == pytest.approx(1 - (MG - 2.0) / (MG - 1.5), abs=1e-8)
+    assert hi == pytest.approx(1 - (MG - 2.0) / (MG + 1.5), abs=1e-8)
+    u_T, u_tau = hover_inputs("loe", 0.1, True, ControllerConfig.paper())
+    assert u_T == pytest.approx((MG - 2.0) / 0.9)
+    assert u_tau == pytest.approx([-P.l / 0.9, -P.l / 0.9, 0.0])  # the bias torque [l, l, 0] of rotors 1, 4
+
+
+def _metrics(peak=0.1, last5=0.02, violated=()):
+    return {"max_err_post_fault_m": peak, "mean_err_last_5s_m": last5, "constraints_violated": list(violated)}
+
+
+def _extra(solves=150, fallbacks=0, finite=True):
+    return {"solves_after": solves, "fallbacks_after": fallbacks, "finite": finite}
+
+
+@pytest.mark.parametrize("status, metrics, extra, ok, why", [
+    ("finished", _metrics(), _extra(), True, ""),
+    ("failed", _metrics(), _extra(), False, "run failed"),
+    ("finished", _metrics(peak=0.51), _extra(), False, "peak error"),
+    ("finished", _metrics(last5=0.19), _extra(), False, "last 5 s"),  # the paper fault without adaptation
+    ("finished", _metrics(), _extra(fallbacks=8), False, "fell back"),
+    ("finished", _metrics(), _extra(fallbacks=7), True, ""),  # 7 <= 5 % of 150
+    ("finished", _metrics(violated=["attitude"]), _extra(), False, "attitude"),
+    ("finished", _metrics(peak=None), _extra(finite=False), False, "not finite"),
+])
+def test_tolerance_criterion(status, metrics, extra, ok, why):
+    tolerated, reasons = Tolerance().judge(status, metrics, extra)
+    assert tolerated is ok
+    assert (not why and not reasons) or any(why in r for r in reasons)
+
+
+def _sweep(flags: dict[float, bool], axis="thrust", combined=False) -> Sweep:
+    s = Sweep(axis, combined, 2.0, tuple(sorted(flags)))
+    s.points = {m: Point(m, f"r{m}", ok, [], None, None, None, None, None) for m, ok in flags.items()}
+    return s
+
+
+def test_interval_grows_from_the_anchor_and_refines_both_edges():
+    s = _sweep({-2.0: False, -1.0: True, 0.0: True, 1.0: True, 2.0: False, 3.0: True})
+    iv = s.interval()
+    assert (iv["lo"], iv["hi"], iv["lo_fail"], iv["hi_fail"]) == (-1.0, 1.0, -2.0, 2.0)
+    assert iv["isolated"] == [3.0]  # tolerated again beyond a failure: reported, not counted
+    assert s.refinements() == [-1.5, 1.5]
+
+
+def test_interval_of_a_failing_anchor_is_empty_and_a_grid_end_has_no_failure():
+    assert _sweep({0.0: False, 1.0: True}).interval()["lo"] is None
+    iv = _sweep({0.0: True, 1.0: True}).interval()
+    assert iv["hi"] == 1.0 and iv["hi_fail"] is None
+    assert _sweep({0.0: True, 1.0: True}).refinements() == []
+
+
+def test_axes_claims_are_the_papers():
+    assert {a.key: a.claim for a in AXES} == {"loe": 0.17, "thrust": 3.2, "torque": 1.6}
+
+
+def test_transport_falls_back_to_inproc_with_a_note(monkeypatch):
+    monkeypatch.setattr(runner, "ZENOH_MODULE", "service.bus.no_such_module_for_this_test")
+    t = runner.resolve_transport("zenoh")
+    assert (t.name, t.requested) == ("inproc", "zenoh")
+    assert "unavailable" in t.note and "in-process" in t.note
+    assert runner.resolve_transport("inproc").name == "inproc"
+    with pytest.raises(ValueError):
+        runner.resolve_transport("carrier-pigeon")
+
+
+def test_cli_wires_reproduce_lazily():
+    from service.cli import build_parser
+
+    args = build_parser().parse_args(["reproduce", "--quick", "--jobs", "2"])
+    assert args.quick and args.jobs == 2 and args.transport == "zenoh" and args.out == "out/reproduce"
+    assert callable(args.func) and isinstance(args, argparse.Namespace)
+
+
+def test_readme_section_is_replaced_between_the_markers_only(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("# title\n\nkeep me\n")
+    section = f"{README_START}\nfirst\n{README_END}\n"
+    update_readme(readme, section)
+    update_readme(readme, section.replace("first", "second"))
+    text = readme.read_text()
+    assert text.startswith("# title\n\nkeep me\n") and text.count(README_START) == 1
+    assert "second" in text and "first" not in text
