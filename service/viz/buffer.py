@@ -38,7 +38,7 @@ class RunBuffer:
 
     @classmethod
     def from_telemetry(cls, run_id: str, rows: np.ndarray, status: str = "finished", spec: dict | None = None,
-                       events: list[dict] | None = None) -> "RunBuffer":
+                       events: list[dict] | None = None) -> RunBuffer:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != N_COLUMNS:
             raise ValueError(f"telemetry must have shape (n, {N_COLUMNS}), got {rows.shape}")

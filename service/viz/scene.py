@@ -94,8 +94,9 @@ class QuadBody:
     in a 20 m scene); positions, attitude and the rotors' layout are exact.
     """
 
-    def __init__(self, scene: viser.SceneApi, params: QuadrotorParams = QuadrotorParams(), magnify: float = 3.0,
+    def __init__(self, scene: viser.SceneApi, params: QuadrotorParams | None = None, magnify: float = 3.0,
                  name: str = "/quad"):
+        params = params or QuadrotorParams()
         self._scene, self.name, self.params = scene, name, params
         self.rotor_body = rotor_positions(params.allocation)  # (4, 3) true body positions [m]
         self.spin = rotor_spin_signs(params.allocation)

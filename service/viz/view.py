@@ -17,6 +17,7 @@ import logging
 import threading
 import time
 from collections import OrderedDict
+from typing import Self
 
 import numpy as np
 import viser
@@ -69,7 +70,7 @@ class FlightView:
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, actions: ViewerActions | None = None,
                  fps: float = 25.0, plot_hz: float = 4.0, presets: list[str] | None = None,
-                 params: QuadrotorParams = QuadrotorParams(), magnify: float = 3.0, max_runs: int = 8,
+                 params: QuadrotorParams | None = None, magnify: float = 3.0, max_runs: int = 8,
                  start: bool = True, label: str = "quadftc"):
         if not 1.0 <= fps <= 60.0:
             raise ValueError(f"fps must lie in [1, 60] Hz, got {fps}")
@@ -96,7 +97,7 @@ class FlightView:
         self.server.initial_camera.look_at = (0.0, 0.0, 8.0)
         with self.server.atomic():
             add_world(scene)
-            self.quad = QuadBody(scene, params, magnify=magnify)
+            self.quad = QuadBody(scene, params or QuadrotorParams(), magnify=magnify)
             self.reference = None
             self.trail = Trail(scene, "/run/trail")
             self.markers = Markers(scene)
@@ -167,7 +168,7 @@ class FlightView:
             reference_path = reference_path_of(spec)
         ref = None if reference_path is None else np.asarray(reference_path, dtype=float).reshape(-1, 3)
         if n_steps is None and spec.get("duration_s"):
-            n_steps = int(round(float(spec["duration_s"]) / INNER_DT_S))
+            n_steps = round(float(spec["duration_s"]) / INNER_DT_S)
         with self._lock:
             buf = self._runs.get(run_id)
             if buf is None:
@@ -273,7 +274,7 @@ class FlightView:
 
     def node(self, name: str):
         """The scene node handle called `name` (e.g. '/quad/rotor_1'), for tests and tools."""
-        return self.server.scene._handle_from_node_name.get(name)  # noqa: SLF001 - viser keeps the registry
+        return self.server.scene._handle_from_node_name.get(name)  # viser's own registry of node handles
 
     def stats(self) -> dict:
         s = self._stats
@@ -297,7 +298,7 @@ class FlightView:
             self._thread.join(timeout=5.0)
         self.server.stop()
 
-    def __enter__(self) -> "FlightView":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -375,7 +376,7 @@ class FlightView:
             message = action()
             if message and event.client is not None:
                 event.client.add_notification("quadftc", message, auto_close_seconds=4.0)
-        except Exception as exc:  # shown to the user and counted, never swallowed silently
+        except Exception as exc:  # noqa: BLE001 - shown to the user who clicked and counted, never swallowed
             self._count_error("gui", exc)
             if event.client is not None:
                 event.client.add_notification("quadftc: action failed", str(exc), color="red",
@@ -445,9 +446,9 @@ class FlightView:
             self.render_once()
             next_t += period
             delay = next_t - time.perf_counter()
-            if delay < 0:  # fell behind (a heavy frame): do not try to catch up in a burst
+            if delay < -period:  # more than a frame behind (a heavy frame): restart the schedule, no burst
                 next_t, delay = time.perf_counter(), 0.0
-            self._stop.wait(delay)
+            self._stop.wait(max(delay, 0.0))  # a late wake-up is absorbed by the next, shorter wait
 
     def render_once(self) -> None:
         """Draw one frame: everything that changed since the last one, in one atomic batch."""
@@ -455,7 +456,7 @@ class FlightView:
         try:
             with self.server.atomic():
                 self._frame(t0)
-        except Exception as exc:  # counted and logged once; the next frame tries again
+        except Exception as exc:  # noqa: BLE001 - counted and logged once; the next frame tries again
             self._count_error("frame", exc)
         dt = time.perf_counter() - t0
         s = self._stats

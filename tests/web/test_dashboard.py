@@ -120,7 +120,7 @@ def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, art
     wait_for(lambda: any("Connected!" in line for line in page.console_log), 20, "viser's client to connect",
              page=page)
     wait_for(lambda: len(view.server.get_clients()) >= 1, 5, "the server to see the client", page=page)
-    page.get_by_text(dashboard_run["run_id"]).first.wait_for(timeout=10_000)  # status panel names the run
+    page.locator("strong", has_text=dashboard_run["run_id"]).first.wait_for(timeout=10_000)  # the status panel
     page.wait_for_timeout(1500)  # let the software renderer draw the scene
     page.screenshot(path=str(artifacts / "viser-overview.png"))
 
@@ -138,6 +138,8 @@ def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, art
     page.get_by_text("tracking error").first.scroll_into_view_if_needed()
     page.wait_for_timeout(800)
     page.screenshot(path=str(artifacts / "viser-estimator-panel.png"))
+    view.gui_follow.value = False  # GUI state is the server's: leave it as found (a moving camera
+    # re-renders every frame, which software WebGL makes slow for the tests that follow)
 
 
 def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page, artifacts):
@@ -164,7 +166,8 @@ def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page
         wait_for(lambda: view.node(f"/run/events/{idx}") is not None, 5, "its marker", page=page)
         wait_for(lambda: tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0), 5, "rotor 1 purple",
                  page=page)
-        page.get_by_text("rotor 1 bias +1.00 N").first.wait_for(timeout=5_000)  # the GUI's event list
+        # the GUI's event list (a markdown table; the scene's own label may be culled by the camera)
+        page.locator("td", has_text="rotor 1 bias +1.00 N").first.wait_for(timeout=15_000)
         page.wait_for_timeout(500)
         page.screenshot(path=str(artifacts / "viser-gui-injected.png"))
     finally:

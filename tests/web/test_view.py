@@ -16,9 +16,8 @@ import pytest
 
 from service.sim.telemetry import INDEX, span
 from service.viz.geometry import euler_zyx_to_wxyz, rotor_colour
-from service.viz.scene import HUB_HEALTHY, HUB_WRENCH_FAULT, TRAIL_CHUNK
+from service.viz.scene import HUB_WRENCH_FAULT, TRAIL_CHUNK
 from service.viz.view import FlightView
-
 from tests.web.helpers import INJECT_AT_K, p_at, wait_for
 
 HEALTHY = rotor_colour(1.0, 0.0)
@@ -126,24 +125,23 @@ def test_hooks_from_a_run_thread_while_the_view_draws(flight):
     try:
         _start(view, flight)
 
-        def fly():
-            for i, r in enumerate(flight.rows):
+        def fly():  # ~ 20x real time: 1 ms per 20 ms step, for 1.5 s
+            for r in flight.rows:
                 view.on_row("r1", r)
-                if i % 10 == 0:
-                    time.sleep(0.0005)  # ~ 50x real time
+                time.sleep(0.001)
 
         t = threading.Thread(target=fly)
-        t0 = time.perf_counter()
+        frames0, t0 = view.stats()["frames"], time.perf_counter()
         t.start()
         t.join()
         fed_s = time.perf_counter() - t0
+        display_hz = (view.stats()["frames"] - frames0) / fed_s  # drawn while the rows came in
         wait_for(lambda: view.trail.n_points == len(flight.rows), 5.0, "the trail to catch up")
         wait_for(lambda: view.run_buffer("r1").status == "finished", 5.0, "the end of the run to be seen")
-        time.sleep(0.5)
         stats = view.stats()
-        print(f"fed {len(flight.rows)} rows in {fed_s:.2f} s; view {stats}")
+        print(f"fed {len(flight.rows)} rows in {fed_s:.2f} s, drawn at {display_hz:.1f} Hz; view {stats}")
         assert not stats["errors"]
-        assert 18.0 <= stats["display_hz"] <= 26.0, stats  # 25 Hz asked, on 2 shared cores
+        assert 20.0 <= display_hz <= 26.0  # the 20-30 Hz; 25 Hz asked, never a catch-up burst
         np.testing.assert_allclose(view.node("/quad").position, flight.rows[-1, span("p")])
     finally:
         view.close()

@@ -131,7 +131,7 @@ def test_chart_data_decimates_fills_nan_and_counts_fallbacks():
     assert len(t) <= 601 and t[-1] == pytest.approx(30.0)
     assert np.all(np.isfinite(hat)) and hat[0] == 2.618  # leading NaN filled backwards
     assert np.all(true == 0.0)  # an all-NaN series is drawn as zeros, not a broken scale
-    t, ms, fallbacks = chart_data(charts["mpc"], rows)
+    t, _solve_ms, fallbacks = chart_data(charts["mpc"], rows)
     assert len(t) == 301 and fallbacks[-1] == 31  # rows 0, 50, ..., 1500 are outer rows with a fallback
     empty = chart_data(charts["err"], rows[:0])
     assert all(len(a) == 0 for a in empty)
