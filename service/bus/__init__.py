@@ -9,6 +9,7 @@
     plant_node  PlantRun / PlantNode, FmuFactory, `quadftc plant`
     ctrl_node   ControllerRun / OuterNode, request_run, wait_for_plant
     router      `quadftc router`
+    embedded    fly_embedded: plant node + controller on loopback, the embedded default
     toy         a toy plant and controller, the in-process reference loop, process entry points
     bench       the two-process lock-step benchmark
 """

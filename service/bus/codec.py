@@ -313,18 +313,25 @@ def decode_command(buf) -> RotorCommand:
     return RotorCommand(k=k, t=t, rotors=b)
 
 
-def encode_outer(o: OuterSample) -> bytes:
+def encode_outer(o) -> bytes:
+    """Any object with k, t, q_r, u_T, sigma_p, sigma_p0, s_p and stats (success, iterations,
+    solve_ms, relaxed, cost, fallback or fallback_used, optionally retried): messages.OuterSample,
+    or service.control's own outer sample as it is."""
     st = o.stats
-    flags = (_F_SUCCESS * bool(st.success)) | (_F_FALLBACK * bool(st.fallback)) | (_F_RELAXED * bool(st.relaxed)) | (
-        _F_RETRIED * bool(st.retried)
+    fallback = getattr(st, "fallback", None)
+    if fallback is None:
+        fallback = getattr(st, "fallback_used", False)
+    flags = (_F_SUCCESS * bool(st.success)) | (_F_FALLBACK * bool(fallback)) | (_F_RELAXED * bool(st.relaxed)) | (
+        _F_RETRIED * bool(getattr(st, "retried", False))
     )
     iterations = int(st.iterations)
     if not 0 <= iterations < 2**32:
         raise ValueError(f"iterations out of u32 range: {iterations}")
+    vec = np.concatenate((o.q_r, (o.u_T, o.sigma_p), o.sigma_p0, o.s_p), dtype=float)
+    if vec.shape != (11,):
+        raise ValueError(f"outer sample vectors have the wrong shapes ({vec.shape[0]} values, expected 11)")
     return _pack_header(Schema.OUTER, int(o.k), float(o.t)) + _OUTER_F.pack(
-        *o.q_r, float(o.u_T), float(o.sigma_p), *o.sigma_p0, *o.s_p,
-        flags, iterations, float(st.solve_ms), float(st.cost),
-    )
+        *vec.tolist(), flags, iterations, float(st.solve_ms), float(st.cost))
 
 
 def decode_outer(buf) -> OuterSample:

@@ -84,13 +84,14 @@ class RunOutcome:
     reason: str  # "" when done; "plant_lost", "plant_failed: ...", "state_timeout", "outer_timeout", ...
     states: tuple[PlantState, ...]
     commands: tuple[RotorCommand, ...]
-    outers: tuple[OuterSample, ...]
+    outers: tuple[OuterSample, ...]  # what the outer loop returned (inline) or sent (OuterNode)
     estimates: tuple[Estimates, ...]
     rejects: dict
     stats: dict
     plant_events: tuple[Event, ...] = ()
     plant_status: Status | None = None  # the plant's last status
     detected_at: float | None = None  # time.monotonic() when a failure was detected
+    inner_samples: tuple = ()  # what the inner loop returned at each step, as it returned it
 
 
 class _PlantWatch:
@@ -269,7 +270,7 @@ class ControllerRun:
 
     def run(self) -> RunOutcome:
         req, N = self.request, self.N
-        states, cmds, outers, ests = [], [], [], []
+        states, cmds, outers, ests, inners = [], [], [], [], []
         inner_us, outer_us, period_us = [], [], []
         latest: OuterSample | None = None
         t_prev = None
@@ -315,8 +316,10 @@ class ControllerRun:
                 reason = f"the first step must be an outer step (k % N == 0), got k = {k}"
                 break
             t0 = time.perf_counter()
-            cmd, est = split_inner(self.inner(k, state.q, state.omega, latest), k, state.t)
+            result = self.inner(k, state.q, state.omega, latest)
+            cmd, est = split_inner(result, k, state.t)
             inner_us.append((time.perf_counter() - t0) * 1e6)
+            inners.append(result)
             self._cmd_pub.put(codec.encode_command(cmd))
             cmds.append(cmd)
             if est is not None:
@@ -336,6 +339,7 @@ class ControllerRun:
             outers=tuple(outers), estimates=tuple(ests), rejects=rejects,
             stats={"inner": summarize_us(inner_us), "outer": summarize_us(outer_us), "period": summarize_us(period_us)},
             plant_events=tuple(watch.events), plant_status=watch.status, detected_at=watch.detected_at,
+            inner_samples=tuple(inners),
         )
 
     def close(self) -> None:

@@ -112,6 +112,9 @@ def faults_key(f: Faults) -> tuple:
 
 
 def split_inner(result, k: int, t: float) -> tuple[RotorCommand, Estimates | None]:
+    """The command (and estimates) in what an inner loop returned: a RotorCommand, rotor thrusts
+    (4,), any object with a `rotors` attribute (e.g. service.control's inner sample), or a tuple
+    (one of those, Estimates | None)."""
     est = None
     if isinstance(result, tuple):
         result, est = result
@@ -119,7 +122,8 @@ def split_inner(result, k: int, t: float) -> tuple[RotorCommand, Estimates | Non
         if result.k != k:
             raise ValueError(f"inner loop returned a command for k={result.k} at step {k}")
         return result, est
-    return RotorCommand(k=k, t=t, rotors=result), est
+    rotors = getattr(result, "rotors", result)
+    return RotorCommand(k=k, t=t, rotors=rotors), est
 
 
 def decode_sample(sample: zenoh.Sample, decode, rejects: RejectCounter):

@@ -430,6 +430,23 @@ class PlantNode:
         self._waker.close()
 
 
+def serve_plant(cfg: BusConfig, name: str, factory: PlantFactory, runs: int = 1, timeout: float = 3600.0,
+                close_after_run: bool = True) -> int:
+    """Host `factory`'s plant as `name` on a session of `cfg` until `runs` runs have finished (or
+    timeout); returns the number finished. A process entry point (multiprocessing spawn): the
+    factory must be picklable, e.g. a module-level function or an FmuFactory."""
+    with open_session(cfg) as session:
+        node = PlantNode(session, name, factory, close_after_run=close_after_run).start()
+        try:
+            node.wait_finished(runs, timeout)
+            return len(node.finished)
+        finally:
+            node.close()
+            close = getattr(factory, "close", None)
+            if close is not None:
+                close()
+
+
 class FmuFactory:
     """PlantFactory over service.plant.runner.FmuPlant that keeps one FMU instance and resets it
     for each run (a new instance only when dt changes)."""

@@ -30,7 +30,7 @@ from service.bus import codec
 from service.bus.ctrl_node import ControllerRun, wait_for_plant
 from service.bus.lockstep import FaultsAt, InnerFn, OuterFn, faults_key, split_inner
 from service.bus.messages import Estimates, FaultCommand, OuterSample, RotorCommand, RunRequest, SolveStats
-from service.bus.plant_node import PlantNode
+from service.bus.plant_node import serve_plant
 from service.bus.session import BusConfig, open_session
 from service.params import QuadrotorParams
 from service.plant.interface import Faults, InitialState, PlantState
@@ -196,12 +196,7 @@ def serve_toy_plant(cfg: BusConfig, name: str, runs: int = 1, cpu: int | None = 
     """Child-process entry: host the toy plant as `name` for `runs` runs, then exit."""
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
-    with open_session(cfg) as session:
-        node = PlantNode(session, name, toy_factory).start()
-        try:
-            node.wait_finished(runs, timeout)
-        finally:
-            node.close()
+    serve_plant(cfg, name, toy_factory, runs, timeout)
 
 
 def fly_toy_controller(cfg: BusConfig, plant: str, request_json: bytes, timeout: float = 30.0) -> None:

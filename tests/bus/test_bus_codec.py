@@ -239,3 +239,18 @@ def test_reject_counter_and_sequence_guard_count_by_reason():
     assert [guard.accept(k) for k in (0, 1, 1, 0, 2, 5, 3)] == [True, True, False, False, True, True, False]
     assert counter.as_dict() == {"bad_magic": 1, "bad_size": 2, "duplicate": 1, "out_of_order": 2}
     assert counter.total == 6 and counter[Reject.size] == 2
+
+
+def test_encode_outer_takes_the_controllers_own_sample_shape():
+    from types import SimpleNamespace
+
+    from service.bus.lockstep import split_inner
+
+    stats = SimpleNamespace(success=True, iterations=4, solve_ms=2.0, fallback_used=True, relaxed=False, cost=1.5)
+    theirs = SimpleNamespace(k=10, t=0.2, q_r=np.array([0.1, 0.0, 0.0]), u_T=25.0, sigma_p=2.6, sigma_p0=np.zeros(3),
+                             s_p=np.ones(3), stats=stats, pd=np.zeros(3))
+    d = codec.decode_outer(codec.encode_outer(theirs))
+    assert d.stats.fallback and not d.stats.retried and d.stats.iterations == 4 and d.u_T == 25.0
+    inner_sample = SimpleNamespace(rotors=np.array([6.0, 6.1, 6.2, 6.3]), u_T=25.0)
+    cmd, est = split_inner(inner_sample, 11, 0.22)
+    assert (cmd.k, cmd.t, cmd.rotors.tolist(), est) == (11, 0.22, [6.0, 6.1, 6.2, 6.3], None)

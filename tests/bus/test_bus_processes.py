@@ -15,6 +15,7 @@ from conftest import assert_same_flight
 
 from service.bus import codec, keys
 from service.bus.ctrl_node import ControllerRun, wait_for_plant
+from service.bus.embedded import fly_embedded
 from service.bus.messages import Phase, RunRequest, SafetyPolicy
 from service.bus.plant_node import PlantNode
 from service.bus.session import BusConfig, loopback_peer, open_session
@@ -115,3 +116,17 @@ def test_killing_the_controller_process_makes_the_plant_watchdog_act(endpoint, s
     assert run.stats.safety_steps == 150 - trip.k
     hover_thrust = QuadrotorParams().m * QuadrotorParams().g
     assert run.plant.state().thrust == pytest.approx(hover_thrust, rel=1e-12)  # m g / 4 on each rotor
+
+
+@pytest.mark.parametrize("separate_process", [False, True])
+def test_fly_embedded_is_the_inprocess_flight(separate_process):
+    request = RunRequest(run_id=f"emb{int(separate_process)}", dt=0.02, n_steps=300)
+    ctl = ToyController()
+    outcome = fly_embedded(request, toy_factory, ctl.inner, N_DEFAULT, outer=ctl.outer,
+                           separate_process=separate_process)
+    ref_ctl = ToyController()
+    ref = fly_inprocess(ToyQuadrotor(), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 300)
+    assert outcome.phase is Phase.done
+    assert_same_flight(outcome.states, ref.states)
+    assert outcome.plant_status is not None and outcome.plant_status.phase is Phase.done
+    assert len(outcome.inner_samples) == 300 and len(outcome.estimates) == 300
