@@ -117,12 +117,13 @@ def wait_matching(publisher: zenoh.Publisher, timeout: float) -> bool:
 
 
 def summarize_us(samples: list[float]) -> dict[str, float]:
-    """median, p99, min, max and count of a list of microsecond samples."""
+    """count, mean, median, p99, min and max of a list of microsecond samples."""
     if not samples:
         return {"n": 0}
     xs = sorted(samples)
     return {
         "n": len(xs),
+        "mean_us": statistics.fmean(xs),
         "median_us": statistics.median(xs),
         "p99_us": xs[min(len(xs) - 1, int(0.99 * len(xs)))],
         "min_us": xs[0],
