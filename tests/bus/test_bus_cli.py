@@ -11,7 +11,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
-from conftest import assert_same_flight
+from bus_helpers import assert_same_flight
 
 from service.bus.ctrl_node import ControllerRun, wait_for_plant
 from service.bus.messages import Phase, RunRequest

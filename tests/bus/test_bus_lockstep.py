@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import assert_same_flight
+from bus_helpers import assert_same_flight
 
 from service.bus import codec, keys
 from service.bus.codec import Reject
