@@ -103,7 +103,9 @@ class InnerLoop:
 
     def f_q(self, omega: np.ndarray) -> np.ndarray:
         """f_q(omega) = -I^-1 (omega x I omega) of (23), with the nominal inertia of Table 1."""
-        return -np.cross(omega, self._inertia * omega) / self._inertia
+        w, h = omega, self._inertia * omega  # omega x (I omega), written out: np.cross costs ~40 us here
+        cross = np.array([w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0]])
+        return -cross / self._inertia
 
     def step(self, k: int, q, omega, outer: OuterCommand) -> InnerSample:
         cfg, gn = self.cfg, self.cfg.gains

@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import math
+
 import numpy as np
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -56,6 +58,24 @@ class PaperSpiral(_Base):
     Z0: float = 20.0  # [m]
     W: float = 2.0 / 11.0  # [rad/s]
     T: float = 30.0  # [s]
+
+    def eval(self, t: float) -> Triple:
+        # Scalar path of eval_many in plain floats: the loops call it every step, and numpy's
+        # per-call overhead on 1-element arrays made it the largest cost of a whole flight.
+        t = float(t)
+        tau = min(max(t / self.T, 0.0), 1.0)
+        inside = 0.0 < t < self.T
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.T if inside else 0.0
+        sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / self.T**2 if inside else 0.0
+        R, Rd, Rdd = self.R0 * (1.0 - s), -self.R0 * sd, -self.R0 * sdd
+        W = self.W
+        c, sn = math.cos(W * t), math.sin(W * t)
+        p = np.array([R * c, R * sn, self.Z0 * (1.0 - s)])
+        v = np.array([Rd * c - R * W * sn, Rd * sn + R * W * c, -self.Z0 * sd])
+        a = np.array([Rdd * c - 2.0 * Rd * W * sn - R * W**2 * c, Rdd * sn + 2.0 * Rd * W * c - R * W**2 * sn,
+                      -self.Z0 * sdd])
+        return p, v, a
 
     def eval_many(self, ts) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)

@@ -65,6 +65,7 @@ class FaultSchedule:
     def __init__(self, specs: list[FaultSpec] | tuple = (), dt: float = 0.02):
         self.dt = dt
         self._events: list[_Active] = []
+        self._cache: tuple | None = None
         for spec in specs:
             self.add(spec, now_k=0)
 
@@ -81,6 +82,18 @@ class FaultSchedule:
         return [e.k for e in self._events]
 
     def faults_at(self, k: int) -> Faults:
+        # Called every step: reuse the last answer while no new event has started and no gust
+        # (the only time-varying fault) can be acting.
+        started = sum(1 for e in self._events if e.k <= k)
+        cached = self._cache
+        if cached is not None and cached[0] == started and cached[1] == len(self._events) and not cached[2]:
+            return cached[3]
+        faults = self._fold(k)
+        gusty = any(isinstance(e.spec, Gust) for e in self._events if e.k <= k)
+        self._cache = (started, len(self._events), gusty, faults)
+        return faults
+
+    def _fold(self, k: int) -> Faults:
         faults = Faults()
         wind = np.zeros(3)
         for event in self._events:
