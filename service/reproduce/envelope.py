@@ -16,7 +16,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from service.control.config import ControllerConfig
-from service.reproduce.studies import AXES, AXIS, ENVELOPE_T_BARS, anchor, envelope_faults, envelope_run
+from service.reproduce.studies import (
+    AXES,
+    AXIS,
+    ENVELOPE_T_BAR_MARGIN,
+    ENVELOPE_T_BARS,
+    anchor,
+    envelope_faults,
+    envelope_run,
+)
 from service.sim.faults import FaultSchedule
 
 # --------------------------------------------------------------------------------------------
@@ -208,10 +216,12 @@ class Sweep:
 
 
 def make_sweeps(quick: bool) -> list[Sweep]:
-    """Full: every axis, alone and inside the paper's fault, at each T-bar. Quick: alone only."""
-    combos = (False,) if quick else (False, True)
-    return [Sweep(a.key, c, tb, a.quick_grid if quick else a.full_grid)
-            for tb in ENVELOPE_T_BARS for c in combos for a in AXES]
+    """Full: every axis, alone and inside the paper's fault, at each T-bar of ENVELOPE_T_BARS, and
+    alone at ENVELOPE_T_BAR_MARGIN. Quick: alone only, at ENVELOPE_T_BARS, on coarse grids."""
+    if quick:
+        return [Sweep(a.key, False, tb, a.quick_grid) for tb in ENVELOPE_T_BARS for a in AXES]
+    sweeps = [Sweep(a.key, c, tb, a.full_grid) for tb in ENVELOPE_T_BARS for c in (False, True) for a in AXES]
+    return sweeps + [Sweep(a.key, False, ENVELOPE_T_BAR_MARGIN, a.full_grid) for a in AXES]
 
 
 def sweep_runs(sweep: Sweep, magnitudes) -> list:

@@ -308,6 +308,7 @@ def fig9_convergence(tels: dict[str, np.ndarray], far_starts) -> Figure:
     _log_err(ax, nominal.t, nominal.err, color="tab:blue", lw=0.9, label="smooth spiral, adaptive")
     _log_err(ax, wp.t, wp.err, color="tab:red", lw=0.9, label="waypoints, adaptive")
     _log_err(ax, wpn.t, wpn.err, color="tab:purple", lw=0.9, ls="--", label="waypoints, no adaptation")
+    ax.set_title("tracking error", fontsize=9)
     if "waypoints-aw" in tels:
         wpa = Tel(tels["waypoints-aw"])
         _log_err(ax, wpa.t, wpa.err, color="tab:olive", lw=0.9, ls="-.", label="waypoints, adaptive with anti-windup")

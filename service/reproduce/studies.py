@@ -128,6 +128,9 @@ AXES: tuple[Axis, ...] = (
 AXIS = {a.key: a for a in AXES}
 
 ENVELOPE_T_BARS: tuple[float, ...] = (2.0, 6.0)  # the paper's T-bar and one at which 17 % can hover
+# The full version also sweeps the faults alone at a T-bar with room to spare over the 17 % hover
+# bound (5.3 N), to show where the paper's loss of effectiveness is tolerated in flight.
+ENVELOPE_T_BAR_MARGIN: float = 8.0
 
 
 def paper_wrench() -> WrenchFault:
