@@ -46,6 +46,33 @@ def initial_state(spec: ScenarioSpec) -> InitialState:
     return InitialState(p=np.array(i.p, float), v=np.array(i.v, float), q=np.array(i.q, float), omega=np.array(i.omega, float))
 
 
+def fault_event(spec: FaultSpec, k: int, dt: float) -> dict:
+    """The event record of a fault taking effect at step k."""
+    return {"kind": spec.kind, "k": k, "t": k * dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
+
+
+def telemetry_metrics(tel: Telemetry, cfg, t_fault: float | None) -> dict:
+    """The run metrics over the rows flown so far; MPC statistics from the outer-step rows."""
+    outer = tel.col("outer") == 1.0
+    return compute_metrics(
+        t=tel.col("t"), p=tel.vec("p"), pd=tel.vec("pd"), uT=tel.col("uT"), u_tau=tel.vec("u_tau"),
+        q=tel.vec("q"), solve_ms=tel.col("mpc_solve_ms")[outer], fallbacks=tel.col("mpc_fallback")[outer],
+        relaxed=tel.col("mpc_relaxed")[outer], bounds=metrics_bounds(cfg), t_fault=t_fault,
+    )
+
+
+def run_to_end(engine) -> RunResult:
+    """Step any run engine (in-process or Zenoh) to its end, then close it."""
+    start = time.perf_counter()
+    try:
+        while not engine.done:
+            engine.step()
+    finally:
+        engine.close()
+    return RunResult(engine.spec, engine.telemetry, engine.metrics(), engine.status, engine.error, engine.events,
+                     time.perf_counter() - start)
+
+
 def _faults_key(f: Faults) -> tuple:
     return (f.effectiveness.tobytes(), f.bias.tobytes(), f.sigma_T, f.sigma_tau.tobytes(), f.sigma_T0,
             f.sigma_tau0.tobytes(), f.wind.tobytes(), f.mass_rate)
@@ -70,16 +97,12 @@ class InProcessRun:
         self.schedule = FaultSchedule(spec.faults, self.dt)
         self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
         self.telemetry = Telemetry(self.n_steps + 1)
-        self.events: list[dict] = [
-            {"kind": f.kind, "k": k, "t": k * self.dt, "params": f.model_dump(exclude={"kind", "at_s"})}
-            for f, k in zip(spec.faults, self.schedule.steps())
-        ]
+        self.events: list[dict] = [fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())]
         self.status = RunStatus.created
         self.error: str | None = None
         self._state: PlantState = self.plant.state()
         self._faults_key = _faults_key(Faults())
         self._faults = Faults()
-        self._solves: list[tuple[float, bool, bool]] = []
 
     @property
     def k(self) -> int:
@@ -92,7 +115,7 @@ class InProcessRun:
     def add_fault(self, spec: FaultSpec) -> dict:
         """Schedule a fault (now if at_s is None); returns its event record."""
         k = self.schedule.add(spec, now_k=self.k)
-        event = {"kind": spec.kind, "k": k, "t": k * self.dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
+        event = fault_event(spec, k, self.dt)
         self.events.append(event)
         return event
 
@@ -110,8 +133,6 @@ class InProcessRun:
         ctrl = self.controller.step(k, state.p, state.v, state.q, state.omega)
         row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
         self.telemetry.append(row)
-        if ctrl.outer_updated:
-            self._solves.append((ctrl.mpc.solve_ms, ctrl.mpc.fallback_used, ctrl.mpc.relaxed))
         try:
             self._state = self.plant.step(ctrl.rotors)
         except PlantError as exc:  # the data so far is kept; the run ends as failed
@@ -130,13 +151,7 @@ class InProcessRun:
             self.status = RunStatus.stopped
 
     def metrics(self) -> dict:
-        tel = self.telemetry
-        solves = np.array(self._solves, float).reshape(-1, 3)
-        return compute_metrics(
-            t=tel.col("t"), p=tel.vec("p"), pd=tel.vec("pd"), uT=tel.col("uT"), u_tau=tel.vec("u_tau"),
-            q=tel.vec("q"), solve_ms=solves[:, 0], fallbacks=solves[:, 1], relaxed=solves[:, 2],
-            bounds=metrics_bounds(self.cfg), t_fault=self.spec.first_fault_s,
-        )
+        return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
 
     def close(self) -> None:
         close = getattr(self.plant, "close", None)
@@ -144,14 +159,7 @@ class InProcessRun:
             close()
 
     def run(self) -> RunResult:
-        start = time.perf_counter()
-        try:
-            while not self.done:
-                self.step()
-        finally:
-            self.close()
-        return RunResult(self.spec, self.telemetry, self.metrics(), self.status, self.error, self.events,
-                         time.perf_counter() - start)
+        return run_to_end(self)
 
 
 def fly(spec: ScenarioSpec, fmu_path=None, mapping=None, plant=None) -> RunResult:

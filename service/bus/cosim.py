@@ -1,0 +1,227 @@
+"""The controller's loops and the plant as separate Zenoh participants: a run engine with the same
+surface as service.sim.driver.InProcessRun, so the CLI, the service and the reproduction can fly
+either and get the same telemetry, sample for sample.
+
+The lock-step protocol (service.bus.lockstep) runs in a background thread; each inner step's
+telemetry row is built there (from the plant state as it came over the wire and the control step)
+and handed to `step()` through a queue, so whoever consumes the rows (the service's pacing, a
+batch loop) never blocks the loops. By default the plant node runs in its own process: an FMU is
+native code, and a crash there must fail the run, not the caller.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import uuid
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.control.controller import compose
+from service.plant.interface import Faults, PlantState
+from service.sim.binding import build_controller, controller_config, make_reference
+from service.sim.driver import RunResult, RunStatus, fault_event, initial_state, run_to_end, telemetry_metrics
+from service.sim.faults import FaultSchedule
+from service.sim.rows import telemetry_row
+from service.sim.scenario import FaultSpec, ScenarioSpec
+from service.sim.telemetry import Telemetry
+
+_DONE = object()
+
+
+class _Stopped(Exception):
+    """Raised inside the loops' thread to end a run that was asked to stop."""
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """How the participants find each other. Empty connect: the embedded default (a plant node
+    spawned here, loopback peers, no router). With connect endpoints: a remote plant node named
+    `plant` that announced itself (quadftc plant --name NAME) reached through them."""
+
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    plant: str = "quadrotor"
+    separate_process: bool = True
+    start_timeout_s: float = 30.0
+    watchdog_s: float = 1.0
+
+
+class ZenohRun:
+    """One run over Zenoh. Same surface as InProcessRun: step(), add_fault(), metrics(), stop()."""
+
+    def __init__(self, spec: ScenarioSpec, fmu_path=None, mapping=None, options: ZenohOptions | None = None):
+        self.spec, self.options = spec, options or ZenohOptions()
+        self.fmu_path, self.mapping = fmu_path, mapping
+        self.cfg = controller_config(spec)
+        self.dt = self.cfg.dt
+        self.n_steps = int(round(spec.duration_s / self.dt))
+        self.reference = make_reference(spec.reference)
+        self.controller = build_controller(self.cfg, self.reference)
+        self.schedule = FaultSchedule(spec.faults, self.dt)
+        self.telemetry = Telemetry(self.n_steps + 1)
+        self.events: list[dict] = [fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())]
+        self.status = RunStatus.created
+        self.error: str | None = None
+        self.outcome = None
+        self._rows: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()  # the schedule is read by the loops, extended by add_fault
+        self._stop = threading.Event()
+        self._state: PlantState | None = None
+        self._faults = Faults()
+        self._next_fault_k = 0
+        self._k = 0
+        self._thread: threading.Thread | None = None
+
+    # -- the engine surface ---------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        return self._k
+
+    @property
+    def done(self) -> bool:
+        return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
+
+    def step(self) -> np.ndarray | None:
+        """The telemetry row of the next step, as soon as the loops produced it (None once done)."""
+        if self.done:
+            return None
+        if self._thread is None:
+            self._start()
+        item = self._rows.get()
+        if item is _DONE:
+            self._conclude()
+            return None
+        self.telemetry.append(item)
+        self._k = int(item[0]) + 1
+        if self._k >= self.n_steps:
+            self._wait_thread()
+            self._conclude()
+        return item
+
+    def add_fault(self, spec: FaultSpec) -> dict:
+        with self._lock:
+            k = self.schedule.add(spec, now_k=self._next_fault_k)
+        event = fault_event(spec, k, self.dt)
+        self.events.append(event)
+        return event
+
+    def metrics(self) -> dict:
+        return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if not self.done:
+            self.status = RunStatus.stopped
+
+    def close(self) -> None:
+        self._stop.set()
+        self._wait_thread()
+
+    def run(self) -> RunResult:
+        return run_to_end(self)
+
+    # -- the loops' side (background thread) ----------------------------------------------
+    def _start(self) -> None:
+        self.status = RunStatus.running
+        self._thread = threading.Thread(target=self._fly, name=f"zenoh-run-{self.spec.name}", daemon=True)
+        self._thread.start()
+
+    def _fly(self) -> None:
+        from service.bus.messages import RunRequest
+
+        request = RunRequest(run_id=uuid.uuid4().hex[:12], dt=self.dt, n_steps=self.n_steps,
+                             initial=initial_state(self.spec), watchdog_s=self.options.watchdog_s)
+        try:
+            self.outcome = self._launch(request)
+        except _Stopped:
+            pass
+        except Exception as exc:  # reported, never a dead thread with the reason gone
+            self.outcome = exc
+        finally:
+            self._rows.put(_DONE)
+
+    def _launch(self, request):
+        from service.bus.embedded import fly_embedded
+        from service.bus.plant_node import FmuFactory
+
+        loops = dict(inner=self._inner, N=self.cfg.N, outer=self._outer, faults_at=self._faults_at,
+                     on_state=self._on_state)
+        if not self.options.connect:
+            return fly_embedded(request, FmuFactory(self.fmu_path, self.mapping),
+                                separate_process=self.options.separate_process,
+                                start_timeout_s=self.options.start_timeout_s, **loops)
+        return self._fly_remote(request, loops)
+
+    def _fly_remote(self, request, loops):
+        from dataclasses import replace
+
+        from service.bus.ctrl_node import ControllerRun, wait_for_plant
+        from service.bus.lockstep import PlantUnavailable
+        from service.bus.session import BusConfig, open_session
+
+        cfg = BusConfig(connect=tuple(self.options.connect), listen=tuple(self.options.listen))
+        with open_session(cfg) as session:
+            name = self.options.plant
+            if not wait_for_plant(session, name, self.options.start_timeout_s):
+                raise PlantUnavailable(f"no plant node {name!r} seen through {', '.join(cfg.connect)} "
+                                       f"within {self.options.start_timeout_s} s")
+            run = ControllerRun(session, request, loops["inner"], loops["N"], outer=loops["outer"], plant=name,
+                                faults_at=loops["faults_at"], on_state=loops["on_state"])
+            try:
+                run.start(self.options.start_timeout_s)
+                outcome = run.run()
+                final = run.wait_plant_final(2.0)
+                return replace(outcome, plant_status=final) if final is not None else outcome
+            finally:
+                run.close()
+
+    def _on_state(self, state: PlantState) -> None:
+        if self._stop.is_set():
+            raise _Stopped()
+        self._state = state
+
+    def _faults_at(self, k: int) -> Faults:
+        with self._lock:
+            self._faults = self.schedule.faults_at(k)
+            self._next_fault_k = k + 1
+        return self._faults
+
+    def _outer(self, k, t, p, v):
+        return self.controller.outer.step(k, p, v)
+
+    def _inner(self, k, q, omega, outer):
+        inner = self.controller.inner.step(k, q, omega, outer)
+        ctrl = compose(outer, inner, k % self.cfg.N == 0)
+        self._rows.put(telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg))
+        return inner
+
+    # -- how it ended -----------------------------------------------------------------------
+    def _wait_thread(self) -> None:
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=10.0)
+
+    def _conclude(self) -> None:
+        if self.status is RunStatus.stopped:
+            return
+        outcome = self.outcome
+        if isinstance(outcome, Exception):
+            self._fail(f"{type(outcome).__name__}: {outcome}")
+        elif outcome is None:
+            self._fail("the co-simulation ended without an outcome")
+        elif outcome.phase.value != "done" or self._k < self.n_steps:
+            self._fail(outcome.reason or f"ended at step {self._k} of {self.n_steps}")
+        else:
+            self.status = RunStatus.finished
+
+    def _fail(self, reason: str) -> None:
+        self.status, self.error = RunStatus.failed, reason
+        self.events.append({"kind": "run_failed", "k": self._k, "t": self._k * self.dt, "params": {"reason": reason}})
+
+
+def fly_zenoh(spec: ScenarioSpec, fmu_path=None, mapping=None, connect=(), listen=(), plant: str = "quadrotor",
+              separate_process: bool = True) -> RunResult:
+    """Fly `spec` to the end with the loops and the plant as Zenoh participants."""
+    options = ZenohOptions(connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process)
+    return ZenohRun(spec, fmu_path=fmu_path, mapping=mapping, options=options).run()
