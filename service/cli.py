@@ -103,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mapping", default=None, help="variable mapping (TOML/JSON) for --fmu")
     run.add_argument("--connect", action="append", default=[], help="zenoh endpoint(s) to connect to")
     run.add_argument("--listen", action="append", default=[], help="zenoh endpoint(s) to listen on")
+    run.add_argument("--plant", default="quadrotor", help="name of the remote plant node (with --connect)")
     run.set_defaults(func=_run)
 
     bench = sub.add_parser("bench", help="benchmarks (median, p99 and ratios against a baseline)")

@@ -35,7 +35,8 @@ def main(args: argparse.Namespace) -> int:
     if args.transport == "zenoh":
         from service.bus.cosim import fly_zenoh
 
-        result = fly_zenoh(spec, fmu_path=args.fmu, mapping=args.mapping, connect=args.connect, listen=args.listen)
+        result = fly_zenoh(spec, fmu_path=args.fmu, mapping=args.mapping, connect=args.connect, listen=args.listen,
+                           plant=args.plant)
     else:
         from service.sim.driver import fly
 
