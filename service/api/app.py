@@ -18,7 +18,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from service.api.engine import EngineFactory, in_process_engine
+from service.api.engine import ENGINES, EngineFactory
 from service.api.errors import Conflict, Invalid, NotFound
 from service.api.parts import Viewer, make_bus, make_viewer, viewer_actions
 from service.api.plants import PlantRegistry
@@ -67,13 +67,13 @@ async def lifespan(app: FastAPI):
         yield
 
 
-def create_app(settings: Settings | None = None, engine_factory: EngineFactory = in_process_engine,
+def create_app(settings: Settings | None = None, engine_factory: EngineFactory | None = None,
                viewer: Viewer | None = None, startup_runs: list[RunCreate] = ()) -> FastAPI:
     settings = settings or Settings()
     app = FastAPI(title="quadftc", summary="Co-simulation of fault-tolerant quadrotor control",
                   lifespan=lifespan, max_body_size=settings.max_body_bytes)
     app.state.settings = settings
-    app.state.engine_factory = engine_factory
+    app.state.engine_factory = engine_factory or ENGINES[settings.engine]
     app.state.viewer = viewer
     app.state.startup_runs = list(startup_runs)
     for router in (runs.router, faults.router, telemetry.router, scenarios.router, system.router):

@@ -73,5 +73,16 @@ def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     return InProcessRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping)
 
 
+def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
+    """The default: the plant node in a process of its own, the loops in this one, over Zenoh on
+    loopback (an FMU is native code: its crash fails the run, not the service)."""
+    from service.bus.cosim import ZenohOptions, ZenohRun
+
+    return ZenohRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping, options=ZenohOptions(separate_process=True))
+
+
+ENGINES: dict[str, EngineFactory] = {"process": process_engine, "inproc": in_process_engine}
+
+
 def status_value(status: Any) -> str:
     return str(getattr(status, "value", status))

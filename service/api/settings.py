@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from typing import Literal
+
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict, TomlConfigSettingsSource
 
@@ -40,6 +42,9 @@ class Settings(BaseSettings):
     viser_port: int | None = Field(8080, ge=0, le=65535, description="port of the 3D view (None: no view)")
     zenoh_listen: list[str] = Field(default_factory=list, description="endpoints of the embedded Zenoh peer")
     zenoh_connect: list[str] = Field(default_factory=list, description="Zenoh endpoints to connect to")
+    engine: Literal["process", "inproc"] = Field(
+        "process", description="process: each run's plant node in its own process over Zenoh; inproc: in a thread"
+    )
     max_live_runs: int = Field(8, ge=1, le=256, description="runs flying at once")
     max_body_bytes: int = Field(1 * MIB, ge=1024, description="largest JSON request body")
     max_upload_bytes: int = Field(64 * MIB, ge=1024, description="largest FMU upload (base64 body)")

@@ -4,9 +4,10 @@ either and get the same telemetry, sample for sample.
 
 The lock-step protocol (service.bus.lockstep) runs in a background thread; each inner step's
 telemetry row is built there (from the plant state as it came over the wire and the control step)
-and handed to `step()` through a queue, so whoever consumes the rows (the service's pacing, a
-batch loop) never blocks the loops. By default the plant node runs in its own process: an FMU is
-native code, and a crash there must fail the run, not the caller.
+and handed to `step()` through a small bounded queue. The bound is what paces the loops: a
+consumer that paces itself (the service's real-time runs) paces the flight, and a fault injected
+"now" lands within a couple of steps of what that consumer has seen. By default the plant node
+runs in its own process: an FMU is native code, and a crash there must fail the run, not the caller.
 """
 
 from __future__ import annotations
@@ -45,7 +46,10 @@ class ZenohOptions:
     plant: str = "quadrotor"
     separate_process: bool = True
     start_timeout_s: float = 30.0
-    watchdog_s: float = 1.0
+    # The plant's watchdog: no command for this long -> its safety policy. Generous by default
+    # because a consumer may hold the loops back (e.g. a slow database batch) in lock-step mode.
+    watchdog_s: float = 5.0
+    queue_rows: int = 2  # rows the loops may run ahead of the consumer
 
 
 class ZenohRun:
@@ -65,7 +69,7 @@ class ZenohRun:
         self.status = RunStatus.created
         self.error: str | None = None
         self.outcome = None
-        self._rows: queue.Queue = queue.Queue()
+        self._rows: queue.Queue = queue.Queue(maxsize=self.options.queue_rows)
         self._lock = threading.Lock()  # the schedule is read by the loops, extended by add_fault
         self._stop = threading.Event()
         self._state: PlantState | None = None
@@ -89,7 +93,7 @@ class ZenohRun:
             return None
         if self._thread is None:
             self._start()
-        item = self._rows.get()
+        item = self._rows.get()  # the loops' thread always ends with _DONE, whatever happens
         if item is _DONE:
             self._conclude()
             return None
@@ -117,6 +121,11 @@ class ZenohRun:
 
     def close(self) -> None:
         self._stop.set()
+        while self._thread is not None and self._thread.is_alive():
+            try:  # drain, so a loops' thread blocked on a full queue sees the stop
+                self._rows.get(timeout=0.05)
+            except queue.Empty:
+                pass
         self._wait_thread()
 
     def run(self) -> RunResult:
@@ -140,7 +149,7 @@ class ZenohRun:
         except Exception as exc:  # reported, never a dead thread with the reason gone
             self.outcome = exc
         finally:
-            self._rows.put(_DONE)
+            self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
 
     def _launch(self, request):
         from service.bus.embedded import fly_embedded
@@ -194,8 +203,14 @@ class ZenohRun:
     def _inner(self, k, q, omega, outer):
         inner = self.controller.inner.step(k, q, omega, outer)
         ctrl = compose(outer, inner, k % self.cfg.N == 0)
-        self._rows.put(telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg))
-        return inner
+        row = telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg)
+        while True:
+            try:
+                self._rows.put(row, timeout=0.1)
+                return inner
+            except queue.Full:
+                if self._stop.is_set():
+                    raise _Stopped() from None
 
     # -- how it ended -----------------------------------------------------------------------
     def _wait_thread(self) -> None:
