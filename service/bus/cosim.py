@@ -50,6 +50,10 @@ class ZenohOptions:
     # because a consumer may hold the loops back (e.g. a slow database batch) in lock-step mode.
     watchdog_s: float = 5.0
     queue_rows: int = 2  # rows the loops may run ahead of the consumer
+    # Real time: the plant keeps the wall clock (x speed) and holds the last command when one is
+    # late (sample-and-hold). Off: lock-step, the flight cannot depend on timing.
+    realtime: bool = False
+    speed: float | None = None
 
 
 class ZenohRun:
@@ -140,8 +144,10 @@ class ZenohRun:
     def _fly(self) -> None:
         from service.bus.messages import RunRequest
 
+        opt = self.options
         request = RunRequest(run_id=uuid.uuid4().hex[:12], dt=self.dt, n_steps=self.n_steps,
-                             initial=initial_state(self.spec), watchdog_s=self.options.watchdog_s)
+                             initial=initial_state(self.spec), watchdog_s=opt.watchdog_s, realtime=opt.realtime,
+                             speed=opt.speed if opt.speed is not None else (1.0 if opt.realtime else None))
         try:
             self.outcome = self._launch(request)
         except _Stopped:

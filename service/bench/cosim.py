@@ -1,0 +1,108 @@
+"""Co-simulation benchmark (issue 4): lock-step speed over Zenoh with the plant node in its own
+process, real-time jitter and missed deadlines, and the Zenoh round trip.
+
+    quadftc bench cosim [--json FILE] [--quick]
+
+The baseline is the in-process driver flying the same scenario in the same process, so every
+figure is also given as a ratio against it (the machine's load moves both alike).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+from service.sim.presets import preset
+
+
+def _wall(fn, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        out.append(time.perf_counter() - t0)
+        if result.status.value != "finished":
+            raise RuntimeError(f"benchmark run did not finish: {result.status.value} {result.error}")
+    return out
+
+
+def lockstep(repeats: int = 3) -> dict:
+    from service.bus.cosim import fly_zenoh
+    from service.plant.build import default_fmu
+    from service.sim.driver import fly
+
+    spec, fmu = preset("paper-fault"), default_fmu()
+    fly(spec, fmu_path=fmu)  # warm: compiled MPC, built FMU
+    inproc = _wall(lambda: fly(spec, fmu_path=fmu), repeats)
+    zenoh = _wall(lambda: fly_zenoh(spec, fmu_path=fmu, separate_process=True), repeats)
+    sim_s = spec.duration_s
+    return {
+        "scenario": spec.name,
+        "sim_s": sim_s,
+        "inproc_wall_s_median": statistics.median(inproc),
+        "zenoh_wall_s_median": statistics.median(zenoh),
+        "inproc_speed_factor": sim_s / statistics.median(inproc),
+        "lockstep_speed_factor": sim_s / statistics.median(zenoh),
+        "zenoh_over_inproc_wall_ratio": statistics.median(zenoh) / statistics.median(inproc),
+        "note": "wall time includes spawning the plant process and loading the FMU",
+    }
+
+
+def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
+    from service.bus.cosim import ZenohOptions, ZenohRun
+    from service.plant.build import default_fmu
+    from service.sim.scenario import ScenarioSpec
+
+    data = preset("paper-nominal").model_dump()
+    data["duration_s"] = duration_s  # the spiral ends at rest at 30 s; longer flights hover there
+    spec = ScenarioSpec.model_validate(data)
+    run = ZenohRun(spec, fmu_path=default_fmu(), options=ZenohOptions(realtime=True, speed=speed))
+    t0 = time.perf_counter()
+    result = run.run()
+    wall = time.perf_counter() - t0
+    if result.status.value != "finished":
+        raise RuntimeError(f"real-time run did not finish: {result.error}")
+    plant = dict(run.outcome.plant_status.stats) if run.outcome.plant_status else {}
+    jitter = dict(plant.get("jitter", {}))
+    period = dict(run.outcome.stats.get("period", {}))
+    return {
+        "sim_s": duration_s,
+        "speed": speed,
+        "wall_s": wall,
+        "realtime_jitter_median_ms": jitter.get("median_us", float("nan")) / 1e3,
+        "realtime_jitter_p99_ms": jitter.get("p99_us", float("nan")) / 1e3,
+        "realtime_jitter_max_ms": jitter.get("max_us", float("nan")) / 1e3,
+        "missed_deadlines": int(plant.get("held_steps", -1)),
+        "late_arrivals": int(plant.get("late_arrivals", -1)),
+        "controller_period_p99_ms": period.get("p99_us", float("nan")) / 1e3,
+        "steps": int(plant.get("steps", 0)),
+    }
+
+
+def rtt(n: int = 2000) -> dict:
+    from service.bus.session import measure_rtt_us, summarize_us
+
+    s = summarize_us(measure_rtt_us(n))
+    return {"zenoh_rtt_median_us": s["median_us"], "zenoh_rtt_p99_us": s["p99_us"], "samples": s["n"]}
+
+
+def run(quick: bool = False) -> dict:
+    lock = lockstep(repeats=1 if quick else 3)
+    rt = realtime(duration_s=5.0 if quick else 60.0)
+    trip = rtt(300 if quick else 2000)
+    return {
+        "lockstep_speed_factor": lock["lockstep_speed_factor"],
+        "realtime_jitter_p99_ms": rt["realtime_jitter_p99_ms"],
+        "missed_deadlines": rt["missed_deadlines"],
+        "zenoh_rtt_median_us": trip["zenoh_rtt_median_us"],
+        "lockstep": lock,
+        "realtime": rt,
+        "rtt": trip,
+    }
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=2))
