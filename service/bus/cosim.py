@@ -21,12 +21,9 @@ import numpy as np
 
 from service.control.controller import compose
 from service.plant.interface import Faults, PlantState
-from service.sim.binding import build_controller, controller_config, make_reference
-from service.sim.driver import RunResult, RunStatus, fault_event, initial_state, run_to_end, telemetry_metrics
-from service.sim.faults import FaultSchedule
+from service.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state
 from service.sim.rows import telemetry_row
 from service.sim.scenario import FaultSpec, ScenarioSpec
-from service.sim.telemetry import Telemetry
 
 _DONE = object()
 
@@ -56,22 +53,13 @@ class ZenohOptions:
     speed: float | None = None
 
 
-class ZenohRun:
+class ZenohRun(RunCore):
     """One run over Zenoh. Same surface as InProcessRun: step(), add_fault(), metrics(), stop()."""
 
     def __init__(self, spec: ScenarioSpec, fmu_path=None, mapping=None, options: ZenohOptions | None = None):
-        self.spec, self.options = spec, options or ZenohOptions()
+        super().__init__(spec)
+        self.options = options or ZenohOptions()
         self.fmu_path, self.mapping = fmu_path, mapping
-        self.cfg = controller_config(spec)
-        self.dt = self.cfg.dt
-        self.n_steps = int(round(spec.duration_s / self.dt))
-        self.reference = make_reference(spec.reference)
-        self.controller = build_controller(self.cfg, self.reference)
-        self.schedule = FaultSchedule(spec.faults, self.dt)
-        self.telemetry = Telemetry(self.n_steps + 1)
-        self.events: list[dict] = [fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())]
-        self.status = RunStatus.created
-        self.error: str | None = None
         self.outcome = None
         self._rows: queue.Queue = queue.Queue(maxsize=self.options.queue_rows)
         self._lock = threading.Lock()  # the schedule is read by the loops, extended by add_fault
@@ -86,10 +74,6 @@ class ZenohRun:
     @property
     def k(self) -> int:
         return self._k
-
-    @property
-    def done(self) -> bool:
-        return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
 
     def step(self) -> np.ndarray | None:
         """The telemetry row of the next step, as soon as the loops produced it (None once done)."""
@@ -115,9 +99,6 @@ class ZenohRun:
         self.events.append(event)
         return event
 
-    def metrics(self) -> dict:
-        return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
-
     def stop(self) -> None:
         self._stop.set()
         if not self.done:
@@ -131,9 +112,6 @@ class ZenohRun:
             except queue.Empty:
                 pass
         self._wait_thread()
-
-    def run(self) -> RunResult:
-        return run_to_end(self)
 
     # -- the loops' side (background thread) ----------------------------------------------
     def _start(self) -> None:
@@ -228,17 +206,14 @@ class ZenohRun:
             return
         outcome = self.outcome
         if isinstance(outcome, Exception):
-            self._fail(f"{type(outcome).__name__}: {outcome}")
+            self.fail(f"{type(outcome).__name__}: {outcome}")
         elif outcome is None:
-            self._fail("the co-simulation ended without an outcome")
+            self.fail("the co-simulation ended without an outcome")
         elif outcome.phase.value != "done" or self._k < self.n_steps:
-            self._fail(outcome.reason or f"ended at step {self._k} of {self.n_steps}")
+            self.fail(outcome.reason or f"ended at step {self._k} of {self.n_steps}")
         else:
             self.status = RunStatus.finished
 
-    def _fail(self, reason: str) -> None:
-        self.status, self.error = RunStatus.failed, reason
-        self.events.append({"kind": "run_failed", "k": self._k, "t": self._k * self.dt, "params": {"reason": reason}})
 
 
 def fly_zenoh(spec: ScenarioSpec, fmu_path=None, mapping=None, connect=(), listen=(), plant: str = "quadrotor",

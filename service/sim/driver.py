@@ -84,10 +84,11 @@ def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=Non
     return FmuPlant(fmu_path, mapping=mapping, dt=dt, initial=initial_state(spec))
 
 
-class InProcessRun:
-    """One run: `step()` advances one inner step Δ; `add_fault()` schedules a fault while it flies."""
+class RunCore:
+    """What every run engine (in-process, Zenoh) holds alike: the controller built from the spec,
+    the fault schedule, the telemetry, the events, the status; and how it fails and scores."""
 
-    def __init__(self, spec: ScenarioSpec, plant=None, fmu_path=None, mapping=None):
+    def __init__(self, spec: ScenarioSpec):
         self.spec = spec
         self.cfg = controller_config(spec)
         self.dt = self.cfg.dt
@@ -95,11 +96,32 @@ class InProcessRun:
         self.reference = make_reference(spec.reference)
         self.controller = build_controller(self.cfg, self.reference)
         self.schedule = FaultSchedule(spec.faults, self.dt)
-        self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
         self.telemetry = Telemetry(self.n_steps + 1)
         self.events: list[dict] = [fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())]
         self.status = RunStatus.created
         self.error: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
+
+    def metrics(self) -> dict:
+        return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
+
+    def fail(self, reason: str) -> None:
+        self.status, self.error = RunStatus.failed, reason
+        self.events.append({"kind": "run_failed", "k": self.k, "t": self.k * self.dt, "params": {"reason": reason}})
+
+    def run(self) -> RunResult:
+        return run_to_end(self)
+
+
+class InProcessRun(RunCore):
+    """One run: `step()` advances one inner step Δ; `add_fault()` schedules a fault while it flies."""
+
+    def __init__(self, spec: ScenarioSpec, plant=None, fmu_path=None, mapping=None):
+        super().__init__(spec)
+        self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
         self._state: PlantState = self.plant.state()
         self._faults_key = _faults_key(Faults())
         self._faults = Faults()
@@ -107,10 +129,6 @@ class InProcessRun:
     @property
     def k(self) -> int:
         return self._state.k
-
-    @property
-    def done(self) -> bool:
-        return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
 
     def add_fault(self, spec: FaultSpec) -> dict:
         """Schedule a fault (now if at_s is None); returns its event record."""
@@ -142,24 +160,15 @@ class InProcessRun:
             self.status = RunStatus.finished
         return row
 
-    def fail(self, reason: str) -> None:
-        self.status, self.error = RunStatus.failed, reason
-        self.events.append({"kind": "run_failed", "k": self.k, "t": self.k * self.dt, "params": {"reason": reason}})
-
     def stop(self) -> None:
         if not self.done:
             self.status = RunStatus.stopped
-
-    def metrics(self) -> dict:
-        return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
 
     def close(self) -> None:
         close = getattr(self.plant, "close", None)
         if close:
             close()
 
-    def run(self) -> RunResult:
-        return run_to_end(self)
 
 
 def fly(spec: ScenarioSpec, fmu_path=None, mapping=None, plant=None) -> RunResult:
