@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 import uuid
 from dataclasses import dataclass
 
@@ -21,7 +22,7 @@ import numpy as np
 
 from service.control.controller import compose
 from service.plant.interface import Faults, PlantState
-from service.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state
+from service.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
 from service.sim.rows import telemetry_row
 from service.sim.scenario import FaultSpec, ScenarioSpec
 
@@ -69,6 +70,7 @@ class ZenohRun(RunCore):
         self._next_fault_k = 0
         self._k = 0
         self._thread: threading.Thread | None = None
+        self._direct = False  # run(): the loops append rows themselves, no consumer thread
 
     # -- the engine surface ---------------------------------------------------------------
     @property
@@ -104,6 +106,22 @@ class ZenohRun(RunCore):
         if not self.done:
             self.status = RunStatus.stopped
 
+    def run(self) -> RunResult:
+        """Fly to the end in the calling thread: rows go straight into the telemetry, without the
+        hand-over to a consumer thread that `step()` needs (one thread wake-up less per step)."""
+        if self._thread is not None:  # already flying through step(): go on that way
+            return run_to_end(self)
+        t0 = time.perf_counter()
+        self._direct = True
+        self.status = RunStatus.running
+        try:
+            self._fly()
+        finally:
+            self.close()
+        self._conclude()
+        return RunResult(self.spec, self.telemetry, self.metrics(), self.status, self.error, self.events,
+                         time.perf_counter() - t0)
+
     def close(self) -> None:
         self._stop.set()
         while self._thread is not None and self._thread.is_alive():
@@ -133,7 +151,8 @@ class ZenohRun(RunCore):
         except Exception as exc:  # reported, never a dead thread with the reason gone
             self.outcome = exc
         finally:
-            self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
+            if not self._direct:
+                self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
 
     def _launch(self, request):
         from service.bus.embedded import fly_embedded
@@ -188,6 +207,10 @@ class ZenohRun(RunCore):
         inner = self.controller.inner.step(k, q, omega, outer)
         ctrl = compose(outer, inner, k % self.cfg.N == 0)
         row = telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg)
+        if self._direct:
+            self.telemetry.append(row)
+            self._k = k + 1
+            return inner
         while True:
             try:
                 self._rows.put(row, timeout=0.1)
