@@ -385,6 +385,10 @@ def _loads(buf, schema: str) -> dict:
         raise
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CodecError(Reject.json, str(exc)) from None
+    except RecursionError:  # nesting deeper than the parser's recursion limit
+        raise CodecError(Reject.json, "JSON nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer literal past Python's digit limit
+        raise CodecError(Reject.json, str(exc)[:200]) from None
     if not isinstance(obj, dict):
         raise CodecError(Reject.json, f"a JSON object expected, got {type(obj).__name__}")
     if obj.get("schema") != schema:
@@ -397,15 +401,27 @@ def _loads(buf, schema: str) -> dict:
 def _int(obj: Mapping, name: str, minimum: int = 0) -> int:
     v = obj.get(name)
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-        raise CodecError(Reject.value, f"{name} must be an integer >= {minimum}, got {v!r}")
+        raise CodecError(Reject.value, f"{name} must be an integer >= {minimum}, got {_short(v)}")
     return v
+
+
+def _float(v) -> float | None:
+    """v as a finite float, or None (bools, non-numbers, NaN/inf, integers past the float range)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
 
 
 def _num(obj: Mapping, name: str, default: float | None = None) -> float:
     v = obj.get(name, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise CodecError(Reject.value, f"{name} must be a finite number, got {v!r}")
-    return float(v)
+    x = _float(v)
+    if x is None:
+        raise CodecError(Reject.value, f"{name} must be a finite number, got {_short(v)}")
+    return x
 
 
 def _vec(obj: Mapping, name: str, n: int, default=None) -> np.ndarray:
@@ -413,24 +429,30 @@ def _vec(obj: Mapping, name: str, n: int, default=None) -> np.ndarray:
     if not isinstance(v, (list, tuple)) or len(v) != n or not all(
         isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
     ):
-        raise CodecError(Reject.value, f"{name} must be a list of {n} numbers, got {v!r}")
-    arr = np.array(v, dtype=float)
-    if not np.isfinite(arr).all():
-        raise CodecError(Reject.non_finite, f"{name} = {v!r}")
-    return arr
+        raise CodecError(Reject.value, f"{name} must be a list of {n} numbers, got {_short(v)}")
+    values = [_float(x) for x in v]
+    if None in values:
+        raise CodecError(Reject.non_finite, f"{name} = {_short(v)}")
+    return np.array(values, dtype=float)
+
+
+def _short(v) -> str:
+    """repr(v), cut: a reject's detail must stay small whatever a sender put in the field."""
+    text = repr(v)
+    return text if len(text) <= 200 else text[:200] + "..."
 
 
 def _str(obj: Mapping, name: str) -> str:
     v = obj.get(name)
     if not isinstance(v, str) or not v:
-        raise CodecError(Reject.value, f"{name} must be a non-empty string, got {v!r}")
+        raise CodecError(Reject.value, f"{name} must be a non-empty string, got {_short(v)}")
     return v
 
 
 def _map(obj: Mapping, name: str) -> dict:
     v = obj.get(name, {})
     if not isinstance(v, dict):
-        raise CodecError(Reject.value, f"{name} must be a JSON object, got {v!r}")
+        raise CodecError(Reject.value, f"{name} must be a JSON object, got {_short(v)}")
     return v
 
 
@@ -452,7 +474,7 @@ _FAULT_FIELDS = {"effectiveness", "bias", "sigma_T", "sigma_tau", "sigma_T0", "s
 
 def faults_from_json(obj: Mapping) -> Faults:
     if not isinstance(obj, dict):
-        raise CodecError(Reject.value, f"faults must be a JSON object, got {obj!r}")
+        raise CodecError(Reject.value, f"faults must be a JSON object, got {_short(obj)}")
     unknown = set(obj) - _FAULT_FIELDS
     if unknown:
         raise CodecError(Reject.value, f"unknown fault fields {sorted(unknown)}")
@@ -474,6 +496,8 @@ def _fault_obj(c: FaultCommand) -> dict:
 
 
 def _fault_from(obj: Mapping) -> FaultCommand:
+    if not isinstance(obj, dict):
+        raise CodecError(Reject.value, f"a fault command must be a JSON object, got {_short(obj)}")
     return FaultCommand(at_k=_int(obj, "at_k"), faults=faults_from_json(obj.get("faults", {})))
 
 
@@ -505,7 +529,7 @@ def decode_status(buf) -> Status:
     obj = _loads(buf, "quadftc.status")
     try:
         phase = Phase(obj.get("phase"))
-    except ValueError:
+    except (ValueError, TypeError):
         raise CodecError(Reject.value, f"phase {obj.get('phase')!r}") from None
     return Status(k=_int(obj, "k"), t=_num(obj, "t"), source=_str(obj, "source"), phase=phase,
                   stats=_map(obj, "stats"), rejects=_map(obj, "rejects"))
@@ -527,12 +551,12 @@ def decode_run_request(buf) -> RunRequest:
     init = _map(obj, "initial")
     faults = obj.get("faults", [])
     if not isinstance(faults, list):
-        raise CodecError(Reject.value, f"faults must be a list, got {faults!r}")
+        raise CodecError(Reject.value, f"faults must be a list, got {_short(faults)}")
     speed = obj.get("speed")
     status_every = _int(obj, "status_every", 1) if "status_every" in obj else 50
     realtime = obj.get("realtime", False)
     if not isinstance(realtime, bool):
-        raise CodecError(Reject.value, f"realtime must be true or false, got {realtime!r}")
+        raise CodecError(Reject.value, f"realtime must be true or false, got {_short(realtime)}")
     try:
         return RunRequest(
             run_id=_str(obj, "run_id"), dt=_num(obj, "dt"), n_steps=_int(obj, "n_steps", 1),
@@ -557,7 +581,7 @@ def decode_run_reply(buf) -> RunReply:
     obj = _loads(buf, "quadftc.run-reply")
     accepted = obj.get("accepted")
     if not isinstance(accepted, bool):
-        raise CodecError(Reject.value, f"accepted must be true or false, got {accepted!r}")
+        raise CodecError(Reject.value, f"accepted must be true or false, got {_short(accepted)}")
     reason = obj.get("reason", "")
     return RunReply(run_id=_str(obj, "run_id"), accepted=accepted, plant=_str(obj, "plant"),
                     reason=reason if isinstance(reason, str) else str(reason))
