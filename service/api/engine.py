@@ -61,6 +61,8 @@ class PlantRef:
     id: str
     fmu_path: Path | None = None
     mapping: Path | None = None
+    remote: str | None = None  # name of a remote plant node (fmu_path unused)
+    session: Any = None  # the service's Zenoh session that sees the remote node
 
 
 EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]
@@ -70,6 +72,8 @@ def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     """The in-process driver (controller and FMU in the calling thread)."""
     from service.sim.driver import InProcessRun
 
+    if plant.remote is not None:
+        raise ValueError("a remote plant node flies only with the process engine (QUADFTC_ENGINE=process)")
     return InProcessRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping)
 
 
@@ -78,7 +82,11 @@ def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     loopback (an FMU is native code: its crash fails the run, not the service)."""
     from service.bus.cosim import ZenohOptions, ZenohRun
 
-    return ZenohRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping, options=ZenohOptions(separate_process=True))
+    if plant.remote is not None:
+        options = ZenohOptions(plant=plant.remote, session=plant.session)
+    else:
+        options = ZenohOptions(separate_process=True)
+    return ZenohRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping, options=options)
 
 
 ENGINES: dict[str, EngineFactory] = {"process": process_engine, "inproc": in_process_engine}

@@ -59,5 +59,8 @@ def viewer_actions(manager):
 
 
 def make_bus(settings: Settings):
-    """The embedded Zenoh peer on settings.zenoh_listen / zenoh_connect (another issue; None until it lands)."""
-    return None
+    """The embedded Zenoh peer on settings.zenoh_listen / zenoh_connect, following remote plant nodes."""
+    from service.bus.directory import PlantDirectory
+    from service.bus.session import BusConfig
+
+    return PlantDirectory(BusConfig(listen=tuple(settings.zenoh_listen), connect=tuple(settings.zenoh_connect)))

@@ -27,6 +27,7 @@ from pathlib import Path, PurePosixPath
 from service.api.engine import PlantRef
 from service.api.errors import Conflict, Invalid, NotFound
 from service.api.schemas import BUILTIN_PLANT, PlantCreate
+from service.bus.directory import REMOTE_PREFIX
 from service.api.settings import Settings
 from service.store import Store
 
@@ -140,12 +141,17 @@ class PlantRegistry:
 
     def list(self) -> list[dict]:
         uploaded = [{**r, "kind": "uploaded"} for r in self.store.list_plants()]
-        remote = list(getattr(self.bus, "plants", lambda: [])())  # remote plant nodes (Zenoh issue)
-        return [BUILTIN, *uploaded, *remote]
+        return [BUILTIN, *uploaded, *self._remote()]
+
+    def _remote(self) -> list[dict]:
+        return list(getattr(self.bus, "plants", lambda: [])())  # plant nodes seen over Zenoh
 
     def get(self, plant_id: str) -> dict:
         if plant_id == BUILTIN_PLANT:
             return BUILTIN
+        for remote in self._remote():
+            if remote["id"] == plant_id:
+                return remote
         record = self.store.get_plant(plant_id)
         if record is None:
             raise NotFound(f"unknown plant {plant_id!r}")
@@ -179,6 +185,11 @@ class PlantRegistry:
         """What an engine needs to fly `plant_id` (Invalid: a create request naming an unknown plant)."""
         if plant_id == BUILTIN_PLANT:
             return PlantRef(BUILTIN_PLANT)
+        if plant_id.startswith(REMOTE_PREFIX):
+            name = plant_id[len(REMOTE_PREFIX):]
+            if self.bus is None or not self.bus.has(name):
+                raise Invalid(f"no remote plant node {name!r} is announced (see GET /api/plants)")
+            return PlantRef(plant_id, remote=name, session=self.bus.session)
         record = self.store.get_plant(plant_id)
         if record is None:
             raise Invalid(f"unknown plant {plant_id!r} (see GET /api/plants)")

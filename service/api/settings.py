@@ -40,7 +40,11 @@ class Settings(BaseSettings):
     )
     token: SecretStr | None = Field(None, description="bearer token required by every state-changing endpoint")
     viser_port: int | None = Field(8080, ge=0, le=65535, description="port of the 3D view (None: no view)")
-    zenoh_listen: list[str] = Field(default_factory=list, description="endpoints of the embedded Zenoh peer")
+    zenoh_listen: list[str] = Field(
+        default_factory=lambda: ["tcp/127.0.0.1:7447"],
+        description="endpoints of the embedded Zenoh peer (remote plant nodes connect here; a taken port "
+        "falls back to a free loopback one)",
+    )
     zenoh_connect: list[str] = Field(default_factory=list, description="Zenoh endpoints to connect to")
     engine: Literal["process", "inproc"] = Field(
         "process", description="process: each run's plant node in its own process over Zenoh; inproc: in a thread"

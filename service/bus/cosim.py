@@ -52,6 +52,7 @@ class ZenohOptions:
     # late (sample-and-hold). Off: lock-step, the flight cannot depend on timing.
     realtime: bool = False
     speed: float | None = None
+    session: object = None  # an open zenoh.Session to fly a remote plant through (not closed here)
 
 
 class ZenohRun(RunCore):
@@ -160,6 +161,8 @@ class ZenohRun(RunCore):
 
         loops = dict(inner=self._inner, N=self.cfg.N, outer=self._outer, faults_at=self._faults_at,
                      on_state=self._on_state)
+        if self.options.session is not None:
+            return self._fly_on(self.options.session, request, loops)
         if not self.options.connect:
             return fly_embedded(request, FmuFactory(self.fmu_path, self.mapping),
                                 separate_process=self.options.separate_process,
@@ -167,27 +170,30 @@ class ZenohRun(RunCore):
         return self._fly_remote(request, loops)
 
     def _fly_remote(self, request, loops):
-        from dataclasses import replace
-
-        from service.bus.ctrl_node import ControllerRun, wait_for_plant
-        from service.bus.lockstep import PlantUnavailable
         from service.bus.session import BusConfig, open_session
 
         cfg = BusConfig(connect=tuple(self.options.connect), listen=tuple(self.options.listen))
         with open_session(cfg) as session:
-            name = self.options.plant
-            if not wait_for_plant(session, name, self.options.start_timeout_s):
-                raise PlantUnavailable(f"no plant node {name!r} seen through {', '.join(cfg.connect)} "
-                                       f"within {self.options.start_timeout_s} s")
-            run = ControllerRun(session, request, loops["inner"], loops["N"], outer=loops["outer"], plant=name,
-                                faults_at=loops["faults_at"], on_state=loops["on_state"])
-            try:
-                run.start(self.options.start_timeout_s)
-                outcome = run.run()
-                final = run.wait_plant_final(2.0)
-                return replace(outcome, plant_status=final) if final is not None else outcome
-            finally:
-                run.close()
+            return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
+
+    def _fly_on(self, session, request, loops, where: str = "the service's Zenoh session"):
+        from dataclasses import replace
+
+        from service.bus.ctrl_node import ControllerRun, wait_for_plant
+        from service.bus.lockstep import PlantUnavailable
+
+        name = self.options.plant
+        if not wait_for_plant(session, name, self.options.start_timeout_s):
+            raise PlantUnavailable(f"no plant node {name!r} seen through {where} within {self.options.start_timeout_s} s")
+        run = ControllerRun(session, request, loops["inner"], loops["N"], outer=loops["outer"], plant=name,
+                            faults_at=loops["faults_at"], on_state=loops["on_state"])
+        try:
+            run.start(self.options.start_timeout_s)
+            outcome = run.run()
+            final = run.wait_plant_final(2.0)
+            return replace(outcome, plant_status=final) if final is not None else outcome
+        finally:
+            run.close()
 
     def _on_state(self, state: PlantState) -> None:
         if self._stop.is_set():
