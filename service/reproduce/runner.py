@@ -8,8 +8,10 @@ when it can be imported; otherwise the report says that the in-process driver fl
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
+import inspect
 import os
 import sys
 import traceback
@@ -58,12 +60,19 @@ def resolve_transport(requested: str) -> Transport:
         return Transport("inproc", requested,
                          f"Zenoh lock-step transport unavailable: {why}; the runs were flown by the in-process "
                          "driver (service.sim.driver.fly), which the lock-step path reproduces bit for bit")
-    return Transport("zenoh", requested, f"Zenoh lock-step co-simulation ({ZENOH_MODULE}.fly_zenoh)")
+    return Transport("zenoh", requested, f"Zenoh lock-step co-simulation ({ZENOH_MODULE}.fly_zenoh): the loops "
+                     "and the plant node as Zenoh peers on loopback, the plant node in a thread of each worker "
+                     "process (the worker already is a process of its own)")
 
 
 def _fly_function(transport: str):
     if transport == "zenoh":
-        return importlib.import_module(ZENOH_MODULE).fly_zenoh
+        fly_zenoh = importlib.import_module(ZENOH_MODULE).fly_zenoh
+        if "separate_process" in inspect.signature(fly_zenoh).parameters:
+            # CHOICE: no extra plant process per flight (it doubles a flight's wall time); the
+            # messages still take the lock-step path, and the worker isolates the FMU already.
+            return functools.partial(fly_zenoh, separate_process=False)
+        return fly_zenoh
     from service.sim.driver import fly
 
     return fly

@@ -155,3 +155,19 @@ def test_readme_section_is_replaced_between_the_markers_only(tmp_path):
     text = readme.read_text()
     assert text.startswith("# title\n\nkeep me\n") and text.count(README_START) == 1
     assert "second" in text and "first" not in text
+
+
+def test_zenoh_transport_flies_the_same_numbers_as_inproc(quadrotor_fmu):
+    pytest.importorskip(runner.ZENOH_MODULE)
+    from service.reproduce.studies import Run, variant
+
+    spec = variant(preset("paper-fault"), "short-fault", faults=paper_fault_events(at_s=1.0))
+    spec = spec.model_copy(update={"duration_s": 3.0})
+    run = Run("short-fault", spec)
+    over_zenoh = runner.fly_one(run, "zenoh", str(quadrotor_fmu))
+    inproc = runner.fly_one(run, "inproc", str(quadrotor_fmu))
+    assert over_zenoh.status == inproc.status == "finished"
+    timing = {"mpc_solve_ms_median", "mpc_solve_ms_p99"}  # wall clock, differs between any two flights
+    assert {k: v for k, v in over_zenoh.metrics.items() if k not in timing} == \
+        {k: v for k, v in inproc.metrics.items() if k not in timing}
+    assert over_zenoh.extra == inproc.extra
