@@ -21,12 +21,33 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.control.controller import compose
+from service.control.mpc import MPCStats
 from service.plant.interface import Faults, PlantState
 from service.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
 from service.sim.rows import telemetry_row
 from service.sim.scenario import FaultSpec, ScenarioSpec
 
 _DONE = object()
+
+
+@dataclass(frozen=True)
+class _WireOuter:
+    """A bus OuterSample seen as the control loop's own outer sample, for compose() and the row."""
+
+    pd: np.ndarray
+    e_p: np.ndarray
+    s_p: np.ndarray
+    sigma_p: float
+    sigma_p0: np.ndarray
+    stats: MPCStats
+
+
+def _wire_outer(o, reference) -> _WireOuter:
+    st = o.stats
+    stats = MPCStats(success=st.success, iterations=st.iterations, solve_ms=st.solve_ms, fallback_used=st.fallback,
+                     relaxed=st.relaxed, cost=st.cost, retried=st.retried)
+    pd = reference.eval(o.t)[0]
+    return _WireOuter(pd=pd, e_p=np.full(3, np.nan), s_p=o.s_p, sigma_p=o.sigma_p, sigma_p0=o.sigma_p0, stats=stats)
 
 
 class _Stopped(Exception):
@@ -53,6 +74,10 @@ class ZenohOptions:
     realtime: bool = False
     speed: float | None = None
     session: object = None  # an open zenoh.Session to fly a remote plant through (not closed here)
+    # The outer loop as a participant of its own (Fig. 2): it follows the plant state every N-th
+    # sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
+    # False: the outer loop runs inline in the controller's loop (one hop less per outer step).
+    outer_participant: bool = True
 
 
 class ZenohRun(RunCore):
@@ -159,14 +184,15 @@ class ZenohRun(RunCore):
         from service.bus.embedded import fly_embedded
         from service.bus.plant_node import FmuFactory
 
-        loops = dict(inner=self._inner, N=self.cfg.N, outer=self._outer, faults_at=self._faults_at,
-                     on_state=self._on_state)
+        split = self.options.outer_participant
+        loops = dict(inner=self._inner, N=self.cfg.N, outer=None if split else self._outer,
+                     outer_participant=self._outer if split else None, faults_at=self._faults_at,
+                     on_state=self._on_state, start_timeout_s=self.options.start_timeout_s)
         if self.options.session is not None:
             return self._fly_on(self.options.session, request, loops)
         if not self.options.connect:
             return fly_embedded(request, FmuFactory(self.fmu_path, self.mapping),
-                                separate_process=self.options.separate_process,
-                                start_timeout_s=self.options.start_timeout_s, **loops)
+                                separate_process=self.options.separate_process, **loops)
         return self._fly_remote(request, loops)
 
     def _fly_remote(self, request, loops):
@@ -177,23 +203,14 @@ class ZenohRun(RunCore):
             return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
 
     def _fly_on(self, session, request, loops, where: str = "the service's Zenoh session"):
-        from dataclasses import replace
-
-        from service.bus.ctrl_node import ControllerRun, wait_for_plant
+        from service.bus.ctrl_node import wait_for_plant
+        from service.bus.embedded import fly_on_session
         from service.bus.lockstep import PlantUnavailable
 
         name = self.options.plant
         if not wait_for_plant(session, name, self.options.start_timeout_s):
             raise PlantUnavailable(f"no plant node {name!r} seen through {where} within {self.options.start_timeout_s} s")
-        run = ControllerRun(session, request, loops["inner"], loops["N"], outer=loops["outer"], plant=name,
-                            faults_at=loops["faults_at"], on_state=loops["on_state"])
-        try:
-            run.start(self.options.start_timeout_s)
-            outcome = run.run()
-            final = run.wait_plant_final(2.0)
-            return replace(outcome, plant_status=final) if final is not None else outcome
-        finally:
-            run.close()
+        return fly_on_session(session, request, plant=name, **loops)
 
     def _on_state(self, state: PlantState) -> None:
         if self._stop.is_set():
@@ -211,6 +228,8 @@ class ZenohRun(RunCore):
 
     def _inner(self, k, q, omega, outer):
         inner = self.controller.inner.step(k, q, omega, outer)
+        if not hasattr(outer, "pd"):  # the outer sample came over the wire: what telemetry needs of it
+            outer = _wire_outer(outer, self.reference)
         ctrl = compose(outer, inner, k % self.cfg.N == 0)
         row = telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg)
         if self._direct:

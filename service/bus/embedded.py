@@ -17,7 +17,7 @@ import threading
 from dataclasses import replace
 from typing import Callable
 
-from service.bus.ctrl_node import ControllerRun, RunOutcome, wait_for_plant
+from service.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
 from service.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
 from service.bus.messages import RunRequest
 from service.bus.plant_node import PlantNode, serve_plant
@@ -27,9 +27,12 @@ from service.plant.interface import PlantState
 
 def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: int, outer: OuterFn | None = None,
                  faults_at: FaultsAt | None = None, on_state: Callable[[PlantState], None] | None = None,
-                 separate_process: bool = False, start_timeout_s: float = 30.0) -> RunOutcome:
+                 separate_process: bool = False, start_timeout_s: float = 30.0,
+                 outer_participant: OuterFn | None = None) -> RunOutcome:
     """Fly one run over Zenoh on loopback and return the controller's outcome (its
-    plant_status is the plant's final status when it arrived in time)."""
+    plant_status is the plant's final status when it arrived in time). With `outer_participant`
+    (and outer None) the outer loop is a participant of its own (an OuterNode on this session)
+    that follows the plant state and publishes the outer samples the inner loop waits for."""
     endpoint = loopback_endpoint()
     name = f"embedded-{request.run_id}"
     with open_session(BusConfig(listen=(endpoint,))) as session:
@@ -48,17 +51,9 @@ def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: 
             if not wait_for_plant(session, name, start_timeout_s, also=ready):
                 raise PlantUnavailable(f"the embedded plant node did not come up within {start_timeout_s} s"
                                        + (f" (exit code {child.exitcode})" if child is not None else ""))
-            run = ControllerRun(session, request, inner, N, outer=outer, plant=name, faults_at=faults_at,
-                                on_state=on_state)
-            try:
-                run.start(start_timeout_s)
-                outcome = run.run()
-                final = run.wait_plant_final(2.0)
-                if final is not None:
-                    outcome = replace(outcome, plant_status=final)
-            finally:
-                run.close()
-            return outcome
+            return fly_on_session(session, request, inner, N, outer=outer, plant=name, faults_at=faults_at,
+                                  on_state=on_state, start_timeout_s=start_timeout_s,
+                                  outer_participant=outer_participant)
         finally:
             if node is not None:
                 node.close()
@@ -68,3 +63,30 @@ def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: 
                 if child.is_alive():
                     child.kill()
                     child.join()
+
+
+def fly_on_session(session, request: RunRequest, inner: InnerFn, N: int, outer: OuterFn | None, plant: str,
+                   faults_at: FaultsAt | None = None, on_state: Callable[[PlantState], None] | None = None,
+                   start_timeout_s: float = 30.0, outer_participant: OuterFn | None = None) -> RunOutcome:
+    """Fly one run on an open session against the plant node `plant` (already seen): the
+    controller (and, with `outer_participant`, an outer-loop participant beside it)."""
+    node = thread = None
+    if outer_participant is not None:
+        if outer is not None:
+            raise ValueError("give the outer loop inline (outer) or as a participant (outer_participant), not both")
+        node = OuterNode(session, request.run_id, request.n_steps, outer_participant, N, plant=plant)
+        thread = threading.Thread(target=node.run, name=f"quadftc-outer-{request.run_id}", daemon=True)
+    run = ControllerRun(session, request, inner, N, outer=outer, plant=plant, faults_at=faults_at, on_state=on_state)
+    try:
+        if thread is not None:
+            thread.start()
+        run.start(start_timeout_s)
+        outcome = run.run()
+        final = run.wait_plant_final(2.0)
+        return replace(outcome, plant_status=final) if final is not None else outcome
+    finally:
+        run.close()
+        if node is not None:
+            node.stop()
+            thread.join(5.0)
+            node.close()
