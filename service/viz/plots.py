@@ -13,7 +13,7 @@ import numpy as np
 from service.sim.telemetry import INDEX
 from service.viz.geometry import decimate_index
 
-MAX_POINTS = 600
+MAX_POINTS = 400  # a chart in the GUI panel is ~250 px wide
 _AXIS_COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 
 

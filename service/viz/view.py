@@ -69,7 +69,7 @@ class FlightView:
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, actions: ViewerActions | None = None,
-                 fps: float = 25.0, plot_hz: float = 4.0, presets: list[str] | None = None,
+                 fps: float = 25.0, plot_hz: float = 2.0, presets: list[str] | None = None,
                  params: QuadrotorParams | None = None, magnify: float = 3.0, max_runs: int = 8,
                  start: bool = True, label: str = "quadftc"):
         if not 1.0 <= fps <= 60.0:
@@ -110,6 +110,7 @@ class FlightView:
         self._drawn_status = ""
         self._replay_t: float | None = None  # None: live (show the latest row)
         self._last_plot = 0.0
+        self._plotted_n = -1  # rows the charts show
         self._last_text = 0.0
         self._follow_offset: dict[int, np.ndarray] = {}
         self._seen_n, self._seen_at, self._last_poll = 0, 0.0, 0.0
@@ -506,10 +507,10 @@ class FlightView:
         if version != self._drawn_version or status != self._drawn_status or now - self._last_text > 0.2:
             self._update_text(buf, rows, target, events, status, k_now)
             self._drawn_version, self._drawn_status, self._last_text = version, status, now
-        if now - self._last_plot >= 1.0 / self.plot_hz:
-            for chart in plots.CHARTS:
+        if target != self._plotted_n and now - self._last_plot >= 1.0 / self.plot_hz:
+            for chart in plots.CHARTS:  # whole charts are re-sent: only when rows were added (or replayed)
                 self.gui_plots[chart.key].data = plots.chart_data(chart, rows[:target])
-            self._last_plot = now
+            self._last_plot, self._plotted_n = now, target
 
     def _infer_status(self, buf: RunBuffer, rows: np.ndarray, events: list[dict], now: float) -> str:
         """A run's end when the service does not call on_run_ended: a run_failed event, all n_steps
@@ -541,7 +542,7 @@ class FlightView:
         self._drawn_n, self._drawn_version, self._drawn_status = 0, -1, ""
         self._replay_t = None
         self.gui_play.value = False
-        self._last_plot = 0.0
+        self._last_plot, self._plotted_n = 0.0, -1
         self._seen_n, self._seen_at = 0, time.perf_counter()
         if buf is not None and buf.reference is not None and len(buf.reference) >= 2:
             self.reference = add_reference(self.server.scene, buf.reference)
@@ -605,9 +606,9 @@ class FlightView:
                 norm = float(np.linalg.norm(offset))
                 offset = offset / norm * FOLLOW_DISTANCE_M if norm > 1e-6 else np.array([6.0, -8.0, 5.0])
                 self._follow_offset[cid] = offset
-            with client.atomic():
-                cam.look_at = p
+            with client.atomic():  # position first: viser shifts look_at along with a new position
                 cam.position = p + offset
+                cam.look_at = p
 
     def _update_text(self, buf: RunBuffer, rows: np.ndarray, target: int, events: list[dict], status: str,
                      k_now: int) -> None:

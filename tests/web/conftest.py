@@ -100,9 +100,11 @@ def service(tmp_path_factory):
     plugged in as its viewer, exactly as the lifespan runs it."""
     from service.api.server import make_server
     from service.api.settings import Settings
+    from service.plant.build import default_fmu
     from service.viz.service_actions import RunManagerActions
     from service.viz.view import FlightView
 
+    default_fmu()  # the built-in plant's build (cached): compiling it is no part of a run's start-up
     view = FlightView(host="127.0.0.1", port=0, start=False)  # the lifespan starts and stops it
     settings = Settings(data_dir=tmp_path_factory.mktemp("data"), host="127.0.0.1", port=0, viser_port=None)
     server = make_server(settings, viewer=view)

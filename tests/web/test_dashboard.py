@@ -18,6 +18,8 @@ from service.sim.telemetry import COLUMNS, span
 from service.viz.geometry import rotor_colour
 from tests.web.helpers import wait_for
 
+expect = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extra)").expect
+
 SPEED = 3.0  # realtime x3: the 30 s paper run takes 10 s of wall time, time enough to inject a fault
 
 
@@ -41,7 +43,7 @@ def dashboard_run(service, browser, tmp_path_factory):
         page.select_option("#mode", "realtime")
         page.fill("#speed", str(SPEED))
         page.click("#start-btn")
-        page.wait_for_function("document.querySelector('#run-status').textContent === 'running'", timeout=15_000)
+        page.wait_for_function("document.querySelector('#run-status').textContent === 'running'", timeout=30_000)
         run_id = page.inner_text("#run-id")
         page.wait_for_function("document.querySelector('#stream-state').textContent === 'stream: live'",
                                timeout=10_000)
@@ -69,6 +71,10 @@ def dashboard_run(service, browser, tmp_path_factory):
             "events_text": page.inner_text("#events"), "series_n": page.evaluate("state.series.n"),
             "metrics_text": page.inner_text("#metrics"), "log": log, "dir": out,
         }
+    except Exception:  # keep what the page showed and said; pytest prints the captured output
+        page.screenshot(path=str(out / "failure.png"), full_page=True)
+        print("browser console:", *log, sep="\n  ")
+        raise
     finally:
         context.close()
     return result
@@ -150,7 +156,9 @@ def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page
     before = {r["id"] for r in manager.list()}
     # dispatch the click: a pointer click first waits for the page to be "stable", which the software
     # WebGL renderer of a headless chromium on two shared cores makes take 5-15 s
-    page.get_by_role("button", name="Start run").dispatch_event("click")  # paper-fault, realtime x1 (defaults)
+    start = page.get_by_role("button", name="Start run")
+    expect(start).to_be_enabled(timeout=15_000)  # the service's actions are plugged in
+    start.dispatch_event("click")  # paper-fault, realtime x1 (the GUI's defaults)
     new = wait_for(lambda: {r["id"] for r in manager.list()} - before, 10, "a new run", page=page).pop()
     try:
         wait_for(lambda: view.selected == new and view.run_buffer(new).n > 25, 10, "the view to show it", page=page)
@@ -166,8 +174,14 @@ def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page
         wait_for(lambda: view.node(f"/run/events/{idx}") is not None, 5, "its marker", page=page)
         wait_for(lambda: tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0), 5, "rotor 1 purple",
                  page=page)
-        # the GUI's event list (a markdown table; the scene's own label may be culled by the camera)
-        page.locator("td", has_text="rotor 1 bias +1.00 N").first.wait_for(timeout=15_000)
+        assert "| rotor_bias | rotor 1 bias +1.00 N |" in view.gui_events.content  # the GUI's event list
+        # ... as the browser shows it (a markdown table; the scene's own label may be culled by the camera)
+        try:
+            page.locator("td", has_text="rotor 1 bias +1.00 N").first.wait_for(timeout=15_000)
+        except Exception:  # what the browser did show, next to what the server sent
+            print("browser table cells:", page.locator("td").all_inner_texts(), "\nserver:", view.gui_events.content)
+            page.screenshot(path=str(artifacts / "failure.png"))
+            raise
         page.wait_for_timeout(500)
         page.screenshot(path=str(artifacts / "viser-gui-injected.png"))
     finally:

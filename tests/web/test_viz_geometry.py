@@ -19,7 +19,7 @@ from service.viz.geometry import (
     rotor_spin_signs,
     thrust_direction,
 )
-from service.viz.plots import CHARTS, chart_data
+from service.viz.plots import CHARTS, MAX_POINTS, chart_data
 
 angles = arrays(np.float64, st.integers(1, 8).map(lambda n: (n, 3)),
                 elements=st.floats(-3.0, 3.0, allow_nan=False))
@@ -128,7 +128,7 @@ def test_chart_data_decimates_fills_nan_and_counts_fallbacks():
     rows[10:, INDEX["sigma_p_hat"]] = 2.618
     charts = {c.key: c for c in CHARTS}
     t, hat, true = chart_data(charts["sigma_p"], rows)
-    assert len(t) <= 601 and t[-1] == pytest.approx(30.0)
+    assert len(t) <= MAX_POINTS + 1 and t[-1] == pytest.approx(30.0)
     assert np.all(np.isfinite(hat)) and hat[0] == 2.618  # leading NaN filled backwards
     assert np.all(true == 0.0)  # an all-NaN series is drawn as zeros, not a broken scale
     t, _solve_ms, fallbacks = chart_data(charts["mpc"], rows)
