@@ -39,6 +39,10 @@ class ViewerActions(Protocol):
         ...
 
 
+# Optional: a true `read_only` attribute disables the GUI's start and fault buttons (e.g. when the
+# service requires a token: viser itself has no authentication).
+
+
 class ViewerEventSource(Protocol):
     """Optional extra: if the actions object also has `events(run_id)`, a run picked for replay
     that this view did not watch live gets its fault markers too."""

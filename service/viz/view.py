@@ -138,8 +138,9 @@ class FlightView:
     def actions(self, actions: ViewerActions | None) -> None:
         """Plug in (or remove) the service's actions; the GUI's action buttons follow."""
         self._actions = actions
+        read_only = actions is None or bool(getattr(actions, "read_only", False))
         for button in self._action_buttons:
-            button.disabled = actions is None
+            button.disabled = read_only
 
     # ------------------------------------------------------------------ service hooks (any thread)
     @property

@@ -237,3 +237,24 @@ def test_gui_actions_call_the_service_and_replay_loads_a_stored_run(view, flight
     assert actions.calls[-1] == ("inject_fault", "live",
                                  {"kind": "rotor_loe", "rotor": 3, "effectiveness": 0.4, "at_s": None})
     assert view.run_buffer("live").snapshot()[1][-1]["kind"] == "rotor_loe"
+
+
+def test_a_token_protected_service_gets_a_read_only_view(view):
+    """viser has no authentication: with a token configured its GUI must not change anything."""
+    from service.viz.service_actions import RunManagerActions
+
+    class Manager:
+        settings = SimpleNamespace(auth_enabled=True)
+
+        def create(self, request):  # pragma: no cover - must not be reached
+            raise AssertionError("a run was started without the token")
+
+    actions = RunManagerActions(Manager())
+    view.actions = actions
+    assert view.gui_start.disabled and view.gui_loss.disabled and view.gui_clear.disabled
+    with pytest.raises(PermissionError, match="token"):
+        actions.start_run("paper-fault")
+    with pytest.raises(PermissionError, match="token"):
+        actions.inject_fault("r", {"kind": "clear"})
+    view.actions = RunManagerActions(SimpleNamespace(settings=SimpleNamespace(auth_enabled=False)))
+    assert not view.gui_start.disabled
