@@ -4,6 +4,7 @@ live stream of all three (WebSocket or server-sent events)."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import io
 import json
 import math
@@ -137,20 +138,24 @@ async def stream(websocket: WebSocket, run_id: str, every: Every = 1) -> None:
     await websocket.accept()
     client_gone = asyncio.ensure_future(_until_disconnect(websocket))
     messages = _messages(state.hub, state.manager, run_id, every)
+    following = None
     try:
         while True:
             following = asyncio.ensure_future(anext(messages, None))
             done, _ = await asyncio.wait({following, client_gone}, return_when=asyncio.FIRST_COMPLETED)
             if client_gone in done:
-                following.cancel()
                 return
-            message = following.result()
+            message, following = following.result(), None
             if message is None:
                 break
             await websocket.send_text(json.dumps(message, allow_nan=False))
         await websocket.close()
     finally:
         client_gone.cancel()
+        if following is not None:  # the generator is still running in it: end that before aclose()
+            following.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await following
         await messages.aclose()
 
 
