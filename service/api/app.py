@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import re
 from contextlib import AsyncExitStack, asynccontextmanager
 
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.api.engine import ENGINES, EngineFactory
 from service.api.errors import Conflict, Invalid, NotFound
@@ -83,6 +86,9 @@ def create_app(settings: Settings | None = None, engine_factory: EngineFactory |
     for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422)):
         app.add_exception_handler(error, _answer(code))
     app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+    generate = app.openapi
+    app.openapi = lambda: _openapi(app, generate)
     _mount_dashboard(app)
     return app
 
@@ -97,6 +103,66 @@ def _answer(code: int):
 async def _invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
     """FastAPI's 422, but a NaN or infinity echoed back from the input does not break the JSON."""
     return JSONResponse({"detail": finite_json(jsonable_encoder(exc.errors()))}, status_code=422)
+
+
+async def _http_error(request: Request, exc: StarletteHTTPException):
+    """FastAPI's answer, but a 405 lists in `Allow` the methods the API documents for the path
+    (Starlette names those of one route only: GET and DELETE /api/runs/{id} are two routes, and the
+    dashboard's mount at / answers GET, HEAD for any path)."""
+    if exc.status_code == 405:
+        allowed = _allowed_methods(request.app, request.url.path)
+        if allowed:
+            exc = StarletteHTTPException(405, exc.detail, headers={"Allow": ", ".join(allowed)})
+    return await http_exception_handler(request, exc)
+
+
+def _allowed_methods(app: FastAPI, path: str) -> list[str]:
+    patterns = getattr(app.state, "path_methods", None)
+    if patterns is None:
+        patterns = app.state.path_methods = [
+            (re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template)) + "$"),
+             {m.upper() for m in ops})
+            for template, ops in app.openapi().get("paths", {}).items()]
+    methods = set().union(*(ms for pattern, ms in patterns if pattern.match(path)))
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
+
+
+def _openapi(app: FastAPI, generate) -> dict:
+    """FastAPI's OpenAPI document, patched once. A tagged union's tag (e.g. a fault's `kind`) is
+    listed as required in each member: pydantic leaves it optional (it has a default, the member's
+    own tag), but a body without it cannot be told apart and is refused. Errors are JSON, also on
+    an endpoint whose success is another media type (the event stream)."""
+    if app.openapi_schema is not None:
+        return app.openapi_schema
+    doc = generate()
+    components = doc.get("components", {}).get("schemas", {})
+    for node in _walk(doc):
+        union = node.get("discriminator")
+        if not isinstance(union, dict):
+            continue
+        tag = union.get("propertyName")
+        for ref in union.get("mapping", {}).values():
+            member = components.get(ref.rsplit("/", 1)[-1])
+            if member is not None and tag not in member.setdefault("required", []):
+                member["required"].insert(0, tag)
+    for operation in (op for ops in doc.get("paths", {}).values() for op in ops.values()):
+        for code, response in operation.get("responses", {}).items():
+            content = response.get("content", {})
+            if code.startswith("4") and content and "application/json" not in content:
+                response["content"] = {"application/json": next(iter(content.values()))}
+    return doc
+
+
+def _walk(node):
+    if isinstance(node, dict):
+        yield node
+        for value in node.values():
+            yield from _walk(value)
+    elif isinstance(node, list):
+        for value in node:
+            yield from _walk(value)
 
 
 def _mount_dashboard(app: FastAPI) -> None:

@@ -282,6 +282,7 @@ class RunManager:
 
     def create(self, request: RunCreate) -> dict:
         spec = request.scenario_spec()
+        _check_flyable(spec)
         plant = self.plant_ref(request.plant)
         with self._lock:
             if self._closing:
@@ -398,6 +399,23 @@ class RunManager:
                           run.id, self.settings.shutdown_timeout_s)
                 self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, k=run.k,
                                       ended_at=time.time())
+
+
+def _check_flyable(spec: ScenarioSpec) -> None:
+    """The controller's config and the reference of `spec` can be built (Invalid, a 422, if not):
+    what the schema alone cannot say (a T_bar that the tightening (6) leaves no input set for, a
+    duration shorter than one step) is refused at creation rather than failing, or hanging, the
+    run in its worker."""
+    from service.sim.binding import controller_config, make_reference
+
+    try:
+        cfg = controller_config(spec)
+        make_reference(spec.reference)
+    except ValueError as exc:
+        raise Invalid(f"the scenario cannot be flown: {exc}") from None
+    if round(spec.duration_s / cfg.dt) < 1:
+        raise Invalid(f"the scenario cannot be flown: duration_s = {spec.duration_s} s is shorter than one "
+                      f"inner step ({cfg.dt} s)")
 
 
 def _join(run: Run, timeout: float) -> None:

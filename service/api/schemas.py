@@ -172,6 +172,29 @@ class PlantPublic(BaseModel):
     created_at: float | None = None
 
 
+class Problem(BaseModel):
+    """An error answer: a message, or (422 on a malformed request) the validation errors."""
+
+    detail: str | list[dict[str, Any]]
+
+
+def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI `responses` entries for the error statuses an endpoint can answer."""
+    what = {400: "the request body could not be read (e.g. not UTF-8)",
+            401: "a bearer token is required (a token is configured)",
+            403: "uploads are disabled while no token is configured",
+            404: "an unknown run, plant or scenario in the path",
+            409: "the request does not fit the resource's state",
+            413: "the request body is too large",
+            422: "a malformed request, or one that cannot be applied"}
+    return {code: {"model": Problem, "description": what[code]} for code in codes}
+
+
+# Step indices a query may name: far beyond any run (3600 s / 0.02 s = 180 000 steps), well inside
+# SQLite's 64-bit INTEGER even when a start and a limit are added.
+MAX_STEP = 2**31 - 1
+
+
 class ServiceInfo(BaseModel):
     version: str
     data_dir: str

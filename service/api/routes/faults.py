@@ -7,10 +7,11 @@ from typing import Annotated
 from fastapi import APIRouter, Body
 
 from service.api.deps import Authorized, Manager
-from service.api.schemas import EventPublic
+from service.api.schemas import EventPublic, problems
 from service.sim.scenario import FaultSpec
 
-router = APIRouter(prefix="/runs/{run_id}/faults", tags=["faults"])
+router = APIRouter(prefix="/runs/{run_id}/faults", tags=["faults"],
+                   responses=problems(400, 401, 404, 409, 413, 422))
 
 FAULT_KINDS = ("rotor_loe", "rotor_bias", "wrench", "gust", "mass_rate", "clear")
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Response
 
 from service.api.deps import Authorized, Manager, Plants, UploadsEnabled
-from service.api.schemas import PlantCreate, PlantPublic
+from service.api.schemas import PlantCreate, PlantPublic, problems
 
-router = APIRouter(prefix="/plants", tags=["plants"])
+router = APIRouter(prefix="/plants", tags=["plants"], responses=problems(400, 401, 403, 404, 409, 413, 422))
 
 
 @router.get("")

@@ -6,9 +6,9 @@ from fastapi import APIRouter, Response
 from fastapi.concurrency import run_in_threadpool
 
 from service.api.deps import Authorized, Manager
-from service.api.schemas import RunCreate, RunPublic
+from service.api.schemas import RunCreate, RunPublic, problems
 
-router = APIRouter(prefix="/runs", tags=["runs"])
+router = APIRouter(prefix="/runs", tags=["runs"], responses=problems(400, 401, 404, 409, 413, 422))
 
 
 @router.post("", status_code=201, dependencies=[Authorized])

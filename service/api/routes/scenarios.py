@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from service.api.errors import NotFound
-from service.api.schemas import ScenarioPublic
+from service.api.schemas import ScenarioPublic, problems
 from service.sim.presets import PRESETS
 
-router = APIRouter(prefix="/scenarios", tags=["scenarios"])
+router = APIRouter(prefix="/scenarios", tags=["scenarios"], responses=problems(404))
 
 
 @router.get("")

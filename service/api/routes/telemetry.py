@@ -19,18 +19,27 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from service.api.deps import Manager
 from service.api.errors import NotFound
 from service.api.runs import LIVE, RunManager
-from service.api.schemas import EventPublic, MpcSolve, MpcStats, RunPublic, TelemetryPage, row_json
+from service.api.schemas import (
+    MAX_STEP,
+    EventPublic,
+    MpcSolve,
+    MpcStats,
+    RunPublic,
+    TelemetryPage,
+    problems,
+    row_json,
+)
 from service.api.streams import StreamHub
 from service.sim.telemetry import COLUMNS, INDEX, Telemetry
 
-router = APIRouter(prefix="/runs/{run_id}", tags=["telemetry"])
+router = APIRouter(prefix="/runs/{run_id}", tags=["telemetry"], responses=problems(404, 422))
 
 DEFAULT_PAGE = 1000
 MAX_PAGE = 10_000
 CSV_CHUNK = 5000
 
-Start = Annotated[int, Query(ge=0, description="first step k")]
-Limit = Annotated[int | None, Query(ge=1, description=f"rows (JSON: default {DEFAULT_PAGE}, at most {MAX_PAGE}; "
+Start = Annotated[int, Query(ge=0, le=MAX_STEP, description="first step k")]
+Limit = Annotated[int | None, Query(ge=1, le=MAX_STEP, description=f"rows (JSON: default {DEFAULT_PAGE}, at most {MAX_PAGE}; "
                                                       "CSV: default all)")]
 Every = Annotated[int, Query(ge=1, le=1000, description="stream every n-th inner step only")]
 
@@ -81,7 +90,7 @@ def _csv(manager: RunManager, run_id: str, start: int, limit: int | None) -> Ite
 
 
 @router.get("/events")
-def events(run_id: str, manager: Manager, start: Annotated[int, Query(ge=0)] = 0,
+def events(run_id: str, manager: Manager, start: Annotated[int, Query(ge=0, le=MAX_STEP)] = 0,
            limit: Annotated[int | None, Query(ge=1, le=MAX_PAGE)] = None) -> list[EventPublic]:
     """The run's events (faults scheduled or injected, failures), each with the step k it takes effect."""
     return [EventPublic.model_validate(e) for e in manager.events(run_id, start, limit)]
