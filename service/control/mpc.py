@@ -39,6 +39,7 @@ import math
 import os
 import subprocess
 import tempfile
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -400,6 +401,10 @@ class _Built:
 
 
 _BUILDS: dict[tuple, _Built] = {}
+# IPOPT's linear solver (MUMPS, as CasADi ships it) is not thread-safe: two solves at once in one
+# process (the service flies each run's controller in a thread of its own) crash the process. The
+# solves are milliseconds long, so they take turns; the "fast" solver needs no lock.
+_IPOPT_LOCK = threading.Lock()
 
 
 def _build(cfg: ControllerConfig) -> _Built:
@@ -587,8 +592,9 @@ class LyapunovMPC:
             z, lam_g, lam_x = r[0].copy(), r[1].copy(), r[2].copy()
         else:
             lbx, ubx, lbg, ubg = self._dm_bounds
-            sol = self._built.ipopt(x0=ca.DM(z0), p=ca.DM(pvec), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            st = self._built.ipopt.stats()
+            with _IPOPT_LOCK:  # one IPOPT solve at a time in this process; stats() is the last call's
+                sol = self._built.ipopt(x0=ca.DM(z0), p=ca.DM(pvec), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+                st = self._built.ipopt.stats()
             its = int(st.get("iter_count", 0))
             if not st.get("success", False):
                 return None, its, f"IPOPT: {st.get('return_status', '?')}"

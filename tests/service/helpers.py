@@ -20,10 +20,11 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @contextmanager
-def running_server(data_dir: Path, **settings):
-    """A real uvicorn server in a thread on 127.0.0.1:<free port>; yields (base URL, server)."""
+def running_server(data_dir: Path, app_options: dict | None = None, **settings):
+    """A real uvicorn server in a thread on 127.0.0.1:<free port>; yields (base URL, server).
+    app_options go to create_app (e.g. engine_factory)."""
     s = Settings(data_dir=data_dir, port=0, viser_port=None, **settings)
-    server = make_server(s, log_level="warning")
+    server = make_server(s, log_level="warning", **(app_options or {}))
 
     def run() -> None:
         try:
