@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--connect", action="append", default=[], help="zenoh endpoint(s) to connect to")
     run.add_argument("--listen", action="append", default=[], help="zenoh endpoint(s) to listen on")
     run.add_argument("--plant", default="quadrotor", help="name of the remote plant node (with --connect)")
+    run.add_argument("--no-pin", action="store_true",
+                     help="zenoh: do not pin the lock-step run to one CPU (pinning saves cross-CPU wake-ups)")
     run.set_defaults(func=_run)
 
     bench = sub.add_parser("bench", help="benchmarks (median, p99 and ratios against a baseline)")

@@ -26,26 +26,47 @@ def _wall(fn, repeats: int) -> list[float]:
     return out
 
 
+def _zenoh_flight(spec, fmu, options) -> tuple[float, float]:
+    """(wall time of the whole run [s], of the flight alone: the controller's mean step period
+    times the steps, i.e. without spawning the plant process and loading the FMU [s])."""
+    from service.bus.cosim import ZenohRun
+
+    t0 = time.perf_counter()
+    run = ZenohRun(spec, fmu_path=fmu, options=options)
+    result = run.run()
+    wall = time.perf_counter() - t0
+    if result.status.value != "finished":
+        raise RuntimeError(f"benchmark run did not finish: {result.status.value} {result.error}")
+    return wall, run.outcome.stats["period"]["mean_us"] * run.n_steps / 1e6
+
+
 def lockstep(repeats: int = 3) -> dict:
-    from service.bus.cosim import fly_zenoh
+    """The 30 s paper scenario: in-process (the baseline) and over Zenoh with the plant node in its
+    own process, the outer loop a participant of its own or inline, pinned to one CPU or not."""
+    from service.bus.affinity import default_cpu
+    from service.bus.cosim import ZenohOptions
     from service.plant.build import default_fmu
     from service.sim.driver import fly
 
     spec, fmu = preset("paper-fault"), default_fmu()
     fly(spec, fmu_path=fmu)  # warm: compiled MPC, built FMU
-    inproc = _wall(lambda: fly(spec, fmu_path=fmu), repeats)
-    zenoh = _wall(lambda: fly_zenoh(spec, fmu_path=fmu, separate_process=True), repeats)
+    inproc = statistics.median(_wall(lambda: fly(spec, fmu_path=fmu), repeats))
     sim_s = spec.duration_s
-    return {
-        "scenario": spec.name,
-        "sim_s": sim_s,
-        "inproc_wall_s_median": statistics.median(inproc),
-        "zenoh_wall_s_median": statistics.median(zenoh),
-        "inproc_speed_factor": sim_s / statistics.median(inproc),
-        "lockstep_speed_factor": sim_s / statistics.median(zenoh),
-        "zenoh_over_inproc_wall_ratio": statistics.median(zenoh) / statistics.median(inproc),
-        "note": "wall time includes spawning the plant process and loading the FMU",
+    variants = {
+        "split_pinned": ZenohOptions(pin_cpu=default_cpu()),  # what `quadftc run --transport zenoh` does
+        "split_unpinned": ZenohOptions(),
+        "inline_pinned": ZenohOptions(pin_cpu=default_cpu(), outer_participant=False),
     }
+    out = {"scenario": spec.name, "sim_s": sim_s, "inproc_wall_s_median": inproc, "inproc_speed_factor": sim_s / inproc}
+    for name, options in variants.items():
+        runs = [_zenoh_flight(spec, fmu, options) for _ in range(repeats)]
+        wall, flight = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
+        out[name] = {"wall_s_median": wall, "flight_s_median": flight, "speed_factor_total": sim_s / wall,
+                     "speed_factor_flight": sim_s / flight, "flight_over_inproc_ratio": flight / inproc}
+    out["lockstep_speed_factor"] = out["split_pinned"]["speed_factor_flight"]
+    out["note"] = ("speed_factor_flight: sim time over the flight's wall time (the controller's mean step period x "
+                   "steps); speed_factor_total also counts spawning the plant process and loading the FMU")
+    return out
 
 
 def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.control.controller import compose
+from service.bus.affinity import pinned
 from service.control.mpc import MPCStats
 from service.plant.interface import Faults, PlantState
 from service.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
@@ -78,6 +79,9 @@ class ZenohOptions:
     # sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
     # False: the outer loop runs inline in the controller's loop (one hop less per outer step).
     outer_participant: bool = True
+    # Batch runs (run()) only: pin this process and the plant process it spawns to one CPU
+    # (service.bus.affinity says why). None: leave the affinity alone.
+    pin_cpu: int | None = None
 
 
 class ZenohRun(RunCore):
@@ -141,7 +145,8 @@ class ZenohRun(RunCore):
         self._direct = True
         self.status = RunStatus.running
         try:
-            self._fly()
+            with pinned(self.options.pin_cpu):
+                self._fly()
         finally:
             self.close()
         self._conclude()
@@ -265,7 +270,8 @@ class ZenohRun(RunCore):
 
 
 def fly_zenoh(spec: ScenarioSpec, fmu_path=None, mapping=None, connect=(), listen=(), plant: str = "quadrotor",
-              separate_process: bool = True) -> RunResult:
+              separate_process: bool = True, pin_cpu: int | None = None) -> RunResult:
     """Fly `spec` to the end with the loops and the plant as Zenoh participants."""
-    options = ZenohOptions(connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process)
+    options = ZenohOptions(connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process,
+                           pin_cpu=pin_cpu)
     return ZenohRun(spec, fmu_path=fmu_path, mapping=mapping, options=options).run()

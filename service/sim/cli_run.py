@@ -33,10 +33,11 @@ def main(args: argparse.Namespace) -> int:
         print(f"quadftc run: {exc}", file=sys.stderr)
         return 2
     if args.transport == "zenoh":
+        from service.bus.affinity import default_cpu
         from service.bus.cosim import fly_zenoh
 
         result = fly_zenoh(spec, fmu_path=args.fmu, mapping=args.mapping, connect=args.connect, listen=args.listen,
-                           plant=args.plant)
+                           plant=args.plant, pin_cpu=None if args.no_pin else default_cpu())
     else:
         from service.sim.driver import fly
 

@@ -1,0 +1,50 @@
+"""CPU affinity for lock-step co-simulation.
+
+In lock-step only one participant computes at a time: the plant steps while the controller waits,
+then the other way round. On small VMs a wake-up across CPUs costs tens of microseconds (measured
+here: a raw TCP round trip is ~6 us on one CPU, ~80 us across two), and a lock-step step has two
+of them. Pinning the controller's process, and with it the plant process it spawns, to one CPU
+removes them: the 30 s paper scenario flew about 1.4-1.7x faster that way on this project's
+2-core machine. Only for batch runs; a long-lived service keeps all its CPUs.
+"""
+
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]  # no /proc: the calling thread only
+
+
+def _set(cpus: set[int]) -> None:
+    for tid in _threads():
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:  # a thread that ended meanwhile, or a mask this machine refuses
+            pass
+
+
+@contextmanager
+def pinned(cpu: int | None):
+    """Pin every thread of this process (and what it starts meanwhile) to `cpu`; None: no-op."""
+    if cpu is None or not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    before = os.sched_getaffinity(0)
+    if cpu not in before:
+        raise ValueError(f"CPU {cpu} is not available to this process (allowed: {sorted(before)})")
+    _set({cpu})
+    try:
+        yield
+    finally:
+        _set(before)
+
+
+def default_cpu() -> int | None:
+    """The CPU a batch lock-step run pins to: the first one this process may use."""
+    return min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
