@@ -51,6 +51,30 @@ class RunInfo:
     plant: str
 
 
+class Pacing:
+    """How a real-time run keeps its schedule: the clock starts when the first row is out (k0, t0);
+    step k is due to start at t0 + (k - k0) dt / speed, its lateness is when its row was out minus
+    that. A step whose row came after the next step was due (lateness > one period) missed its
+    deadline. The run's `pacing` field: {steps, missed, late_ms_median, late_ms_p99, late_ms_max}.
+    """
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+        self.late_s: list[float] = []
+        self.missed = 0
+
+    def add(self, late_s: float) -> None:
+        self.late_s.append(late_s)
+        if late_s > self.period_s:
+            self.missed += 1
+
+    def report(self) -> dict:
+        late = np.asarray(self.late_s) * 1e3
+        stat = (lambda f: float(f(late))) if late.size else (lambda f: None)
+        return {"steps": int(late.size), "missed": self.missed, "late_ms_median": stat(np.median),
+                "late_ms_p99": stat(lambda x: np.percentile(x, 99)), "late_ms_max": stat(np.max)}
+
+
 class Run:
     """One live run and its worker thread."""
 
@@ -75,6 +99,8 @@ class Run:
         self.buffer: Telemetry | None = Telemetry(1024)  # rows while flying; None once all are on disk
         self.events: list[dict] = []
         self._engine_events_seen = 0
+        self.pacing: Pacing | None = None  # real-time runs: lateness of each step against the wall clock
+        self.pacing_report: dict | None = None  # its report as of the last metrics update
         self.lock = threading.Lock()  # serialises step() and add_fault()
         self.ready = threading.Event()  # set once the engine is built (or failed to build)
         self.stop_requested = threading.Event()
@@ -92,6 +118,7 @@ class Run:
             "plant_id": self.plant.id, "spec": self._spec_json, "request": self._request_json, "columns": list(COLUMNS),
             "dt": self.dt, "n_steps": self.n_steps, "k": self.k, "created_at": self.created_at,
             "started_at": self.started_at, "ended_at": self.ended_at, "metrics": self.metrics, "error": self.error,
+            "pacing": self.pacing_report,
         }
 
     @property
@@ -148,10 +175,13 @@ class Run:
         t0 = last_flush = last_metrics = time.perf_counter()
         k0 = engine.k
         pace = self.dt / self.speed if self.mode == "realtime" else 0.0
+        pacing = self.pacing = Pacing(pace) if pace else None
+        clock = None  # real time: the wall time of the first row (starting the plant takes a while)
         try:
             while True:
-                if pace:  # step k is due at t0 + (k - k0) dt / speed: no drift, catch up when late
-                    delay = t0 + (engine.k - k0) * pace - time.perf_counter()
+                due = None if clock is None else clock + (engine.k - k0) * pace
+                if pace and due is not None:  # step k is due at clock + (k - k0) dt / speed: no drift,
+                    delay = due - time.perf_counter()  # catch up when late
                     if delay > 0:
                         self.stop_requested.wait(delay)
                 with self.lock:
@@ -162,6 +192,11 @@ class Run:
                     self._sync_events(source="engine")
                 if row is None:
                     break
+                if pacing is not None:
+                    if clock is None:
+                        clock, k0 = time.perf_counter(), int(row[0])
+                    else:
+                        pacing.add(time.perf_counter() - due)
                 self.k = int(row[0]) + 1
                 self.buffer.append(row)
                 pending.append(row)
@@ -174,6 +209,8 @@ class Run:
                 if now - last_metrics >= s.metrics_interval_s:
                     with self.lock:
                         self.metrics = finite_json(engine.metrics())
+                    if pacing is not None:
+                        self.pacing_report = pacing.report()
                     last_metrics = now
                 if engine.done:
                     break
@@ -186,6 +223,8 @@ class Run:
         finally:
             if pending:
                 m.store.insert_rows(self.id, np.array(pending))
+        if pacing is not None:
+            self.pacing_report = pacing.report()
         if status == "stopped" and self.stop_reason:
             error = error or self.stop_reason
         try:
@@ -221,7 +260,8 @@ class Run:
         self.status, self.error, self.ended_at = status, error, time.time()
         self.ready.set()
         final = m.store.update_run(self.id, status=status, error=error, k=self.k, metrics=self.metrics,
-                                   ended_at=self.ended_at, dt=self.dt, n_steps=self.n_steps)
+                                   ended_at=self.ended_at, dt=self.dt, n_steps=self.n_steps,
+                                   pacing=self.pacing_report)
         try:
             final.result()  # every batch handed over before this one is on disk too
         except Exception:

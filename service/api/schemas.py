@@ -91,6 +91,9 @@ class RunPublic(BaseModel):
     metrics: dict[str, Any] | None = Field(
         None, description="live while flying, final once ended (service.sim.metrics keys)")
     error: str | None = None
+    pacing: dict[str, Any] | None = Field(
+        None, description="real-time runs: steps, missed deadlines, lateness median/p99/max [ms] against the "
+        "wall clock (a step misses its deadline when its row comes after the next step was due)")
     spec: ScenarioSpec
 
     @classmethod
@@ -103,6 +106,7 @@ class RunPublic(BaseModel):
             created_at=r["created_at"], started_at=r["started_at"], ended_at=r["ended_at"], k=k,
             sim_time_s=k * (r["dt"] or 0.0), duration_s=spec.duration_s, n_steps=n,
             progress=min(1.0, k / n) if n else 0.0, metrics=r["metrics"], error=r["error"], spec=spec,
+            pacing=r.get("pacing"),
         )
 
 

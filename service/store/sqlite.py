@@ -52,7 +52,8 @@ CREATE TABLE IF NOT EXISTS runs (
     started_at  REAL,
     ended_at    REAL,
     metrics     TEXT,                     -- JSON, the metrics keys of service.sim.metrics
-    error       TEXT
+    error       TEXT,
+    pacing      TEXT                      -- JSON, real-time runs: lateness against the wall clock
 );
 CREATE TABLE IF NOT EXISTS events (
     run_id      TEXT NOT NULL REFERENCES runs(id) ON DELETE CASCADE,
@@ -84,9 +85,11 @@ CREATE TABLE IF NOT EXISTS plants (
 
 _RUN_FIELDS = (
     "id", "name", "status", "mode", "speed", "plant_id", "spec", "request", "columns", "dt", "n_steps", "k",
-    "created_at", "started_at", "ended_at", "metrics", "error",
+    "created_at", "started_at", "ended_at", "metrics", "error", "pacing",
 )
-_JSON_RUN_FIELDS = ("spec", "request", "columns", "metrics")
+_JSON_RUN_FIELDS = ("spec", "request", "columns", "metrics", "pacing")
+# Columns added to a table after a database was first made (still schema version 1): added at open.
+_ADDED_COLUMNS = {"runs": (("pacing", "TEXT"),)}
 _INSERT_EVENT = ("INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) "
                  "VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
 
@@ -145,6 +148,11 @@ class Store:
             conn.close()
             raise RuntimeError(f"{self.path}: database schema version {version}, this service knows {SCHEMA_VERSION}")
         conn.executescript(_SCHEMA)
+        for table, columns in _ADDED_COLUMNS.items():
+            have = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
+            for name, kind in columns:
+                if name not in have:
+                    conn.execute(f"ALTER TABLE {table} ADD COLUMN {name} {kind}")
         conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         self.recovered = self._recover(conn)
         self._writer = threading.Thread(target=self._write_loop, args=(conn,), name="quadftc-store-writer", daemon=True)
