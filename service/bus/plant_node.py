@@ -67,6 +67,11 @@ class PlantRunStats:
         }
 
 
+# Paced runs sleep until this long before a step is due, then spin: a timed sleep here wakes up
+# to ~2 ms late at p99 (measured: 2.2 ms), a short spin keeps the publish time within microseconds.
+SPIN_S = 0.002
+
+
 class PlantRun:
     """One run on the plant side: the lock-step engine. `run()` blocks until the run ends."""
 
@@ -240,6 +245,15 @@ class PlantRun:
         finally:
             listener.undeclare()
 
+    def _until(self, due: float) -> bool:
+        """Wait until time.monotonic() reaches `due`; True if a stop was requested meanwhile."""
+        wait = due - time.monotonic() - SPIN_S
+        if wait > 0 and self._stop.wait(wait):
+            return True
+        while time.monotonic() < due:
+            pass
+        return self._stop.is_set()
+
     def run(self) -> Phase:
         req = self.request
         try:
@@ -278,8 +292,7 @@ class PlantRun:
                 self.stats.steps = k
                 if wall_dt is not None:
                     due = t0 + k * wall_dt
-                    wait = due - time.monotonic()
-                    if wait > 0 and self._stop.wait(wait):
+                    if self._until(due):
                         self._fail("stopped", "stop requested")
                         return self.phase
                     t_sent = self._publish(state)
