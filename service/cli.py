@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_run)
 
     bench = sub.add_parser("bench", help="benchmarks (median, p99 and ratios against a baseline)")
-    bench.add_argument("what", nargs="?", default="all", choices=["all", "mpc", "plant", "cosim"])
+    bench.add_argument("what", nargs="?", default="all", choices=["all", "mpc", "plant", "cosim", "http"])
     bench.add_argument("--json", default=None, help="write the results JSON to this file")
     bench.add_argument("--quick", action="store_true", help="fewer samples (smoke test)")
     bench.set_defaults(func=_bench)

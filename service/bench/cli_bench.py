@@ -1,4 +1,4 @@
-"""`quadftc bench [all|mpc|plant|cosim] [--json FILE] [--quick]`: run the benchmarks that exist,
+"""`quadftc bench [all|mpc|plant|cosim|http] [--json FILE] [--quick]`: run the benchmarks that exist,
 print a readable summary and write all results as one JSON document."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import math
 import sys
 import traceback
 
-BENCHES = ("mpc", "plant", "cosim")
+BENCHES = ("mpc", "plant", "cosim", "http")
 
 
 def _available(name: str) -> bool:
