@@ -120,6 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     plant.add_argument("--name", default="quadrotor")
     plant.add_argument("--connect", action="append", default=[])
     plant.add_argument("--listen", action="append", default=[])
+    plant.add_argument("--chaos-drop", type=float, default=0.0, help="drop each command with this probability")
+    plant.add_argument("--chaos-delay-ms", type=float, default=0.0, help="deliver the other commands this late")
+    plant.add_argument("--chaos-seed", type=int, default=0, help="seed of the chaos RNG")
     plant.set_defaults(func=_plant)
 
     router = sub.add_parser("router", help="a Zenoh router for distributed set-ups")

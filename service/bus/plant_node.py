@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import logging
 import math
+import random
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +47,74 @@ from service.plant.interface import InitialState, PlantError, PlantState
 _log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class ChaosConfig:
+    """Deliberate faults of the link into the plant, to test that the rest tolerates them: each
+    rotor command received is dropped with probability `drop`, and the others are delivered
+    `delay_ms` late, from a seeded RNG (the same seed drops the same commands). What follows is the
+    protocol's own behaviour: in real time a command missing at its deadline is replaced by the
+    last one (sample-and-hold, counted in held_steps); in lock-step a delay only slows the flight
+    (the samples stay bit for bit the same), and a dropped command stalls it until the watchdog."""
+
+    drop: float = 0.0
+    delay_ms: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if not (0.0 <= self.drop <= 1.0):
+            raise ValueError(f"chaos drop must be a probability in [0, 1], got {self.drop!r}")
+        if not (math.isfinite(self.delay_ms) and self.delay_ms >= 0.0):
+            raise ValueError(f"chaos delay_ms must be >= 0, got {self.delay_ms!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.drop > 0.0 or self.delay_ms > 0.0
+
+
+class _ChaosInbox:
+    """The command inbox as seen through a ChaosConfig: recv(deadline) and poll() like Inbox."""
+
+    def __init__(self, inbox: Inbox, chaos: ChaosConfig, stats: "PlantRunStats"):
+        self.inbox, self.chaos, self.stats = inbox, chaos, stats
+        self._rng = random.Random(chaos.seed)
+        self._delayed: deque = deque()  # (release time, sample), in arrival order
+
+    def _admit(self, sample) -> None:
+        if self._rng.random() < self.chaos.drop:
+            self.stats.chaos_dropped += 1
+            return
+        self.stats.chaos_delayed += self.chaos.delay_ms > 0.0
+        self._delayed.append((time.monotonic() + self.chaos.delay_ms / 1e3, sample))
+
+    def _ready(self):
+        if self._delayed and self._delayed[0][0] <= time.monotonic():
+            return self._delayed.popleft()[1]
+        return None
+
+    def poll(self):
+        while (sample := self.inbox.poll()) is not None:
+            self._admit(sample)
+        return self._ready()
+
+    def recv(self, deadline: float):
+        while True:
+            ready = self.poll()
+            if ready is not None:
+                return ready
+            wake = deadline if not self._delayed else min(deadline, self._delayed[0][0])
+            sample = self.inbox.recv(wake)
+            if sample is not None:
+                self._admit(sample)
+            elif self.inbox.interrupted or time.monotonic() >= deadline:
+                return self._ready()
+
+    def interrupt(self) -> None:
+        self.inbox.interrupt()
+
+    def close(self) -> None:
+        self.inbox.close()
+
+
 @dataclass
 class PlantRunStats:
     """Counts and timings of one plant run (mutable accumulator, reported as status JSON)."""
@@ -54,6 +124,8 @@ class PlantRunStats:
     late_arrivals: int = 0  # realtime: commands that came after their step was flown
     safety_steps: int = 0  # steps flown on the watchdog's safety command
     faults_applied: int = 0
+    chaos_dropped: int = 0  # commands a ChaosConfig dropped
+    chaos_delayed: int = 0  # commands it delivered late
     delay: Window = field(default_factory=Window)  # state out -> command in [us]
     jitter: Window = field(default_factory=Window)  # paced: actual - due publish time [us]
     step: Window = field(default_factory=Window)  # plant.step wall time [us]
@@ -62,7 +134,8 @@ class PlantRunStats:
         return {
             "steps": self.steps, "held_steps": self.held_steps, "late_arrivals": self.late_arrivals,
             "missing": self.held_steps - self.late_arrivals, "safety_steps": self.safety_steps,
-            "faults_applied": self.faults_applied, "delay": self.delay.report(whole),
+            "faults_applied": self.faults_applied, "chaos_dropped": self.chaos_dropped,
+            "chaos_delayed": self.chaos_delayed, "delay": self.delay.report(whole),
             "jitter": self.jitter.report(whole), "step": self.step.report(whole),
         }
 
@@ -76,7 +149,7 @@ class PlantRun:
     """One run on the plant side: the lock-step engine. `run()` blocks until the run ends."""
 
     def __init__(self, session: zenoh.Session, request: RunRequest, plant: SteppablePlant, name: str,
-                 waker: Waker, hover_thrust_n: float | None = None):
+                 waker: Waker, hover_thrust_n: float | None = None, chaos: ChaosConfig | None = None):
         self.request = request
         self.plant = plant
         self.name = name
@@ -89,6 +162,8 @@ class PlantRun:
         self._hover = hover_thrust_n
         rid = request.run_id
         self._cmd_in = Inbox(session, keys.cmd(rid), waker)
+        if chaos is not None and chaos.active:
+            self._cmd_in = _ChaosInbox(self._cmd_in, chaos, self.stats)
         self._fault_in = Inbox(session, keys.fault(rid), waker)
         self._state_pub = session.declare_publisher(
             keys.state(rid), encoding=enc(codec.Schema.STATE), congestion_control=BLOCK,
@@ -333,8 +408,9 @@ class PlantNode:
     """
 
     def __init__(self, session: zenoh.Session, name: str, factory: PlantFactory, hover_thrust_n: float | None = None,
-                 close_after_run: bool = True):
+                 close_after_run: bool = True, chaos: ChaosConfig | None = None):
         self.session = session
+        self.chaos = chaos  # applied to every run's incoming commands (tests of fault tolerance)
         self.name = keys.check_chunk(name, "plant name")
         self.factory = factory
         self.hover_thrust_n = hover_thrust_n
@@ -382,7 +458,7 @@ class PlantNode:
             self._refuse(query, request.run_id, f"plant_error: {type(exc).__name__}: {exc}")
             return
         try:
-            run = PlantRun(self.session, request, plant, self.name, self._waker, self.hover_thrust_n)
+            run = PlantRun(self.session, request, plant, self.name, self._waker, self.hover_thrust_n, self.chaos)
         except zenoh.ZError as exc:
             self._refuse(query, request.run_id, f"bus_error: {exc}")
             return
@@ -444,12 +520,12 @@ class PlantNode:
 
 
 def serve_plant(cfg: BusConfig, name: str, factory: PlantFactory, runs: int = 1, timeout: float = 3600.0,
-                close_after_run: bool = True) -> int:
+                close_after_run: bool = True, chaos: ChaosConfig | None = None) -> int:
     """Host `factory`'s plant as `name` on a session of `cfg` until `runs` runs have finished (or
     timeout); returns the number finished. A process entry point (multiprocessing spawn): the
     factory must be picklable, e.g. a module-level function or an FmuFactory."""
     with open_session(cfg) as session:
-        node = PlantNode(session, name, factory, close_after_run=close_after_run).start()
+        node = PlantNode(session, name, factory, close_after_run=close_after_run, chaos=chaos).start()
         try:
             node.wait_finished(runs, timeout)
             return len(node.finished)
@@ -486,13 +562,21 @@ class FmuFactory:
 
 
 def main(args) -> int:
-    """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]`.
+    """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
+    [--chaos-drop P --chaos-delay-ms D --chaos-seed S]`.
 
     Without endpoints it listens on DEFAULT_PLANT_ENDPOINT (loopback). Runs until SIGINT/SIGTERM.
+    The chaos options drop and delay the commands it receives (ChaosConfig).
     """
     listen = tuple(args.listen) or (() if args.connect else (DEFAULT_PLANT_ENDPOINT,))
     cfg = BusConfig(listen=listen, connect=tuple(args.connect))
     factory = FmuFactory(args.fmu, args.mapping)
+    try:
+        chaos = ChaosConfig(drop=getattr(args, "chaos_drop", 0.0), delay_ms=getattr(args, "chaos_delay_ms", 0.0),
+                            seed=getattr(args, "chaos_seed", 0))
+    except ValueError as exc:
+        print(f"quadftc plant: {exc}", file=sys.stderr)
+        return 2
     try:  # fail now, with the FMU's own message, rather than at the first run request
         factory(RunRequest(run_id="probe", dt=0.02, n_steps=1, initial=InitialState()))
     except Exception as exc:  # report any load failure and exit non-zero
@@ -500,7 +584,7 @@ def main(args) -> int:
         return 2
     wait_for_signal = block_termination_signals()
     with open_session(cfg) as session:
-        node = PlantNode(session, args.name, factory, close_after_run=False).start()
+        node = PlantNode(session, args.name, factory, close_after_run=False, chaos=chaos).start()
         where = ", ".join(listen + tuple(f"-> {ep}" for ep in args.connect))
         print(f"quadftc plant {args.name!r} on {where}; run requests on {keys.plant_start(args.name)}", flush=True)
         try:
