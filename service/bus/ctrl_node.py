@@ -133,8 +133,9 @@ class _PlantWatch:
         if st.phase in (Phase.done, Phase.failed):
             self._final.set()
         if st.phase is Phase.failed:
-            reason = st.stats.get("reason", "")
-            self._problem(f"plant_failed: {reason}" if reason else "plant_failed")
+            reason, detail = st.stats.get("reason", ""), st.stats.get("detail", "")
+            why = f"{reason}: {detail}" if reason and detail else reason
+            self._problem(f"plant_failed: {why}" if why else "plant_failed")
 
     def wait_final(self, timeout: float) -> Status | None:
         """The plant's final status (phase done or failed), waiting up to timeout; None if none came."""

@@ -158,6 +158,7 @@ class PlantRun:
         self.events: list[Event] = []
         self.phase = Phase.starting
         self.reason = ""
+        self.detail = ""
         self._params = QuadrotorParams()
         self._hover = hover_thrust_n
         rid = request.run_id
@@ -191,6 +192,7 @@ class PlantRun:
         stats = self.stats.report(whole)
         if self.reason:
             stats["reason"] = self.reason
+            stats["detail"] = self.detail  # e.g. the FMU's own message: the controller reports it
         st = Status(k=self._k, t=self._t, source="plant", phase=self.phase, stats=stats, rejects=self.rejects.as_dict())
         self._status_pub.put(codec.encode_status(st))
 
@@ -387,7 +389,7 @@ class PlantRun:
         return self.phase
 
     def _fail(self, reason: str, detail: str) -> None:
-        self.phase, self.reason = Phase.failed, reason
+        self.phase, self.reason, self.detail = Phase.failed, reason, detail
         self._event("run_failed", reason=reason, detail=detail)
         self._status(whole=True)
 

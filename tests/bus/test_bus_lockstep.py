@@ -222,7 +222,7 @@ def test_watchdog_stop_policy_ends_the_run_and_the_controller_hears_it(pair):
     assert plant_run.phase is Phase.failed and plant_run.reason == "controller_lost"
     assert [e.kind for e in plant_run.events] == ["watchdog", "run_failed"] and plant_run.events[0].k == 10
     outcome = result["outcome"]
-    assert outcome.phase is Phase.failed and outcome.reason == "plant_failed: controller_lost"
+    assert outcome.phase is Phase.failed and outcome.reason.startswith("plant_failed: controller_lost: no command for")
     assert len(outcome.states) == 11  # telemetry up to the loss is kept
 
 
