@@ -55,23 +55,28 @@ class Pacing:
     """How a real-time run keeps its schedule: the clock starts when the first row is out (k0, t0);
     step k is due to start at t0 + (k - k0) dt / speed, its lateness is when its row was out minus
     that. A step whose row came after the next step was due (lateness > one period) missed its
-    deadline. The run's `pacing` field: {steps, missed, late_ms_median, late_ms_p99, late_ms_max}.
+    deadline. The run's `pacing` field: {steps, missed, first_missed (the first ten, as steps after
+    the first), late_ms_median, late_ms_p99, late_ms_max}.
     """
 
     def __init__(self, period_s: float):
         self.period_s = period_s
         self.late_s: list[float] = []
         self.missed = 0
+        self.first_missed: list[int] = []
 
     def add(self, late_s: float) -> None:
         self.late_s.append(late_s)
         if late_s > self.period_s:
             self.missed += 1
+            if len(self.first_missed) < 10:
+                self.first_missed.append(len(self.late_s))  # steps after the first
 
     def report(self) -> dict:
         late = np.asarray(self.late_s) * 1e3
         stat = (lambda f: float(f(late))) if late.size else (lambda f: None)
-        return {"steps": int(late.size), "missed": self.missed, "late_ms_median": stat(np.median),
+        return {"steps": int(late.size), "missed": self.missed, "first_missed": list(self.first_missed),
+                "late_ms_median": stat(np.median),
                 "late_ms_p99": stat(lambda x: np.percentile(x, 99)), "late_ms_max": stat(np.max)}
 
 

@@ -138,7 +138,7 @@ def capacity(url: str, seconds: float, largest: int) -> dict:
             pacing = [r.get("pacing") or {} for r in runs]
             missed = [p.get("missed") for p in pacing]
             ok = all(r["status"] == "finished" for r in runs) and all(m == 0 for m in missed)
-            steps.append({"runs": n, "missed": missed, "all_finished": all(r["status"] == "finished" for r in runs),
+            steps.append({"runs": n, "missed": missed, "first_missed": [p.get("first_missed") for p in pacing], "all_finished": all(r["status"] == "finished" for r in runs),
                           "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
                           "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing)})
             if not ok:
