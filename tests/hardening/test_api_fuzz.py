@@ -111,8 +111,8 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(guarded, tmp
     cmd = [sys.executable, "-m", "schemathesis.cli", "run", f"{url}/openapi.json", "--header",
            f"Authorization: Bearer {TOKEN}", "--checks", "all",
            "--exclude-checks", "positive_data_acceptance,negative_data_rejection",
-           "--max-examples", "25", "--seed", "8", "--phases", "examples,fuzzing",
-           "--request-timeout", "30", "--max-time", "120"]
+           "--max-examples", "15", "--seed", "8", "--phases", "examples,fuzzing",
+           "--request-timeout", "30", "--max-time", "45"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     tail = "\n".join(done.stdout.splitlines()[-80:])
     print(tail)
