@@ -172,10 +172,10 @@ class ZenohRun(RunCore):
         from service.bus.messages import RunRequest
 
         opt = self.options
-        request = RunRequest(run_id=uuid.uuid4().hex[:12], dt=self.dt, n_steps=self.n_steps,
-                             initial=initial_state(self.spec), watchdog_s=opt.watchdog_s, realtime=opt.realtime,
-                             speed=opt.speed if opt.speed is not None else (1.0 if opt.realtime else None))
-        try:
+        try:  # a request that fails its own checks must end the run, not the thread
+            request = RunRequest(run_id=uuid.uuid4().hex[:12], dt=self.dt, n_steps=self.n_steps,
+                                 initial=initial_state(self.spec), watchdog_s=opt.watchdog_s, realtime=opt.realtime,
+                                 speed=opt.speed if opt.speed is not None else (1.0 if opt.realtime else None))
             self.outcome = self._launch(request)
         except _Stopped:
             pass

@@ -151,3 +151,10 @@ def test_plant_in_another_network_namespace_reproduces_the_flight(quadrotor_fmu,
     finally:
         node.send_signal(signal.SIGTERM)
         node.wait(timeout=10)
+
+
+def test_a_run_the_bus_refuses_ends_failed_instead_of_hanging():
+    spec = ScenarioSpec.model_validate({**_short_spec(1.0, faults=False).model_dump(), "duration_s": 0.005})
+    run = ZenohRun(spec)  # 0.005 s is no whole step: the run request itself is refused
+    assert run.step() is None  # returns at once (it used to block forever on a dead thread)
+    assert run.status is RunStatus.failed and "n_steps" in run.error
