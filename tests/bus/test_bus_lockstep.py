@@ -152,6 +152,11 @@ def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endp
 
         spy = evil.declare_subscriber(keys.cmd(request.run_id), inject)
         assert wait_matching(cmd_pub, 5.0)
+        # the controller's session must know the spy before k = 10's command goes out (0.2 s in):
+        # on a loaded machine the declaration can take longer than that to reach it
+        probe = b.declare_publisher(keys.cmd(request.run_id))
+        assert wait_matching(probe, 5.0)  # no plant subscribed yet: the match is the spy
+        probe.undeclare()
         outcome = fly(b, request)
         assert injected.wait(5.0) and node.wait_finished(1, 5.0)
         spy.undeclare()
