@@ -53,9 +53,9 @@ def lockstep(repeats: int = 3) -> dict:
     inproc = statistics.median(_wall(lambda: fly(spec, fmu_path=fmu), repeats))
     sim_s = spec.duration_s
     variants = {
-        "split_pinned": ZenohOptions(pin_cpu=default_cpu()),  # what `quadftc run --transport zenoh` does
-        "split_unpinned": ZenohOptions(),
-        "inline_pinned": ZenohOptions(pin_cpu=default_cpu(), outer_participant=False),
+        "inline_pinned": ZenohOptions(pin_cpu=default_cpu()),  # what `quadftc run --transport zenoh` does
+        "inline_unpinned": ZenohOptions(),
+        "split_pinned": ZenohOptions(pin_cpu=default_cpu(), outer_participant=True),
     }
     out = {"scenario": spec.name, "sim_s": sim_s, "inproc_wall_s_median": inproc, "inproc_speed_factor": sim_s / inproc}
     for name, options in variants.items():
@@ -63,7 +63,7 @@ def lockstep(repeats: int = 3) -> dict:
         wall, flight = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
         out[name] = {"wall_s_median": wall, "flight_s_median": flight, "speed_factor_total": sim_s / wall,
                      "speed_factor_flight": sim_s / flight, "flight_over_inproc_ratio": flight / inproc}
-    out["lockstep_speed_factor"] = out["split_pinned"]["speed_factor_flight"]
+    out["lockstep_speed_factor"] = out["inline_pinned"]["speed_factor_flight"]
     out["note"] = ("speed_factor_flight: sim time over the flight's wall time (the controller's mean step period x "
                    "steps); speed_factor_total also counts spawning the plant process and loading the FMU")
     return out

@@ -75,10 +75,13 @@ class ZenohOptions:
     realtime: bool = False
     speed: float | None = None
     session: object = None  # an open zenoh.Session to fly a remote plant through (not closed here)
-    # The outer loop as a participant of its own (Fig. 2): it follows the plant state every N-th
-    # sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
-    # False: the outer loop runs inline in the controller's loop (one hop less per outer step).
-    outer_participant: bool = True
+    # True: the outer loop as a participant of its own (Fig. 2): it follows the plant state every
+    # N-th sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
+    # False (default): the outer loop runs in the controller's loop and still publishes its sample
+    # on ctrl/outer. Same flight bit for bit; inline saves a hop per outer step (52x against 43x
+    # real time, bench cosim) and, as measured, avoids a ~130 ms stall the split form shows once
+    # per run in paced runs (not yet explained; see the README's known issues).
+    outer_participant: bool = False
     # Batch runs (run()) only: pin this process and the plant process it spawns to one CPU
     # (service.bus.affinity says why). None: leave the affinity alone.
     pin_cpu: int | None = None

@@ -52,10 +52,12 @@ def _start_plant_node(fmu, name, endpoint, netns=None):
     return proc
 
 
-def test_plant_process_reproduces_the_in_process_telemetry_exactly(quadrotor_fmu):
+@pytest.mark.parametrize("outer_participant", [False, True], ids=["outer-inline", "outer-participant"])
+def test_plant_process_reproduces_the_in_process_telemetry_exactly(quadrotor_fmu, outer_participant):
     spec = _short_spec()
     reference = fly(spec, fmu_path=quadrotor_fmu)
-    over_zenoh = fly_zenoh(spec, fmu_path=quadrotor_fmu, separate_process=True)
+    options = ZenohOptions(separate_process=True, outer_participant=outer_participant)
+    over_zenoh = ZenohRun(spec, fmu_path=quadrotor_fmu, options=options).run()
     assert over_zenoh.status is RunStatus.finished, over_zenoh.error
     assert _same_flight(reference.telemetry.data, over_zenoh.telemetry.data)
     assert over_zenoh.metrics["max_err_post_fault_m"] == reference.metrics["max_err_post_fault_m"]
