@@ -100,6 +100,23 @@ def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
     }
 
 
+def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
+    """The machine's own baseline for real-time figures: a bare 1 ms sleep loop in this process,
+    nothing else running. Every gap above `threshold_ms` is a stall no controller could avoid
+    (on this project's VM: 70-130 ms, a few times every 20 s)."""
+    gaps = []
+    last = time.perf_counter()
+    end = last + seconds
+    while last < end:
+        time.sleep(0.001)
+        now = time.perf_counter()
+        if now - last > threshold_ms / 1e3:
+            gaps.append((now - last) * 1e3)
+        last = now
+    return {"seconds": seconds, "threshold_ms": threshold_ms, "stalls": len(gaps),
+            "stall_max_ms": max(gaps, default=0.0), "stalls_over_20ms": sum(g > 20.0 for g in gaps)}
+
+
 def rtt(n: int = 2000) -> dict:
     from service.bus.session import measure_rtt_us, summarize_us
 
@@ -109,6 +126,7 @@ def rtt(n: int = 2000) -> dict:
 
 def run(quick: bool = False) -> dict:
     lock = lockstep(repeats=1 if quick else 3)
+    baseline = sleep_loop_stalls(5.0 if quick else 60.0)
     rt = realtime(duration_s=5.0 if quick else 60.0)
     trip = rtt(300 if quick else 2000)
     return {
@@ -118,6 +136,7 @@ def run(quick: bool = False) -> dict:
         "zenoh_rtt_median_us": trip["zenoh_rtt_median_us"],
         "lockstep": lock,
         "realtime": rt,
+        "machine_sleep_loop": baseline,
         "rtt": trip,
     }
 
