@@ -78,9 +78,9 @@ class ZenohOptions:
     # True: the outer loop as a participant of its own (Fig. 2): it follows the plant state every
     # N-th sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
     # False (default): the outer loop runs in the controller's loop and still publishes its sample
-    # on ctrl/outer. Same flight bit for bit; inline saves a hop per outer step (52x against 43x
-    # real time, bench cosim) and, as measured, avoids a ~130 ms stall the split form shows once
-    # per run in paced runs (not yet explained; see the README's known issues).
+    # on ctrl/outer. Same flight bit for bit; inline saves a hop per outer step (65x against 57x
+    # real time, bench cosim). The ~130 ms stalls first blamed on the split form turned out to be
+    # the VM's own (a bare sleep loop shows them too: bench cosim's machine_sleep_loop).
     outer_participant: bool = False
     # Batch runs (run()) only: pin this process and the plant process it spawns to one CPU
     # (service.bus.affinity says why). None: leave the affinity alone.
