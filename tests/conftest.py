@@ -4,6 +4,7 @@ once per session into a temporary cache (never the source tree, never the user's
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -82,3 +83,15 @@ def rigidbody_fmu(fmu_cache) -> Path:
 @pytest.fixture(scope="session")
 def rigidbody_mapping() -> Path:
     return RIGIDBODY_MAPPING
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_user_settings(tmp_path_factory):
+    """No test reads the developer's settings file or QUADFTC_* environment (a QUADFTC_TOKEN would
+    lock the tests out of their own service); the FMU cache aside."""
+    with pytest.MonkeyPatch.context() as mp:
+        for name in list(os.environ):
+            if name.startswith("QUADFTC_") and name != "QUADFTC_CACHE":
+                mp.delenv(name)
+        mp.setenv("QUADFTC_CONFIG", str(tmp_path_factory.getbasetemp() / "no-settings.toml"))
+        yield

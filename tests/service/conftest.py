@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -16,15 +15,6 @@ if str(ROOT) not in sys.path:  # make `tests.service.helpers` importable however
 from tests.service.helpers import running_server  # noqa: E402
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _no_user_settings(tmp_path_factory):
-    """Tests never read the developer's settings file or QUADFTC_* environment (the FMU cache aside)."""
-    with pytest.MonkeyPatch.context() as mp:
-        for name in list(os.environ):
-            if name.startswith("QUADFTC_") and name != "QUADFTC_CACHE":
-                mp.delenv(name)
-        mp.setenv("QUADFTC_CONFIG", str(tmp_path_factory.getbasetemp() / "no-settings.toml"))
-        yield
 
 
 @pytest.fixture(scope="session")

@@ -28,16 +28,6 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 ARTIFACTS = ROOT / "artifacts" / "web"
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _no_user_settings(tmp_path_factory):
-    """The service under test never reads the developer's settings file or QUADFTC_* environment
-    (a QUADFTC_TOKEN would lock the dashboard out); the FMU cache aside."""
-    with pytest.MonkeyPatch.context() as mp:
-        for name in list(os.environ):
-            if name.startswith("QUADFTC_") and name != "QUADFTC_CACHE":
-                mp.delenv(name)
-        mp.setenv("QUADFTC_CONFIG", str(tmp_path_factory.getbasetemp() / "no-settings.toml"))
-        yield
 
 
 @pytest.fixture(scope="session")
