@@ -114,7 +114,8 @@ def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
             gaps.append((now - last) * 1e3)
         last = now
     return {"seconds": seconds, "threshold_ms": threshold_ms, "stalls": len(gaps),
-            "stall_max_ms": max(gaps, default=0.0), "stalls_over_20ms": sum(g > 20.0 for g in gaps)}
+            "stall_max_ms": max(gaps, default=0.0), "stalls_over_20ms": sum(g > 20.0 for g in gaps),
+            "gaps_ms": gaps}
 
 
 def rtt(n: int = 2000) -> dict:

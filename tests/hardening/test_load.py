@@ -5,7 +5,11 @@ itself. (`quadftc bench http` has the bigger version.)"""
 
 from __future__ import annotations
 
+import json
+import math
 import random
+import subprocess
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -60,10 +64,26 @@ def hammer(url: str, run_ids: list[str], until: float, seed: int, counts: dict, 
     return problems
 
 
+def machine_stalls(seconds: float) -> subprocess.Popen:
+    """The machine's own stalls while the runs fly, seen from a process of its own (a bare 1 ms
+    sleep loop, service.bench.cosim.sleep_loop_stalls): this VM stalls 70-250 ms a few times every
+    20 s in any process, and no service can keep a deadline through that."""
+    code = ("import json; from service.bench.cosim import sleep_loop_stalls; "
+            f"print(json.dumps(sleep_loop_stalls({seconds})))")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def excused_steps(gaps_ms: list[float], dt_ms: float = 20.0) -> int:
+    """Steps a paced run may miss because of the machine's stalls: the ones due during each stall
+    and the one after it."""
+    return sum(math.ceil(g / dt_ms) + 1 for g in gaps_ms if g > dt_ms)
+
+
 def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_path):
     with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH, timeout=60) as c:
         run_ids = [c.post("/api/runs", json={"spec": short_spec(FLIGHT_S), "mode": "realtime"}).json()["id"]
                    for _ in range(RUNS)]
+        monitor = machine_stalls(FLIGHT_S + 2.0)  # covers the flights from (about) their start
         for run_id in run_ids:
             wait_for(c, run_id, lambda r: r["k"] > 0, timeout=60)  # flying (plant processes started)
         counts: dict[str, int] = {}
@@ -75,12 +95,14 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
         hammered_s = time.monotonic() - t0
         runs = [wait_for(c, run_id, ended, timeout=60) for run_id in run_ids]
         totals = [c.get(f"/api/runs/{run_id}/telemetry").json()["total"] for run_id in run_ids]
+    stalls = json.loads(monitor.communicate(timeout=60)[0])
+    excused = excused_steps(stalls["gaps_ms"])
 
     problems = [p for r in results for p in r]
     n = sum(counts.values())
     print(f"{n} requests in {hammered_s:.1f} s {counts}; missed deadlines "
           f"{[r['pacing']['missed'] for r in runs]}, late p99 ms "
-          f"{[round(r['pacing']['late_ms_p99'], 2) for r in runs]}")
+          f"{[round(r['pacing']['late_ms_p99'], 2) for r in runs]}; machine stalls {stalls['gaps_ms']}")
     assert not problems, problems[:10]  # every request answered as documented, none lost
     assert n >= 200, counts  # it did load the service (a few hundred requests in ~8 s at least)
     assert hammered_s < FLIGHT_S + 30, hammered_s  # bounded: it stopped by itself
@@ -89,9 +111,9 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
         assert total == run["n_steps"] == run["k"] == 500  # every row recorded
         m = run["pacing"]
         assert m["steps"] == 499  # every step after the first (which starts the clock)
-        # Deadlines: a step misses its deadline when its row comes after the next step was due. On
-        # two cores shared with other test runs, one stall of the whole process (seen: ~250 ms, the
-        # same steps in every run at once) costs ~12 steps; 5 % of the steps is the bound. An
-        # overloaded service is far past it: it falls behind for good, every later step late too.
-        assert m["missed"] <= 25, m
+        # Deadlines: a step misses its deadline when its row comes after the next step was due.
+        # Bound: 5 % of the steps, plus the steps the machine's own stalls (measured beside the
+        # runs, in another process) make late. An overloaded service is far past it: it falls
+        # behind for good, every later step late too.
+        assert m["missed"] <= 25 + excused, (m, stalls["gaps_ms"])
         assert m["late_ms_median"] < 20.0, m  # the typical step is on time
