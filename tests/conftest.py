@@ -5,9 +5,15 @@ once per session into a temporary cache (never the source tree, never the user's
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
+import httpx
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `tests.service.helpers` importable however pytest is started
+    sys.path.insert(0, str(ROOT))
 
 from service.plant.build import ModelSpec, build_model
 from service.plant.fmu_vars import make_table
@@ -95,3 +101,32 @@ def _no_user_settings(tmp_path_factory):
                 mp.delenv(name)
         mp.setenv("QUADFTC_CONFIG", str(tmp_path_factory.getbasetemp() / "no-settings.toml"))
         yield
+
+
+@pytest.fixture
+def client(service):
+    """An HTTP client of the suite's `service` fixture (tests/service, tests/hardening)."""
+    with httpx.Client(base_url=service, timeout=60) as c:
+        yield c
+
+
+@pytest.fixture
+def endpoint() -> str:
+    """A free loopback TCP endpoint for a Zenoh session."""
+    from service.bus.session import loopback_endpoint
+
+    return loopback_endpoint()
+
+
+@pytest.fixture
+def pair(endpoint):
+    """Two real Zenoh peer sessions: the first listens on `endpoint`, the second connects to it."""
+    from service.bus.session import BusConfig, loopback_peer, open_session
+
+    a = open_session(BusConfig(listen=(endpoint,)))
+    b = open_session(loopback_peer(endpoint))
+    try:
+        yield a, b
+    finally:
+        b.close()
+        a.close()

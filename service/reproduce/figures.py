@@ -327,15 +327,20 @@ def _adapt_pair(tels, name) -> tuple[Tel, Tel]:
     return Tel(tels[name]), Tel(tels[f"{name}-noadapt"])
 
 
-def fig10_gust(tels: dict[str, np.ndarray], t_gust: float, gust_s: float) -> Figure:
-    """Fig. 10: a wind gust with and without adaptation; the gust enters sigma_p0."""
-    a, n = _adapt_pair(tels, "gust")
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    ax = axes[0]
+def _error_panel(ax, a: Tel, n: Tel):
+    """The tracking error with and without adaptation, in cm."""
     ax.plot(a.t, 100 * a.err, color="tab:blue", lw=1.1, label="adaptive")
     ax.plot(n.t, 100 * n.err, color="tab:red", lw=1.1, label="no adaptation")
     ax.set_ylabel("‖p − p_d‖ [cm]")
     ax.grid(alpha=0.3)
+    return ax
+
+
+def fig10_gust(tels: dict[str, np.ndarray], t_gust: float, gust_s: float) -> Figure:
+    """Fig. 10: a wind gust with and without adaptation; the gust enters sigma_p0."""
+    a, n = _adapt_pair(tels, "gust")
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    ax = _error_panel(axes[0], a, n)
     ax.axvspan(t_gust, t_gust + gust_s, color="0.85", label="gust")
     ax.legend(fontsize=9, loc="upper left")
     ax = axes[1]
@@ -360,11 +365,7 @@ def fig11_mass(tels: dict[str, np.ndarray]) -> Figure:
     """Fig. 11: mass decreasing during flight, with and without adaptation."""
     a, n = _adapt_pair(tels, "mass-drop")
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    ax = axes[0]
-    ax.plot(a.t, 100 * a.err, color="tab:blue", lw=1.1, label="adaptive")
-    ax.plot(n.t, 100 * n.err, color="tab:red", lw=1.1, label="no adaptation")
-    ax.set_ylabel("‖p − p_d‖ [cm]")
-    ax.grid(alpha=0.3)
+    ax = _error_panel(axes[0], a, n)
     ax.legend(fontsize=9)
     ax = axes[1]
     ax.plot(a.t, a.col("sigma_p_hat"), color="tab:blue", lw=1.2, label="σ̂_p (adaptive)")

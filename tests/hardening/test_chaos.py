@@ -13,24 +13,11 @@ import pytest
 from service.bus.ctrl_node import ControllerRun, wait_for_plant
 from service.bus.messages import Phase, RunRequest, SafetyPolicy
 from service.bus.plant_node import ChaosConfig, PlantNode
-from service.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
 from service.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
 from service.plant.interface import InitialState
 from tests.service.helpers import REPO
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
-
-
-@pytest.fixture
-def pair():
-    endpoint = loopback_endpoint()
-    a = open_session(BusConfig(listen=(endpoint,)))
-    b = open_session(loopback_peer(endpoint))
-    try:
-        yield a, b
-    finally:
-        b.close()
-        a.close()
 
 
 def fly(pair, request, chaos):
