@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.control.controller import compose
 from service.bus.affinity import pinned
+from service.control.controller import compose
 from service.control.mpc import MPCStats
 from service.plant.interface import Faults, PlantState
 from service.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end

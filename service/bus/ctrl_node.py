@@ -24,7 +24,6 @@ from service.bus.lockstep import (
     PlantUnavailable,
     decode_sample,
     enc,
-    faults_key,
     split_inner,
 )
 from service.bus.messages import (
@@ -275,7 +274,7 @@ class ControllerRun:
         inner_us, outer_us, period_us = [], [], []
         latest: OuterSample | None = None
         t_prev = None
-        fkey = faults_key(Faults())
+        fkey = Faults().key()
         phase, reason = Phase.failed, ""
         while True:
             state, why = self.follower.next()
@@ -295,7 +294,7 @@ class ControllerRun:
                 break
             if self.faults_at is not None:
                 f = self.faults_at(k)
-                key = faults_key(f)
+                key = f.key()
                 if key != fkey:
                     self._fault_pub.put(codec.encode_fault(FaultCommand(at_k=k, faults=f)))
                     fkey = key

@@ -104,13 +104,6 @@ class PlantUnavailable(RuntimeError):
     """No plant node answered, or it refused the run request."""
 
 
-def faults_key(f: Faults) -> tuple:
-    """A hashable, exact identity of fault inputs (to publish a fault command only on change)."""
-    arr = lambda x: np.asarray(x, float).tobytes()  # noqa: E731
-    return (arr(f.effectiveness), arr(f.bias), float(f.sigma_T), arr(f.sigma_tau), float(f.sigma_T0),
-            arr(f.sigma_tau0), arr(f.wind), float(f.mass_rate))
-
-
 def split_inner(result, k: int, t: float) -> tuple[RotorCommand, Estimates | None]:
     """The command (and estimates) in what an inner loop returned: a RotorCommand, rotor thrusts
     (4,), any object with a `rotors` attribute (e.g. service.control's inner sample), or a tuple

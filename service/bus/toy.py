@@ -28,7 +28,7 @@ import numpy as np
 
 from service.bus import codec
 from service.bus.ctrl_node import ControllerRun, wait_for_plant
-from service.bus.lockstep import FaultsAt, InnerFn, OuterFn, faults_key, split_inner
+from service.bus.lockstep import FaultsAt, InnerFn, OuterFn, split_inner
 from service.bus.messages import Estimates, FaultCommand, OuterSample, RotorCommand, RunRequest, SolveStats
 from service.bus.plant_node import serve_plant
 from service.bus.session import BusConfig, open_session
@@ -152,14 +152,14 @@ def fly_inprocess(plant, outer: OuterFn, inner: InnerFn, N: int, n_steps: int, f
                   schedule: tuple = ()) -> InprocessResult:
     """The reference loop (no transport). `schedule`: FaultCommands as in a RunRequest."""
     pending = sorted(schedule, key=lambda f: f.at_k)
-    fkey = faults_key(Faults())
+    fkey = Faults().key()
     state = plant.state()
     states, cmds, outers = [state], [], []
     latest = None
     for k in range(n_steps):
         if faults_at is not None:
             f = faults_at(k)
-            key = faults_key(f)
+            key = f.key()
             if key != fkey:
                 pending.append(FaultCommand(at_k=k, faults=f))
                 fkey = key

@@ -49,6 +49,12 @@ class Faults:
     def with_(self, **changes) -> "Faults":
         return replace(self, **changes)
 
+    def key(self) -> tuple:
+        """A hashable, exact identity of the fault inputs (to act only when they change)."""
+        arr = lambda x: np.asarray(x, float).tobytes()  # noqa: E731
+        return (arr(self.effectiveness), arr(self.bias), float(self.sigma_T), arr(self.sigma_tau),
+                float(self.sigma_T0), arr(self.sigma_tau0), arr(self.wind), float(self.mass_rate))
+
     def is_healthy(self) -> bool:
         """True when nothing is faulted or disturbed (== Faults(); dataclass == fails on arrays)."""
         return (bool(np.all(np.asarray(self.effectiveness) == 1.0)) and not np.any(self.bias)

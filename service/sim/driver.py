@@ -73,11 +73,6 @@ def run_to_end(engine) -> RunResult:
                      time.perf_counter() - start)
 
 
-def _faults_key(f: Faults) -> tuple:
-    return (f.effectiveness.tobytes(), f.bias.tobytes(), f.sigma_T, f.sigma_tau.tobytes(), f.sigma_T0,
-            f.sigma_tau0.tobytes(), f.wind.tobytes(), f.mass_rate)
-
-
 def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
     from service.plant.runner import FmuPlant  # I/O at the edge: only the driver touches the FMU
 
@@ -123,7 +118,7 @@ class InProcessRun(RunCore):
         super().__init__(spec)
         self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
         self._state: PlantState = self.plant.state()
-        self._faults_key = _faults_key(Faults())
+        self._faults_key = Faults().key()
         self._faults = Faults()
 
     @property
@@ -144,7 +139,7 @@ class InProcessRun(RunCore):
         self.status = RunStatus.running
         k, state = self.k, self._state
         faults = self.schedule.faults_at(k)
-        key = _faults_key(faults)
+        key = faults.key()
         if key != self._faults_key:
             self.plant.set_faults(faults)
             self._faults_key, self._faults = key, faults
