@@ -23,7 +23,7 @@ from service.bus.messages import (
     SafetyPolicy,
 )
 from service.bus.plant_node import PlantNode
-from service.bus.session import loopback_peer, open_session, wait_matching
+from service.bus.session import BusConfig, loopback_endpoint, open_session, wait_matching
 from service.bus.toy import (
     N_DEFAULT,
     ToyController,
@@ -126,7 +126,12 @@ def test_a_separate_outer_node_gives_the_same_flight(pair):
 def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endpoint):
     a, b = pair
     request = RunRequest(run_id="evil", dt=0.02, n_steps=30, initial=INITIAL, speed=1.0)  # 20 ms a step: room to inject
-    with open_session(loopback_peer(endpoint)) as evil, plant_node(a) as node:
+    # The injector links to both others itself: relying on the peers' gossip to complete the mesh
+    # left it unreachable from the controller within 5 s on a loaded machine (seen in CI).
+    b.close()  # replaced by a controller session on a known endpoint
+    b_listen = loopback_endpoint()
+    with open_session(BusConfig(listen=(b_listen,), connect=(endpoint,))) as b, \
+            open_session(BusConfig(connect=(endpoint, b_listen))) as evil, plant_node(a) as node:
         assert wait_for_plant(b, "toy", 5.0)
         cmd_pub = evil.declare_publisher(keys.cmd(request.run_id))
         state_pub = evil.declare_publisher(keys.state(request.run_id))
