@@ -15,8 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `tests.service.helpers` importable however pytest is started
     sys.path.insert(0, str(ROOT))
 
-from service.plant.build import ModelSpec, build_model
-from service.plant.fmu_vars import make_table
+from quadftc.plant.build import ModelSpec, build_model
+from quadftc.plant.fmu_vars import make_table
 
 
 @pytest.fixture(scope="session")
@@ -26,7 +26,7 @@ def fmu_cache(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def quadrotor_fmu(fmu_cache) -> Path:
-    from service.plant.build import build_model, quadrotor_spec
+    from quadftc.plant.build import build_model, quadrotor_spec
 
     return build_model(quadrotor_spec(), cache=fmu_cache)
 
@@ -113,7 +113,7 @@ def client(service):
 @pytest.fixture
 def endpoint() -> str:
     """A free loopback TCP endpoint for a Zenoh session."""
-    from service.bus.session import loopback_endpoint
+    from quadftc.bus.session import loopback_endpoint
 
     return loopback_endpoint()
 
@@ -121,7 +121,7 @@ def endpoint() -> str:
 @pytest.fixture
 def pair(endpoint):
     """Two real Zenoh peer sessions: the first listens on `endpoint`, the second connects to it."""
-    from service.bus.session import BusConfig, loopback_peer, open_session
+    from quadftc.bus.session import BusConfig, loopback_peer, open_session
 
     a = open_session(BusConfig(listen=(endpoint,)))
     b = open_session(loopback_peer(endpoint))

@@ -1,5 +1,5 @@
 // quadftc dashboard: plain JS, no build step, no network beyond this service.
-// API: service/api (GET /api/info, /api/scenarios, /api/runs[/{id}[/events|/telemetry]], POST /api/runs,
+// API: quadftc/api (GET /api/info, /api/scenarios, /api/runs[/{id}[/events|/telemetry]], POST /api/runs,
 // /api/runs/{id}/faults, /api/runs/{id}/stop, WebSocket /api/runs/{id}/stream).
 "use strict";
 

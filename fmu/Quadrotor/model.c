@@ -1,7 +1,7 @@
 /* Quadrotor physics: eq. (1a)/(1b) of Xu, Suleman & Shi (2023), allocation (2), fault model (5).
  *
  * Reading of the garbled equations: /work/shared/docs/paper-notes.md, "Model". Application order
- * of faults: service/plant/interface.py::Faults. All realism options default to off so that the
+ * of faults: quadftc/plant/interface.py::Faults. All realism options default to off so that the
  * default FMU is exactly the paper's model.
  */
 #include <math.h>

@@ -2,7 +2,7 @@
  *
  * Layout after Reference-FMUs: the glue owns the FMI state machine, logging, value storage and
  * the fixed-step time grid; a model (Quadrotor/model.c) writes physics only. The variable table
- * (value references, start values, causality) is generated from service/plant/fmu_vars.py into
+ * (value references, start values, causality) is generated from quadftc/plant/fmu_vars.py into
  * variables.h at build time, so the C code and modelDescription.xml cannot disagree.
  *
  * All sources are flattened into the FMU's sources/ folder; include by bare file name.

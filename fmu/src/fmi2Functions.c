@@ -1,4 +1,4 @@
-/* FMI 2.0 Co-Simulation glue shared by every model built with service/plant/build.py.
+/* FMI 2.0 Co-Simulation glue shared by every model built with quadftc/plant/build.py.
  *
  * Follows the practices of modelica/Reference-FMUs (written independently): errors are statuses,
  * never aborts; every call is guarded by a mask of the states it is allowed in; an unknown or

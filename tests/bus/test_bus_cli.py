@@ -13,23 +13,23 @@ from pathlib import Path
 import numpy as np
 from bus_helpers import assert_same_flight
 
-from service.bus.ctrl_node import ControllerRun, wait_for_plant
-from service.bus.messages import Phase, RunRequest
-from service.bus.plant_node import FmuFactory, PlantNode
-from service.bus.session import (
+from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
+from quadftc.bus.messages import Phase, RunRequest
+from quadftc.bus.plant_node import FmuFactory, PlantNode
+from quadftc.bus.session import (
     BusConfig,
     loopback_endpoint,
     loopback_peer,
     open_session,
 )
-from service.bus.toy import (
+from quadftc.bus.toy import (
     N_DEFAULT,
     ToyController,
     ToyQuadrotor,
     fly_inprocess,
     toy_factory,
 )
-from service.plant.interface import InitialState
+from quadftc.plant.interface import InitialState
 
 ROOT = Path(__file__).resolve().parents[2]
 START_TIMEOUT = 30.0
@@ -37,8 +37,8 @@ START_TIMEOUT = 30.0
 
 @contextlib.contextmanager
 def quadftc(*args):
-    """Run `python -m service.cli ARGS`; yields (process, first stdout line); SIGTERM at the end."""
-    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "service.cli", *args], cwd=ROOT,
+    """Run `python -m quadftc.cli ARGS`; yields (process, first stdout line); SIGTERM at the end."""
+    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "quadftc.cli", *args], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: queue.Queue[str] = queue.Queue()
     threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
@@ -91,7 +91,7 @@ def test_router_subcommand_routes_a_run_between_two_clients():
 
 
 def test_plant_subcommand_hosts_the_fmu_and_matches_the_inprocess_loop(quadrotor_fmu):
-    from service.plant.runner import FmuPlant
+    from quadftc.plant.runner import FmuPlant
 
     ep = loopback_endpoint()
     initial = InitialState(p=np.array([0.1, 0.0, 0.0]))
@@ -115,7 +115,7 @@ def test_plant_subcommand_hosts_the_fmu_and_matches_the_inprocess_loop(quadrotor
 def test_plant_subcommand_fails_fast_on_a_bad_fmu(tmp_path):
     bad = tmp_path / "nothing.fmu"
     bad.write_bytes(b"not a zip")
-    cmd = [sys.executable, "-m", "service.cli", "plant", "--fmu", str(bad), "--listen", loopback_endpoint()]
+    cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(bad), "--listen", loopback_endpoint()]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=START_TIMEOUT)
     assert proc.returncode == 2 and "cannot load the FMU" in proc.stderr
 

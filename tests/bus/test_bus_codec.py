@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from service.bus import codec, keys
-from service.bus.codec import CodecError, Reject, RejectCounter, SequenceGuard
-from service.bus.messages import (
+from quadftc.bus import codec, keys
+from quadftc.bus.codec import CodecError, Reject, RejectCounter, SequenceGuard
+from quadftc.bus.messages import (
     Estimates,
     Event,
     FaultCommand,
@@ -26,7 +26,7 @@ from service.bus.messages import (
     SolveStats,
     Status,
 )
-from service.plant.interface import Faults, InitialState, PlantState
+from quadftc.plant.interface import Faults, InitialState, PlantState
 
 
 def a_state(k=7, **kw) -> PlantState:
@@ -244,7 +244,7 @@ def test_reject_counter_and_sequence_guard_count_by_reason():
 def test_encode_outer_takes_the_controllers_own_sample_shape():
     from types import SimpleNamespace
 
-    from service.bus.lockstep import split_inner
+    from quadftc.bus.lockstep import split_inner
 
     stats = SimpleNamespace(success=True, iterations=4, solve_ms=2.0, fallback_used=True, relaxed=False, cost=1.5)
     theirs = SimpleNamespace(k=10, t=0.2, q_r=np.array([0.1, 0.0, 0.0]), u_T=25.0, sigma_p=2.6, sigma_p0=np.zeros(3),

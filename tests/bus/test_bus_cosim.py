@@ -15,12 +15,12 @@ import uuid
 import numpy as np
 import pytest
 
-from service.bus.cosim import ZenohOptions, ZenohRun, fly_zenoh
-from service.bus.session import free_tcp_port
-from service.sim.driver import RunStatus, fly
-from service.sim.presets import preset
-from service.sim.scenario import ScenarioSpec
-from service.sim.telemetry import INDEX
+from quadftc.bus.cosim import ZenohOptions, ZenohRun, fly_zenoh
+from quadftc.bus.session import free_tcp_port
+from quadftc.sim.driver import RunStatus, fly
+from quadftc.sim.presets import preset
+from quadftc.sim.scenario import ScenarioSpec
+from quadftc.sim.telemetry import INDEX
 
 # the wall time of each MPC solve is measured, never used for control: the only column that differs
 SOLVE_MS = INDEX["mpc_solve_ms"]
@@ -40,7 +40,7 @@ def _short_spec(duration: float = 16.0, faults: bool = True) -> ScenarioSpec:
 
 
 def _start_plant_node(fmu, name, endpoint, netns=None):
-    cmd = [sys.executable, "-m", "service.cli", "plant", "--fmu", str(fmu), "--name", name, "--listen", endpoint]
+    cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(fmu), "--name", name, "--listen", endpoint]
     if netns:
         cmd = ["ip", "netns", "exec", netns] + cmd
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -11,20 +11,20 @@ import numpy as np
 import pytest
 from bus_helpers import assert_same_flight
 
-from service.bus import codec, keys
-from service.bus.codec import Reject
-from service.bus.ctrl_node import ControllerRun, OuterNode, request_run, wait_for_plant
-from service.bus.lockstep import PlantUnavailable
-from service.bus.messages import (
+from quadftc.bus import codec, keys
+from quadftc.bus.codec import Reject
+from quadftc.bus.ctrl_node import ControllerRun, OuterNode, request_run, wait_for_plant
+from quadftc.bus.lockstep import PlantUnavailable
+from quadftc.bus.messages import (
     FaultCommand,
     Phase,
     RotorCommand,
     RunRequest,
     SafetyPolicy,
 )
-from service.bus.plant_node import PlantNode
-from service.bus.session import BusConfig, loopback_endpoint, open_session, wait_matching
-from service.bus.toy import (
+from quadftc.bus.plant_node import PlantNode
+from quadftc.bus.session import BusConfig, loopback_endpoint, open_session, wait_matching
+from quadftc.bus.toy import (
     N_DEFAULT,
     ToyController,
     ToyQuadrotor,
@@ -32,7 +32,7 @@ from service.bus.toy import (
     paper_like_faults,
     toy_factory,
 )
-from service.plant.interface import Faults, InitialState
+from quadftc.plant.interface import Faults, InitialState
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
 # absolute fault inputs: the paper's fault plus 10 % loss on rotor 2

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from bus_helpers import assert_same_flight
 
-from service.bus import codec, keys
-from service.bus.ctrl_node import ControllerRun, wait_for_plant
-from service.bus.embedded import fly_embedded
-from service.bus.messages import Phase, RunRequest, SafetyPolicy
-from service.bus.plant_node import PlantNode
-from service.bus.session import BusConfig, loopback_peer, open_session
-from service.bus.toy import (
+from quadftc.bus import codec, keys
+from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
+from quadftc.bus.embedded import fly_embedded
+from quadftc.bus.messages import Phase, RunRequest, SafetyPolicy
+from quadftc.bus.plant_node import PlantNode
+from quadftc.bus.session import BusConfig, loopback_peer, open_session
+from quadftc.bus.toy import (
     N_DEFAULT,
     ToyController,
     ToyQuadrotor,
@@ -29,8 +29,8 @@ from service.bus.toy import (
     serve_toy_plant,
     toy_factory,
 )
-from service.params import QuadrotorParams
-from service.plant.interface import InitialState
+from quadftc.params import QuadrotorParams
+from quadftc.plant.interface import InitialState
 
 SPAWN_TIMEOUT = 30.0  # a fresh interpreter imports numpy and zenoh: seconds on a loaded box
 

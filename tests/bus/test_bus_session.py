@@ -9,8 +9,8 @@ import time
 import pytest
 import zenoh
 
-from service.bus.inbox import Inbox, Waker
-from service.bus.session import BusConfig, free_tcp_port, measure_rtt_us, wait_matching
+from quadftc.bus.inbox import Inbox, Waker
+from quadftc.bus.session import BusConfig, free_tcp_port, measure_rtt_us, wait_matching
 
 
 def test_bus_config_becomes_a_zenoh_config():

@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from service.control.config import ControllerConfig
-from service.control.controller import ControlStep, DualRateController
-from service.control.geometry import thrust_direction
-from service.control.reference import PaperSpiral, Reference
-from service.params import QuadrotorParams
+from quadftc.control.config import ControllerConfig
+from quadftc.control.controller import ControlStep, DualRateController
+from quadftc.control.geometry import thrust_direction
+from quadftc.control.reference import PaperSpiral, Reference
+from quadftc.params import QuadrotorParams
 
 
 @dataclass(frozen=True)

@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from service.control.config import ControllerConfig
-from service.control.controller import DualRateController, compose
-from service.control.inner import InnerLoop
-from service.control.outer import OuterLoop
-from service.control.reference import PaperSpiral
+from quadftc.control.config import ControllerConfig
+from quadftc.control.controller import DualRateController, compose
+from quadftc.control.inner import InnerLoop
+from quadftc.control.outer import OuterLoop
+from quadftc.control.reference import PaperSpiral
 from tests.control.simple_plant import PAPER_FAULT, Fault, SimplePlant, fly
 
 CFG = ControllerConfig.paper()

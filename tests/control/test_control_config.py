@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from service.control.config import Bounds, ControllerConfig, Gains, MPCConfig
-from service.params import QuadrotorParams
+from quadftc.control.config import Bounds, ControllerConfig, Gains, MPCConfig
+from quadftc.params import QuadrotorParams
 
 
 def test_paper_values():

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from service.control.adaptive import inner_rates, lyapunov_p, lyapunov_q, outer_rates
-from service.control.config import ControllerConfig
-from service.control.geometry import lemma1_attitude, thrust_direction
-from service.control.inner import InnerLoop, reference_derivatives
-from service.control.mixer import Mixer
-from service.control.mpc import MPCStats
-from service.control.outer import OuterSample
+from quadftc.control.adaptive import inner_rates, lyapunov_p, lyapunov_q, outer_rates
+from quadftc.control.config import ControllerConfig
+from quadftc.control.geometry import lemma1_attitude, thrust_direction
+from quadftc.control.inner import InnerLoop, reference_derivatives
+from quadftc.control.mixer import Mixer
+from quadftc.control.mpc import MPCStats
+from quadftc.control.outer import OuterSample
 
 CFG = ControllerConfig.paper()
 P = CFG.params
@@ -34,7 +34,7 @@ def test_thrust_direction_hand_values():
 
 
 def test_virtual_control_and_lemma1_hand_values():
-    from service.control.mpc import LyapunovMPC
+    from quadftc.control.mpc import LyapunovMPC
 
     mpc = LyapunovMPC(CFG)
     e_p, e_v = np.array([0.1, 0.0, 0.0]), np.zeros(3)

@@ -7,9 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from service.control import mpc as mpc_mod
-from service.control.config import ControllerConfig
-from service.control.mpc import LyapunovMPC, MPCProblem
+from quadftc.control import mpc as mpc_mod
+from quadftc.control.config import ControllerConfig
+from quadftc.control.mpc import LyapunovMPC, MPCProblem
 
 CFG = ControllerConfig.paper()
 M = CFG.params.m

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from service.control.reference import Circle, FigureEight, Hover, PaperSpiral, Step, Waypoints
+from quadftc.control.reference import Circle, FigureEight, Hover, PaperSpiral, Step, Waypoints
 
 SMOOTH = [PaperSpiral(), Circle(), FigureEight(), Hover((1.0, 2.0, 3.0))]
 

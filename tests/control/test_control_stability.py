@@ -2,8 +2,8 @@ import math
 
 import pytest
 
-from service.control.config import ControllerConfig
-from service.control.stability import SECTION6, StabilityConstants, check_config, stability_conditions
+from quadftc.control.config import ControllerConfig
+from quadftc.control.stability import SECTION6, StabilityConstants, check_config, stability_conditions
 
 
 def test_section6_values_satisfy_theorem1():

@@ -10,10 +10,10 @@ import threading
 
 import numpy as np
 
-from service.sim.driver import InProcessRun
-from service.sim.presets import preset
-from service.sim.scenario import ScenarioSpec
-from service.sim.telemetry import COLUMNS
+from quadftc.sim.driver import InProcessRun
+from quadftc.sim.presets import preset
+from quadftc.sim.scenario import ScenarioSpec
+from quadftc.sim.telemetry import COLUMNS
 
 
 def main(n_threads: int, duration_s: float) -> int:

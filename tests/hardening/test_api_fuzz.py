@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import TypeAdapter, ValidationError
 
-from service.sim.scenario import FaultSpec
+from quadftc.sim.scenario import FaultSpec
 from tests.service.helpers import TOKEN, running_server, short_spec, wait_for
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}

@@ -3,8 +3,8 @@ job; here: they exist, are consistent, and nothing failed)."""
 
 from __future__ import annotations
 
-from service.bench import cli_bench
-from service.bench import http as bench
+from quadftc.bench import cli_bench
+from quadftc.bench import http as bench
 
 
 def test_http_bench_parts_measure_a_real_service():

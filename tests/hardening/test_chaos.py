@@ -10,11 +10,11 @@ import sys
 import numpy as np
 import pytest
 
-from service.bus.ctrl_node import ControllerRun, wait_for_plant
-from service.bus.messages import Phase, RunRequest, SafetyPolicy
-from service.bus.plant_node import ChaosConfig, PlantNode
-from service.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
-from service.plant.interface import InitialState
+from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
+from quadftc.bus.messages import Phase, RunRequest, SafetyPolicy
+from quadftc.bus.plant_node import ChaosConfig, PlantNode
+from quadftc.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
+from quadftc.plant.interface import InitialState
 from tests.service.helpers import REPO
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
@@ -89,6 +89,6 @@ def test_chaos_options_are_checked():
     for bad in ({"drop": 1.5}, {"drop": -0.1}, {"delay_ms": -1.0}, {"delay_ms": float("nan")}):
         with pytest.raises(ValueError):
             ChaosConfig(**bad)
-    done = subprocess.run([sys.executable, "-m", "service.cli", "plant", "--chaos-drop", "2"], cwd=REPO,
+    done = subprocess.run([sys.executable, "-m", "quadftc.cli", "plant", "--chaos-drop", "2"], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "chaos drop" in done.stderr

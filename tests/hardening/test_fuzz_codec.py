@@ -1,4 +1,4 @@
-"""Fuzzing the wire decoders (service.bus.codec): any bytes give either a decoded message or a
+"""Fuzzing the wire decoders (quadftc.bus.codec): any bytes give either a decoded message or a
 CodecError, never another exception (a receiver counts and drops a CodecError; anything else
 would kill the Zenoh callback or the loop that decodes), and valid messages round-trip.
 
@@ -16,10 +16,10 @@ import numpy as np
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from service.bus import codec
-from service.bus.codec import CodecError
-from service.bus.messages import Event, FaultCommand, RunReply, RunRequest, Status
-from service.plant.interface import Faults, InitialState
+from quadftc.bus import codec
+from quadftc.bus.codec import CodecError
+from quadftc.bus.messages import Event, FaultCommand, RunReply, RunRequest, Status
+from quadftc.plant.interface import Faults, InitialState
 
 BINARY = {
     codec.Schema.STATE: codec.decode_state,
@@ -166,7 +166,7 @@ def test_run_requests_round_trip(run_id, dt, n, p, speed, realtime, watchdog, ev
 @FUZZ
 @given(k=st.integers(0, 2**64 - 1), rotors=vec(4))
 def test_commands_round_trip_through_arbitrary_flags(k, rotors):
-    from service.bus.messages import RotorCommand
+    from quadftc.bus.messages import RotorCommand
 
     buf = bytearray(codec.encode_command(RotorCommand(k=k, t=0.5, rotors=rotors)))
     struct.pack_into("<H", buf, 6, 0xBEEF)  # flags: readers ignore them

@@ -18,9 +18,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from service.plant.build import default_fmu
-from service.plant.interface import PlantError
-from service.plant.runner import FmuPlant
+from quadftc.plant.build import default_fmu
+from quadftc.plant.interface import PlantError
+from quadftc.plant.runner import FmuPlant
 from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -75,8 +75,8 @@ def failing_fmu(cache: Path, fail_time: float) -> bytes:
     compiled default, not only the XML start value): its doStep errors from that time on."""
     from dataclasses import replace
 
-    from service.plant.build import build_model
-    from service.plant.fmu_vars import make_table
+    from quadftc.plant.build import build_model
+    from quadftc.plant.fmu_vars import make_table
     from tests.conftest import RIGIDBODY_SPEC, _rigidbody_rows
 
     rows = [(r[0], r[1], r[2], fail_time, *r[4:]) if r[0] == "fail_time" else r for r in _rigidbody_rows()]

@@ -11,10 +11,10 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from service.params import TABLE1
-from service.plant.build import build_model, quadrotor_spec
-from service.plant.fmu_vars import QUADROTOR_VARIABLES
-from service.resources import fmu_source_dir
+from quadftc.params import TABLE1
+from quadftc.plant.build import build_model, quadrotor_spec
+from quadftc.plant.fmu_vars import QUADROTOR_VARIABLES
+from quadftc.resources import fmu_source_dir
 
 
 def test_validate_fmu_reports_no_problems(quadrotor_fmu, rigidbody_fmu):
@@ -75,7 +75,7 @@ def test_cache_is_reused_and_never_in_the_source_tree(fmu_cache, quadrotor_fmu, 
 
 def test_concurrent_builds_into_one_cache(tmp_path):
     """Two processes building the same FMU at once both succeed and leave one complete file."""
-    code = ("import sys; from service.plant.build import build_model, quadrotor_spec; "
+    code = ("import sys; from quadftc.plant.build import build_model, quadrotor_spec; "
             "print(build_model(quadrotor_spec(), cache=sys.argv[1], force=True))")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
              for _ in range(2)]
@@ -87,7 +87,7 @@ def test_concurrent_builds_into_one_cache(tmp_path):
 
 
 def test_cli_build_prints_the_path_last(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "service.cli", "fmu", "build", "--out", str(tmp_path / "q.fmu")],
+    res = subprocess.run([sys.executable, "-m", "quadftc.cli", "fmu", "build", "--out", str(tmp_path / "q.fmu")],
                          capture_output=True, text=True, timeout=120,
                          env={**__import__("os").environ, "QUADFTC_CACHE": str(tmp_path / "cache")})
     assert res.returncode == 0, res.stderr

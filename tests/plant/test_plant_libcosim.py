@@ -14,8 +14,8 @@ from libcosimpy.CosimManipulator import CosimManipulator  # noqa: E402
 from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 
-from service.plant.interface import Faults, InitialState  # noqa: E402
-from service.plant.runner import FmuPlant  # noqa: E402
+from quadftc.plant.interface import Faults, InitialState  # noqa: E402
+from quadftc.plant.runner import FmuPlant  # noqa: E402
 
 STATE = ["p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "phi", "theta", "psi", "omega_x", "omega_y", "omega_z"]
 

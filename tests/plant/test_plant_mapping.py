@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service.params import QuadrotorParams
-from service.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
-from service.plant.mapping import Mapping
-from service.plant.runner import FmuPlant
+from quadftc.params import QuadrotorParams
+from quadftc.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
+from quadftc.plant.mapping import Mapping
+from quadftc.plant.runner import FmuPlant
 
 RIGIDBODY_MAPPING = Path(__file__).parent / "fixtures" / "rigidbody.toml"
 P = QuadrotorParams()

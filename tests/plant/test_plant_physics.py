@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service.params import QuadrotorParams
-from service.plant.allocation import equivalent_faults
-from service.plant.interface import Faults, InitialState
-from service.plant.reference import ReferenceOptions, ReferencePlant
-from service.plant.runner import FmuPlant
+from quadftc.params import QuadrotorParams
+from quadftc.plant.allocation import equivalent_faults
+from quadftc.plant.interface import Faults, InitialState
+from quadftc.plant.reference import ReferenceOptions, ReferencePlant
+from quadftc.plant.runner import FmuPlant
 
 P = QuadrotorParams()
 MG4 = P.m * P.g / 4  # hover thrust per rotor [N]

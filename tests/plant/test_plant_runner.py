@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service.params import QuadrotorParams
-from service.plant import mapping as sig
-from service.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
-from service.plant.mapping import Mapping
-from service.plant.runner import FmuPlant
+from quadftc.params import QuadrotorParams
+from quadftc.plant import mapping as sig
+from quadftc.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
+from quadftc.plant.mapping import Mapping
+from quadftc.plant.runner import FmuPlant
 
 P = QuadrotorParams()
 HOVER = np.full(4, P.m * P.g / 4)

@@ -11,11 +11,11 @@ import time
 
 import pytest
 
-from service.reproduce.envelope import Tolerance
-from service.reproduce.pipeline import FIGURES
-from service.reproduce.report import fmt_tolerated
-from service.sim.driver import fly
-from service.sim.scenario import ScenarioSpec
+from quadftc.reproduce.envelope import Tolerance
+from quadftc.reproduce.pipeline import FIGURES
+from quadftc.reproduce.report import fmt_tolerated
+from quadftc.sim.driver import fly
+from quadftc.sim.scenario import ScenarioSpec
 
 # Wall-clock timings differ between any two flights; every other metric is deterministic.
 TIMING_KEYS = {"mpc_solve_ms_median", "mpc_solve_ms_p99"}
@@ -27,7 +27,7 @@ def quick(tmp_path_factory, quadrotor_fmu):
     out = tmp_path_factory.mktemp("reproduce-quick")
     start = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "service.cli", "reproduce", "--quick", "--out", str(out), "--jobs", "2",
+        [sys.executable, "-m", "quadftc.cli", "reproduce", "--quick", "--out", str(out), "--jobs", "2",
          "--transport", "inproc", "--fmu", str(quadrotor_fmu), "--no-progress"],
         check=False, capture_output=True, text=True, timeout=240,  # generous: the target is < 60 s on 2 shared cores
     )
@@ -82,7 +82,7 @@ def test_envelope_table_and_verdicts_come_from_the_stored_runs(quick):
             assert p["peak_m"] == run["metrics"]["max_err_post_fault_m"]
             assert p["tolerated"] == tol.judge(run["status"], run["metrics"], run["extra"])[0], p["run"]
         # the table cell is the interval recomputed from the stored points
-        from service.reproduce.envelope import Point, Sweep
+        from quadftc.reproduce.envelope import Point, Sweep
 
         s = Sweep(sweep["axis"], sweep["combined_with_paper_fault"], sweep["T_bar_N"], tuple(sweep["grid"]))
         s.points = {p["magnitude"]: Point(**p) for p in sweep["points"]}

@@ -7,14 +7,14 @@ import argparse
 
 import pytest
 
-from service.control.config import ControllerConfig
-from service.params import QuadrotorParams
-from service.reproduce import runner
-from service.reproduce.envelope import Point, Sweep, Tolerance, bounds_for, hover_inputs, make_sweeps
-from service.reproduce.report import README_END, README_START, update_readme
-from service.reproduce.studies import AXES, anchor, envelope_faults, envelope_run, envelope_spec, figure_runs
-from service.sim.presets import paper_fault_events, preset
-from service.sim.scenario import RotorBias, WrenchFault
+from quadftc.control.config import ControllerConfig
+from quadftc.params import QuadrotorParams
+from quadftc.reproduce import runner
+from quadftc.reproduce.envelope import Point, Sweep, Tolerance, bounds_for, hover_inputs, make_sweeps
+from quadftc.reproduce.report import README_END, README_START, update_readme
+from quadftc.reproduce.studies import AXES, anchor, envelope_faults, envelope_run, envelope_spec, figure_runs
+from quadftc.sim.presets import paper_fault_events, preset
+from quadftc.sim.scenario import RotorBias, WrenchFault
 
 P = QuadrotorParams()
 MG = P.m * P.g
@@ -129,7 +129,7 @@ def test_axes_claims_are_the_papers():
 
 
 def test_transport_falls_back_to_inproc_with_a_note(monkeypatch):
-    monkeypatch.setattr(runner, "ZENOH_MODULE", "service.bus.no_such_module_for_this_test")
+    monkeypatch.setattr(runner, "ZENOH_MODULE", "quadftc.bus.no_such_module_for_this_test")
     t = runner.resolve_transport("zenoh")
     assert (t.name, t.requested) == ("inproc", "zenoh")
     assert "unavailable" in t.note and "in-process" in t.note
@@ -139,7 +139,7 @@ def test_transport_falls_back_to_inproc_with_a_note(monkeypatch):
 
 
 def test_cli_wires_reproduce_lazily():
-    from service.cli import build_parser
+    from quadftc.cli import build_parser
 
     args = build_parser().parse_args(["reproduce", "--quick", "--jobs", "2"])
     assert args.quick and args.jobs == 2 and args.transport == "zenoh" and args.out == "out/reproduce"
@@ -159,7 +159,7 @@ def test_readme_section_is_replaced_between_the_markers_only(tmp_path):
 
 def test_zenoh_transport_flies_the_same_numbers_as_inproc(quadrotor_fmu):
     pytest.importorskip(runner.ZENOH_MODULE)
-    from service.reproduce.studies import Run, variant
+    from quadftc.reproduce.studies import Run, variant
 
     spec = variant(preset("paper-fault"), "short-fault", faults=paper_fault_events(at_s=1.0))
     spec = spec.model_copy(update={"duration_s": 3.0})

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import httpx
 
-from service.api.server import make_server
-from service.api.settings import Settings
+from quadftc.api.server import make_server
+from quadftc.api.settings import Settings
 
 TOKEN = "s3cret-test-token"
 REPO = Path(__file__).resolve().parents[2]
@@ -74,7 +74,7 @@ def short_spec(duration_s: float = 2.0, **changes) -> dict:
 
 def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
     """`quadftc serve --port 0` in a child process; (process, base URL read from its start-up line)."""
-    cmd = [sys.executable, "-m", "service.cli", "serve", "--port", "0", "--viser-port", "0",
+    cmd = [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--viser-port", "0",
            "--data", str(data_dir), *extra]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []

@@ -12,8 +12,8 @@ import pytest
 
 from fmpy import read_model_description
 
-from service.plant.build import default_fmu
-from service.plant.mapping import ALL_SIGNALS
+from quadftc.plant.build import default_fmu
+from quadftc.plant.mapping import ALL_SIGNALS
 
 from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 

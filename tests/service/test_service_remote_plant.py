@@ -10,9 +10,9 @@ from pathlib import Path
 
 import httpx
 
-from service.bus.session import free_tcp_port
-from service.sim.driver import fly
-from service.sim.scenario import ScenarioSpec
+from quadftc.bus.session import free_tcp_port
+from quadftc.sim.driver import fly
+from quadftc.sim.scenario import ScenarioSpec
 from tests.service.helpers import ended, running_server, short_spec, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -22,7 +22,7 @@ def test_remote_plant_node_is_listed_and_flies_like_the_built_in_one(tmp_path, q
     zenoh_ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     with running_server(tmp_path / "data", zenoh_listen=[zenoh_ep]) as (url, _):
         node = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "plant", "--fmu", str(quadrotor_fmu), "--name", "rig",
+            [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(quadrotor_fmu), "--name", "rig",
              "--connect", zenoh_ep], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             assert "quadftc plant" in node.stdout.readline()  # serving

@@ -77,7 +77,7 @@ def test_a_killed_service_loses_at_most_the_last_second(tmp_path):
 
 
 def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_path):
-    cmd = [sys.executable, "-m", "service.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)]
+    cmd = [sys.executable, "-m", "quadftc.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)]
     demo = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         lines = []

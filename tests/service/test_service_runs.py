@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from websockets.sync.client import connect
 
-from service.sim.driver import fly
-from service.sim.presets import preset
-from service.sim.telemetry import COLUMNS, INDEX
+from quadftc.sim.driver import fly
+from quadftc.sim.presets import preset
+from quadftc.sim.telemetry import COLUMNS, INDEX
 
 from tests.service.helpers import ended, short_spec, wait_for
 
@@ -113,7 +113,7 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
         return any(row[c] != rows[0][c] for c in TRUE_FAULT_COLUMNS)
 
     # Row k is the sample at the start of step k; a fault whose event says k acts over step k
-    # (service.sim.faults), so rows 0..k are healthy and row k + 1 is the first it shows in.
+    # (quadftc.sim.faults), so rows 0..k are healthy and row k + 1 is the first it shows in.
     last_healthy = int(next(row["k"] for row in rows if faulty(row))) - 1
     assert last_healthy == event["k"]
     cleared = int(next(row["k"] for row in rows[last_healthy + 1:] if not faulty(row))) - 1

@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[2]
 def test_clients_leaving_and_a_sigterm_with_streams_open_log_no_traceback(tmp_path):
     log = tmp_path / "serve.log"
     with log.open("w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--port", "0", "--no-view",
+        proc = subprocess.Popen([sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--no-view",
                                  "--data", str(tmp_path / "data")], cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 60

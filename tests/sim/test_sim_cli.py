@@ -11,7 +11,7 @@ import sys
 def test_run_writes_metrics_json_and_telemetry_csv(tmp_path, quadrotor_fmu):
     out, tel = tmp_path / "m.json", tmp_path / "t.csv"
     proc = subprocess.run(
-        [sys.executable, "-m", "service.cli", "run", "--scenario", "paper-fault", "--duration", "16",
+        [sys.executable, "-m", "quadftc.cli", "run", "--scenario", "paper-fault", "--duration", "16",
          "--fmu", str(quadrotor_fmu), "--json", str(out), "--telemetry", str(tel)],
         capture_output=True, text=True, timeout=120,
     )
@@ -28,6 +28,6 @@ def test_run_writes_metrics_json_and_telemetry_csv(tmp_path, quadrotor_fmu):
 
 
 def test_unknown_scenario_is_a_clear_error():
-    proc = subprocess.run([sys.executable, "-m", "service.cli", "run", "--scenario", "nope"],
+    proc = subprocess.run([sys.executable, "-m", "quadftc.cli", "run", "--scenario", "nope"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "unknown scenario 'nope'" in proc.stderr

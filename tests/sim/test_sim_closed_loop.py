@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service.params import QuadrotorParams
-from service.plant.interface import InitialState
-from service.plant.runner import FmuPlant
-from service.sim.driver import RunStatus, fly
-from service.sim.presets import preset
-from service.sim.scenario import ReferenceSpec, ScenarioSpec, InitialSpec
-from service.sim.telemetry import INDEX
+from quadftc.params import QuadrotorParams
+from quadftc.plant.interface import InitialState
+from quadftc.plant.runner import FmuPlant
+from quadftc.sim.driver import RunStatus, fly
+from quadftc.sim.presets import preset
+from quadftc.sim.scenario import ReferenceSpec, ScenarioSpec, InitialSpec
+from quadftc.sim.telemetry import INDEX
 
 
 @pytest.fixture(scope="module")

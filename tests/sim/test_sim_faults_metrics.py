@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from service.sim.faults import FaultSchedule, gust_force
-from service.sim.metrics import Bounds, constraint_violations, recovery_time
-from service.sim.presets import PRESETS, preset
-from service.sim.scenario import ClearFaults, Gust, RotorLoE, ScenarioSpec
+from quadftc.sim.faults import FaultSchedule, gust_force
+from quadftc.sim.metrics import Bounds, constraint_violations, recovery_time
+from quadftc.sim.presets import PRESETS, preset
+from quadftc.sim.scenario import ClearFaults, Gust, RotorLoE, ScenarioSpec
 
 
 def test_paper_fault_switches_on_at_step_750_exactly():

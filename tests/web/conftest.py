@@ -34,9 +34,9 @@ ARTIFACTS = ROOT / "artifacts" / "web"
 def flight(quadrotor_fmu):
     """The paper's fault scenario flown in-process (FMU and controller), with one fault injected while
     it flies, as the service does: rows, events (3 scheduled, 1 injected) and the spec."""
-    from service.sim.driver import InProcessRun
-    from service.sim.presets import preset
-    from service.sim.scenario import RotorLoE
+    from quadftc.sim.driver import InProcessRun
+    from quadftc.sim.presets import preset
+    from quadftc.sim.scenario import RotorLoE
 
     run = InProcessRun(preset("paper-fault"), fmu_path=quadrotor_fmu)
     try:
@@ -88,11 +88,11 @@ def page(browser):
 def service(tmp_path_factory):
     """The real service (uvicorn on a free port, in-process engine: FMU + controller) with the 3D view
     plugged in as its viewer, exactly as the lifespan runs it."""
-    from service.api.server import make_server
-    from service.api.settings import Settings
-    from service.plant.build import default_fmu
-    from service.viz.service_actions import RunManagerActions
-    from service.viz.view import FlightView
+    from quadftc.api.server import make_server
+    from quadftc.api.settings import Settings
+    from quadftc.plant.build import default_fmu
+    from quadftc.viz.service_actions import RunManagerActions
+    from quadftc.viz.view import FlightView
 
     default_fmu()  # the built-in plant's build (cached): compiling it is no part of a run's start-up
     view = FlightView(host="127.0.0.1", port=0, start=False)  # the lifespan starts and stops it

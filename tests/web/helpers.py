@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from service.sim.telemetry import INDEX, span
+from quadftc.sim.telemetry import INDEX, span
 
 INJECT_AT_K = 400  # the test flight's injected fault: rotor 2 down to 70 % at step 400 (t = 8 s)
 

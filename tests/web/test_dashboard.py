@@ -14,8 +14,8 @@ import httpx
 import numpy as np
 import pytest
 
-from service.sim.telemetry import COLUMNS, span
-from service.viz.geometry import rotor_colour
+from quadftc.sim.telemetry import COLUMNS, span
+from quadftc.viz.geometry import rotor_colour
 from tests.web.helpers import wait_for
 
 expect = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extra)").expect

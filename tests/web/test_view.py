@@ -14,10 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from service.sim.telemetry import INDEX, span
-from service.viz.geometry import euler_zyx_to_wxyz, rotor_colour
-from service.viz.scene import HUB_WRENCH_FAULT, TRAIL_CHUNK
-from service.viz.view import FlightView
+from quadftc.sim.telemetry import INDEX, span
+from quadftc.viz.geometry import euler_zyx_to_wxyz, rotor_colour
+from quadftc.viz.scene import HUB_WRENCH_FAULT, TRAIL_CHUNK
+from quadftc.viz.view import FlightView
 from tests.web.helpers import INJECT_AT_K, p_at, wait_for
 
 HEALTHY = rotor_colour(1.0, 0.0)
@@ -241,7 +241,7 @@ def test_gui_actions_call_the_service_and_replay_loads_a_stored_run(view, flight
 
 def test_a_token_protected_service_gets_a_read_only_view(view):
     """viser has no authentication: with a token configured its GUI must not change anything."""
-    from service.viz.service_actions import RunManagerActions
+    from quadftc.viz.service_actions import RunManagerActions
 
     class Manager:
         settings = SimpleNamespace(auth_enabled=True)

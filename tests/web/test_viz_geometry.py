@@ -6,10 +6,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from service.params import QuadrotorParams
-from service.sim.telemetry import COLUMNS, INDEX
-from service.viz.events import actuator_state, describe, label
-from service.viz.geometry import (
+from quadftc.params import QuadrotorParams
+from quadftc.sim.telemetry import COLUMNS, INDEX
+from quadftc.viz.events import actuator_state, describe, label
+from quadftc.viz.geometry import (
     decimate_index,
     euler_zyx_to_wxyz,
     polyline_segments,
@@ -19,7 +19,7 @@ from service.viz.geometry import (
     rotor_spin_signs,
     thrust_direction,
 )
-from service.viz.plots import CHARTS, MAX_POINTS, chart_data
+from quadftc.viz.plots import CHARTS, MAX_POINTS, chart_data
 
 angles = arrays(np.float64, st.integers(1, 8).map(lambda n: (n, 3)),
                 elements=st.floats(-3.0, 3.0, allow_nan=False))

@@ -1,0 +1,177 @@
+"""The FastAPI application: routers under /api, OpenAPI at /docs, the dashboard at /.
+
+Long-lived parts are built and ended in the lifespan, each with one owner, ended in reverse order:
+the store (database writer), the Zenoh peer and the viewer (seams, service.api.parts), the stream
+hub, and the run manager, whose shutdown stops every live run (they end as `stopped`) and waits
+for their last rows to reach the database before the store closes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import re
+from contextlib import AsyncExitStack, asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exception_handlers import http_exception_handler
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from quadftc.api.engine import ENGINES, EngineFactory
+from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.parts import Viewer, make_bus, make_viewer, viewer_actions
+from quadftc.api.plants import PlantRegistry
+from quadftc.api.routes import faults, plants, runs, scenarios, system, telemetry
+from quadftc.api.runs import RunManager
+from quadftc.api.schemas import RunCreate
+from quadftc.api.settings import Settings
+from quadftc.api.streams import StreamHub
+from quadftc.store import Store
+from quadftc.store.sqlite import finite_json
+
+log = logging.getLogger(__name__)
+
+
+def _started(stack: AsyncExitStack, part) -> None:
+    """Start a part that has start(), and have the stack stop it."""
+    if part is None:
+        return
+    if hasattr(part, "start"):
+        part.start()
+    if hasattr(part, "stop"):
+        stack.callback(part.stop)
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI):
+    s: Settings = app.state.settings
+    async with AsyncExitStack() as stack:
+        store = Store(s.db_path)
+        store.open()
+        stack.callback(store.close)
+        bus = make_bus(s)
+        _started(stack, bus)
+        viewer = app.state.viewer if app.state.viewer is not None else make_viewer(s)
+        _started(stack, viewer)
+        hub = StreamHub(asyncio.get_running_loop())
+        stack.callback(hub.close)
+        plant_registry = PlantRegistry(s, store, bus)
+        manager = RunManager(s, store, hub, app.state.engine_factory, plant_registry.ref, viewer)
+        if viewer is not None and hasattr(viewer, "actions"):
+            viewer.actions = viewer_actions(manager)
+        stack.push_async_callback(asyncio.to_thread, manager.shutdown)
+        app.state.store, app.state.hub, app.state.viewer = store, hub, viewer
+        app.state.plants, app.state.manager = plant_registry, manager
+        app.state.startup_run_ids = [manager.create(r)["id"] for r in app.state.startup_runs]
+        yield
+
+
+def create_app(settings: Settings | None = None, engine_factory: EngineFactory | None = None,
+               viewer: Viewer | None = None, startup_runs: list[RunCreate] = ()) -> FastAPI:
+    settings = settings or Settings()
+    app = FastAPI(title="quadftc", summary="Co-simulation of fault-tolerant quadrotor control",
+                  lifespan=lifespan, max_body_size=settings.max_body_bytes)
+    app.state.settings = settings
+    app.state.engine_factory = engine_factory or ENGINES[settings.engine]
+    app.state.viewer = viewer
+    app.state.startup_runs = list(startup_runs)
+    for router in (runs.router, faults.router, telemetry.router, scenarios.router, system.router):
+        app.include_router(router, prefix="/api")
+    upload_body = settings.max_upload_bytes * 4 // 3 + 64 * 1024  # base64 plus the JSON around it
+    app.include_router(plants.router, prefix="/api", max_body_size=upload_body)
+    for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422)):
+        app.add_exception_handler(error, _answer(code))
+    app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+    generate = app.openapi
+    app.openapi = lambda: _openapi(app, generate)
+    _mount_dashboard(app)
+    return app
+
+
+def _answer(code: int):
+    async def handler(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=code)
+
+    return handler
+
+
+async def _invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """FastAPI's 422, but a NaN or infinity echoed back from the input does not break the JSON."""
+    return JSONResponse({"detail": finite_json(jsonable_encoder(exc.errors()))}, status_code=422)
+
+
+async def _http_error(request: Request, exc: StarletteHTTPException):
+    """FastAPI's answer, but a 405 lists in `Allow` the methods the API documents for the path
+    (Starlette names those of one route only: GET and DELETE /api/runs/{id} are two routes, and the
+    dashboard's mount at / answers GET, HEAD for any path)."""
+    if exc.status_code == 405:
+        allowed = _allowed_methods(request.app, request.url.path)
+        if allowed:
+            exc = StarletteHTTPException(405, exc.detail, headers={"Allow": ", ".join(allowed)})
+    return await http_exception_handler(request, exc)
+
+
+def _allowed_methods(app: FastAPI, path: str) -> list[str]:
+    patterns = getattr(app.state, "path_methods", None)
+    if patterns is None:
+        patterns = app.state.path_methods = [
+            (re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template)) + "$"),
+             {m.upper() for m in ops})
+            for template, ops in app.openapi().get("paths", {}).items()]
+    methods = set().union(*(ms for pattern, ms in patterns if pattern.match(path)))
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
+
+
+def _openapi(app: FastAPI, generate) -> dict:
+    """FastAPI's OpenAPI document, patched once. A tagged union's tag (e.g. a fault's `kind`) is
+    listed as required in each member: pydantic leaves it optional (it has a default, the member's
+    own tag), but a body without it cannot be told apart and is refused. Errors are JSON, also on
+    an endpoint whose success is another media type (the event stream)."""
+    if app.openapi_schema is not None:
+        return app.openapi_schema
+    doc = generate()
+    components = doc.get("components", {}).get("schemas", {})
+    for node in _walk(doc):
+        union = node.get("discriminator")
+        if not isinstance(union, dict):
+            continue
+        tag = union.get("propertyName")
+        for ref in union.get("mapping", {}).values():
+            member = components.get(ref.rsplit("/", 1)[-1])
+            if member is not None and tag not in member.setdefault("required", []):
+                member["required"].insert(0, tag)
+    for operation in (op for ops in doc.get("paths", {}).values() for op in ops.values()):
+        for code, response in operation.get("responses", {}).items():
+            content = response.get("content", {})
+            if code.startswith("4") and content and "application/json" not in content:
+                response["content"] = {"application/json": next(iter(content.values()))}
+    return doc
+
+
+def _walk(node):
+    if isinstance(node, dict):
+        yield node
+        for value in node.values():
+            yield from _walk(value)
+    elif isinstance(node, list):
+        for value in node:
+            yield from _walk(value)
+
+
+def _mount_dashboard(app: FastAPI) -> None:
+    from quadftc.resources import web_dir
+
+    try:
+        web = web_dir()
+    except FileNotFoundError:
+        log.warning("no dashboard folder: / serves nothing")
+        return
+    if (web / "index.html").is_file():
+        app.mount("/", StaticFiles(directory=web, html=True), name="dashboard")

@@ -1,0 +1,96 @@
+"""The seam between the service and whatever flies a run.
+
+The run manager drives a `RunEngine` from one worker thread per run: `step()` until `done`, then
+`metrics()` and `close()`. The only call from another thread is `add_fault`, and the manager
+serialises it with `step()` under the run's lock, so an engine needs no locking of its own.
+
+An `EngineFactory` builds one engine for a scenario and a plant; it is called in the run's worker
+thread (building a controller or loading an FMU may take seconds). Today's factory flies the
+in-process driver in that thread. The process-per-run engine of the Zenoh transport (the plant in
+its own process, so a crashing FMU cannot take the service down) plugs in as another factory:
+
+    create_app(settings, engine_factory=zenoh_engine)   # zenoh_engine(spec, plant) -> RunEngine
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+
+
+@runtime_checkable
+class RunEngine(Protocol):
+    dt: float  # inner step [s]
+    n_steps: int  # steps of the whole run
+    error: str | None  # why it failed, when it did
+    events: list[dict]  # {kind, k, t, params}: scheduled faults first, then what add_fault/failures appended
+
+    @property
+    def status(self) -> Any: ...  # a RunStatus (or its value): created, running, finished, stopped, failed
+
+    @property
+    def k(self) -> int: ...  # the next step to fly
+
+    @property
+    def done(self) -> bool: ...
+
+    def step(self) -> np.ndarray | None:
+        """Fly step k; the telemetry row of step k in COLUMNS order, or None once done."""
+
+    def add_fault(self, spec: FaultSpec) -> dict:
+        """Schedule a fault (at its at_s, or now); its event. ValueError for a fault in the past."""
+
+    def metrics(self) -> dict:
+        """Metrics over the steps flown so far (the keys of service.sim.metrics)."""
+
+    def stop(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class PlantRef:
+    """The plant a run flies: the built-in FMU (fmu_path None) or an uploaded one with its mapping
+    file (service.plant.mapping format; None: the FMU uses the standard signal names)."""
+
+    id: str
+    fmu_path: Path | None = None
+    mapping: Path | None = None
+    remote: str | None = None  # name of a remote plant node (fmu_path unused)
+    session: Any = None  # the service's Zenoh session that sees the remote node
+
+
+EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]
+
+
+def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
+    """The in-process driver (controller and FMU in the calling thread)."""
+    from quadftc.sim.driver import InProcessRun
+
+    if plant.remote is not None:
+        raise ValueError("a remote plant node flies only with the process engine (QUADFTC_ENGINE=process)")
+    return InProcessRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping)
+
+
+def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
+    """The default: the plant node in a process of its own, the loops in this one, over Zenoh on
+    loopback (an FMU is native code: its crash fails the run, not the service)."""
+    from quadftc.bus.cosim import ZenohOptions, ZenohRun
+
+    if plant.remote is not None:
+        options = ZenohOptions(plant=plant.remote, session=plant.session)
+    else:
+        options = ZenohOptions(separate_process=True)
+    return ZenohRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping, options=options)
+
+
+ENGINES: dict[str, EngineFactory] = {"process": process_engine, "inproc": in_process_engine}
+
+
+def status_value(status: Any) -> str:
+    return str(getattr(status, "value", status))

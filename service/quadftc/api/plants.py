@@ -1,0 +1,206 @@
+"""Plants a run can fly: the built-in Quadrotor FMU and FMUs uploaded with a variable mapping.
+
+An upload is accepted only after (1) the archive is checked here: a zip whose every member is a
+plain file or folder under the archive root (no absolute paths, no `..`, no symlinks or other
+special files, no encryption), within the unpacked-size budget, with a modelDescription.xml; and
+(2) a child process (service.api.fmu_check) validated the model description and loaded the FMU
+through the plant runner with the mapping. Nothing is kept of a refused upload.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import io
+import json
+import logging
+import shutil
+import stat
+import subprocess
+import sys
+import time
+import uuid
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from quadftc.api.engine import PlantRef
+from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.schemas import BUILTIN_PLANT, PlantCreate
+from quadftc.bus.directory import REMOTE_PREFIX
+from quadftc.api.settings import Settings
+from quadftc.store import Store
+
+log = logging.getLogger(__name__)
+
+MAX_MEMBERS = 10_000
+FMU_FILE = "model.fmu"
+MAPPING_FILE = "mapping.json"
+BUILTIN = {"id": BUILTIN_PLANT, "name": "Quadrotor", "kind": "builtin", "mapping": None,
+           "info": {"model_name": "Quadrotor", "fmi_version": "2.0",
+                    "description": "the built-in FMU, built from fmu/ on first use"},
+           "created_at": None}
+
+
+def decode_upload(data: str, limit: int) -> bytes:
+    if len(data) > limit * 4 // 3 + 4:
+        raise Invalid(f"the FMU is larger than the {limit} byte upload limit")
+    try:
+        raw = base64.b64decode(data, validate=True)
+    except (binascii.Error, ValueError) as exc:
+        raise Invalid(f"fmu_base64 is not valid base64: {exc}") from None
+    if len(raw) > limit:
+        raise Invalid(f"the FMU is larger than the {limit} byte upload limit")
+    return raw
+
+
+def check_archive(raw: bytes, max_unpacked: int) -> list[str]:
+    """Refuse what is not a plain, bounded zip of relative paths; the member names when accepted."""
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(raw))
+    except (zipfile.BadZipFile, ValueError) as exc:
+        raise Invalid(f"not an FMU: not a zip archive ({exc})") from None
+    with archive:
+        infos = archive.infolist()
+        if len(infos) > MAX_MEMBERS:
+            raise Invalid(f"the archive has {len(infos)} members, more than {MAX_MEMBERS}")
+        names: set[str] = set()
+        total = 0
+        for info in infos:
+            name = info.filename
+            if "\\" in name or "\0" in name:
+                raise Invalid(f"archive member {name!r}: backslashes and NUL are not allowed in paths")
+            path = PurePosixPath(name)
+            if path.is_absolute() or (path.parts and ":" in path.parts[0]):
+                raise Invalid(f"archive member {name!r}: absolute paths are not allowed")
+            if ".." in path.parts:
+                raise Invalid(f"archive member {name!r}: '..' (path traversal) is not allowed")
+            kind = stat.S_IFMT(info.external_attr >> 16)
+            if kind == stat.S_IFLNK:
+                raise Invalid(f"archive member {name!r}: symbolic links are not allowed")
+            if kind not in (0, stat.S_IFREG, stat.S_IFDIR):
+                raise Invalid(f"archive member {name!r}: only files and folders are allowed")
+            if info.flag_bits & 0x1:
+                raise Invalid(f"archive member {name!r}: encrypted members are not allowed")
+            key = name.rstrip("/")
+            if key in names:
+                raise Invalid(f"archive member {name!r} appears twice")
+            names.add(key)
+            total += info.file_size
+            if total > max_unpacked:
+                raise Invalid(f"the archive unpacks to more than {max_unpacked} bytes")
+        if "modelDescription.xml" not in names:
+            raise Invalid("not an FMU: no modelDescription.xml at the archive root")
+        try:
+            bad = archive.testzip()
+        except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError) as exc:
+            raise Invalid(f"the archive is broken: {exc}") from None
+        if bad is not None:
+            raise Invalid(f"the archive is broken: member {bad!r} fails its CRC check")
+    return sorted(names)
+
+
+def check_mapping(mapping: dict | None) -> None:
+    """The mapping's own structure, before any FMU is loaded."""
+    if mapping is None:
+        return
+    from quadftc.plant.interface import MappingError
+    from quadftc.plant.mapping import Mapping
+
+    try:
+        Mapping.from_dict(mapping, source="(upload)")
+    except MappingError as exc:
+        raise Invalid(f"mapping: {exc}") from None
+
+
+def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
+    """Validate and load the FMU in a child process; its verdict (refusals raise Invalid)."""
+    cmd = [sys.executable, "-m", "quadftc.api.fmu_check", str(fmu)] + ([str(mapping)] if mapping else [])
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        raise Invalid(f"the FMU did not load within {timeout_s:.0f} s") from None
+    if done.returncode < 0:
+        raise Invalid(f"loading the FMU crashed its checker process (signal {-done.returncode})")
+    try:
+        verdict = json.loads(done.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        log.error("fmu_check gave no verdict (exit %d): %s", done.returncode, done.stderr[-2000:])
+        raise Invalid(f"the FMU checker ended without a verdict (exit {done.returncode}): "
+                      f"{done.stderr.strip()[-500:]}") from None
+    if not verdict.get("ok"):
+        raise Invalid("FMU refused: " + "; ".join(verdict.get("problems") or ["no reason given"]))
+    return verdict.get("info", {})
+
+
+class PlantRegistry:
+    def __init__(self, settings: Settings, store: Store, bus=None):
+        self.settings = settings
+        self.store = store
+        self.bus = bus
+
+    def list(self) -> list[dict]:
+        uploaded = [{**r, "kind": "uploaded"} for r in self.store.list_plants()]
+        return [BUILTIN, *uploaded, *self._remote()]
+
+    def _remote(self) -> list[dict]:
+        return list(getattr(self.bus, "plants", lambda: [])())  # plant nodes seen over Zenoh
+
+    def get(self, plant_id: str) -> dict:
+        if plant_id == BUILTIN_PLANT:
+            return BUILTIN
+        for remote in self._remote():
+            if remote["id"] == plant_id:
+                return remote
+        record = self.store.get_plant(plant_id)
+        if record is None:
+            raise NotFound(f"unknown plant {plant_id!r}")
+        return {**record, "kind": "uploaded"}
+
+    def create(self, body: PlantCreate) -> dict:
+        raw = decode_upload(body.fmu_base64, self.settings.max_upload_bytes)
+        check_archive(raw, self.settings.max_unpacked_bytes)
+        check_mapping(body.mapping)
+        plant_id = uuid.uuid4().hex[:12]
+        folder = self.settings.plants_dir / plant_id
+        folder.mkdir(parents=True)
+        try:
+            fmu = folder / FMU_FILE
+            fmu.write_bytes(raw)
+            mapping_file = None
+            if body.mapping is not None:
+                mapping_file = folder / MAPPING_FILE
+                mapping_file.write_text(json.dumps(body.mapping, indent=2), encoding="utf-8")
+            info = check_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s)
+            info.update(sha256=hashlib.sha256(raw).hexdigest(), size=len(raw))
+            record = {"id": plant_id, "name": body.name, "filename": str(fmu.relative_to(self.settings.data_dir)),
+                      "mapping": body.mapping, "info": info, "created_at": time.time()}
+            self.store.insert_plant(record).result()
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        return {**record, "kind": "uploaded"}
+
+    def ref(self, plant_id: str) -> PlantRef:
+        """What an engine needs to fly `plant_id` (Invalid: a create request naming an unknown plant)."""
+        if plant_id == BUILTIN_PLANT:
+            return PlantRef(BUILTIN_PLANT)
+        if plant_id.startswith(REMOTE_PREFIX):
+            name = plant_id[len(REMOTE_PREFIX):]
+            if self.bus is None or not self.bus.has(name):
+                raise Invalid(f"no remote plant node {name!r} is announced (see GET /api/plants)")
+            return PlantRef(plant_id, remote=name, session=self.bus.session)
+        record = self.store.get_plant(plant_id)
+        if record is None:
+            raise Invalid(f"unknown plant {plant_id!r} (see GET /api/plants)")
+        fmu = self.settings.data_dir / record["filename"]
+        return PlantRef(plant_id, fmu, None if record["mapping"] is None else fmu.parent / MAPPING_FILE)
+
+    def delete(self, plant_id: str, in_use: bool) -> None:
+        if plant_id == BUILTIN_PLANT:
+            raise Conflict("the built-in plant cannot be deleted")
+        record = self.get(plant_id)
+        if in_use:
+            raise Conflict(f"plant {plant_id} is flying in a live run")
+        self.store.delete_plant(plant_id).result()
+        shutil.rmtree((self.settings.data_dir / record["filename"]).parent, ignore_errors=True)

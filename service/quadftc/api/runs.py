@@ -1,0 +1,472 @@
+"""The run manager: every run flies in its own worker thread, driving a RunEngine (service.api.engine).
+
+A worker builds its engine, then steps it (as fast as it can in lock-step mode, paced to wall clock
+x speed in real-time mode), keeps the rows in memory while it flies, hands them to the store in
+batches (every `flush_rows` rows or `flush_interval_s` of wall time), publishes rows and events to
+the live streams and the viewer, and recomputes the live metrics every `metrics_interval_s`.
+Once a run has ended and its last batch is on disk, the database is its only record.
+
+Faults injected through the API reach the engine under the run's lock, between two steps: a fault
+"now" takes effect at the step the worker flies next, and its event says which.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from quadftc.api.engine import EngineFactory, PlantRef, RunEngine, status_value
+from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.parts import Viewer
+from quadftc.api.schemas import RunCreate, row_json
+from quadftc.api.settings import Settings
+from quadftc.api.streams import StreamHub
+from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.telemetry import COLUMNS, Telemetry
+from quadftc.store import Store
+from quadftc.store.sqlite import finite_json
+
+log = logging.getLogger(__name__)
+
+LIVE = ("created", "running")
+SHUTDOWN_REASON = "service shutting down"
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a viewer learns when a run starts."""
+
+    id: str
+    spec: ScenarioSpec
+    mode: str
+    speed: float
+    dt: float
+    n_steps: int
+    plant: str
+
+
+class Pacing:
+    """How a real-time run keeps its schedule: the clock starts when the first row is out (k0, t0);
+    step k is due to start at t0 + (k - k0) dt / speed, its lateness is when its row was out minus
+    that. A step whose row came after the next step was due (lateness > one period) missed its
+    deadline. The run's `pacing` field: {steps, missed, first_missed (the first ten, as steps after
+    the first), late_ms_median, late_ms_p99, late_ms_max}.
+    """
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+        self.late_s: list[float] = []
+        self.missed = 0
+        self.first_missed: list[int] = []
+
+    def add(self, late_s: float) -> None:
+        self.late_s.append(late_s)
+        if late_s > self.period_s:
+            self.missed += 1
+            if len(self.first_missed) < 10:
+                self.first_missed.append(len(self.late_s))  # steps after the first
+
+    def report(self) -> dict:
+        late = np.asarray(self.late_s) * 1e3
+        stat = (lambda f: float(f(late))) if late.size else (lambda f: None)
+        return {"steps": int(late.size), "missed": self.missed, "first_missed": list(self.first_missed),
+                "late_ms_median": stat(np.median),
+                "late_ms_p99": stat(lambda x: np.percentile(x, 99)), "late_ms_max": stat(np.max)}
+
+
+class Run:
+    """One live run and its worker thread."""
+
+    def __init__(self, run_id: str, request: RunCreate, spec: ScenarioSpec, plant: PlantRef, manager: "RunManager"):
+        self.id = run_id
+        self.request = request
+        self.spec = spec
+        self.plant = plant
+        self.mode = request.mode
+        self.speed = request.speed
+        self.created_at = time.time()
+        self.started_at: float | None = None
+        self.ended_at: float | None = None
+        self.manager = manager
+        self.engine: RunEngine | None = None
+        self.status = "created"
+        self.error: str | None = None
+        self.metrics: dict | None = None
+        self.k = 0
+        self.dt: float | None = None
+        self.n_steps: int | None = None
+        self.buffer: Telemetry | None = Telemetry(1024)  # rows while flying; None once all are on disk
+        self.events: list[dict] = []
+        self._engine_events_seen = 0
+        self.pacing: Pacing | None = None  # real-time runs: lateness of each step against the wall clock
+        self.pacing_report: dict | None = None  # its report as of the last metrics update
+        self.lock = threading.Lock()  # serialises step() and add_fault()
+        self.ready = threading.Event()  # set once the engine is built (or failed to build)
+        self.stop_requested = threading.Event()
+        self.stop_reason: str | None = None
+        self.thread = threading.Thread(target=self._work, name=f"quadftc-run-{run_id}", daemon=True)
+        self._spec_json = spec.model_dump(mode="json")  # immutable: dumped once, not on every GET
+        self._request_json = request.model_dump(mode="json", exclude_none=True)
+
+    # -- views --------------------------------------------------------------------------------
+
+    def record(self) -> dict:
+        """The run as the store keeps it (see service.store.sqlite)."""
+        return {
+            "id": self.id, "name": self.spec.name, "status": self.status, "mode": self.mode, "speed": self.speed,
+            "plant_id": self.plant.id, "spec": self._spec_json, "request": self._request_json, "columns": list(COLUMNS),
+            "dt": self.dt, "n_steps": self.n_steps, "k": self.k, "created_at": self.created_at,
+            "started_at": self.started_at, "ended_at": self.ended_at, "metrics": self.metrics, "error": self.error,
+            "pacing": self.pacing_report,
+        }
+
+    @property
+    def live(self) -> bool:
+        return self.status in LIVE
+
+    # -- control (request threads) ------------------------------------------------------------
+
+    def add_fault(self, spec: FaultSpec, wait_s: float) -> dict:
+        if not self.ready.wait(wait_s):
+            raise Conflict(f"run {self.id} is still starting; try again")
+        if spec.at_s is not None and spec.at_s > self.spec.duration_s:
+            raise Invalid(f"fault at {spec.at_s} s lies after the run's end ({self.spec.duration_s} s)")
+        with self.lock:
+            engine = self.engine
+            if engine is None or engine.done or not self.live or self.stop_requested.is_set():
+                raise Conflict(f"run {self.id} is {self.status}: no faults can be added")
+            try:
+                engine.add_fault(spec)
+            except ValueError as exc:  # e.g. a fault in the past; the engine applied nothing
+                raise Invalid(str(exc)) from None
+            new = self._sync_events(source="api")
+        return new[-1]
+
+    def request_stop(self, reason: str | None = None) -> None:
+        self.stop_reason = reason
+        self.stop_requested.set()
+
+    # -- the worker ---------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        m = self.manager
+        try:
+            engine = m.engine_factory(self.spec, self.plant)
+        except Exception as exc:  # the run ends as failed with the reason; the service goes on
+            log.exception("run %s: engine could not be built", self.id)
+            self._finish("failed", f"could not start: {type(exc).__name__}: {exc}")
+            return
+        with self.lock:
+            self.engine, self.dt, self.n_steps = engine, engine.dt, engine.n_steps
+            self._sync_events(source="scenario")
+        self.ready.set()
+        self.started_at = time.time()
+        self.status = "running"
+        m.store.update_run(self.id, status="running", dt=self.dt, n_steps=self.n_steps, started_at=self.started_at)
+        m.call_viewer("on_run_started", RunInfo(self.id, self.spec, self.mode, self.speed, self.dt, self.n_steps,
+                                                 self.plant.id))
+        status, error = self._fly(engine)
+        self._finish(status, error)
+
+    def _fly(self, engine: RunEngine) -> tuple[str, str | None]:
+        m, s = self.manager, self.manager.settings
+        pending: list[np.ndarray] = []
+        t0 = last_flush = last_metrics = time.perf_counter()
+        k0 = engine.k
+        pace = self.dt / self.speed if self.mode == "realtime" else 0.0
+        pacing = self.pacing = Pacing(pace) if pace else None
+        clock = None  # real time: the wall time of the first row (starting the plant takes a while)
+        try:
+            while True:
+                due = None if clock is None else clock + (engine.k - k0) * pace
+                if pace and due is not None:  # step k is due at clock + (k - k0) dt / speed: no drift,
+                    delay = due - time.perf_counter()  # catch up when late
+                    if delay > 0:
+                        self.stop_requested.wait(delay)
+                with self.lock:
+                    if self.stop_requested.is_set():
+                        engine.stop()
+                        break
+                    row = engine.step()
+                    self._sync_events(source="engine")
+                if row is None:
+                    break
+                if pacing is not None:
+                    if clock is None:
+                        clock, k0 = time.perf_counter(), int(row[0])
+                    else:
+                        pacing.add(time.perf_counter() - due)
+                self.k = int(row[0]) + 1
+                self.buffer.append(row)
+                pending.append(row)
+                m.publish_row(self.id, row)
+                now = time.perf_counter()
+                if len(pending) >= s.flush_rows or now - last_flush >= s.flush_interval_s:
+                    m.store.insert_rows(self.id, np.array(pending))
+                    m.store.update_run(self.id, k=self.k)
+                    pending, last_flush = [], now
+                if now - last_metrics >= s.metrics_interval_s:
+                    with self.lock:
+                        self.metrics = finite_json(engine.metrics())
+                    if pacing is not None:
+                        self.pacing_report = pacing.report()
+                    last_metrics = now
+                if engine.done:
+                    break
+            status, error = status_value(engine.status), engine.error
+            if status in LIVE:  # stopped before it flew a step, or an engine that did not say
+                status = "stopped" if self.stop_requested.is_set() else "finished"
+        except Exception as exc:  # an engine bug: the run fails with the reason, the service goes on
+            log.exception("run %s: step %d raised", self.id, self.k)
+            status, error = "failed", f"step {self.k} raised {type(exc).__name__}: {exc}"
+        finally:
+            if pending:
+                m.store.insert_rows(self.id, np.array(pending))
+        if pacing is not None:
+            self.pacing_report = pacing.report()
+        if status == "stopped" and self.stop_reason:
+            error = error or self.stop_reason
+        try:
+            self.metrics = finite_json(engine.metrics())
+        except Exception as exc:
+            log.exception("run %s: metrics failed", self.id)
+            error = error or f"metrics failed: {type(exc).__name__}: {exc}"
+        try:
+            engine.close()
+        except Exception:
+            log.exception("run %s: engine close failed", self.id)
+        return status, error
+
+    def _sync_events(self, source: str) -> list[dict]:
+        """Publish the engine's events not yet seen (call with the lock held)."""
+        engine = self.engine
+        fresh = engine.events[self._engine_events_seen:]
+        self._engine_events_seen = len(engine.events)
+        return [self._publish_event(e, source) for e in fresh]
+
+    def _publish_event(self, raw: dict, source: str) -> dict:
+        event = {"id": len(self.events), "kind": raw["kind"], "k": int(raw["k"]), "t": float(raw["t"]),
+                 "params": finite_json(dict(raw.get("params", {}))), "source": source, "created_at": time.time()}
+        self.events.append(event)
+        self.manager.publish_event(self.id, event)
+        return event
+
+    def _finish(self, status: str, error: str | None) -> None:
+        m = self.manager
+        if status == "failed" and not any(e["kind"] == "run_failed" for e in self.events):
+            self._publish_event({"kind": "run_failed", "k": self.k, "t": self.k * (self.dt or 0.0),
+                                 "params": {"reason": error}}, "service")
+        self.status, self.error, self.ended_at = status, error, time.time()
+        self.ready.set()
+        final = m.store.update_run(self.id, status=status, error=error, k=self.k, metrics=self.metrics,
+                                   ended_at=self.ended_at, dt=self.dt, n_steps=self.n_steps,
+                                   pacing=self.pacing_report)
+        try:
+            final.result()  # every batch handed over before this one is on disk too
+        except Exception:
+            log.exception("run %s: final write failed; its rows stay in memory", self.id)
+        else:
+            self.buffer = None
+        m.hub.publish(self.id, {"type": "status", "run_id": self.id, "status": status, "k": self.k,
+                                "metrics": self.metrics, "error": error}, end=True)
+        if hasattr(m.viewer, "on_run_ended"):
+            m.call_viewer("on_run_ended", self.id, status)
+        m.ended(self)
+
+
+class RunManager:
+    """Creates, tracks, stops and deletes runs; the single owner of the run worker threads."""
+
+    def __init__(self, settings: Settings, store: Store, hub: StreamHub, engine_factory: EngineFactory,
+                 plant_ref: Callable[[str], PlantRef], viewer: Viewer | None = None):
+        self.settings = settings
+        self.store = store
+        self.plant_ref = plant_ref
+        self.hub = hub
+        self.engine_factory = engine_factory
+        self.viewer = viewer
+        self.viewer_errors = 0
+        self._runs: dict[str, Run] = {}  # runs whose worker has not yet ended
+        self._lock = threading.Lock()
+        self._closing = False
+
+    # -- publication (worker threads) ---------------------------------------------------------
+
+    def publish_row(self, run_id: str, row: np.ndarray) -> None:
+        if self.hub.wants(run_id):
+            self.hub.publish(run_id, {"type": "row", "run_id": run_id, "row": row_json(row)})
+        self.call_viewer("on_row", run_id, row)
+
+    def publish_event(self, run_id: str, event: dict) -> None:
+        self.store.insert_events(run_id, [event])
+        self.hub.publish(run_id, {"type": "event", "run_id": run_id, "event": event})
+        self.call_viewer("on_event", run_id, event)
+
+    def call_viewer(self, hook: str, *args) -> None:
+        if self.viewer is None:
+            return
+        try:
+            getattr(self.viewer, hook)(*args)
+        except Exception:
+            self.viewer_errors += 1
+            if self.viewer_errors == 1 or self.viewer_errors % 1000 == 0:
+                log.exception("viewer hook %s failed (%d failures so far)", hook, self.viewer_errors)
+
+    def ended(self, run: Run) -> None:
+        with self._lock:
+            if self._runs.get(run.id) is run:
+                del self._runs[run.id]
+
+    # -- requests -----------------------------------------------------------------------------
+
+    def create(self, request: RunCreate) -> dict:
+        spec = request.scenario_spec()
+        _check_flyable(spec)
+        plant = self.plant_ref(request.plant)
+        with self._lock:
+            if self._closing:
+                raise Conflict("the service is shutting down")
+            live = sum(1 for r in self._runs.values() if r.live)
+            if live >= self.settings.max_live_runs:
+                raise Conflict(f"{live} runs are flying, the most this service flies at once "
+                               f"(settings: max_live_runs)")
+            run = Run(uuid.uuid4().hex[:12], request, spec, plant, self)
+            self._runs[run.id] = run
+        try:
+            self.store.insert_run(run.record()).result()
+        except Exception:
+            self.ended(run)
+            raise
+        with self._lock:  # shutdown joins exactly the workers started before it began
+            if self._closing:
+                del self._runs[run.id]
+                self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, ended_at=time.time())
+                raise Conflict("the service is shutting down")
+            run.thread.start()
+        return run.record()
+
+    def _live(self, run_id: str) -> Run | None:
+        with self._lock:
+            return self._runs.get(run_id)
+
+    def get_live(self, run_id: str) -> dict | None:
+        """The record of a live run, from memory (never blocks on the database); None otherwise."""
+        run = self._live(run_id)
+        return None if run is None else run.record()
+
+    def get(self, run_id: str) -> dict:
+        record = self.get_live(run_id)
+        if record is not None:
+            return record
+        record = self.store.get_run(run_id)
+        if record is None:
+            raise NotFound(f"unknown run {run_id!r}")
+        return record
+
+    def list(self) -> list[dict]:
+        records = {r["id"]: r for r in self.store.list_runs()}
+        with self._lock:
+            live = list(self._runs.values())
+        for run in live:
+            records[run.id] = run.record()
+        return sorted(records.values(), key=lambda r: (r["created_at"], r["id"]))
+
+    def add_fault(self, run_id: str, spec: FaultSpec) -> dict:
+        run = self._live(run_id)
+        if run is None:
+            record = self.get(run_id)  # NotFound for an unknown run
+            raise Conflict(f"run {run_id} is {record['status']}: no faults can be added")
+        return run.add_fault(spec, wait_s=self.settings.shutdown_timeout_s)
+
+    def stop(self, run_id: str, reason: str | None = None) -> dict:
+        run = self._live(run_id)
+        if run is None:
+            record = self.get(run_id)
+            raise Conflict(f"run {run_id} is already {record['status']}")
+        run.request_stop(reason)
+        _join(run, self.settings.shutdown_timeout_s)
+        return self.get(run_id)
+
+    def delete(self, run_id: str) -> None:
+        if self._live(run_id) is not None:
+            self.stop(run_id, "deleted")
+        if self._live(run_id) is not None:
+            raise Conflict(f"run {run_id} did not stop in time; try again")
+        if not self.store.delete_run(run_id).result():
+            raise NotFound(f"unknown run {run_id!r}")
+
+    def telemetry(self, run_id: str, start: int, stop: int | None) -> tuple[np.ndarray, int]:
+        """Rows with k in [start, stop) and the number of rows recorded so far."""
+        run = self._live(run_id)
+        buffer = None if run is None else run.buffer
+        if buffer is not None:
+            n = buffer.n
+            return buffer.data[start:n if stop is None else min(stop, n)].copy(), n
+        record = self.get(run_id)
+        return self.store.rows(run_id, record["columns"], start, stop), self.store.count_rows(run_id)
+
+    def events(self, run_id: str, start: int = 0, limit: int | None = None) -> list[dict]:
+        run = self._live(run_id)
+        if run is not None:
+            events = list(run.events)
+            return events[start:None if limit is None else start + limit]
+        self.get(run_id)
+        return self.store.events(run_id, start, limit)
+
+    def live_count(self) -> int:
+        with self._lock:
+            return sum(1 for r in self._runs.values() if r.live)
+
+    def uses_plant(self, plant_id: str) -> bool:
+        with self._lock:
+            return any(r.plant.id == plant_id for r in self._runs.values())
+
+    # -- life cycle ---------------------------------------------------------------------------
+
+    def shutdown(self) -> None:
+        """Stop every run (they end as stopped), wait for their last rows to reach the store."""
+        with self._lock:
+            self._closing = True
+            runs = [r for r in self._runs.values() if r.thread.ident is not None]
+        for run in runs:
+            run.request_stop(SHUTDOWN_REASON)
+        deadline = time.monotonic() + self.settings.shutdown_timeout_s
+        for run in runs:
+            run.thread.join(max(0.0, deadline - time.monotonic()))
+            if run.thread.is_alive():
+                log.error("run %s did not end within %.0f s of shutdown; marking it stopped",
+                          run.id, self.settings.shutdown_timeout_s)
+                self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, k=run.k,
+                                      ended_at=time.time())
+
+
+def _check_flyable(spec: ScenarioSpec) -> None:
+    """The controller's config and the reference of `spec` can be built (Invalid, a 422, if not):
+    what the schema alone cannot say (a T_bar that the tightening (6) leaves no input set for, a
+    duration shorter than one step) is refused at creation rather than failing, or hanging, the
+    run in its worker."""
+    from quadftc.sim.binding import controller_config, make_reference
+
+    try:
+        cfg = controller_config(spec)
+        make_reference(spec.reference)
+    except ValueError as exc:
+        raise Invalid(f"the scenario cannot be flown: {exc}") from None
+    if round(spec.duration_s / cfg.dt) < 1:
+        raise Invalid(f"the scenario cannot be flown: duration_s = {spec.duration_s} s is shorter than one "
+                      f"inner step ({cfg.dt} s)")
+
+
+def _join(run: Run, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while run.thread.ident is None and time.monotonic() < deadline:  # registered, worker about to start
+        time.sleep(0.005)
+    if run.thread.ident is not None:
+        run.thread.join(max(0.0, deadline - time.monotonic()))
+

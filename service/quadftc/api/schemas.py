@@ -1,0 +1,209 @@
+"""The API's request and response bodies. Scenario and fault bodies are the simulation's own
+models (service.sim.scenario): one definition validates the command line, the driver and the API.
+
+Create schemas take what a client may send; Public schemas are what the service answers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from quadftc.sim.presets import PRESETS
+from quadftc.sim.scenario import ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
+from quadftc.sim.telemetry import COLUMNS
+
+RunMode = Literal["lockstep", "realtime"]
+BUILTIN_PLANT = "builtin"
+# Overrides a create request may lay over its scenario, each replacing the scenario's field whole.
+SPEC_OVERRIDES = ("duration_s", "reference", "initial", "faults", "controller")
+
+
+class _Body(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class RunCreate(_Body):
+    """A run: a preset (`scenario`) or a full spec (`spec`), with optional overrides."""
+
+    scenario: str | None = Field(None, description="a preset name from GET /api/scenarios", examples=["paper-fault"])
+    spec: ScenarioSpec | None = Field(None, description="a full scenario spec (instead of `scenario`)")
+    mode: RunMode = Field("lockstep",
+                          description="lockstep: as fast as possible; realtime: paced to wall clock x speed")
+    speed: float = Field(1.0, gt=0.0, le=1000.0, allow_inf_nan=False,
+                         description="real-time factor (realtime mode only)")
+    plant: str = Field(BUILTIN_PLANT, description="`builtin` or the id of an uploaded plant (GET /api/plants)")
+    duration_s: float | None = Field(None, allow_inf_nan=False, description="override the scenario's duration [s]")
+    reference: ReferenceSpec | None = Field(None, description="override the scenario's reference")
+    initial: InitialSpec | None = Field(None, description="override the scenario's initial state")
+    faults: list[FaultSpec] | None = Field(None, description="override the scenario's scheduled faults")
+    controller: ControllerOverrides | None = Field(None, description="override the controller (e.g. adapt: false)")
+
+    @model_validator(mode="after")
+    def _resolves(self):
+        self.scenario_spec()  # an unknown preset or an override that breaks the spec is a 422 here
+        return self
+
+    def scenario_spec(self) -> ScenarioSpec:
+        """The spec this request flies: the preset or spec, with the overrides laid over it."""
+        if (self.scenario is None) == (self.spec is None):
+            raise ValueError("give exactly one of `scenario` (a preset name) and `spec` (a full scenario)")
+        if self.scenario is not None:
+            if self.scenario not in PRESETS:
+                raise ValueError(f"unknown scenario {self.scenario!r}; presets: {', '.join(PRESETS)}")
+            base = PRESETS[self.scenario]
+        else:
+            base = self.spec
+        overrides = {name: getattr(self, name) for name in SPEC_OVERRIDES if getattr(self, name) is not None}
+        if not overrides:
+            return base
+        data = base.model_dump()
+        data.update({name: _dump(value) for name, value in overrides.items()})
+        return ScenarioSpec.model_validate(data)
+
+
+def _dump(value):
+    if isinstance(value, BaseModel):
+        return value.model_dump()
+    if isinstance(value, list):
+        return [_dump(v) for v in value]
+    return value
+
+
+class RunPublic(BaseModel):
+    id: str
+    name: str = Field(description="the scenario's name")
+    status: str = Field(description="created | running | finished | stopped | failed")
+    mode: RunMode
+    speed: float
+    plant: str
+    created_at: float = Field(description="wall clock, Unix seconds")
+    started_at: float | None = None
+    ended_at: float | None = None
+    k: int = Field(description="the next inner step to fly (= samples recorded)")
+    sim_time_s: float = Field(description="simulated time reached [s]")
+    duration_s: float
+    n_steps: int | None = None
+    progress: float = Field(description="fraction of the run flown, 0..1")
+    metrics: dict[str, Any] | None = Field(
+        None, description="live while flying, final once ended (service.sim.metrics keys)")
+    error: str | None = None
+    pacing: dict[str, Any] | None = Field(
+        None, description="real-time runs: steps, missed deadlines, lateness median/p99/max [ms] against the "
+        "wall clock (a step misses its deadline when its row comes after the next step was due)")
+    spec: ScenarioSpec
+
+    @classmethod
+    def from_record(cls, r: dict) -> "RunPublic":
+        """From a run record of the store (or of a live run, same shape)."""
+        spec = ScenarioSpec.model_validate(r["spec"])
+        k, n = r["k"], r["n_steps"]
+        return cls(
+            id=r["id"], name=r["name"], status=r["status"], mode=r["mode"], speed=r["speed"], plant=r["plant_id"],
+            created_at=r["created_at"], started_at=r["started_at"], ended_at=r["ended_at"], k=k,
+            sim_time_s=k * (r["dt"] or 0.0), duration_s=spec.duration_s, n_steps=n,
+            progress=min(1.0, k / n) if n else 0.0, metrics=r["metrics"], error=r["error"], spec=spec,
+            pacing=r.get("pacing"),
+        )
+
+
+class EventPublic(BaseModel):
+    id: int = Field(description="position in the run's event list")
+    kind: str = Field(description="a fault kind, or run_failed")
+    k: int = Field(description="inner step at which it takes effect")
+    t: float = Field(description="sim time at which it takes effect [s] (k * dt)")
+    params: dict[str, Any]
+    source: Literal["scenario", "api", "engine", "service"]
+    created_at: float
+
+
+def row_json(row: np.ndarray) -> dict[str, float | None]:
+    """One telemetry row as JSON: column name -> value, null where NaN (JSON has no NaN)."""
+    return {name: (x if math.isfinite(x) else None) for name, x in zip(COLUMNS, row.tolist())}
+
+
+class TelemetryPage(BaseModel):
+    run_id: str
+    columns: list[str]
+    start: int
+    count: int
+    total: int = Field(description="samples recorded so far")
+    next: int | None = Field(description="`start` of the next page, null when none (yet)")
+    rows: list[dict[str, float | None]]
+
+
+class MpcSolve(BaseModel):
+    k: int
+    t: float
+    success: bool
+    iterations: float | None
+    solve_ms: float | None
+    fallback: bool
+    relaxed: bool
+    cost: float | None
+
+
+class MpcStats(BaseModel):
+    run_id: str
+    solves: list[MpcSolve]
+    summary: dict[str, Any] = Field(description="the mpc_* keys of the run's metrics")
+
+
+class ScenarioPublic(BaseModel):
+    name: str
+    description: str
+    spec: ScenarioSpec
+
+
+class PlantCreate(_Body):
+    """An FMI 2.0 co-simulation FMU, base64-encoded, with the variable mapping it needs."""
+
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
+    fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
+    mapping: dict[str, Any] | None = Field(
+        None, description='{"signals": {standard signal: FMU variable}} (service.plant.mapping); null: standard names')
+
+
+class PlantPublic(BaseModel):
+    id: str
+    name: str
+    kind: Literal["builtin", "uploaded", "remote"]
+    mapping: dict[str, Any] | None = None
+    info: dict[str, Any] = Field(default_factory=dict)
+    created_at: float | None = None
+
+
+class Problem(BaseModel):
+    """An error answer: a message, or (422 on a malformed request) the validation errors."""
+
+    detail: str | list[dict[str, Any]]
+
+
+def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI `responses` entries for the error statuses an endpoint can answer."""
+    what = {400: "the request body could not be read (e.g. not UTF-8)",
+            401: "a bearer token is required (a token is configured)",
+            403: "uploads are disabled while no token is configured",
+            404: "an unknown run, plant or scenario in the path",
+            409: "the request does not fit the resource's state",
+            413: "the request body is too large",
+            422: "a malformed request, or one that cannot be applied"}
+    return {code: {"model": Problem, "description": what[code]} for code in codes}
+
+
+# Step indices a query may name: far beyond any run (3600 s / 0.02 s = 180 000 steps), well inside
+# SQLite's 64-bit INTEGER even when a start and a limit are added.
+MAX_STEP = 2**31 - 1
+
+
+class ServiceInfo(BaseModel):
+    version: str
+    data_dir: str
+    auth: bool = Field(description="whether state-changing endpoints need a bearer token")
+    live_runs: int
+    max_live_runs: int
+    viewer_url: str | None
+    docs_url: str

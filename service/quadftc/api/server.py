@@ -1,0 +1,95 @@
+"""Serving the app with uvicorn: `quadftc serve` and `quadftc demo`.
+
+SIGINT/SIGTERM (uvicorn's handlers) start a clean shutdown: the live streams end first (so
+uvicorn is not left waiting on them), then uvicorn closes connections and runs the lifespan's
+shutdown, which stops every run, flushes its data and closes the database; the port is freed.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from typing import Callable
+
+import uvicorn
+from fastapi import FastAPI
+
+from quadftc.api.app import create_app
+from quadftc.api.schemas import RunCreate
+from quadftc.api.settings import Settings
+
+log = logging.getLogger(__name__)
+
+DEMO_SCENARIO = "paper-fault"
+GRACEFUL_S = 5.0  # how long uvicorn waits for open requests at shutdown before cancelling them
+
+
+class Server(uvicorn.Server):
+    """uvicorn's server that reports where it listens once bound, and ends live streams at shutdown."""
+
+    def __init__(self, config: uvicorn.Config, app: FastAPI, on_started: Callable[["Server"], None] | None = None):
+        super().__init__(config)
+        self.app = app
+        self.on_started = on_started
+
+    @property
+    def port(self) -> int:
+        return self.servers[0].sockets[0].getsockname()[1]
+
+    @property
+    def url(self) -> str:
+        host = self.config.host
+        return f"http://{f'[{host}]' if ':' in host else host}:{self.port}"
+
+    async def startup(self, sockets=None) -> None:
+        await super().startup(sockets)
+        if self.started and self.on_started is not None:
+            self.on_started(self)
+
+    async def shutdown(self, sockets=None) -> None:
+        hub = getattr(self.app.state, "hub", None)
+        if hub is not None:
+            hub.close()
+        await super().shutdown(sockets)
+
+
+def make_server(settings: Settings, startup_runs: list[RunCreate] = (), on_started=None, log_level: str = "info",
+                **app_options) -> Server:
+    app = create_app(settings, startup_runs=startup_runs, **app_options)
+    config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
+                            timeout_graceful_shutdown=GRACEFUL_S, log_level=log_level)
+    return Server(config, app, on_started=on_started)
+
+
+def _print_urls(server: Server) -> None:
+    app, url = server.app, server.url
+    ws = "ws" + url[len("http"):]
+    print(f"quadftc: serving on {url}", flush=True)  # contract: tests and scripts read the port here
+    print(f"  API docs   {url}/docs", flush=True)
+    print(f"  dashboard  {url}/", flush=True)
+    viewer_url = getattr(app.state.viewer, "url", None)
+    if viewer_url:
+        print(f"  3D view    {viewer_url}", flush=True)
+    for run_id in getattr(app.state, "startup_run_ids", []):
+        print(f"  run        {url}/api/runs/{run_id}", flush=True)
+        print(f"  telemetry  {url}/api/runs/{run_id}/telemetry?format=csv", flush=True)
+        print(f"  live       {ws}/api/runs/{run_id}/stream", flush=True)
+    s = app.state.settings
+    print(f"  data       {s.data_dir}" + ("  (token required for changes)" if s.auth_enabled else ""), flush=True)
+
+
+def serve(settings: Settings, demo: bool = False) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if settings.host not in ("127.0.0.1", "localhost", "::1") and not settings.auth_enabled:
+        log.warning("listening on %s without a token: anyone who reaches it can start and stop runs "
+                    "(set QUADFTC_TOKEN)", settings.host)
+    runs = [RunCreate(scenario=DEMO_SCENARIO, mode="realtime")] if demo else []
+    server = make_server(settings, startup_runs=runs, on_started=_print_urls)
+    try:
+        server.run()
+    except KeyboardInterrupt:  # uvicorn re-raises the SIGINT it handled, after the clean shutdown
+        return 130
+    if not server.started:
+        print("quadftc: the server did not start (see the log above)", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,234 @@
+"""HTTP benchmark (issue 8): API latency while runs fly, how many real-time runs one service holds
+without a missed deadline, and a bounded load test.
+
+    quadftc bench http [--json FILE] [--quick]
+
+The service is a real `quadftc serve` (a child process on a free loopback port, fresh data
+directory, no view); the client is this process. Every latency is also given as a ratio against
+the idle baseline measured in the same run (the machine's load moves both alike).
+
+- latency: GET /api/runs/{id} and a telemetry page (100 rows), idle, then while `lockstep` lock-step
+  runs and `realtime` real-time runs fly; median and p99 [ms].
+- capacity: 1, 2, 4, ... real-time runs at speed 1, a few seconds each, all at once; each run's
+  pacing (RunPublic.pacing: a step misses its deadline when its row comes after the next step was
+  due) says whether it kept the wall clock. The answer is the largest count with none missed.
+- load: real-time runs fly while client threads send reads and fault injections as fast as they
+  are answered, for a bounded time and number of requests: requests/s, errors, latency, deadlines.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from pathlib import Path
+
+HOVER = {"name": "bench-hover", "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
+         "initial": {"p": [0.0, 0.0, 1.0], "v": [0.0, 0.0, 0.0]}}
+
+
+def _spec(duration_s: float) -> dict:
+    return {**HOVER, "duration_s": duration_s}
+
+
+@contextmanager
+def serving(max_live_runs: int = 64):
+    """`quadftc serve` in a child process; yields its base URL."""
+    with tempfile.TemporaryDirectory(prefix="quadftc-bench-http-") as data:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("QUADFTC_") or k == "QUADFTC_CACHE"}
+        env.update(QUADFTC_CONFIG=str(Path(data) / "none.toml"), QUADFTC_MAX_LIVE_RUNS=str(max_live_runs))
+        cmd = [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--no-view", "--data", data]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        url = None
+        try:
+            for line in proc.stdout:
+                if line.startswith("quadftc: serving on "):
+                    url = line.split()[-1]
+                    break
+            if url is None:
+                raise RuntimeError("quadftc serve ended without reporting its address")
+            threading.Thread(target=proc.stdout.read, daemon=True).start()  # keep the pipe from filling
+            yield url
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _ms(samples: list[float]) -> dict:
+    s = sorted(samples)
+    if not s:
+        return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+    return {"n": len(s), "median_ms": statistics.median(s), "p99_ms": s[min(len(s) - 1, int(0.99 * len(s)))],
+            "max_ms": s[-1]}
+
+
+def _timed(c, path: str, n: int, **params) -> list[float]:
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        r = c.get(path, params=params or None)
+        out.append((time.perf_counter() - t0) * 1e3)
+        r.raise_for_status()
+    return out
+
+
+def _wait(c, run_id: str, done, timeout: float = 120.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while True:
+        run = c.get(f"/api/runs/{run_id}").json()
+        if done(run) or time.monotonic() > deadline:
+            return run
+        time.sleep(0.05)
+
+
+def _ended(run: dict) -> bool:
+    return run["status"] in ("finished", "stopped", "failed")
+
+
+def _start(c, n: int, duration_s: float, mode: str) -> list[str]:
+    ids = [c.post("/api/runs", json={"spec": _spec(duration_s), "mode": mode}).json()["id"] for _ in range(n)]
+    for run_id in ids:
+        _wait(c, run_id, lambda r: r["k"] > 0 or _ended(r), 60)
+    return ids
+
+
+def latency(url: str, n: int, lockstep: int, realtime: int) -> dict:
+    import httpx
+
+    with httpx.Client(base_url=url, timeout=60) as c:
+        idle_id = c.post("/api/runs", json={"spec": _spec(2.0)}).json()["id"]
+        _wait(c, idle_id, _ended)
+        idle = {"run": _ms(_timed(c, f"/api/runs/{idle_id}", n)),
+                "telemetry": _ms(_timed(c, f"/api/runs/{idle_id}/telemetry", n, start=0, limit=100))}
+        flying = _start(c, lockstep, 3600.0, "lockstep") + _start(c, realtime, 3600.0, "realtime")
+        target = flying[-1]
+        busy = {"run": _ms(_timed(c, f"/api/runs/{target}", n)),
+                "telemetry": _ms(_timed(c, f"/api/runs/{target}/telemetry", n, start=0, limit=100))}
+        live = [c.get(f"/api/runs/{r}").json()["status"] for r in flying]
+        for run_id in flying:
+            c.post(f"/api/runs/{run_id}/stop")
+    ratio = {what: busy[what]["median_ms"] / idle[what]["median_ms"] for what in idle}
+    ratio_p99 = {what: busy[what]["p99_ms"] / idle[what]["p99_ms"] for what in idle}
+    return {"requests_each": n, "lockstep_runs": lockstep, "realtime_runs": realtime, "idle": idle, "busy": busy,
+            "median_ratio": ratio, "p99_ratio": ratio_p99, "runs_still_flying": live.count("running")}
+
+
+def capacity(url: str, seconds: float, largest: int) -> dict:
+    import httpx
+
+    steps = []
+    best = 0
+    n = 1
+    with httpx.Client(base_url=url, timeout=60) as c:
+        while n <= largest:
+            ids = _start(c, n, seconds, "realtime")
+            runs = [_wait(c, run_id, _ended, seconds + 120) for run_id in ids]
+            pacing = [r.get("pacing") or {} for r in runs]
+            missed = [p.get("missed") for p in pacing]
+            ok = all(r["status"] == "finished" for r in runs) and all(m == 0 for m in missed)
+            steps.append({"runs": n, "missed": missed, "first_missed": [p.get("first_missed") for p in pacing], "all_finished": all(r["status"] == "finished" for r in runs),
+                          "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
+                          "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing)})
+            if not ok:
+                break
+            best = n
+            n *= 2
+    return {"seconds_each": seconds, "largest_without_missed_deadline": best, "ramp": steps}
+
+
+def load(url: str, seconds: float, realtime: int, clients: int, max_requests: int) -> dict:
+    """The bigger version of tests/hardening/test_load.py: unthrottled clients."""
+    import httpx
+
+    with httpx.Client(base_url=url, timeout=60) as c:
+        ids = _start(c, realtime, seconds + 4.0, "realtime")
+    until = time.monotonic() + seconds
+    lat: list[float] = []
+    errors: list[str] = []
+    lock = threading.Lock()
+
+    def client(seed: int) -> int:
+        rng, sent = random.Random(seed), 0
+        with httpx.Client(base_url=url, timeout=30) as c:
+            while time.monotonic() < until and sent < max_requests // clients:
+                run_id, roll = rng.choice(ids), rng.random()
+                t0 = time.perf_counter()
+                try:
+                    if roll < 0.4:
+                        r, ok = c.get(f"/api/runs/{run_id}"), (200,)
+                    elif roll < 0.8:
+                        r, ok = c.get(f"/api/runs/{run_id}/telemetry", params={"start": rng.randrange(400),
+                                                                                "limit": 100}), (200,)
+                    elif roll < 0.9:
+                        r, ok = c.get(f"/api/runs/{run_id}/events"), (200,)
+                    else:
+                        r, ok = c.post(f"/api/runs/{run_id}/faults", json={
+                            "kind": "rotor_loe", "rotor": rng.randint(1, 4),
+                            "effectiveness": rng.uniform(0.97, 1.0)}), (201, 409)
+                    status = r.status_code
+                except httpx.HTTPError as exc:
+                    status, ok = f"{type(exc).__name__}", ()
+                ms = (time.perf_counter() - t0) * 1e3
+                with lock:
+                    lat.append(ms)
+                    if status not in ok:
+                        errors.append(str(status))
+                sent += 1
+        return sent
+
+    t0 = time.monotonic()
+    with ThreadPoolExecutor(clients) as pool:
+        sent = sum(pool.map(client, range(clients)))
+    wall = time.monotonic() - t0
+    with httpx.Client(base_url=url, timeout=60) as c:
+        runs = [_wait(c, run_id, _ended, seconds + 120) for run_id in ids]
+    pacing = [r.get("pacing") or {} for r in runs]
+    return {"seconds": seconds, "realtime_runs": realtime, "clients": clients, "requests": sent,
+            "requests_per_s": sent / wall, "errors": len(errors), "error_kinds": sorted(set(errors)),
+            "latency": _ms(lat), "runs_finished": sum(r["status"] == "finished" for r in runs),
+            "missed_deadlines": [p.get("missed") for p in pacing],
+            "late_ms_p99": [p.get("late_ms_p99") for p in pacing]}
+
+
+def run(quick: bool = False) -> dict:
+    load_avg = os.getloadavg()
+    with serving() as url:
+        lat = latency(url, n=200 if quick else 1000, lockstep=1 if quick else 2, realtime=1 if quick else 2)
+        cap = capacity(url, seconds=3.0 if quick else 6.0, largest=4 if quick else 32)
+        big = load(url, seconds=5.0 if quick else 20.0, realtime=2 if quick else 4, clients=4 if quick else 8,
+                   max_requests=2000 if quick else 20000)
+    return {
+        "what": "HTTP latency while runs fly (ratio to idle), real-time runs held without a missed deadline, load",
+        "get_run_busy_median_ms": lat["busy"]["run"]["median_ms"],
+        "get_run_busy_p99_ms": lat["busy"]["run"]["p99_ms"],
+        "get_run_median_ratio": lat["median_ratio"]["run"],
+        "telemetry_busy_median_ms": lat["busy"]["telemetry"]["median_ms"],
+        "telemetry_busy_p99_ms": lat["busy"]["telemetry"]["p99_ms"],
+        "telemetry_median_ratio": lat["median_ratio"]["telemetry"],
+        "realtime_runs_without_missed_deadline": cap["largest_without_missed_deadline"],
+        "load_requests_per_s": big["requests_per_s"],
+        "load_errors": big["errors"],
+        "latency": lat,
+        "capacity": cap,
+        "load": big,
+        "load_average_at_start": list(load_avg),
+        "load_average_at_end": list(os.getloadavg()),
+    }
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=2))

@@ -1,0 +1,587 @@
+"""Wire formats of quadftc on Zenoh (schema v1): enough to write a plant or a controller in any
+language.
+
+High-rate samples (plant state, rotor command, outer sample, estimates) are fixed-size binary
+records, all little-endian; low-rate ones (fault commands, events, status, run requests) are
+UTF-8 JSON objects. Each put sets the Zenoh encoding given below; receivers decide by the bytes
+(magic, schema, version, size), not by the encoding.
+
+Binary header (24 bytes, every binary record)
+---------------------------------------------
+
+    offset size type     field
+    0      4    char[4]  magic = "QFTC" (51 46 54 43)
+    4      1    u8       schema id: 1 state, 2 command, 3 outer sample, 4 estimates
+    5      1    u8       version = 1
+    6      2    u16      flags: writers put 0, readers ignore (room for compatible additions)
+    8      8    u64      k, the step index (t = k dt on the plant's clock)
+    16     8    f64      t, the simulated time [s] (finite)
+
+The body follows at offset 24; every f64 is IEEE-754 binary64, so a body can be read as one
+float64 array (offset 24 is 8-aligned). A record of any other size is rejected.
+
+Schema 1, plant state, 224 bytes, encoding "application/octet-stream;quadftc.state.v1"
+------------------------------------------------------------------------------------
+
+    offset  count  field        unit     may be NaN
+    24      3      p            m        no
+    48      3      v            m/s      no
+    72      3      q            rad      no   (phi, theta, psi)
+    96      3      omega        rad/s    no
+    120     1      thrust       N        yes  (the wrench applied after faults)
+    128     3      torque       N m      yes
+    152     1      sigma_T      -        yes  (true fault parameters of eq. (5))
+    160     3      sigma_tau    -        yes
+    184     1      sigma_T0     N        yes
+    192     3      sigma_tau0   N m      yes
+    216     1      mass         kg       yes
+
+Schema 2, rotor command, 56 bytes, encoding "application/octet-stream;quadftc.cmd.v1"
+-----------------------------------------------------------------------------------
+
+    offset  count  field     unit   may be NaN
+    24      4      T1..T4    N      no
+
+k is the step the command is for: the plant holds it over [k dt, (k+1) dt).
+
+Schema 3, outer sample, 136 bytes, encoding "application/octet-stream;quadftc.outer.v1"
+-------------------------------------------------------------------------------------
+
+    offset  size  type     field       unit    may be NaN
+    24      3x8   f64      q_r         rad     no
+    48      8     f64      u_T         N       no
+    56      8     f64      sigma_p     kg      no
+    64      3x8   f64      sigma_p0    m/s^2   no
+    88      3x8   f64      s_p         m/s     no
+    112     1     u8       solve flags: bit0 success, bit1 fallback (Lemma-1 point applied),
+                           bit2 relaxed ((18e) relaxed), bit3 retried; other bits 0
+    113     3     u8[3]    reserved, 0
+    116     4     u32      iterations
+    120     8     f64      solve_ms    ms      no
+    128     8     f64      cost        -       yes (no solution)
+
+Schema 4, estimates, 104 bytes, encoding "application/octet-stream;quadftc.est.v1"
+-------------------------------------------------------------------------------
+
+    offset  count  field      may be NaN
+    24      1      sigma_p    no
+    32      3      sigma_p0   no
+    56      3      sigma_q    no
+    80      3      sigma_q0   no
+
+Infinity is never allowed. Where a field "may be NaN", NaN means unknown (e.g. a plant that does
+not report the applied wrench).
+
+JSON messages (encoding "application/json;quadftc.<schema>.v1")
+-------------------------------------------------------------
+
+Every JSON object has "schema" and "version" (1). Numbers are finite (no NaN/Infinity tokens).
+
+    fault    {"schema": "quadftc.fault", "version": 1, "at_k": 750,
+              "faults": {"effectiveness": [4], "bias": [4] N, "sigma_T": x, "sigma_tau": [3],
+                         "sigma_T0": x N, "sigma_tau0": [3] N m, "wind": [3] N, "mass_rate": x kg/s}}
+             absolute fault inputs (missing fields take the nominal values of Faults()), applied
+             before the plant integrates from at_k to at_k + 1. A fault command that reaches the
+             plant before the command of step at_k acts exactly there; a later one acts at the
+             next step and is reported as a "fault_late" event.
+    event    {"schema": "quadftc.event", "version": 1, "k": 3, "t": 0.06, "source": "plant",
+              "kind": "watchdog", "detail": {...}}
+    status   {"schema": "quadftc.status", "version": 1, "k": 50, "t": 1.0, "source": "plant",
+              "phase": "idle|starting|running|done|failed", "stats": {...}, "rejects": {...}}
+    run request / reply: see service.bus.lockstep (documented with the protocol).
+
+Decoding never raises anything but CodecError, whose `reason` (a Reject) is what a RejectCounter
+counts; a receiver counts and drops a bad sample and carries on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import threading
+from enum import Enum
+from typing import Any, Mapping
+
+import numpy as np
+
+from quadftc.bus.messages import (
+    Estimates,
+    Event,
+    FaultCommand,
+    OuterSample,
+    Phase,
+    RotorCommand,
+    RunReply,
+    RunRequest,
+    SafetyPolicy,
+    SolveStats,
+    Status,
+)
+from quadftc.plant.interface import Faults, InitialState, PlantState
+
+MAGIC = b"QFTC"
+VERSION = 1
+HEADER = struct.Struct("<4sBBHQd")  # magic, schema, version, flags, k, t
+assert HEADER.size == 24
+
+
+class Schema(int, Enum):
+    STATE = 1
+    COMMAND = 2
+    OUTER = 3
+    ESTIMATES = 4
+
+
+# Zenoh encodings (strings, so this module stays importable without zenoh).
+OCTET = "application/octet-stream"
+ENCODING = {
+    Schema.STATE: f"{OCTET};quadftc.state.v1",
+    Schema.COMMAND: f"{OCTET};quadftc.cmd.v1",
+    Schema.OUTER: f"{OCTET};quadftc.outer.v1",
+    Schema.ESTIMATES: f"{OCTET};quadftc.est.v1",
+}
+JSON_ENCODING = {
+    "fault": "application/json;quadftc.fault.v1",
+    "event": "application/json;quadftc.event.v1",
+    "status": "application/json;quadftc.status.v1",
+    "run-request": "application/json;quadftc.run-request.v1",
+    "run-reply": "application/json;quadftc.run-reply.v1",
+}
+
+_STATE_N = 25
+_CMD_N = 4
+_EST_N = 10
+_OUTER_F = struct.Struct("<11dB3xIdd")  # q_r, u_T, sigma_p, sigma_p0, s_p | flags, pad, iterations, solve_ms, cost
+SIZE = {
+    Schema.STATE: HEADER.size + 8 * _STATE_N,
+    Schema.COMMAND: HEADER.size + 8 * _CMD_N,
+    Schema.OUTER: HEADER.size + _OUTER_F.size,
+    Schema.ESTIMATES: HEADER.size + 8 * _EST_N,
+}
+assert SIZE == {Schema.STATE: 224, Schema.COMMAND: 56, Schema.OUTER: 136, Schema.ESTIMATES: 104}
+
+_F_SUCCESS, _F_FALLBACK, _F_RELAXED, _F_RETRIED = 1, 2, 4, 8
+_F_KNOWN = _F_SUCCESS | _F_FALLBACK | _F_RELAXED | _F_RETRIED
+
+
+class Reject(str, Enum):
+    """Why a sample was dropped."""
+
+    size = "bad_size"
+    magic = "bad_magic"
+    schema = "bad_schema"  # another record type than the key carries
+    version = "bad_version"
+    non_finite = "non_finite"  # NaN/inf where not allowed
+    value = "bad_value"  # a field out of its domain or of the wrong type
+    json = "bad_json"
+    duplicate = "duplicate"  # k equal to the last accepted one
+    out_of_order = "out_of_order"  # k older than the last accepted one
+    future = "future"  # k ahead of what the lock-step expects
+    kind = "bad_kind"  # a DELETE sample where a PUT is expected
+
+
+class CodecError(ValueError):
+    """A sample that cannot be decoded: `reason` says why (a Reject), `detail` what was seen."""
+
+    def __init__(self, reason: Reject, detail: str = ""):
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"{reason.value}: {detail}" if detail else reason.value)
+
+
+class RejectCounter:
+    """Thread-safe counts of dropped samples by reason (Zenoh callbacks count from their threads)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._counts: dict[Reject, int] = {}
+        self.last: CodecError | None = None
+
+    def add(self, error: CodecError | Reject) -> None:
+        reason = error.reason if isinstance(error, CodecError) else Reject(error)
+        with self._lock:
+            self._counts[reason] = self._counts.get(reason, 0) + 1
+            if isinstance(error, CodecError):
+                self.last = error
+
+    def __getitem__(self, reason: Reject) -> int:
+        with self._lock:
+            return self._counts.get(Reject(reason), 0)
+
+    @property
+    def total(self) -> int:
+        with self._lock:
+            return sum(self._counts.values())
+
+    def as_dict(self) -> dict[str, int]:
+        """{reason value: count}, only reasons that occurred (for status JSON)."""
+        with self._lock:
+            return {r.value: n for r, n in sorted(self._counts.items(), key=lambda item: item[0].value)}
+
+
+class SequenceGuard:
+    """Accepts strictly increasing k; counts a repeat as duplicate and an older k as out_of_order."""
+
+    def __init__(self, counter: RejectCounter):
+        self.counter = counter
+        self.last: int | None = None
+
+    def accept(self, k: int) -> bool:
+        if self.last is not None and k <= self.last:
+            self.counter.add(Reject.duplicate if k == self.last else Reject.out_of_order)
+            return False
+        self.last = k
+        return True
+
+
+# ---------------------------------------------------------------------------------- binary ----
+
+
+def _header(buf, schema: Schema) -> tuple[int, float]:
+    n = len(buf)
+    if n < HEADER.size:
+        raise CodecError(Reject.size, f"{n} bytes, shorter than the {HEADER.size}-byte header")
+    magic, sid, version, _flags, k, t = HEADER.unpack_from(buf, 0)
+    if magic != MAGIC:
+        raise CodecError(Reject.magic, f"magic {magic!r}")
+    if version != VERSION:
+        raise CodecError(Reject.version, f"version {version}, this reader speaks {VERSION}")
+    if sid != schema:
+        raise CodecError(Reject.schema, f"schema id {sid}, expected {int(schema)} ({schema.name.lower()})")
+    if n != SIZE[schema]:
+        raise CodecError(Reject.size, f"{n} bytes, a v{VERSION} {schema.name.lower()} record has {SIZE[schema]}")
+    if not math.isfinite(t):
+        raise CodecError(Reject.non_finite, f"t = {t}")
+    return k, t
+
+
+def _pack_header(schema: Schema, k: int, t: float) -> bytes:
+    if k < 0:
+        raise ValueError(f"k must be >= 0, got {k}")
+    return HEADER.pack(MAGIC, schema, VERSION, 0, k, t)
+
+
+def _body(buf, n: int) -> np.ndarray:
+    return np.frombuffer(buf, dtype="<f8", count=n, offset=HEADER.size)
+
+
+# Checks on Python floats: for these short vectors, math.isfinite over a list is ~5x faster than
+# np.isfinite(...).all().
+def _require_finite(values: list[float], what: str) -> None:
+    if not all(map(math.isfinite, values)):
+        raise CodecError(Reject.non_finite, f"{what} = {values}")
+
+
+def _no_inf(values: list[float], what: str) -> None:
+    if any(map(math.isinf, values)):
+        raise CodecError(Reject.non_finite, f"{what} has an infinity")
+
+
+def encode_state(s: PlantState) -> bytes:
+    body = np.concatenate(
+        (s.p, s.v, s.q, s.omega, (s.thrust,), s.torque, (s.sigma_T,), s.sigma_tau, (s.sigma_T0,), s.sigma_tau0,
+         (s.mass,)),
+        dtype="<f8",
+    )
+    if body.shape != (_STATE_N,):
+        raise ValueError(f"PlantState vectors have the wrong shapes ({body.shape[0]} values, expected {_STATE_N})")
+    return _pack_header(Schema.STATE, int(s.k), float(s.t)) + body.tobytes()
+
+
+def decode_state(buf) -> PlantState:
+    """PlantState from a schema-1 record. Its arrays are read-only views of `buf`."""
+    k, t = _header(buf, Schema.STATE)
+    b = _body(buf, _STATE_N)
+    f = b.tolist()
+    _require_finite(f[:12], "p, v, q, omega")
+    _no_inf(f[12:], "applied wrench / fault parameters / mass")
+    return PlantState(
+        k=k, t=t, p=b[0:3], v=b[3:6], q=b[6:9], omega=b[9:12], thrust=f[12], torque=b[13:16],
+        sigma_T=f[16], sigma_tau=b[17:20], sigma_T0=f[20], sigma_tau0=b[21:24], mass=f[24],
+    )
+
+
+def encode_command(c: RotorCommand) -> bytes:
+    return _pack_header(Schema.COMMAND, int(c.k), float(c.t)) + np.ascontiguousarray(c.rotors, dtype="<f8").tobytes()
+
+
+def decode_command(buf) -> RotorCommand:
+    k, t = _header(buf, Schema.COMMAND)
+    b = _body(buf, _CMD_N)
+    _require_finite(b.tolist(), "T1..T4")
+    return RotorCommand(k=k, t=t, rotors=b)
+
+
+def encode_outer(o) -> bytes:
+    """Any object with k, t, q_r, u_T, sigma_p, sigma_p0, s_p and stats (success, iterations,
+    solve_ms, relaxed, cost, fallback or fallback_used, optionally retried): messages.OuterSample,
+    or service.control's own outer sample as it is."""
+    st = o.stats
+    fallback = getattr(st, "fallback", None)
+    if fallback is None:
+        fallback = getattr(st, "fallback_used", False)
+    flags = (_F_SUCCESS * bool(st.success)) | (_F_FALLBACK * bool(fallback)) | (_F_RELAXED * bool(st.relaxed)) | (
+        _F_RETRIED * bool(getattr(st, "retried", False))
+    )
+    iterations = int(st.iterations)
+    if not 0 <= iterations < 2**32:
+        raise ValueError(f"iterations out of u32 range: {iterations}")
+    vec = np.concatenate((o.q_r, (o.u_T, o.sigma_p), o.sigma_p0, o.s_p), dtype=float)
+    if vec.shape != (11,):
+        raise ValueError(f"outer sample vectors have the wrong shapes ({vec.shape[0]} values, expected 11)")
+    return _pack_header(Schema.OUTER, int(o.k), float(o.t)) + _OUTER_F.pack(
+        *vec.tolist(), flags, iterations, float(st.solve_ms), float(st.cost))
+
+
+def decode_outer(buf) -> OuterSample:
+    k, t = _header(buf, Schema.OUTER)
+    *f, flags, iterations, solve_ms, cost = _OUTER_F.unpack_from(buf, HEADER.size)
+    _require_finite(f, "q_r, u_T, sigma_p, sigma_p0, s_p")
+    values = np.array(f, dtype=float)
+    if not math.isfinite(solve_ms) or math.isinf(cost):
+        raise CodecError(Reject.non_finite, f"solve_ms = {solve_ms}, cost = {cost}")
+    if flags & ~_F_KNOWN:
+        raise CodecError(Reject.value, f"unknown solve flags 0x{flags:02x}")
+    stats = SolveStats(
+        success=bool(flags & _F_SUCCESS), iterations=iterations, solve_ms=solve_ms, fallback=bool(flags & _F_FALLBACK),
+        relaxed=bool(flags & _F_RELAXED), cost=cost, retried=bool(flags & _F_RETRIED),
+    )
+    return OuterSample(k=k, t=t, q_r=values[0:3], u_T=float(values[3]), sigma_p=float(values[4]),
+                       sigma_p0=values[5:8], s_p=values[8:11], stats=stats)
+
+
+def encode_estimates(e: Estimates) -> bytes:
+    body = np.concatenate(((e.sigma_p,), e.sigma_p0, e.sigma_q, e.sigma_q0), dtype="<f8")
+    return _pack_header(Schema.ESTIMATES, int(e.k), float(e.t)) + body.tobytes()
+
+
+def decode_estimates(buf) -> Estimates:
+    k, t = _header(buf, Schema.ESTIMATES)
+    b = _body(buf, _EST_N)
+    f = b.tolist()
+    _require_finite(f, "estimates")
+    return Estimates(k=k, t=t, sigma_p=f[0], sigma_p0=b[1:4], sigma_q=b[4:7], sigma_q0=b[7:10])
+
+
+# ------------------------------------------------------------------------------------ JSON ----
+
+
+def _dumps(obj: Mapping[str, Any]) -> bytes:
+    try:
+        return json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
+    except ValueError as exc:  # NaN/inf in a field
+        raise ValueError(f"JSON messages carry finite numbers only: {exc}") from None
+
+
+def _reject_constant(name: str):
+    raise CodecError(Reject.non_finite, f"JSON constant {name}")
+
+
+def _loads(buf, schema: str) -> dict:
+    try:
+        obj = json.loads(bytes(buf).decode("utf-8"), parse_constant=_reject_constant)
+    except CodecError:
+        raise
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CodecError(Reject.json, str(exc)) from None
+    except RecursionError:  # nesting deeper than the parser's recursion limit
+        raise CodecError(Reject.json, "JSON nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer literal past Python's digit limit
+        raise CodecError(Reject.json, str(exc)[:200]) from None
+    if not isinstance(obj, dict):
+        raise CodecError(Reject.json, f"a JSON object expected, got {type(obj).__name__}")
+    if obj.get("schema") != schema:
+        raise CodecError(Reject.schema, f"schema {obj.get('schema')!r}, expected {schema!r}")
+    if obj.get("version") != VERSION:
+        raise CodecError(Reject.version, f"version {obj.get('version')!r}, this reader speaks {VERSION}")
+    return obj
+
+
+def _int(obj: Mapping, name: str, minimum: int = 0) -> int:
+    v = obj.get(name)
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise CodecError(Reject.value, f"{name} must be an integer >= {minimum}, got {_short(v)}")
+    return v
+
+
+def _float(v) -> float | None:
+    """v as a finite float, or None (bools, non-numbers, NaN/inf, integers past the float range)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _num(obj: Mapping, name: str, default: float | None = None) -> float:
+    v = obj.get(name, default)
+    x = _float(v)
+    if x is None:
+        raise CodecError(Reject.value, f"{name} must be a finite number, got {_short(v)}")
+    return x
+
+
+def _vec(obj: Mapping, name: str, n: int, default=None) -> np.ndarray:
+    v = obj.get(name, default)
+    if not isinstance(v, (list, tuple)) or len(v) != n or not all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+    ):
+        raise CodecError(Reject.value, f"{name} must be a list of {n} numbers, got {_short(v)}")
+    values = [_float(x) for x in v]
+    if None in values:
+        raise CodecError(Reject.non_finite, f"{name} = {_short(v)}")
+    return np.array(values, dtype=float)
+
+
+def _short(v) -> str:
+    """repr(v), cut: a reject's detail must stay small whatever a sender put in the field."""
+    text = repr(v)
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
+def _str(obj: Mapping, name: str) -> str:
+    v = obj.get(name)
+    if not isinstance(v, str) or not v:
+        raise CodecError(Reject.value, f"{name} must be a non-empty string, got {_short(v)}")
+    return v
+
+
+def _map(obj: Mapping, name: str) -> dict:
+    v = obj.get(name, {})
+    if not isinstance(v, dict):
+        raise CodecError(Reject.value, f"{name} must be a JSON object, got {_short(v)}")
+    return v
+
+
+def faults_to_json(f: Faults) -> dict:
+    return {
+        "effectiveness": np.asarray(f.effectiveness, float).tolist(),
+        "bias": np.asarray(f.bias, float).tolist(),
+        "sigma_T": float(f.sigma_T),
+        "sigma_tau": np.asarray(f.sigma_tau, float).tolist(),
+        "sigma_T0": float(f.sigma_T0),
+        "sigma_tau0": np.asarray(f.sigma_tau0, float).tolist(),
+        "wind": np.asarray(f.wind, float).tolist(),
+        "mass_rate": float(f.mass_rate),
+    }
+
+
+_FAULT_FIELDS = {"effectiveness", "bias", "sigma_T", "sigma_tau", "sigma_T0", "sigma_tau0", "wind", "mass_rate"}
+
+
+def faults_from_json(obj: Mapping) -> Faults:
+    if not isinstance(obj, dict):
+        raise CodecError(Reject.value, f"faults must be a JSON object, got {_short(obj)}")
+    unknown = set(obj) - _FAULT_FIELDS
+    if unknown:
+        raise CodecError(Reject.value, f"unknown fault fields {sorted(unknown)}")
+    d = faults_to_json(Faults())
+    return Faults(
+        effectiveness=_vec(obj, "effectiveness", 4, d["effectiveness"]),
+        bias=_vec(obj, "bias", 4, d["bias"]),
+        sigma_T=_num(obj, "sigma_T", d["sigma_T"]),
+        sigma_tau=_vec(obj, "sigma_tau", 3, d["sigma_tau"]),
+        sigma_T0=_num(obj, "sigma_T0", d["sigma_T0"]),
+        sigma_tau0=_vec(obj, "sigma_tau0", 3, d["sigma_tau0"]),
+        wind=_vec(obj, "wind", 3, d["wind"]),
+        mass_rate=_num(obj, "mass_rate", d["mass_rate"]),
+    )
+
+
+def _fault_obj(c: FaultCommand) -> dict:
+    return {"at_k": int(c.at_k), "faults": faults_to_json(c.faults)}
+
+
+def _fault_from(obj: Mapping) -> FaultCommand:
+    if not isinstance(obj, dict):
+        raise CodecError(Reject.value, f"a fault command must be a JSON object, got {_short(obj)}")
+    return FaultCommand(at_k=_int(obj, "at_k"), faults=faults_from_json(obj.get("faults", {})))
+
+
+def encode_fault(c: FaultCommand) -> bytes:
+    return _dumps({"schema": "quadftc.fault", "version": VERSION, **_fault_obj(c)})
+
+
+def decode_fault(buf) -> FaultCommand:
+    return _fault_from(_loads(buf, "quadftc.fault"))
+
+
+def encode_event(e: Event) -> bytes:
+    return _dumps({"schema": "quadftc.event", "version": VERSION, "k": int(e.k), "t": float(e.t),
+                   "source": e.source, "kind": e.kind, "detail": dict(e.detail)})
+
+
+def decode_event(buf) -> Event:
+    obj = _loads(buf, "quadftc.event")
+    return Event(k=_int(obj, "k"), t=_num(obj, "t"), source=_str(obj, "source"), kind=_str(obj, "kind"),
+                 detail=_map(obj, "detail"))
+
+
+def encode_status(s: Status) -> bytes:
+    return _dumps({"schema": "quadftc.status", "version": VERSION, "k": int(s.k), "t": float(s.t), "source": s.source,
+                   "phase": s.phase.value, "stats": dict(s.stats), "rejects": dict(s.rejects)})
+
+
+def decode_status(buf) -> Status:
+    obj = _loads(buf, "quadftc.status")
+    try:
+        phase = Phase(obj.get("phase"))
+    except (ValueError, TypeError):
+        raise CodecError(Reject.value, f"phase {obj.get('phase')!r}") from None
+    return Status(k=_int(obj, "k"), t=_num(obj, "t"), source=_str(obj, "source"), phase=phase,
+                  stats=_map(obj, "stats"), rejects=_map(obj, "rejects"))
+
+
+def encode_run_request(r: RunRequest) -> bytes:
+    i = r.initial
+    return _dumps({
+        "schema": "quadftc.run-request", "version": VERSION, "run_id": r.run_id, "dt": r.dt, "n_steps": r.n_steps,
+        "initial": {name: np.asarray(getattr(i, name), float).tolist() for name in ("p", "v", "q", "omega")},
+        "speed": r.speed, "realtime": r.realtime, "watchdog_s": r.watchdog_s, "safety": r.safety.value,
+        "faults": [_fault_obj(f) for f in r.faults], "status_every": r.status_every,
+        "start_timeout_s": r.start_timeout_s,
+    })
+
+
+def decode_run_request(buf) -> RunRequest:
+    obj = _loads(buf, "quadftc.run-request")
+    init = _map(obj, "initial")
+    faults = obj.get("faults", [])
+    if not isinstance(faults, list):
+        raise CodecError(Reject.value, f"faults must be a list, got {_short(faults)}")
+    speed = obj.get("speed")
+    status_every = _int(obj, "status_every", 1) if "status_every" in obj else 50
+    realtime = obj.get("realtime", False)
+    if not isinstance(realtime, bool):
+        raise CodecError(Reject.value, f"realtime must be true or false, got {_short(realtime)}")
+    try:
+        return RunRequest(
+            run_id=_str(obj, "run_id"), dt=_num(obj, "dt"), n_steps=_int(obj, "n_steps", 1),
+            initial=InitialState(**{n: _vec(init, n, 3, [0.0, 0.0, 0.0]) for n in ("p", "v", "q", "omega")}),
+            speed=None if speed is None else _num(obj, "speed"), realtime=realtime,
+            watchdog_s=_num(obj, "watchdog_s", 1.0), safety=SafetyPolicy(obj.get("safety", "hover")),
+            faults=tuple(_fault_from(f) for f in faults), status_every=status_every,
+            start_timeout_s=_num(obj, "start_timeout_s", 5.0),
+        )
+    except CodecError:
+        raise
+    except (ValueError, TypeError) as exc:  # the RunRequest's own checks
+        raise CodecError(Reject.value, str(exc)) from None
+
+
+def encode_run_reply(r: RunReply) -> bytes:
+    return _dumps({"schema": "quadftc.run-reply", "version": VERSION, "run_id": r.run_id, "accepted": r.accepted,
+                   "plant": r.plant, "reason": r.reason})
+
+
+def decode_run_reply(buf) -> RunReply:
+    obj = _loads(buf, "quadftc.run-reply")
+    accepted = obj.get("accepted")
+    if not isinstance(accepted, bool):
+        raise CodecError(Reject.value, f"accepted must be true or false, got {_short(accepted)}")
+    reason = obj.get("reason", "")
+    return RunReply(run_id=_str(obj, "run_id"), accepted=accepted, plant=_str(obj, "plant"),
+                    reason=reason if isinstance(reason, str) else str(reason))

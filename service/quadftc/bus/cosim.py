@@ -1,0 +1,280 @@
+"""The controller's loops and the plant as separate Zenoh participants: a run engine with the same
+surface as service.sim.driver.InProcessRun, so the CLI, the service and the reproduction can fly
+either and get the same telemetry, sample for sample.
+
+The lock-step protocol (service.bus.lockstep) runs in a background thread; each inner step's
+telemetry row is built there (from the plant state as it came over the wire and the control step)
+and handed to `step()` through a small bounded queue. The bound is what paces the loops: a
+consumer that paces itself (the service's real-time runs) paces the flight, and a fault injected
+"now" lands within a couple of steps of what that consumer has seen. By default the plant node
+runs in its own process: an FMU is native code, and a crash there must fail the run, not the caller.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadftc.bus.affinity import pinned
+from quadftc.control.controller import compose
+from quadftc.control.mpc import MPCStats
+from quadftc.plant.interface import Faults, PlantState
+from quadftc.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
+from quadftc.sim.rows import telemetry_row
+from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+
+_DONE = object()
+
+
+@dataclass(frozen=True)
+class _WireOuter:
+    """A bus OuterSample seen as the control loop's own outer sample, for compose() and the row."""
+
+    pd: np.ndarray
+    e_p: np.ndarray
+    s_p: np.ndarray
+    sigma_p: float
+    sigma_p0: np.ndarray
+    stats: MPCStats
+
+
+def _wire_outer(o, reference) -> _WireOuter:
+    st = o.stats
+    stats = MPCStats(success=st.success, iterations=st.iterations, solve_ms=st.solve_ms, fallback_used=st.fallback,
+                     relaxed=st.relaxed, cost=st.cost, retried=st.retried)
+    pd = reference.eval(o.t)[0]
+    return _WireOuter(pd=pd, e_p=np.full(3, np.nan), s_p=o.s_p, sigma_p=o.sigma_p, sigma_p0=o.sigma_p0, stats=stats)
+
+
+class _Stopped(Exception):
+    """Raised inside the loops' thread to end a run that was asked to stop."""
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """How the participants find each other. Empty connect: the embedded default (a plant node
+    spawned here, loopback peers, no router). With connect endpoints: a remote plant node named
+    `plant` that announced itself (quadftc plant --name NAME) reached through them."""
+
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    plant: str = "quadrotor"
+    separate_process: bool = True
+    start_timeout_s: float = 30.0
+    # The plant's watchdog: no command for this long -> its safety policy. Generous by default
+    # because a consumer may hold the loops back (e.g. a slow database batch) in lock-step mode.
+    watchdog_s: float = 5.0
+    queue_rows: int = 2  # rows the loops may run ahead of the consumer
+    # Real time: the plant keeps the wall clock (x speed) and holds the last command when one is
+    # late (sample-and-hold). Off: lock-step, the flight cannot depend on timing.
+    realtime: bool = False
+    speed: float | None = None
+    session: object = None  # an open zenoh.Session to fly a remote plant through (not closed here)
+    # True: the outer loop as a participant of its own (Fig. 2): it follows the plant state every
+    # N-th sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
+    # False (default): the outer loop runs in the controller's loop and still publishes its sample
+    # on ctrl/outer. Same flight bit for bit; inline saves a hop per outer step (65x against 57x
+    # real time, bench cosim). The ~130 ms stalls first blamed on the split form turned out to be
+    # the VM's own (a bare sleep loop shows them too: bench cosim's machine_sleep_loop).
+    outer_participant: bool = False
+    # Batch runs (run()) only: pin this process and the plant process it spawns to one CPU
+    # (service.bus.affinity says why). None: leave the affinity alone.
+    pin_cpu: int | None = None
+
+
+class ZenohRun(RunCore):
+    """One run over Zenoh. Same surface as InProcessRun: step(), add_fault(), metrics(), stop()."""
+
+    def __init__(self, spec: ScenarioSpec, fmu_path=None, mapping=None, options: ZenohOptions | None = None):
+        super().__init__(spec)
+        self.options = options or ZenohOptions()
+        self.fmu_path, self.mapping = fmu_path, mapping
+        self.outcome = None
+        self._rows: queue.Queue = queue.Queue(maxsize=self.options.queue_rows)
+        self._lock = threading.Lock()  # the schedule is read by the loops, extended by add_fault
+        self._stop = threading.Event()
+        self._state: PlantState | None = None
+        self._faults = Faults()
+        self._next_fault_k = 0
+        self._k = 0
+        self._thread: threading.Thread | None = None
+        self._direct = False  # run(): the loops append rows themselves, no consumer thread
+
+    # -- the engine surface ---------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        return self._k
+
+    def step(self) -> np.ndarray | None:
+        """The telemetry row of the next step, as soon as the loops produced it (None once done)."""
+        if self.done:
+            return None
+        if self._thread is None:
+            self._start()
+        item = self._rows.get()  # the loops' thread always ends with _DONE, whatever happens
+        if item is _DONE:
+            self._conclude()
+            return None
+        self.telemetry.append(item)
+        self._k = int(item[0]) + 1
+        if self._k >= self.n_steps:
+            self._wait_thread()
+            self._conclude()
+        return item
+
+    def add_fault(self, spec: FaultSpec) -> dict:
+        with self._lock:
+            k = self.schedule.add(spec, now_k=self._next_fault_k)
+        event = fault_event(spec, k, self.dt)
+        self.events.append(event)
+        return event
+
+    def stop(self) -> None:
+        self._stop.set()
+        if not self.done:
+            self.status = RunStatus.stopped
+
+    def run(self) -> RunResult:
+        """Fly to the end in the calling thread: rows go straight into the telemetry, without the
+        hand-over to a consumer thread that `step()` needs (one thread wake-up less per step)."""
+        if self._thread is not None:  # already flying through step(): go on that way
+            return run_to_end(self)
+        t0 = time.perf_counter()
+        self._direct = True
+        self.status = RunStatus.running
+        try:
+            with pinned(self.options.pin_cpu):
+                self._fly()
+        finally:
+            self.close()
+        self._conclude()
+        return RunResult(self.spec, self.telemetry, self.metrics(), self.status, self.error, self.events,
+                         time.perf_counter() - t0)
+
+    def close(self) -> None:
+        self._stop.set()
+        while self._thread is not None and self._thread.is_alive():
+            try:  # drain, so a loops' thread blocked on a full queue sees the stop
+                self._rows.get(timeout=0.05)
+            except queue.Empty:
+                pass
+        self._wait_thread()
+
+    # -- the loops' side (background thread) ----------------------------------------------
+    def _start(self) -> None:
+        self.status = RunStatus.running
+        self._thread = threading.Thread(target=self._fly, name=f"zenoh-run-{self.spec.name}", daemon=True)
+        self._thread.start()
+
+    def _fly(self) -> None:
+        from quadftc.bus.messages import RunRequest
+
+        opt = self.options
+        try:  # a request that fails its own checks must end the run, not the thread
+            request = RunRequest(run_id=uuid.uuid4().hex[:12], dt=self.dt, n_steps=self.n_steps,
+                                 initial=initial_state(self.spec), watchdog_s=opt.watchdog_s, realtime=opt.realtime,
+                                 speed=opt.speed if opt.speed is not None else (1.0 if opt.realtime else None))
+            self.outcome = self._launch(request)
+        except _Stopped:
+            pass
+        except Exception as exc:  # reported, never a dead thread with the reason gone
+            self.outcome = exc
+        finally:
+            if not self._direct:
+                self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
+
+    def _launch(self, request):
+        from quadftc.bus.embedded import fly_embedded
+        from quadftc.bus.plant_node import FmuFactory
+
+        split = self.options.outer_participant
+        loops = dict(inner=self._inner, N=self.cfg.N, outer=None if split else self._outer,
+                     outer_participant=self._outer if split else None, faults_at=self._faults_at,
+                     on_state=self._on_state, start_timeout_s=self.options.start_timeout_s)
+        if self.options.session is not None:
+            return self._fly_on(self.options.session, request, loops)
+        if not self.options.connect:
+            return fly_embedded(request, FmuFactory(self.fmu_path, self.mapping),
+                                separate_process=self.options.separate_process, **loops)
+        return self._fly_remote(request, loops)
+
+    def _fly_remote(self, request, loops):
+        from quadftc.bus.session import BusConfig, open_session
+
+        cfg = BusConfig(connect=tuple(self.options.connect), listen=tuple(self.options.listen))
+        with open_session(cfg) as session:
+            return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
+
+    def _fly_on(self, session, request, loops, where: str = "the service's Zenoh session"):
+        from quadftc.bus.ctrl_node import wait_for_plant
+        from quadftc.bus.embedded import fly_on_session
+        from quadftc.bus.lockstep import PlantUnavailable
+
+        name = self.options.plant
+        if not wait_for_plant(session, name, self.options.start_timeout_s):
+            raise PlantUnavailable(f"no plant node {name!r} seen through {where} within {self.options.start_timeout_s} s")
+        return fly_on_session(session, request, plant=name, **loops)
+
+    def _on_state(self, state: PlantState) -> None:
+        if self._stop.is_set():
+            raise _Stopped()
+        self._state = state
+
+    def _faults_at(self, k: int) -> Faults:
+        with self._lock:
+            self._faults = self.schedule.faults_at(k)
+            self._next_fault_k = k + 1
+        return self._faults
+
+    def _outer(self, k, t, p, v):
+        return self.controller.outer.step(k, p, v)
+
+    def _inner(self, k, q, omega, outer):
+        inner = self.controller.inner.step(k, q, omega, outer)
+        if not hasattr(outer, "pd"):  # the outer sample came over the wire: what telemetry needs of it
+            outer = _wire_outer(outer, self.reference)
+        ctrl = compose(outer, inner, k % self.cfg.N == 0)
+        row = telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg)
+        if self._direct:
+            self.telemetry.append(row)
+            self._k = k + 1
+            return inner
+        while True:
+            try:
+                self._rows.put(row, timeout=0.1)
+                return inner
+            except queue.Full:
+                if self._stop.is_set():
+                    raise _Stopped() from None
+
+    # -- how it ended -----------------------------------------------------------------------
+    def _wait_thread(self) -> None:
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=10.0)
+
+    def _conclude(self) -> None:
+        if self.status is RunStatus.stopped:
+            return
+        outcome = self.outcome
+        if isinstance(outcome, Exception):
+            self.fail(f"{type(outcome).__name__}: {outcome}")
+        elif outcome is None:
+            self.fail("the co-simulation ended without an outcome")
+        elif outcome.phase.value != "done" or self._k < self.n_steps:
+            self.fail(outcome.reason or f"ended at step {self._k} of {self.n_steps}")
+        else:
+            self.status = RunStatus.finished
+
+
+
+def fly_zenoh(spec: ScenarioSpec, fmu_path=None, mapping=None, connect=(), listen=(), plant: str = "quadrotor",
+              separate_process: bool = True, pin_cpu: int | None = None) -> RunResult:
+    """Fly `spec` to the end with the loops and the plant as Zenoh participants."""
+    options = ZenohOptions(connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process,
+                           pin_cpu=pin_cpu)
+    return ZenohRun(spec, fmu_path=fmu_path, mapping=mapping, options=options).run()

@@ -1,0 +1,386 @@
+"""The controller side of the lock-step protocol (see service.bus.lockstep).
+
+ControllerRun: the inner loop (and the outer loop, inline or as a separate OuterNode) of one run,
+with plant-loss detection. request_run / wait_for_plant: find and start a plant node.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import zenoh
+
+from quadftc.bus import codec, keys
+from quadftc.bus.codec import CodecError, Reject, RejectCounter
+from quadftc.bus.inbox import Inbox, Waker
+from quadftc.bus.lockstep import (
+    BLOCK,
+    FaultsAt,
+    InnerFn,
+    OuterFn,
+    PlantUnavailable,
+    decode_sample,
+    enc,
+    split_inner,
+)
+from quadftc.bus.messages import (
+    Estimates,
+    Event,
+    FaultCommand,
+    OuterSample,
+    Phase,
+    RotorCommand,
+    RunReply,
+    RunRequest,
+    Status,
+)
+from quadftc.bus.session import summarize_us
+from quadftc.plant.interface import Faults, PlantState
+
+
+def wait_for_plant(session: zenoh.Session, name: str, timeout: float, also: threading.Event | None = None) -> bool:
+    """Block until plant `name`'s liveliness token is visible (event-driven); False on timeout.
+    `also`, if given, is an event the caller sets to end the wait early (e.g. its child died); it
+    is set here too when the plant shows up."""
+    seen = also if also is not None else threading.Event()
+    found = []
+    sub = session.liveliness().declare_subscriber(
+        keys.plant_token(name), lambda s: s.kind == zenoh.SampleKind.PUT and (found.append(1), seen.set()),
+        history=True)
+    try:
+        seen.wait(timeout)
+        return bool(found)
+    finally:
+        sub.undeclare()
+
+
+def request_run(session: zenoh.Session, plant: str, request: RunRequest, timeout: float = 10.0) -> RunReply:
+    """Send a run request to plant node `plant`; raises PlantUnavailable if refused or unanswered."""
+    replies = session.get(keys.plant_start(plant), payload=codec.encode_run_request(request),
+                          encoding=enc("run-request"), timeout=timeout)
+    for reply in replies:
+        sample = reply.ok
+        payload = sample.payload if sample is not None else reply.err.payload
+        try:
+            answer = codec.decode_run_reply(payload.to_bytes())
+        except CodecError:  # e.g. Zenoh's own "Timeout" error reply
+            raise PlantUnavailable(f"plant {plant!r} gave no run reply: {payload.to_bytes()[:200]!r}") from None
+        if not answer.accepted:
+            raise PlantUnavailable(f"plant {plant!r} refused run {request.run_id!r}: {answer.reason}")
+        return answer
+    raise PlantUnavailable(f"no plant {plant!r} answered on {keys.plant_start(plant)} within {timeout} s")
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """How a run ended on the controller side, with everything it received and sent."""
+
+    run_id: str
+    phase: Phase  # done or failed
+    reason: str  # "" when done; "plant_lost", "plant_failed: ...", "state_timeout", "outer_timeout", ...
+    states: tuple[PlantState, ...]
+    commands: tuple[RotorCommand, ...]
+    outers: tuple[OuterSample, ...]  # what the outer loop returned (inline) or sent (OuterNode)
+    estimates: tuple[Estimates, ...]
+    rejects: dict
+    stats: dict
+    plant_events: tuple[Event, ...] = ()
+    plant_status: Status | None = None  # the plant's last status
+    detected_at: float | None = None  # time.monotonic() when a failure was detected
+    inner_samples: tuple = ()  # what the inner loop returned at each step, as it returned it
+
+
+class _PlantWatch:
+    """Liveliness + status + events of the plant of one run, from Zenoh callbacks."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, plant: str | None, on_problem: Callable[[], None]):
+        self.lost_reason = ""
+        self.detected_at: float | None = None
+        self.events: list[Event] = []
+        self.status: Status | None = None
+        self.rejects = RejectCounter()
+        self._on_problem = on_problem
+        self._lock = threading.Lock()
+        self._final = threading.Event()
+        self._subs = [
+            session.declare_subscriber(keys.status(run_id), self._on_status),
+            session.declare_subscriber(keys.events(run_id), self._on_event),
+        ]
+        if plant is not None:
+            token = session.liveliness().declare_subscriber(keys.plant_token(plant), self._on_token, history=True)
+            self._subs.append(token)
+
+    def _problem(self, reason: str) -> None:
+        with self._lock:
+            if self.lost_reason:
+                return
+            self.lost_reason, self.detected_at = reason, time.monotonic()
+        self._on_problem()
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self._problem("plant_lost")
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        st = decode_sample(sample, codec.decode_status, self.rejects)
+        if st is None or st.source != "plant":
+            return
+        self.status = st
+        if st.phase in (Phase.done, Phase.failed):
+            self._final.set()
+        if st.phase is Phase.failed:
+            reason, detail = st.stats.get("reason", ""), st.stats.get("detail", "")
+            why = f"{reason}: {detail}" if reason and detail else reason
+            self._problem(f"plant_failed: {why}" if why else "plant_failed")
+
+    def wait_final(self, timeout: float) -> Status | None:
+        """The plant's final status (phase done or failed), waiting up to timeout; None if none came."""
+        return self.status if self._final.wait(timeout) else None
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        ev = decode_sample(sample, codec.decode_event, self.rejects)
+        if ev is not None:
+            self.events.append(ev)
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+
+
+class _StateFollower:
+    """The plant state stream of a run, strictly k = 0, 1, 2, ... with timeouts and loss detection."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, plant: str | None, waker: Waker, state_timeout_s: float):
+        self.rejects = RejectCounter()
+        self.timeout = state_timeout_s
+        self.inbox = Inbox(session, keys.state(run_id), waker)
+        self.watch = _PlantWatch(session, run_id, plant, self.interrupt)
+        self.expected = 0
+        self._extra: list[Inbox] = []
+
+    def also_interrupt(self, inbox: Inbox) -> None:
+        self._extra.append(inbox)
+
+    def interrupt(self) -> None:
+        self.inbox.interrupt()
+        for inbox in self._extra:
+            inbox.interrupt()
+
+    def next(self) -> tuple[PlantState | None, str]:
+        """The next state, or (None, why)."""
+        deadline = time.monotonic() + self.timeout
+        while True:
+            sample = self.inbox.recv(deadline)
+            if sample is None:
+                if self.watch.lost_reason:
+                    return None, self.watch.lost_reason
+                if self.inbox.interrupted:
+                    return None, "stopped"
+                self.watch._problem("state_timeout")
+                return None, "state_timeout"
+            state = decode_sample(sample, codec.decode_state, self.rejects)
+            if state is None:
+                continue
+            if state.k < self.expected:
+                self.rejects.add(Reject.duplicate if state.k == self.expected - 1 else Reject.out_of_order)
+                continue
+            if state.k > self.expected:
+                self.rejects.add(Reject.future)
+                continue
+            self.expected += 1
+            return state, ""
+
+    def close(self) -> None:
+        self.inbox.close()
+        self.watch.close()
+
+
+class ControllerRun:
+    """The controller side of one run: the inner loop, with the outer loop either inline (`outer`
+    given: computed here and published) or a separate participant (`outer` None: an OuterNode
+    publishes on ctrl/outer and this waits for the sample of each outer instant).
+
+    Declare (construct) before the run request is sent; then start() and run().
+    state_timeout_s (default: 1 s, or 3 paced steps if that is longer) bounds the wait for each
+    state; the plant's liveliness token usually reports a lost plant much sooner.
+    `faults_at(k)`, if given, is the fault schedule: whenever it changes, a fault command for
+    at_k = k is published before the command of step k (so it acts exactly at k).
+    `on_state(state)` is called for every state received (e.g. for live telemetry).
+    """
+
+    def __init__(self, session: zenoh.Session, request: RunRequest, inner: InnerFn, N: int,
+                 outer: OuterFn | None = None, plant: str | None = None, faults_at: FaultsAt | None = None,
+                 state_timeout_s: float | None = None, outer_timeout_s: float = 1.0,
+                 on_state: Callable[[PlantState], None] | None = None):
+        if not (isinstance(N, int) and N >= 1):
+            raise ValueError(f"N must be a positive integer, got {N!r}")
+        self.session = session
+        self.request = request
+        self.plant = plant
+        self.inner, self.outer, self.N = inner, outer, N
+        self.faults_at = faults_at
+        self.on_state = on_state
+        self.outer_timeout_s = outer_timeout_s
+        self._waker = Waker(name=f"quadftc-ctrl-{request.run_id}-waker")
+        rid = request.run_id
+        if state_timeout_s is None:
+            state_timeout_s = max(1.0, 3 * (request.step_wall_s() or 0.0))
+        self.follower = _StateFollower(session, rid, plant, self._waker, state_timeout_s)
+        self.rejects = self.follower.rejects
+        self._outer_in: Inbox | None = None
+        if outer is None:
+            self._outer_in = Inbox(session, keys.outer(rid), self._waker)
+            self.follower.also_interrupt(self._outer_in)
+        self._cmd_pub = session.declare_publisher(keys.cmd(rid), encoding=enc(codec.Schema.COMMAND),
+                                                  congestion_control=BLOCK, express=True)
+        self._outer_pub = session.declare_publisher(keys.outer(rid), encoding=enc(codec.Schema.OUTER),
+                                                    congestion_control=BLOCK, express=True) if outer else None
+        self._est_pub = session.declare_publisher(keys.est(rid), encoding=enc(codec.Schema.ESTIMATES))
+        self._fault_pub = session.declare_publisher(keys.fault(rid), encoding=enc("fault"),
+                                                    congestion_control=BLOCK)
+        self._events_pub = session.declare_publisher(keys.events(rid), encoding=enc("event"))
+
+    def start(self, timeout: float = 10.0) -> RunReply:
+        if self.plant is None:
+            raise ValueError("start() needs the plant's name (ControllerRun(plant=...))")
+        return request_run(self.session, self.plant, self.request, timeout)
+
+    def stop(self) -> None:
+        self.follower.interrupt()
+
+    def wait_plant_final(self, timeout: float = 2.0) -> Status | None:
+        """The plant's final status of this run (it follows the last state), or None after timeout."""
+        return self.follower.watch.wait_final(timeout)
+
+    def _await_outer(self, k: int) -> OuterSample | None:
+        deadline = time.monotonic() + self.outer_timeout_s
+        while True:
+            sample = self._outer_in.recv(deadline)
+            if sample is None:
+                return None
+            o = decode_sample(sample, codec.decode_outer, self.rejects)
+            if o is None:
+                continue
+            if o.k == k:
+                return o
+            self.rejects.add(Reject.future if o.k > k else Reject.out_of_order)
+
+    def run(self) -> RunOutcome:
+        req, N = self.request, self.N
+        states, cmds, outers, ests, inners = [], [], [], [], []
+        inner_us, outer_us, period_us = [], [], []
+        latest: OuterSample | None = None
+        t_prev = None
+        fkey = Faults().key()
+        phase, reason = Phase.failed, ""
+        while True:
+            state, why = self.follower.next()
+            if state is None:
+                reason = why
+                break
+            t_now = time.perf_counter()
+            if t_prev is not None:
+                period_us.append((t_now - t_prev) * 1e6)
+            t_prev = t_now
+            states.append(state)
+            if self.on_state is not None:
+                self.on_state(state)
+            k = state.k
+            if k >= req.n_steps:
+                phase = Phase.done
+                break
+            if self.faults_at is not None:
+                f = self.faults_at(k)
+                key = f.key()
+                if key != fkey:
+                    self._fault_pub.put(codec.encode_fault(FaultCommand(at_k=k, faults=f)))
+                    fkey = key
+            if k % N == 0:
+                t0 = time.perf_counter()
+                if self.outer is not None:
+                    latest = self.outer(k, state.t, state.p, state.v)
+                    if latest.k != k:
+                        raise ValueError(f"outer loop returned a sample for k={latest.k} at step {k}")
+                    self._outer_pub.put(codec.encode_outer(latest))
+                else:
+                    latest = self._await_outer(k)
+                    if latest is None:
+                        reason = self.follower.watch.lost_reason or "outer_timeout"
+                        break
+                outer_us.append((time.perf_counter() - t0) * 1e6)
+                outers.append(latest)
+            elif latest is None:
+                reason = f"the first step must be an outer step (k % N == 0), got k = {k}"
+                break
+            t0 = time.perf_counter()
+            result = self.inner(k, state.q, state.omega, latest)
+            cmd, est = split_inner(result, k, state.t)
+            inner_us.append((time.perf_counter() - t0) * 1e6)
+            inners.append(result)
+            self._cmd_pub.put(codec.encode_command(cmd))
+            cmds.append(cmd)
+            if est is not None:
+                self._est_pub.put(codec.encode_estimates(est))
+                ests.append(est)
+        watch = self.follower.watch
+        if phase is Phase.failed:
+            last = states[-1] if states else None
+            ev = Event(k=last.k if last else 0, t=last.t if last else 0.0, source="controller", kind="run_failed",
+                       detail={"reason": reason})
+            self._events_pub.put(codec.encode_event(ev))
+        rejects = self.rejects.as_dict()
+        for name, value in watch.rejects.as_dict().items():
+            rejects[f"watch_{name}"] = value
+        return RunOutcome(
+            run_id=req.run_id, phase=phase, reason=reason, states=tuple(states), commands=tuple(cmds),
+            outers=tuple(outers), estimates=tuple(ests), rejects=rejects,
+            stats={"inner": summarize_us(inner_us), "outer": summarize_us(outer_us), "period": summarize_us(period_us)},
+            plant_events=tuple(watch.events), plant_status=watch.status, detected_at=watch.detected_at,
+            inner_samples=tuple(inners),
+        )
+
+    def close(self) -> None:
+        self.follower.close()
+        if self._outer_in is not None:
+            self._outer_in.close()
+        for pub in (self._cmd_pub, self._outer_pub, self._est_pub, self._fault_pub, self._events_pub):
+            if pub is not None:
+                pub.undeclare()
+        self._waker.close()
+
+
+class OuterNode:
+    """The outer loop as a separate participant: follows the plant state of a run and publishes
+    an outer sample at every outer instant (k % N == 0). Construct before the run request."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, n_steps: int, outer: OuterFn, N: int,
+                 plant: str | None = None, state_timeout_s: float = 1.0):
+        self.outer, self.N, self.n_steps = outer, N, n_steps
+        self._waker = Waker(name=f"quadftc-outer-{run_id}-waker")
+        self.follower = _StateFollower(session, run_id, plant, self._waker, state_timeout_s)
+        self._pub = session.declare_publisher(keys.outer(run_id), encoding=enc(codec.Schema.OUTER),
+                                              congestion_control=BLOCK, express=True)
+        self.published = 0
+
+    def run(self) -> tuple[Phase, str]:
+        while True:
+            state, why = self.follower.next()
+            if state is None:
+                return Phase.failed, why
+            if state.k >= self.n_steps:
+                return Phase.done, ""
+            if state.k % self.N == 0:
+                sample = self.outer(state.k, state.t, state.p, state.v)
+                self._pub.put(codec.encode_outer(sample))
+                self.published += 1
+
+    def stop(self) -> None:
+        self.follower.interrupt()
+
+    def close(self) -> None:
+        self.follower.close()
+        self._pub.undeclare()
+        self._waker.close()

@@ -1,0 +1,92 @@
+"""The embedded default: plant node and controller on this machine, one Zenoh peer session each on
+loopback (explicit tcp endpoint on a free port, multicast scouting off, no router).
+
+    outcome = fly_embedded(request, factory, inner, N, outer=outer)
+
+The plant node runs in a thread of this process, or with separate_process=True in a fresh
+interpreter (multiprocessing spawn; `factory` must then be picklable: a module-level function or
+an FmuFactory). This is what `quadftc run --transport zenoh` can call; with remote endpoints, use
+ControllerRun on a session of your own BusConfig instead.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import multiprocessing.connection as mp_connection
+import threading
+from dataclasses import replace
+from typing import Callable
+
+from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
+from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
+from quadftc.bus.messages import RunRequest
+from quadftc.bus.plant_node import PlantNode, serve_plant
+from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
+from quadftc.plant.interface import PlantState
+
+
+def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: int, outer: OuterFn | None = None,
+                 faults_at: FaultsAt | None = None, on_state: Callable[[PlantState], None] | None = None,
+                 separate_process: bool = False, start_timeout_s: float = 30.0,
+                 outer_participant: OuterFn | None = None) -> RunOutcome:
+    """Fly one run over Zenoh on loopback and return the controller's outcome (its
+    plant_status is the plant's final status when it arrived in time). With `outer_participant`
+    (and outer None) the outer loop is a participant of its own (an OuterNode on this session)
+    that follows the plant state and publishes the outer samples the inner loop waits for."""
+    endpoint = loopback_endpoint()
+    name = f"embedded-{request.run_id}"
+    with open_session(BusConfig(listen=(endpoint,))) as session:
+        node = plant_session = child = None
+        ready = threading.Event()
+        try:
+            if separate_process:
+                child = mp.get_context("spawn").Process(
+                    target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True)
+                child.start()
+                threading.Thread(target=lambda: mp_connection.wait([child.sentinel], start_timeout_s) and ready.set(),
+                                 daemon=True).start()
+            else:
+                plant_session = open_session(loopback_peer(endpoint))
+                node = PlantNode(plant_session, name, factory).start()
+            if not wait_for_plant(session, name, start_timeout_s, also=ready):
+                raise PlantUnavailable(f"the embedded plant node did not come up within {start_timeout_s} s"
+                                       + (f" (exit code {child.exitcode})" if child is not None else ""))
+            return fly_on_session(session, request, inner, N, outer=outer, plant=name, faults_at=faults_at,
+                                  on_state=on_state, start_timeout_s=start_timeout_s,
+                                  outer_participant=outer_participant)
+        finally:
+            if node is not None:
+                node.close()
+                plant_session.close()
+            if child is not None:
+                child.join(5.0)
+                if child.is_alive():
+                    child.kill()
+                    child.join()
+
+
+def fly_on_session(session, request: RunRequest, inner: InnerFn, N: int, outer: OuterFn | None, plant: str,
+                   faults_at: FaultsAt | None = None, on_state: Callable[[PlantState], None] | None = None,
+                   start_timeout_s: float = 30.0, outer_participant: OuterFn | None = None) -> RunOutcome:
+    """Fly one run on an open session against the plant node `plant` (already seen): the
+    controller (and, with `outer_participant`, an outer-loop participant beside it)."""
+    node = thread = None
+    if outer_participant is not None:
+        if outer is not None:
+            raise ValueError("give the outer loop inline (outer) or as a participant (outer_participant), not both")
+        node = OuterNode(session, request.run_id, request.n_steps, outer_participant, N, plant=plant)
+        thread = threading.Thread(target=node.run, name=f"quadftc-outer-{request.run_id}", daemon=True)
+    run = ControllerRun(session, request, inner, N, outer=outer, plant=plant, faults_at=faults_at, on_state=on_state)
+    try:
+        if thread is not None:
+            thread.start()
+        run.start(start_timeout_s)
+        outcome = run.run()
+        final = run.wait_plant_final(2.0)
+        return replace(outcome, plant_status=final) if final is not None else outcome
+    finally:
+        run.close()
+        if node is not None:
+            node.stop()
+            thread.join(5.0)
+            node.close()

@@ -1,0 +1,207 @@
+"""The messages quadftc's participants exchange over Zenoh, as frozen dataclasses.
+
+These are the bus's own types: they do not import quadftc.control, so a plant node needs no
+controller code. The plant state is `service.plant.interface.PlantState` itself. The wire layouts
+are in `service.bus.codec`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+
+from quadftc.plant.interface import Faults, InitialState
+
+
+def _frozen_vec(value, n: int, name: str) -> np.ndarray:
+    arr = np.array(value, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have {n} elements, got shape {np.shape(value)}")
+    arr.flags.writeable = False
+    return arr
+
+
+def _frozen_map(value: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    return MappingProxyType(dict(value or {}))
+
+
+@dataclass(frozen=True)
+class RotorCommand:
+    """The inner loop's output for step k: rotor thrusts T1..T4 [N] to hold over [k dt, (k+1) dt)."""
+
+    k: int
+    t: float  # k dt [s]
+    rotors: np.ndarray  # (4,) [N]
+
+    def __post_init__(self):
+        object.__setattr__(self, "rotors", _frozen_vec(self.rotors, 4, "rotors"))
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    """What the outer loop's MPC solve did (mirrors service.control.mpc.MPCStats' wire part)."""
+
+    success: bool = False
+    iterations: int = 0
+    solve_ms: float = 0.0  # wall time, reporting only [ms]
+    fallback: bool = False  # the Lemma-1 auxiliary point was applied
+    relaxed: bool = False  # (18e) was relaxed
+    cost: float = float("nan")  # (18a) at the applied point; NaN if there is none
+    retried: bool = False
+
+
+@dataclass(frozen=True)
+class OuterSample:
+    """What the outer loop publishes at an outer instant k (k % N == 0); the inner loop holds it."""
+
+    k: int
+    t: float  # k dt [s]
+    q_r: np.ndarray  # (3,) attitude reference [rad]
+    u_T: float  # thrust command [N]
+    sigma_p: float  # estimate in use [kg]
+    sigma_p0: np.ndarray  # (3,) [m/s^2]
+    s_p: np.ndarray  # (3,) sliding error (10) [m/s]
+    stats: SolveStats = field(default_factory=SolveStats)
+
+    def __post_init__(self):
+        object.__setattr__(self, "q_r", _frozen_vec(self.q_r, 3, "q_r"))
+        object.__setattr__(self, "sigma_p0", _frozen_vec(self.sigma_p0, 3, "sigma_p0"))
+        object.__setattr__(self, "s_p", _frozen_vec(self.s_p, 3, "s_p"))
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """The adaptive estimates in use at step k."""
+
+    k: int
+    t: float
+    sigma_p: float
+    sigma_p0: np.ndarray  # (3,)
+    sigma_q: np.ndarray  # (3,)
+    sigma_q0: np.ndarray  # (3,)
+
+    def __post_init__(self):
+        for name in ("sigma_p0", "sigma_q", "sigma_q0"):
+            object.__setattr__(self, name, _frozen_vec(getattr(self, name), 3, name))
+
+
+@dataclass(frozen=True)
+class FaultCommand:
+    """Set the plant's fault inputs to `faults` (absolute, not a delta) before it integrates from
+    step at_k to at_k + 1, so the state at at_k + 1 is the first to feel them."""
+
+    at_k: int
+    faults: Faults
+
+
+class Phase(str, Enum):
+    idle = "idle"
+    starting = "starting"
+    running = "running"
+    done = "done"
+    failed = "failed"
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened at step k (watchdog tripped, fault applied, plant lost, ...)."""
+
+    k: int
+    t: float
+    source: str  # "plant", "controller", ...
+    kind: str
+    detail: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "detail", _frozen_map(self.detail))
+
+
+@dataclass(frozen=True)
+class Status:
+    """A participant's periodic report: phase, timing statistics and reject counters."""
+
+    k: int
+    t: float
+    source: str
+    phase: Phase
+    stats: Mapping[str, Any] = field(default_factory=dict)
+    rejects: Mapping[str, int] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "phase", Phase(self.phase))
+        object.__setattr__(self, "stats", _frozen_map(self.stats))
+        object.__setattr__(self, "rejects", _frozen_map(self.rejects))
+
+
+class SafetyPolicy(str, Enum):
+    """What the plant does when its watchdog trips (no command for watchdog_s)."""
+
+    hold = "hold"  # keep applying the last command
+    hover = "hover"  # apply m g / 4 on every rotor
+    stop = "stop"  # end the run as failed
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """Start a run on a remote plant node (sent as JSON to keys.plant_start(name)).
+
+    n_steps inner steps of dt are flown (the last state has k = n_steps). speed None flies as fast
+    as the lock-step allows; speed s > 0 paces the plant to s x real time. realtime=True (needs a
+    speed) makes the plant keep its clock: a command that is not there at its deadline is replaced
+    by the last one received (sample-and-hold) and counted late. Without realtime the plant always
+    waits for the command of step k, so the flight does not depend on the pacing.
+    """
+
+    run_id: str
+    dt: float
+    n_steps: int
+    initial: InitialState = field(default_factory=InitialState)
+    speed: float | None = None
+    realtime: bool = False
+    watchdog_s: float = 1.0
+    safety: SafetyPolicy = SafetyPolicy.hover
+    faults: tuple[FaultCommand, ...] = ()
+    status_every: int = 50  # steps between status samples
+    start_timeout_s: float = 5.0  # how long the plant waits for a subscriber of its state
+
+    def __post_init__(self):
+        from quadftc.bus.keys import check_chunk
+
+        check_chunk(self.run_id, "run_id")
+        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive finite number of seconds, got {self.dt!r}")
+        if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, (int, np.integer)) or self.n_steps < 1:
+            raise ValueError(f"n_steps must be a positive integer, got {self.n_steps!r}")
+        if self.speed is not None and not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"speed must be None (as fast as possible) or > 0, got {self.speed!r}")
+        if self.realtime and self.speed is None:
+            raise ValueError("realtime=True needs a speed (the plant's clock runs at speed x real time)")
+        if not (math.isfinite(self.watchdog_s) and self.watchdog_s > 0):
+            raise ValueError(f"watchdog_s must be > 0, got {self.watchdog_s!r}")
+        if not (isinstance(self.status_every, int) and self.status_every >= 1):
+            raise ValueError(f"status_every must be a positive integer, got {self.status_every!r}")
+        if not (math.isfinite(self.start_timeout_s) and self.start_timeout_s > 0):
+            raise ValueError(f"start_timeout_s must be > 0, got {self.start_timeout_s!r}")
+        object.__setattr__(self, "n_steps", int(self.n_steps))
+        object.__setattr__(self, "dt", float(self.dt))
+        object.__setattr__(self, "safety", SafetyPolicy(self.safety))
+        object.__setattr__(self, "faults", tuple(sorted(self.faults, key=lambda f: f.at_k)))
+
+    def step_wall_s(self) -> float | None:
+        """Wall-clock seconds per step when paced, else None."""
+        return None if self.speed is None else self.dt / self.speed
+
+
+@dataclass(frozen=True)
+class RunReply:
+    """The plant's answer to a RunRequest."""
+
+    run_id: str
+    accepted: bool
+    plant: str
+    reason: str = ""  # why not accepted: "busy", "bad_request: ...", "plant_error: ..."

@@ -1,0 +1,35 @@
+"""`quadftc router [--listen EP ...]`: a Zenoh router for distributed set-ups.
+
+A Python session in mode "router" (multicast scouting off, like every quadftc session); a stock
+zenohd on the same endpoint does the same job. Participants connect to it in client or peer mode.
+"""
+
+from __future__ import annotations
+
+import zenoh
+
+from quadftc.bus.session import (
+    DEFAULT_ROUTER_ENDPOINT,
+    BusConfig,
+    block_termination_signals,
+    open_session,
+)
+
+
+def router_config(listen: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,), low_latency: bool = True) -> BusConfig:
+    return BusConfig(mode="router", listen=tuple(listen) or (DEFAULT_ROUTER_ENDPOINT,), low_latency=low_latency)
+
+
+def open_router(listen: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,)) -> zenoh.Session:
+    """A router session (for tests and embedding); close it to stop routing."""
+    return open_session(router_config(listen))
+
+
+def main(args) -> int:
+    """Route until SIGINT or SIGTERM; exit status 0."""
+    wait_for_signal = block_termination_signals()
+    cfg = router_config(tuple(args.listen))
+    with open_session(cfg) as session:
+        print(f"quadftc router {session.zid()} listening on {', '.join(cfg.listen)}", flush=True)
+        wait_for_signal()
+    return 0

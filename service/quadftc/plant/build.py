@@ -1,0 +1,203 @@
+"""Build FMI 2.0 Co-Simulation FMUs from C sources with the system C compiler.
+
+`quadftc fmu build [--out PATH]` calls build_fmu(); the runner calls default_fmu() on first use.
+Builds land in the user cache (service.resources.cache_dir()), keyed by a hash of everything
+that goes into them (sources, generated XML/header, compiler and flags), never in the source tree.
+Each build happens in a private temporary directory and the finished .fmu is moved into place
+with os.replace, which is atomic: several processes may build at once and readers only ever see
+a complete file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import fmpy
+
+from quadftc.plant.fmu_gen import model_description_xml, variables_header
+from quadftc.plant.fmu_vars import QUADROTOR_IDENTIFIER, QUADROTOR_VARIABLES, FmuVar
+from quadftc.plant.interface import PlantError
+from quadftc.resources import cache_dir, fmu_source_dir
+
+# Bump when the build procedure changes in a way the hashed inputs do not show.
+BUILD_FORMAT = "1"
+CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
+FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """One C model: its variable table and the folder with its config.h and model.c.
+
+    The shared FMI glue (fmu/src/fmi2Functions.c, fmu/include/model.h) is added to every model;
+    all sources are flattened into the FMU's sources/ folder.
+    """
+
+    identifier: str
+    description: str
+    variables: tuple[FmuVar, ...]
+    model_dir: Path
+    step_size: float = 0.02  # DefaultExperiment: the paper's inner-loop period [s]
+    stop_time: float = 30.0  # DefaultExperiment: the paper's flight [s]
+
+
+def quadrotor_spec() -> ModelSpec:
+    return ModelSpec(
+        identifier=QUADROTOR_IDENTIFIER,
+        description="Quadrotor of Xu, Suleman & Shi, Automatica 153 (2023): eq. (1), (2), faults (5)",
+        variables=QUADROTOR_VARIABLES,
+        model_dir=fmu_source_dir() / QUADROTOR_IDENTIFIER,
+    )
+
+
+def fmi_header_dir() -> Path:
+    """FMPy ships the FMI 2.0 headers; check they are where we expect."""
+    d = Path(os.path.dirname(fmpy.__file__)) / "c-code"
+    missing = [h for h in FMI2_HEADERS if not (d / h).is_file()]
+    if missing:
+        raise PlantError(f"FMI 2.0 headers {missing} not found in {d} (is fmpy installed completely?)")
+    return d
+
+
+def _compiler() -> list[str]:
+    return shlex.split(os.environ.get("CC") or "cc")
+
+
+@lru_cache(maxsize=8)
+def _compiler_identity(cc: tuple[str, ...]) -> str:
+    try:
+        out = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise PlantError(f"C compiler {' '.join(cc)!r} cannot be run: {e} (set $CC)") from e
+    return out.stdout.splitlines()[0] if out.stdout else " ".join(cc)
+
+
+def _sources(spec: ModelSpec) -> dict[str, bytes]:
+    """File name -> content for sources/ (flattened; generated files added by the caller)."""
+    root = fmu_source_dir()
+    paths = [root / "src" / "fmi2Functions.c", root / "include" / "model.h"]
+    paths += sorted(p for p in spec.model_dir.iterdir() if p.suffix in (".c", ".h"))
+    files: dict[str, bytes] = {}
+    for p in paths:
+        if p.name in files or p.name == "variables.h":
+            raise PlantError(f"source file name {p.name!r} is used twice when flattening into sources/ ({p})")
+        files[p.name] = p.read_bytes()
+    return files
+
+
+@dataclass(frozen=True)
+class _Plan:
+    key: str
+    files: dict[str, bytes]  # everything that goes into sources/
+    model_description: str
+    c_files: list[str]
+
+
+def _plan(spec: ModelSpec) -> _Plan:
+    files = _sources(spec)
+    cc = tuple(_compiler())
+    h = hashlib.sha256()
+    # the model folder's location is not part of the key: the same sources give the same FMU
+    what = (BUILD_FORMAT, spec.identifier, spec.description, spec.variables, spec.step_size, spec.stop_time,
+            _compiler_identity(cc), cc, CFLAGS, fmpy.platform)
+    h.update(repr(what).encode())
+    hdr = fmi_header_dir()
+    for name in FMI2_HEADERS:
+        h.update((hdr / name).read_bytes())
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name] + b"\0")
+    key = h.hexdigest()
+    guid = "{" + str(uuid.UUID(key[:32])) + "}"
+    files["variables.h"] = variables_header(spec.identifier, spec.variables, guid).encode()
+    c_files = sorted(n for n in files if n.endswith(".c"))
+    xml = model_description_xml(
+        spec.identifier, spec.variables, guid, spec.description, c_files,
+        step_size=spec.step_size, stop_time=spec.stop_time,
+    )
+    return _Plan(key=key, files=files, model_description=xml, c_files=c_files)
+
+
+def _compile_into(spec: ModelSpec, plan: _Plan, staging: Path) -> None:
+    src = staging / "sources"
+    src.mkdir(parents=True)
+    for name, content in plan.files.items():
+        (src / name).write_bytes(content)
+    (staging / "modelDescription.xml").write_text(plan.model_description, encoding="utf-8")
+    bindir = staging / "binaries" / fmpy.platform
+    bindir.mkdir(parents=True)
+    lib = bindir / (spec.identifier + fmpy.sharedLibraryExtension)
+    # Compile from the staged sources/ only: proves the shipped sources are self-sufficient.
+    cmd = [*_compiler(), *CFLAGS, "-I", str(src), "-I", str(fmi_header_dir()), "-o", str(lib),
+           *[str(src / n) for n in plan.c_files], "-lm"]
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise PlantError(f"building {spec.identifier}: cannot run the C compiler: {e}") from e
+    if res.returncode != 0:
+        raise PlantError(f"building {spec.identifier}: C compiler failed ({shlex.join(cmd)}):\n{res.stderr}")
+
+
+def _zip_dir(staging: Path, target: Path) -> None:
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
+        for p in sorted(staging.rglob("*")):
+            if p.is_file():
+                zf.write(p, p.relative_to(staging).as_posix())
+
+
+def _atomic_copy(src: Path, dst: Path) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{dst.name}.", dir=dst.parent)
+    os.close(fd)
+    try:
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dst)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def build_model(spec: ModelSpec, out: str | Path | None = None, force: bool = False,
+                cache: Path | None = None) -> Path:
+    """Build `spec` into the cache (unless a matching build exists) and return its path; with
+    `out`, also copy it there (a directory gets <identifier>.fmu)."""
+    if fmpy.platform != "linux64":  # the cc command line below is the Linux one
+        raise PlantError(f"building FMUs is only supported on linux64, not {fmpy.platform!r}")
+    plan = _plan(spec)
+    root = Path(cache) if cache is not None else cache_dir()
+    fmu_dir = root / "fmu"
+    fmu_dir.mkdir(parents=True, exist_ok=True)
+    cached = fmu_dir / f"{spec.identifier}-{plan.key[:16]}.fmu"
+    if force or not cached.is_file():
+        with tempfile.TemporaryDirectory(prefix=f".build-{spec.identifier}-", dir=fmu_dir) as tmp:
+            staging = Path(tmp) / "fmu"
+            _compile_into(spec, plan, staging)
+            archive = Path(tmp) / "out.fmu"
+            _zip_dir(staging, archive)
+            os.replace(archive, cached)  # atomic: concurrent builders each publish a complete file
+    if out is None:
+        return cached
+    target = Path(out)
+    if target.is_dir():
+        target = target / f"{spec.identifier}.fmu"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_copy(cached, target)
+    return target.resolve()
+
+
+def build_fmu(out: str | Path | None = None, force: bool = False) -> Path:
+    """Build the built-in Quadrotor FMU; returns the .fmu path (the cache entry, or `out`)."""
+    return build_model(quadrotor_spec(), out=out, force=force)
+
+
+def default_fmu() -> Path:
+    """The built-in Quadrotor FMU, built on first use into the cache."""
+    return build_model(quadrotor_spec())

@@ -1,0 +1,160 @@
+"""Generate modelDescription.xml and the C header variables.h from one variable table.
+
+Pure functions of (identifier, variables, guid, ...) -> text, so they are cheap to test and the
+build can hash their output. The header is generated at build time (never committed) and
+shipped in the FMU's sources/, so the C code, the XML and the Python table cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+from quadftc.plant.fmu_vars import UNIT_FACTORS, UNITS, FmuVar
+
+_C_TYPE = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN"}
+_C_CAUSALITY = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT"}
+_C_VARIABILITY = {
+    "fixed": "VARIABILITY_FIXED",
+    "tunable": "VARIABILITY_TUNABLE",
+    "continuous": "VARIABILITY_CONTINUOUS",
+    "discrete": "VARIABILITY_DISCRETE",
+}
+
+
+def _num(value: float | int | bool) -> str:
+    """Shortest round-trip text of a start value (same digits in XML and C)."""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, int):
+        return str(value)
+    return repr(float(value))
+
+
+def _xml_start(v: FmuVar) -> str:
+    if v.start is None:
+        return ""
+    if v.type == "Boolean":
+        return f' start="{"true" if v.start else "false"}"'
+    return f' start="{_num(v.start)}"'
+
+
+def model_description_xml(
+    identifier: str,
+    variables: tuple[FmuVar, ...],
+    guid: str,
+    description: str,
+    source_files: list[str],
+    generation_tool: str = "quadftc",
+    step_size: float = 0.02,
+    stop_time: float = 30.0,
+) -> str:
+    """FMI 2.0 Co-Simulation modelDescription.xml (index of a variable = vr + 1)."""
+    used_units = sorted({v.unit for v in variables if v.type == "Real"})
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription",
+        '  fmiVersion="2.0"',
+        f"  modelName={quoteattr(identifier)}",
+        f"  guid={quoteattr(guid)}",
+        f"  description={quoteattr(description)}",
+        f"  generationTool={quoteattr(generation_tool)}",
+        '  variableNamingConvention="flat"',
+        '  numberOfEventIndicators="0">',
+        "",
+        f"  <CoSimulation modelIdentifier={quoteattr(identifier)}",
+        '    canHandleVariableCommunicationStepSize="true"',
+        '    canInterpolateInputs="false" maxOutputDerivativeOrder="0"',
+        '    canGetAndSetFMUstate="false" canSerializeFMUstate="false"',
+        '    providesDirectionalDerivative="false"',
+        '    canBeInstantiatedOnlyOncePerProcess="false" needsExecutionTool="false">',
+        "    <SourceFiles>",
+        *[f"      <File name={quoteattr(name)}/>" for name in source_files],
+        "    </SourceFiles>",
+        "  </CoSimulation>",
+        "",
+        "  <UnitDefinitions>",
+    ]
+    for unit in used_units:
+        exps = "".join(f' {k}="{e}"' for k, e in UNITS[unit].items())
+        factor = f' factor="{_num(UNIT_FACTORS[unit])}"' if unit in UNIT_FACTORS else ""
+        lines.append(f"    <Unit name={quoteattr(unit)}><BaseUnit{exps}{factor}/></Unit>")
+    lines += [
+        "  </UnitDefinitions>",
+        "",
+        "  <LogCategories>",
+        '    <Category name="logStatusError" description="errors (always logged)"/>',
+        '    <Category name="logAll" description="all messages"/>',
+        "  </LogCategories>",
+        "",
+        f'  <DefaultExperiment startTime="0" stopTime="{_num(stop_time)}" stepSize="{_num(step_size)}"/>',
+        "",
+        "  <ModelVariables>",
+    ]
+    for v in variables:
+        initial = ' initial="exact"' if v.causality == "parameter" else ""
+        unit = f" unit={quoteattr(v.unit)}" if v.type == "Real" else ""
+        lines += [
+            f"    <!-- index {v.vr + 1} -->",
+            f"    <ScalarVariable name={quoteattr(v.name)} valueReference=\"{v.vr}\""
+            f' causality="{v.causality}" variability="{v.variability}"{initial}'
+            f" description={quoteattr(v.description)}>",
+            f"      <{v.type}{_xml_start(v)}{unit}/>",
+            "    </ScalarVariable>",
+        ]
+    outputs = [v for v in variables if v.causality == "output"]
+    lines += [
+        "  </ModelVariables>",
+        "",
+        "  <ModelStructure>",
+        "    <Outputs>",
+        *[f'      <Unknown index="{v.vr + 1}"/>' for v in outputs],
+        "    </Outputs>",
+        "    <InitialUnknowns>",
+        *[f'      <Unknown index="{v.vr + 1}"/>' for v in outputs],
+        "    </InitialUnknowns>",
+        "  </ModelStructure>",
+        "",
+        "</fmiModelDescription>",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def variables_header(identifier: str, variables: tuple[FmuVar, ...], guid: str) -> str:
+    """variables.h: identifier, GUID, the vr_* enum and the table of types and start values."""
+    guard = "QUADFTC_VARIABLES_H"
+    out = [
+        "/* GENERATED by quadftc/plant/fmu_gen.py from the variable table; do not edit. */",
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "",
+        f'#define MODEL_IDENTIFIER "{identifier}"',
+        f'#define MODEL_GUID "{guid}"',
+        f"#define N_VARIABLES {len(variables)}",
+        "",
+        "enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN };",
+        "enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT };",
+        "enum { VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_CONTINUOUS, VARIABILITY_DISCRETE };",
+        "",
+        "typedef struct {",
+        "    const char *name;",
+        "    int type, causality, variability;",
+        "    double start; /* 0 for calculated outputs */",
+        "} VariableInfo;",
+        "",
+        "/* value references */",
+        "enum {",
+        *[f"    {v.c_name} = {v.vr}, /* {v.unit}: {v.description.replace('*/', '* /')} */" for v in variables],
+        "};",
+        "",
+        "static const VariableInfo VARIABLES[N_VARIABLES] = {",
+    ]
+    for v in variables:
+        start = _num(v.start) if v.start is not None else "0.0"
+        name = v.name.replace("\\", "\\\\").replace('"', '\\"')
+        out.append(
+            f'    {{"{name}", {_C_TYPE[v.type]}, {_C_CAUSALITY[v.causality]}, '
+            f"{_C_VARIABILITY[v.variability]}, {start}}},"
+        )
+    out += ["};", "", f"#endif /* {guard} */", ""]
+    return "\n".join(out)

@@ -1,0 +1,245 @@
+"""The plant interface's named standard signals and their mapping onto an FMU's variables.
+
+A plant takes either rotor thrust commands (T1..T4 [N]) or a wrench (T [N], tau_x..z [N m]) and
+must give the state of eq. (1): p_x..z [m], v_x..z [m/s], phi, theta, psi [rad],
+omega_x..z [rad/s]. Everything else is optional: fault and disturbance inputs, the applied
+wrench and the true equivalent fault parameters as outputs, the initial state and Table 1 as
+parameters. The standard names are the built-in Quadrotor FMU's variable names, so it needs no
+mapping (identity).
+
+Mapping file (TOML, or JSON with the same structure), one entry per standard signal:
+
+    [signals]
+    T     = "F.lift"                                  # FMU variable name, same units
+    p_x   = { variable = "pos.x_mm", scale = 0.001 }  # FMU in mm
+    p_z   = { variable = "alt_msl", offset = -100.0 } # FMU altitude above sea level
+    phi   = { variable = "att.roll_deg", scale = 0.017453292519943295 }
+
+scale and offset convert FMU units to standard units in both directions:
+standard = scale * fmu + offset (so an input is sent as fmu = (standard - offset) / scale).
+With a mapping file only the listed signals are mapped; unknown signal names, unknown FMU
+variables, non-Real variables and wrong causalities are refused at load with a MappingError that
+names them, as is an FMU lacking a required signal.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from quadftc.params import TABLE1
+from quadftc.plant.interface import MappingError
+
+
+def _xyz(prefix: str, suffix: str = "") -> tuple[str, ...]:
+    return tuple(f"{prefix}{a}{suffix}" for a in "xyz")
+
+
+ROTOR_COMMANDS = ("T1", "T2", "T3", "T4")
+WRENCH_COMMANDS = ("T", "tau_x", "tau_y", "tau_z")
+STATE = (*_xyz("p_"), *_xyz("v_"), "phi", "theta", "psi", *_xyz("omega_"))
+APPLIED_WRENCH = ("thrust", *_xyz("torque_"))
+EQUIVALENT_FAULTS = ("sigma_T_eq", *_xyz("sigma_tau_", "_eq"), "sigma_T0_eq", *_xyz("sigma_tau0_", "_eq"))
+MASS = ("mass",)
+ROTOR_FAULTS = (*(f"eff_{i}" for i in range(1, 5)), *(f"bias_{i}" for i in range(1, 5)))
+WRENCH_FAULTS = ("sigma_T", *_xyz("sigma_tau_"), "sigma_T0", *_xyz("sigma_tau0_"))
+WIND = _xyz("wind_")
+MASS_RATE = ("mass_rate",)
+INITIAL_STATE = (*_xyz("p0_"), *_xyz("v0_"), "phi0", "theta0", "psi0", *_xyz("omega0_"))
+PARAMETERS = tuple(p.name for p in TABLE1)
+
+_INPUTS = (*ROTOR_COMMANDS, *WRENCH_COMMANDS, *ROTOR_FAULTS, *WRENCH_FAULTS, *WIND, *MASS_RATE)
+_OUTPUTS = (*STATE, *APPLIED_WRENCH, *EQUIVALENT_FAULTS, *MASS)
+_PARAMS = (*INITIAL_STATE, *PARAMETERS)
+ALL_SIGNALS = (*_INPUTS, *_OUTPUTS, *_PARAMS)
+_ALLOWED_CAUSALITY = {
+    **{s: ("input",) for s in _INPUTS},
+    **{s: ("output", "local") for s in _OUTPUTS},
+    **{s: ("parameter",) for s in _PARAMS},
+}
+
+
+@dataclass(frozen=True)
+class SignalMap:
+    """One standard signal -> FMU variable; standard = scale * fmu + offset."""
+
+    signal: str
+    variable: str
+    scale: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Mapping:
+    """A set of SignalMaps, or the identity (every standard name the FMU has, as is)."""
+
+    signals: tuple[SignalMap, ...] = ()
+    identity: bool = False
+    source: str = "<mapping>"
+
+    @classmethod
+    def identity_mapping(cls) -> "Mapping":
+        return cls(identity=True, source="identity (standard names)")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Mapping":
+        """Read a TOML (.toml) or JSON (.json) mapping file."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+            if path.suffix.lower() == ".json":
+                data = json.loads(text)
+            elif path.suffix.lower() == ".toml":
+                data = tomllib.loads(text)
+            else:
+                raise MappingError(f"mapping file {path}: use a .toml or .json file")
+        except (OSError, ValueError) as e:  # JSONDecodeError and TOMLDecodeError are ValueErrors
+            raise MappingError(f"mapping file {path}: cannot read it: {e}") from e
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: object, source: str = "<mapping>") -> "Mapping":
+        where = f"mapping {source}"
+        if not isinstance(data, dict) or not isinstance(data.get("signals"), dict):
+            raise MappingError(f"{where}: expected a table 'signals' of standard signal -> FMU variable")
+        extra = set(data) - {"signals", "description"}
+        if extra:
+            raise MappingError(f"{where}: unknown top-level keys {sorted(extra)}")
+        problems: list[str] = []
+        maps: list[SignalMap] = []
+        for signal, entry in data["signals"].items():
+            if signal not in _ALLOWED_CAUSALITY:
+                problems.append(f"unknown standard signal {signal!r}")
+                continue
+            if isinstance(entry, str):
+                entry = {"variable": entry}
+            if not isinstance(entry, dict) or not isinstance(entry.get("variable"), str):
+                problems.append(f"{signal}: expected a variable name or {{variable = ..., scale = ..., offset = ...}}")
+                continue
+            unknown = set(entry) - {"variable", "scale", "offset"}
+            if unknown:
+                problems.append(f"{signal}: unknown keys {sorted(unknown)}")
+                continue
+            scale, offset = entry.get("scale", 1.0), entry.get("offset", 0.0)
+            if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                       for x in (scale, offset)) or scale == 0:
+                problems.append(f"{signal}: scale must be a finite non-zero number and offset finite")
+                continue
+            maps.append(SignalMap(signal, entry["variable"], float(scale), float(offset)))
+        if problems:
+            raise MappingError(f"{where}: " + "; ".join(problems) + f". Standard signals: {', '.join(ALL_SIGNALS)}")
+        return cls(signals=tuple(maps), source=source)
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A standard signal resolved against one FMU: value reference and unit conversion."""
+
+    signal: str
+    variable: str
+    vr: int
+    scale: float
+    offset: float
+
+
+Group = tuple[Bound, ...]
+
+
+@dataclass(frozen=True)
+class Binding:
+    """What one FMU offers the plant interface. Optional groups are None when absent."""
+
+    fmu: str
+    mapping: str
+    mode: Literal["rotor", "wrench"]
+    commands: Group  # ROTOR_COMMANDS or WRENCH_COMMANDS order
+    state: Group  # STATE order
+    applied_wrench: Group | None
+    equivalent_faults: Group | None
+    mass: Group | None
+    rotor_faults: Group | None
+    wrench_faults: Group | None
+    wind: Group | None
+    mass_rate: Group | None
+    initial: tuple[Bound | None, ...]  # INITIAL_STATE order, each optional
+    parameters: tuple[Bound | None, ...]  # PARAMETERS (Table 1) order, each optional
+
+
+def bind(model_description, mapping: Mapping) -> Binding:
+    """Resolve `mapping` against an fmpy ModelDescription; MappingError lists every problem."""
+    name = getattr(model_description, "modelName", "?")
+    where = f"FMU {name!r} (mapping: {mapping.source})"
+    variables = {v.name: v for v in model_description.modelVariables}
+    problems: list[str] = []
+    resolved: dict[str, Bound] = {}
+
+    def fits(signal: str, var) -> bool:
+        return var.type == "Real" and var.causality in _ALLOWED_CAUSALITY[signal]
+
+    if mapping.identity:
+        for s in ALL_SIGNALS:  # a same-named variable of the wrong kind is simply not that signal
+            var = variables.get(s)
+            if var is not None and fits(s, var):
+                resolved[s] = Bound(s, s, var.valueReference, 1.0, 0.0)
+    else:
+        targets: dict[str, list[str]] = {}
+        for m in mapping.signals:
+            targets.setdefault(m.variable, []).append(m.signal)
+        problems += [f"variable {v!r} is mapped to more than one signal ({', '.join(s)})"
+                     for v, s in targets.items() if len(s) > 1]
+        for m in mapping.signals:
+            var = variables.get(m.variable)
+            if var is None:
+                problems.append(f"{m.signal} -> {m.variable!r}: no such variable")
+            elif not fits(m.signal, var):
+                problems.append(f"{m.signal} -> {m.variable!r}: is a {var.causality} {var.type}, "
+                                f"needs a Real {' or '.join(_ALLOWED_CAUSALITY[m.signal])}")
+            else:
+                resolved[m.signal] = Bound(m.signal, m.variable, var.valueReference, m.scale, m.offset)
+
+    def group(signals: tuple[str, ...], label: str) -> Group | None:
+        have = [s for s in signals if s in resolved]
+        if not have:
+            return None
+        if len(have) < len(signals):
+            problems.append(f"{label} partially mapped: missing {', '.join(s for s in signals if s not in resolved)}")
+            return None
+        return tuple(resolved[s] for s in signals)
+
+    rotor = all(s in resolved for s in ROTOR_COMMANDS)
+    wrench = all(s in resolved for s in WRENCH_COMMANDS)
+    mode: Literal["rotor", "wrench"] = "rotor" if rotor or not wrench else "wrench"
+    if not (rotor or wrench):
+        problems.append(
+            "missing command inputs: needs rotor thrusts "
+            f"{', '.join(s for s in ROTOR_COMMANDS if s not in resolved) or '-'} "
+            f"or a wrench {', '.join(s for s in WRENCH_COMMANDS if s not in resolved) or '-'}"
+        )
+    missing_state = [s for s in STATE if s not in resolved]
+    if missing_state:
+        problems.append(f"missing state outputs: {', '.join(missing_state)}")
+    optional = {
+        "applied_wrench": group(APPLIED_WRENCH, "applied wrench outputs"),
+        "equivalent_faults": group(EQUIVALENT_FAULTS, "equivalent fault outputs"),
+        "mass": group(MASS, "mass output"),
+        "rotor_faults": group(ROTOR_FAULTS, "rotor fault inputs"),
+        "wrench_faults": group(WRENCH_FAULTS, "wrench fault inputs"),
+        "wind": group(WIND, "wind inputs"),
+        "mass_rate": group(MASS_RATE, "mass rate input"),
+    }
+    if problems:
+        raise MappingError(f"{where}: " + "; ".join(problems))
+    return Binding(
+        fmu=name,
+        mapping=mapping.source,
+        mode=mode,
+        commands=tuple(resolved[s] for s in (ROTOR_COMMANDS if mode == "rotor" else WRENCH_COMMANDS)),
+        state=tuple(resolved[s] for s in STATE),
+        initial=tuple(resolved.get(s) for s in INITIAL_STATE),
+        parameters=tuple(resolved.get(s) for s in PARAMETERS),
+        **optional,
+    )

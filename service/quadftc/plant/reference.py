@@ -1,0 +1,114 @@
+"""A pure-numpy fixed-step RK4 of the same plant as the FMU: eq. (1a)/(1b), (2), (5).
+
+Written separately from fmu/Quadrotor/model.c so the tests can check the FMU against it, and
+used as the in-process baseline of the plant benchmark. Same options as the FMU (motor lag,
+linear drag, full Euler kinematics, mass rate with proportional inertia), same conventions
+(inputs held over a step; lag solved exactly at the RK4 stage times; mass linear and clamped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadftc.params import QuadrotorParams
+from quadftc.plant.allocation import sigma0_vector, sigma_vector
+from quadftc.plant.interface import Faults, InitialState
+
+
+@dataclass(frozen=True)
+class ReferenceOptions:
+    """Realism options, all off by default (= the paper's model). Units: h, tau_motor [s],
+    drag [N s/m], m_min [kg]."""
+
+    h: float = 1e-3
+    tau_motor: float = 0.0
+    drag: float = 0.0
+    full_kinematics: bool = False
+    m_min: float = 0.1
+
+
+def r_of_q(q: np.ndarray) -> np.ndarray:
+    """r(q) of eq. (1a): body z axis in the inertial frame (ZYX Euler angles phi, theta, psi)."""
+    phi, th, psi = q
+    return np.array([
+        np.sin(th) * np.cos(psi) * np.cos(phi) + np.sin(psi) * np.sin(phi),
+        np.sin(th) * np.sin(psi) * np.cos(phi) - np.cos(psi) * np.sin(phi),
+        np.cos(th) * np.cos(phi),
+    ])
+
+
+def euler_rates(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """q' = W(q) omega for ZYX Euler angles (singular at theta = +-pi/2)."""
+    phi, th, _ = q
+    sp, cp, tt, ct = np.sin(phi), np.cos(phi), np.tan(th), np.cos(th)
+    W = np.array([[1.0, sp * tt, cp * tt], [0.0, cp, -sp], [0.0, sp / ct, cp / ct]])
+    return W @ omega
+
+
+@dataclass
+class ReferencePlant:
+    """Mutable integrator state; x = [p, v, q, omega] (12,), motor (4,) [N], mass [kg]."""
+
+    params: QuadrotorParams = field(default_factory=QuadrotorParams)
+    options: ReferenceOptions = field(default_factory=ReferenceOptions)
+    initial: InitialState = field(default_factory=InitialState)
+    motor0: np.ndarray | None = None  # initial lagged rotor thrusts [N]; default: settled at 0
+    x: np.ndarray = field(init=False)
+    motor: np.ndarray = field(init=False)
+    mass: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        i = self.initial
+        self.x = np.concatenate([i.p, i.v, i.q, i.omega]).astype(float)
+        self.motor = np.zeros(4) if self.motor0 is None else np.asarray(self.motor0, float).copy()
+        self.mass = self.params.m
+        self._M = self.params.allocation
+
+    def _motor_at(self, cmd: np.ndarray, s: float) -> np.ndarray:
+        tm = self.options.tau_motor
+        return cmd if tm <= 0 else cmd + (self.motor - cmd) * np.exp(-s / tm)
+
+    def _mass_at(self, rate: float, s: float) -> float:
+        return max(self.options.m_min, self.mass + rate * s)
+
+    def wrench(self, motor: np.ndarray, faults: Faults) -> np.ndarray:
+        M = self._M
+        return (sigma_vector(faults) * (M @ (np.asarray(faults.effectiveness) * motor))
+                + M @ np.asarray(faults.bias) + sigma0_vector(faults))
+
+    def _f(self, x: np.ndarray, w: np.ndarray, mass: float, faults: Faults) -> np.ndarray:
+        P = self.params
+        v, q, om = x[3:6], x[6:9], x[9:12]
+        I = P.inertia * (mass / P.m)
+        force = r_of_q(q) * w[0] + np.asarray(faults.wind) - self.options.drag * v
+        vdot = force / mass - np.array([0.0, 0.0, P.g])
+        qdot = euler_rates(q, om) if self.options.full_kinematics else om
+        omdot = (-np.cross(om, I * om) + w[1:]) / I
+        return np.concatenate([v, vdot, qdot, omdot])
+
+    def substep(self, cmd: np.ndarray, faults: Faults, h: float) -> None:
+        cmd = np.asarray(cmd, float)
+
+        def k(x, s):
+            return self._f(x, self.wrench(self._motor_at(cmd, s), faults), self._mass_at(faults.mass_rate, s), faults)
+
+        x = self.x
+        k1 = k(x, 0.0)
+        k2 = k(x + 0.5 * h * k1, 0.5 * h)
+        k3 = k(x + 0.5 * h * k2, 0.5 * h)
+        k4 = k(x + h * k3, h)
+        self.x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.motor = self._motor_at(cmd, h)
+        self.mass = self._mass_at(faults.mass_rate, h)
+
+    def step(self, cmd: np.ndarray, dt: float, faults: Faults | None = None) -> np.ndarray:
+        """Hold cmd over dt (a multiple of h) and return x at the end."""
+        faults = Faults() if faults is None else faults
+        n = int(round(dt / self.options.h))
+        if abs(n * self.options.h - dt) > 1e-9 * dt:
+            raise ValueError(f"dt = {dt} is not a multiple of h = {self.options.h}")
+        for _ in range(n):
+            self.substep(cmd, faults, self.options.h)
+        return self.x

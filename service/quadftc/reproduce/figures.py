@@ -1,0 +1,435 @@
+"""The Fig. 5-11 analogues of Section 6 and the fault-tolerance envelope, drawn with matplotlib
+(Agg backend, no display needed) from the flown telemetry. Every figure function builds a
+matplotlib Figure; `save` writes it (the report at full size, the README at a small size)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: before pyplot is imported anywhere in this process
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from quadftc.control.config import ControllerConfig
+from quadftc.reproduce.envelope import Sweep
+from quadftc.reproduce.studies import AXIS, PAPER_CASES, far_start_name
+from quadftc.sim.presets import PAPER_FAULT_S
+from quadftc.sim.telemetry import INDEX, span
+
+CASE_STYLE = {
+    "paper-nominal": ("fault-free", "tab:blue"),
+    "paper-fault": ("fault at 15 s, adaptive", "tab:orange"),
+    "paper-fault-noadapt": ("fault at 15 s, no adaptation", "tab:green"),
+}
+# Fault-free on top: until 15 s the fault runs are the same flight, drawn underneath it.
+CASE_Z = {"paper-nominal": 3, "paper-fault": 2, "paper-fault-noadapt": 1}
+XYZ = ("x", "y", "z")
+DEG = 180.0 / np.pi
+
+
+class Tel:
+    """Named columns of a telemetry table (quadftc/sim/telemetry.py COLUMNS)."""
+
+    def __init__(self, data: np.ndarray):
+        self.data = data
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data[:, INDEX["t"]]
+
+    def col(self, name: str) -> np.ndarray:
+        return self.data[:, INDEX[name]]
+
+    def vec(self, name: str, n: int = 3) -> np.ndarray:
+        return self.data[:, span(name, n)]
+
+    @property
+    def err(self) -> np.ndarray:
+        return self.col("err")
+
+
+def save(fig: Figure, path: Path, dpi: int, palette: bool = False) -> Path:
+    """Write `fig` as PNG; `palette`: 256 adaptive colours (a third of the bytes, for the
+    committed README figures; line plots have few colours, so nothing visible is lost)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not palette:
+        fig.savefig(path, dpi=dpi)
+        return path
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    buf.seek(0)
+    with Image.open(buf) as img:
+        img.convert("RGB").quantize(colors=256).save(path, format="PNG", optimize=True)
+    return path
+
+
+def close(fig: Figure) -> None:
+    plt.close(fig)
+
+
+def _fault_line(ax, t_fault: float | None = PAPER_FAULT_S, label: bool = False) -> None:
+    if t_fault is not None:
+        ax.axvline(t_fault, color="0.45", ls=":", lw=1.0, label="fault" if label else None)
+
+
+def _paper_tels(tels: dict[str, np.ndarray]) -> list[tuple[str, str, str, Tel]]:
+    return [(name, *CASE_STYLE[name], Tel(tels[name])) for name in PAPER_CASES if name in tels]
+
+
+LOG_FLOOR_M = 1e-4  # errors below 0.1 mm are drawn at 0.1 mm (the log axis cannot show 0 at t = 0)
+
+
+def _log_err(ax, t, err, **kw) -> None:
+    ax.semilogy(t, np.maximum(err, LOG_FLOOR_M), **kw)
+
+
+def _floor(ax) -> None:
+    """After all lines are drawn (setting a limit freezes the autoscale)."""
+    ax.set_ylim(bottom=LOG_FLOOR_M)
+
+
+def _label3d(ax) -> None:
+    for setter, name in ((ax.set_xlabel, "x [m]"), (ax.set_ylabel, "y [m]"), (ax.set_zlabel, "z [m]")):
+        setter(name, fontsize=8, labelpad=2)
+    ax.tick_params(labelsize=7, pad=0)
+
+
+# --------------------------------------------------------------------------------------------
+# Fig. 5-8
+# --------------------------------------------------------------------------------------------
+
+def fig5_translation(tels: dict[str, np.ndarray]) -> Figure:
+    """Fig. 5: positions against the reference, the 3D path, the tracking error."""
+    cases = _paper_tels(tels)
+    fig = plt.figure(figsize=(12, 7.2))
+    gs = fig.add_gridspec(2, 3)
+    ref = cases[0][3]
+    for i, axis in enumerate(XYZ):
+        ax = fig.add_subplot(gs[0, i])
+        ax.plot(ref.t, ref.vec("pd")[:, i], "k--", lw=1.2, label="reference p_d")
+        for name, label, color, tel in cases:
+            ax.plot(tel.t, tel.vec("p")[:, i], color=color, lw=1.1, label=label, zorder=CASE_Z[name])
+        _fault_line(ax)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{axis} [m]")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(fontsize=8)
+    ax3 = fig.add_subplot(gs[1, 0], projection="3d")
+    ax3.plot(*ref.vec("pd").T, "k--", lw=1.0)
+    for _, label, color, tel in cases:
+        ax3.plot(*tel.vec("p").T, color=color, lw=1.0)
+    _label3d(ax3)
+    ax3.set_title("3D path", fontsize=9)
+    ax = fig.add_subplot(gs[1, 1])
+    for name, label, color, tel in cases:
+        _log_err(ax, tel.t, tel.err, color=color, lw=1.0, label=label, zorder=CASE_Z[name])
+    _fault_line(ax, label=True)
+    _floor(ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖p − p_d‖ [m] (log)")
+    ax.set_title("tracking error", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax = fig.add_subplot(gs[1, 2])
+    for _, label, color, tel in cases[1:]:
+        after = tel.t >= PAPER_FAULT_S - 1.0
+        ax.plot(tel.t[after], 100 * tel.err[after], color=color, lw=1.1, label=label)
+    _fault_line(ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖p − p_d‖ [cm]")
+    ax.set_title("after the fault", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.suptitle("Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
+                 "loss of effectiveness at 15 s)", fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def fig6_rotation(tels: dict[str, np.ndarray]) -> Figure:
+    """Fig. 6: Euler angles, their tracking error against q^r from the outer loop, body rates."""
+    cases = _paper_tels(tels)
+    fig, axes = plt.subplots(3, 3, figsize=(12, 8.4), sharex=True)
+    names = ("roll φ", "pitch θ", "yaw ψ")
+    for i in range(3):
+        for name, label, color, tel in cases:
+            z = CASE_Z[name]
+            axes[0, i].plot(tel.t, DEG * tel.vec("q")[:, i], color=color, lw=0.9, label=label, zorder=z)
+            axes[1, i].plot(tel.t, DEG * (tel.vec("q")[:, i] - tel.vec("qr")[:, i]), color=color, lw=0.8, zorder=z)
+            axes[2, i].plot(tel.t, DEG * tel.vec("omega")[:, i], color=color, lw=0.8, zorder=z)
+        axes[0, i].set_ylabel(f"{names[i]} [deg]")
+        axes[1, i].set_ylabel(f"{names[i].split()[1]} − {names[i].split()[1]}ʳ [deg]")
+        axes[2, i].set_ylabel(f"ω_{XYZ[i]} [deg/s]")
+        axes[2, i].set_xlabel("t [s]")
+        for r in range(3):
+            _fault_line(axes[r, i])
+            axes[r, i].grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes.flat:
+        ax.ticklabel_format(axis="y", useOffset=False)
+    fig.suptitle("Fig. 6 analogue — rotational motion: Euler angles (top), tracking error against the outer loop's "
+                 "q^r (middle), body rates (bottom)\nthe small 2.5 Hz ripple comes from (18e) being active almost "
+                 "always (a property of the method, see report)", fontsize=10.5)
+    fig.tight_layout()
+    return fig
+
+
+def fig7_estimates(tels: dict[str, np.ndarray]) -> Figure:
+    """Fig. 7: the online estimates (17), (27) against the true values (11), (23)."""
+    cases = _paper_tels(tels)
+    fig = plt.figure(figsize=(13, 7.6))
+    gs = fig.add_gridspec(3, 4)
+    ax = fig.add_subplot(gs[:, 0])
+    for _, label, color, tel in cases:
+        ax.plot(tel.t, tel.col("sigma_p_hat"), color=color, lw=1.2, label=f"σ̂ ({label})")
+    for _, label, color, tel in cases[:2]:
+        ax.plot(tel.t, tel.col("sigma_p_true"), color=color, ls="--", lw=1.0, alpha=0.8, label=f"true ({label})")
+    _fault_line(ax)
+    ax.set_title("σ_p = m / σ_T [kg]", fontsize=10)
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7.5, loc="upper left")
+    groups = (("sigma_p0", "σ_p0 = (r(q)σ_T0 + wind)/m [m/s²]"), ("sigma_q", "σ_q = I / σ_τ [kg m²]"),
+              ("sigma_q0", "σ_q0 = σ_τ0 / I [rad/s²]"))
+    for c, (key, title) in enumerate(groups, start=1):
+        for i in range(3):
+            ax = fig.add_subplot(gs[i, c])
+            for _, label, color, tel in cases:
+                ax.plot(tel.t, tel.vec(f"{key}_hat")[:, i], color=color, lw=1.1)
+            for _, label, color, tel in cases[:2]:
+                ax.plot(tel.t, tel.vec(f"{key}_true")[:, i], color=color, ls="--", lw=0.9, alpha=0.8)
+            _fault_line(ax)
+            ax.set_ylabel(XYZ[i])
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=8)
+            if i == 0:
+                ax.set_title(title, fontsize=10)
+            if i == 2:
+                ax.set_xlabel("t [s]")
+    fig.suptitle("Fig. 7 analogue — online estimates (solid) against the true values (dashed); without "
+                 "adaptation the estimates stay at their initial values", fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def fig8_inputs(tels: dict[str, np.ndarray], cfg: ControllerConfig | None = None) -> Figure:
+    """Fig. 8: commanded (u_T, u_tau) and applied (T, tau) wrench with their bounds."""
+    cfg = cfg or ControllerConfig.paper()
+    b, mg = cfg.bounds, cfg.params.hover_thrust
+    cases = _paper_tels(tels)
+    fig, axes = plt.subplots(4, 2, figsize=(12, 9), sharex=True)
+    rows = (("uT", "thrust", "T [N]"), ("u_tau_x", "torque_x", "τ_x [N·m]"), ("u_tau_y", "torque_y", "τ_y [N·m]"),
+            ("u_tau_z", "torque_z", "τ_z [N·m]"))
+    for r, (cmd, applied, ylabel) in enumerate(rows):
+        for name, label, color, tel in cases:
+            axes[r, 0].plot(tel.t, tel.col(cmd), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
+            axes[r, 1].plot(tel.t, tel.col(applied), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
+        if r == 0:
+            for c, half in ((0, b.uT_halfwidth), (1, b.T_bar)):
+                for sgn in (-1, 1):
+                    axes[0, c].axhline(mg + sgn * half, color="crimson", ls="--", lw=1.0)
+                axes[0, c].axhline(mg, color="0.5", lw=0.6)
+        else:
+            for c, lim in ((0, b.tau_max), (1, b.tau_bar)):
+                for sgn in (-1, 1):
+                    axes[r, c].axhline(sgn * lim, color="crimson", ls="--", lw=1.0)
+                axes[r, c].set_ylim(-1.15 * lim, 1.15 * lim)
+        for c in range(2):
+            axes[r, c].set_ylabel(ylabel)
+            axes[r, c].grid(alpha=0.3)
+            _fault_line(axes[r, c])
+    axes[0, 0].set_title(f"commanded (u_T, u_τ); dashed: (6) |u_T − m g| ≤ {b.uT_halfwidth:g} N, ‖u_τ‖ ≤ {b.tau_max:g} N·m",
+                         fontsize=9.5)
+    axes[0, 1].set_title(f"applied through the fault model (5) (T, τ); dashed: (3) |T − m g| ≤ {b.T_bar:g} N, "
+                         f"‖τ‖ ≤ {b.tau_bar:g} N·m", fontsize=9.5)
+    for c in range(2):
+        axes[3, c].set_xlabel("t [s]")
+    handles = [plt.Line2D([], [], color=color, lw=1.2, label=label) for _, label, color, _ in cases]
+    handles += [plt.Line2D([], [], color="crimson", ls="--", lw=1.0, label="input bounds"),
+                plt.Line2D([], [], color="0.5", lw=0.6, label=f"m g = {mg:.2f} N")]
+    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8.5, frameon=False)
+    fig.suptitle("Fig. 8 analogue — control commands (left) and applied force and torques (right)", fontsize=11)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Fig. 9-11
+# --------------------------------------------------------------------------------------------
+
+def fig9_convergence(tels: dict[str, np.ndarray], far_starts) -> Figure:
+    """Fig. 9: several initial positions (left), smooth against waypoint references (right)."""
+    fig = plt.figure(figsize=(12, 8.4))
+    gs = fig.add_gridspec(2, 2)
+    nominal = Tel(tels["paper-nominal"])
+    starts = [(p0, Tel(tels[far_start_name(p0)])) for p0 in far_starts]
+    colors = plt.cm.tab10(np.arange(len(starts)) % 10)
+    ax = fig.add_subplot(gs[0, 0], projection="3d")
+    ax.plot(*nominal.vec("pd").T, "k--", lw=1.0, label="reference (spiral)")
+    for (p0, tel), col in zip(starts, colors):
+        ax.plot(*tel.vec("p").T, color=col, lw=0.9, label="p(0) = [" + ", ".join(f"{x:g}" for x in p0) + "] m")
+        ax.scatter(*p0, color=col, s=12)
+    _label3d(ax)
+    ax.set_title("different initial positions (from rest); dots: p(0)", fontsize=9)
+    ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(-0.12, 1.02))
+    ax = fig.add_subplot(gs[1, 0])
+    for (p0, tel), col in zip(starts, colors):
+        _log_err(ax, tel.t, tel.err, color=col, lw=0.9)
+        aw = tels.get(far_start_name(p0, anti_windup=True))
+        if aw is not None:
+            _log_err(ax, Tel(aw).t, Tel(aw).err, color=col, lw=0.8, ls="--")
+    _log_err(ax, nominal.t, nominal.err, color="k", lw=0.9, label="the paper's start p(0) = [11, 0, 20] m, "
+                                                                  "v(0) = [0, 2, 0] m/s")
+    _floor(ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖p − p_d‖ [m] (log)")
+    ax.set_title("tracking error (colours as above); solid: the paper's laws, dashed: with anti-windup", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7.5, loc="lower left")
+    wp, wpn = Tel(tels["waypoints"]), Tel(tels["waypoints-noadapt"])
+    ax = fig.add_subplot(gs[0, 1], projection="3d")
+    ax.plot(*nominal.vec("pd").T, "k--", lw=0.9)
+    ax.plot(*nominal.vec("p").T, color="tab:blue", lw=1.0, label="smooth (spiral)")
+    ax.plot(*wp.vec("pd").T, color="0.3", ls=":", lw=0.9)
+    ax.plot(*wp.vec("p").T, color="tab:red", lw=1.0, label="non-smooth (waypoints)")
+    _label3d(ax)
+    ax.legend(fontsize=8)
+    ax.set_title("smooth and non-smooth references (dashed/dotted)", fontsize=9)
+    ax = fig.add_subplot(gs[1, 1])
+    _log_err(ax, nominal.t, nominal.err, color="tab:blue", lw=0.9, label="smooth spiral, adaptive")
+    _log_err(ax, wp.t, wp.err, color="tab:red", lw=0.9, label="waypoints, adaptive")
+    _log_err(ax, wpn.t, wpn.err, color="tab:purple", lw=0.9, ls="--", label="waypoints, no adaptation")
+    ax.set_title("tracking error", fontsize=9)
+    if "waypoints-aw" in tels:
+        wpa = Tel(tels["waypoints-aw"])
+        _log_err(ax, wpa.t, wpa.err, color="tab:olive", lw=0.9, ls="-.", label="waypoints, adaptive with anti-windup")
+    _floor(ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖p − p_d‖ [m] (log)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.suptitle("Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free",
+                 fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def _adapt_pair(tels, name) -> tuple[Tel, Tel]:
+    return Tel(tels[name]), Tel(tels[f"{name}-noadapt"])
+
+
+def _error_panel(ax, a: Tel, n: Tel):
+    """The tracking error with and without adaptation, in cm."""
+    ax.plot(a.t, 100 * a.err, color="tab:blue", lw=1.1, label="adaptive")
+    ax.plot(n.t, 100 * n.err, color="tab:red", lw=1.1, label="no adaptation")
+    ax.set_ylabel("‖p − p_d‖ [cm]")
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def fig10_gust(tels: dict[str, np.ndarray], t_gust: float, gust_s: float) -> Figure:
+    """Fig. 10: a wind gust with and without adaptation; the gust enters sigma_p0."""
+    a, n = _adapt_pair(tels, "gust")
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    ax = _error_panel(axes[0], a, n)
+    ax.axvspan(t_gust, t_gust + gust_s, color="0.85", label="gust")
+    ax.legend(fontsize=9, loc="upper left")
+    ax = axes[1]
+    mass = a.col("mass")
+    wind = a.vec("sigma_p0_true")  # (11): (r(q) σ_T0 + w)/m with σ_T0 = 0 in this study: w/m
+    for i, (axis, color) in enumerate(zip(XYZ, ("tab:blue", "tab:orange", "tab:green"))):
+        ax.plot(a.t, a.vec("sigma_p0_hat")[:, i], color=color, lw=1.1, label=f"σ̂_p0,{axis} (adaptive)")
+        ax.plot(a.t, wind[:, i], color=color, ls="--", lw=1.0, label=f"true σ_p0,{axis} = w_{axis}/m")
+    ax.axvspan(t_gust, t_gust + gust_s, color="0.85")
+    ax.set_ylabel("σ_p0 [m/s²]")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=3)
+    peak = float(np.max(np.linalg.norm(a.vec("sigma_p0_true"), axis=1) * mass))
+    fig.suptitle(f"Fig. 10 analogue — wind gust (1 − cos force pulse, peak {peak:.2g} N along x, "
+                 f"{t_gust:g}–{t_gust + gust_s:g} s)", fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def fig11_mass(tels: dict[str, np.ndarray]) -> Figure:
+    """Fig. 11: mass decreasing during flight, with and without adaptation."""
+    a, n = _adapt_pair(tels, "mass-drop")
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    ax = _error_panel(axes[0], a, n)
+    ax.legend(fontsize=9)
+    ax = axes[1]
+    ax.plot(a.t, a.col("sigma_p_hat"), color="tab:blue", lw=1.2, label="σ̂_p (adaptive)")
+    ax.plot(n.t, n.col("sigma_p_hat"), color="tab:red", lw=1.0, label="σ̂_p (no adaptation: fixed)")
+    ax.plot(a.t, a.col("sigma_p_true"), "k--", lw=1.0, label="true σ_p = m(t)")
+    ax.set_ylabel("σ_p = m / σ_T [kg]")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=9)
+    m0, m1 = float(a.col("mass")[0]), float(a.col("mass")[-1])
+    fig.suptitle(f"Fig. 11 analogue — mass falling from {m0:.3f} kg to {m1:.3f} kg during flight "
+                 f"({100 * (1 - m1 / m0):.1f} %, inertia scaled with it)", fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# The envelope
+# --------------------------------------------------------------------------------------------
+
+def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[float, float]) -> Figure:
+    """Peak error after the fault and mean error over the last 5 s against the fault size, one
+    column per axis, one row per T-bar; hollow markers: not tolerated."""
+    t_bars = sorted({s.T_bar for s in sweeps})
+    axes_keys = [k for k in AXIS if any(s.axis == k for s in sweeps)]
+    fig, axes = plt.subplots(len(t_bars), len(axes_keys), figsize=(4.4 * len(axes_keys), 3.6 * len(t_bars)),
+                             squeeze=False)
+    style = {False: ("tab:blue", "alone"), True: ("tab:orange", "with the paper's fault")}
+    for r, tb in enumerate(t_bars):
+        for c, key in enumerate(axes_keys):
+            ax, axis = axes[r, c], AXIS[key]
+            for s in (s for s in sweeps if s.T_bar == tb and s.axis == key):
+                color, what = style[s.combined]
+                pts = s.sorted_points()
+                x = np.array([p.magnitude * axis.scale for p in pts])
+                for attr, marker, ls, name in (("peak_m", "o", "-", "peak after fault"),
+                                               ("last5_m", "s", "--", "mean last 5 s")):
+                    y = np.array([np.nan if getattr(p, attr) is None else getattr(p, attr) for p in pts], float)
+                    y = np.clip(y, 1e-3, 1e2)
+                    ax.plot(x, y, color=color, ls=ls, lw=0.9, label=f"{name}, {what}")
+                    tol = np.array([p.tolerated for p in pts])
+                    ax.scatter(x[tol], y[tol], color=color, marker=marker, s=14, zorder=3)
+                    ax.scatter(x[~tol], y[~tol], facecolors="none", edgecolors=color, marker=marker, s=14, zorder=3)
+                hb = bounds[s.key]["command_set"]
+                if hb is not None:
+                    for edge in hb:
+                        if min(s.grid) < edge < max(s.grid):
+                            ax.axvline(edge * axis.scale, color=color, ls=":", lw=1.2)
+            for sgn in ((1,) if key == "loe" else (-1, 1)):
+                ax.axvline(sgn * axis.claim * axis.scale, color="crimson", ls="-.", lw=1.0,
+                           label="paper's claim" if sgn > 0 else None)
+            ax.axhline(limits[0], color="0.3", lw=0.8)
+            ax.axhline(limits[1], color="0.3", lw=0.8, ls="--")
+            ax.set_yscale("log")
+            ax.set_ylim(1e-3, 1.5e2)
+            ax.set_xlabel(f"{axis.label} [{axis.unit}]", fontsize=8.5)
+            ax.set_ylabel("error [m]")
+            ax.set_title(f"T̄ = {tb:g} N", fontsize=10)
+            ax.grid(alpha=0.3, which="both")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.suptitle(f"Fault-tolerance envelope (Section 6.2.1), fault at 15 s: filled = tolerated, hollow = not; grey lines: "
+                 f"limits {limits[0]:g} m (peak) and {limits[1]:g} m (dashed, last 5 s)\ndotted: hover-feasibility "
+                 "bound of the command set Ω_T (same colour as its sweep); dash-dot: the paper's claim; errors "
+                 "clipped to [1 mm, 100 m]", fontsize=10)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return fig

@@ -1,0 +1,147 @@
+"""The whole reproduction: fly the studies in parallel, draw the figures, write the report."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import platform
+import sys
+import time
+from pathlib import Path
+
+from quadftc.control.config import ControllerConfig
+from quadftc.reproduce import envelope as env
+from quadftc.reproduce.runner import Pool, default_jobs, resolve_transport
+from quadftc.reproduce.studies import FAR_STARTS_FULL, FAR_STARTS_QUICK, figure_runs
+
+FULL_BISECTION_ROUNDS = 3  # edge resolution = grid step / 8
+QUICK_BISECTION_ROUNDS = 1
+
+# Figure files of the report (and, small, of the README under web/figures/).
+FIGURES = {
+    "fig5": "fig5_translation.png", "fig6": "fig6_rotation.png", "fig7": "fig7_estimates.png",
+    "fig8": "fig8_inputs.png", "fig9": "fig9_convergence.png", "fig10": "fig10_gust.png",
+    "fig11": "fig11_mass.png", "envelope": "envelope.png", "c2": "fig3_c2.png", "c1": "fig4_c1.png",
+}
+README_FIGURES = ("fig5", "fig7", "envelope", "c2")
+REPORT_DPI, README_DPI = 100, 80
+
+
+def fly_studies(pool: Pool, quick: bool, tolerance: env.Tolerance) -> tuple[dict, list[env.Sweep], int]:
+    """Figure runs and the sweep grid in one batch (the most parallel work), then the bisection
+    rounds; returns (outcomes by name, the sweeps with their judged points, bisection rounds flown)."""
+    sweeps = env.make_sweeps(quick)
+    grid = [r for s in sweeps for r in env.sweep_runs(s, s.grid)]
+    outcomes = pool.run(figure_runs(quick) + grid, "figure runs + sweep grid")
+    for s in sweeps:
+        env.record(s, s.grid, outcomes, tolerance)
+    rounds = QUICK_BISECTION_ROUNDS if quick else FULL_BISECTION_ROUNDS
+    flown = 0
+    for k in range(rounds):
+        todo = {s.key: s.refinements() for s in sweeps}
+        runs = [r for s in sweeps for r in env.sweep_runs(s, todo[s.key])]
+        if not runs:
+            break
+        got = pool.run(runs, f"bisection {k + 1}/{rounds}")
+        outcomes.update(got)
+        for s in sweeps:
+            env.record(s, todo[s.key], got, tolerance)
+        flown += 1
+    return outcomes, sweeps, flown
+
+
+def draw(outcomes: dict, sweeps: list[env.Sweep], bounds: dict, tolerance: env.Tolerance, far_starts,
+         targets: list[tuple[Path, int, tuple[str, ...], bool]], cfg: ControllerConfig) -> None:
+    """Draw each figure once and save it to every (folder, dpi, keys, palette) target that wants it."""
+    from quadftc.reproduce import figures as F
+    from quadftc.reproduce.stability_plots import plot_c1, plot_c2
+    from quadftc.sim.presets import preset
+
+    tels = {n: o.telemetry for n, o in outcomes.items() if o.telemetry is not None}
+    gust = preset("gust").faults[0]
+    makers = {
+        "fig5": lambda: F.fig5_translation(tels),
+        "fig6": lambda: F.fig6_rotation(tels),
+        "fig7": lambda: F.fig7_estimates(tels),
+        "fig8": lambda: F.fig8_inputs(tels, cfg),
+        "fig9": lambda: F.fig9_convergence(tels, far_starts),
+        "fig10": lambda: F.fig10_gust(tels, gust.at_s, gust.duration_s),
+        "fig11": lambda: F.fig11_mass(tels),
+        "envelope": lambda: F.fig_envelope(sweeps, bounds, (tolerance.peak_m, tolerance.last5_m)),
+    }
+    for key, make in makers.items():
+        wanted = [(folder, dpi, palette) for folder, dpi, keys, palette in targets if key in keys]
+        if not wanted:
+            continue
+        fig = make()
+        for folder, dpi, palette in wanted:
+            F.save(fig, folder / FIGURES[key], dpi, palette)
+        F.close(fig)
+    for folder, dpi, keys, palette in targets:
+        for key, plot in (("c2", plot_c2), ("c1", plot_c1)):
+            if key in keys:
+                fig = plot(cfg)
+                F.save(fig, folder / FIGURES[key], dpi, palette)
+                F.close(fig)
+
+
+def reproduce(out: str | Path, quick: bool = False, jobs: int | None = None, transport: str = "zenoh",
+              fmu_path: str | None = None, progress: bool = True, publish: str | Path | None = None,
+              tolerance: env.Tolerance | None = None, command: str | None = None) -> dict:
+    """Fly every Section 6 study and write figures, report.md and metrics.json into `out`.
+    With `publish` (a checkout's root): also the small README figures under web/figures/ and the
+    README section between its markers. Returns the metrics document."""
+    from quadftc.reproduce import report as R
+    from quadftc.reproduce.stability_plots import stability_numbers
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tolerance = tolerance or env.Tolerance()
+    cfg = ControllerConfig.paper()
+    jobs = jobs or default_jobs()
+    tr = resolve_transport(transport)
+    if tr.name != tr.requested:
+        print(f"quadftc reproduce: {tr.note}", file=sys.stderr)
+    if fmu_path is None:  # build the FMU once, before the workers start
+        from quadftc.plant.build import default_fmu
+
+        fmu_path = str(default_fmu())
+    with Pool(jobs, tr, fmu_path, progress) as pool:
+        outcomes, sweeps, rounds = fly_studies(pool, quick, tolerance)
+        n_runs = pool.flown
+    t_flights = time.perf_counter() - t0
+
+    bounds = {s.key: env.bounds_for(s, cfg) for s in sweeps}
+    far_starts = FAR_STARTS_QUICK if quick else FAR_STARTS_FULL
+    targets = [(out, REPORT_DPI, tuple(FIGURES), False)]
+    if publish is not None:
+        targets.append((Path(publish) / "web" / "figures", README_DPI, README_FIGURES, True))
+    draw(outcomes, sweeps, bounds, tolerance, far_starts, targets, cfg)
+
+    doc = {
+        "meta": {
+            "command": command or f"quadftc reproduce{' --quick' if quick else ''}",
+            "quick": quick, "jobs": jobs, "n_runs": n_runs, "flights_wall_s": t_flights,
+            "generated_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+            "python": platform.python_version(), "fmu": str(fmu_path),
+        },
+        "transport": {"name": tr.name, "requested": tr.requested, "note": tr.note},
+        "tolerance": {"peak_m": tolerance.peak_m, "last5_m": tolerance.last5_m,
+                      "fallback_frac": tolerance.fallback_frac, "text": tolerance.describe()},
+        "stability": stability_numbers(cfg),
+        "hover_loe_bound_T2": env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, (0.0, 1.0), cfg)[1],
+        "envelope_meta": {"bisection_rounds": rounds, "fault_time_s": 15.0},
+        "envelope": {s.key: R.sweep_doc(s, bounds[s.key]) for s in sweeps},
+        "claims": R.claims(sweeps, bounds, cfg),
+        "figures": {k: FIGURES[k] for k in FIGURES},
+        "runs": {n: {"spec": o.spec, "status": o.status, "error": o.error, "metrics": o.metrics, "extra": o.extra,
+                     "wall_s": o.wall_s} for n, o in outcomes.items()},
+    }
+    doc["meta"]["wall_s"] = time.perf_counter() - t0  # the report's own writing is milliseconds
+    report = R.report_md(doc, outcomes, sweeps, bounds, tolerance, FIGURES, far_starts, cfg)
+    (out / "report.md").write_text(report)
+    R.write_json(out / "metrics.json", doc)
+    if publish is not None:
+        figs = {k: f"web/figures/{FIGURES[k]}" for k in README_FIGURES}
+        R.update_readme(Path(publish) / "README.md", R.readme_section(doc, sweeps, bounds, tolerance, figs, cfg))
+    return doc

@@ -1,0 +1,56 @@
+"""From a scenario spec (the API's language) to the controller's frozen config and reference."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from quadftc.control import reference as ref
+from quadftc.control.config import ControllerConfig
+from quadftc.sim.metrics import Bounds
+from quadftc.sim.scenario import ReferenceSpec, ScenarioSpec
+
+
+def controller_config(spec: ScenarioSpec, base: ControllerConfig | None = None) -> ControllerConfig:
+    cfg = base or ControllerConfig.paper()
+    over = spec.controller
+    cfg = cfg.with_(adapt=over.adapt, anti_windup=over.anti_windup).with_solver(over.solver)
+    if over.T_bar is not None:
+        cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=over.T_bar))
+    return cfg
+
+
+def make_reference(spec: ReferenceSpec) -> ref.Reference:
+    c = tuple(spec.center)
+    if spec.kind == "paper-spiral":
+        return ref.PaperSpiral()
+    if spec.kind == "hover":
+        return ref.Hover(p=c)
+    if spec.kind == "step":
+        return ref.Step(p0=c, p1=tuple(np.add(c, spec.step)), t_step=spec.step_time)
+    if spec.kind == "circle":
+        return ref.Circle(center=c, radius=spec.radius, omega=2 * np.pi / spec.period)
+    if spec.kind == "figure-eight":
+        return ref.FigureEight(center=c, a=spec.radius, b=spec.radius, omega=2 * np.pi / spec.period)
+    if spec.kind == "waypoints":
+        pts = np.asarray(spec.waypoints, float)
+        legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        times = np.concatenate([[0.0], np.cumsum(np.maximum(legs, 1e-9) / spec.speed)])
+        return ref.Waypoints(points=tuple(map(tuple, pts)), times=tuple(times))
+    raise ValueError(f"unknown reference kind {spec.kind!r}")
+
+
+def build_controller(cfg: ControllerConfig, reference: ref.Reference):
+    from quadftc.control.controller import DualRateController
+
+    return DualRateController(cfg, reference)
+
+
+def metrics_bounds(cfg: ControllerConfig) -> Bounds:
+    return Bounds(
+        hover_thrust=cfg.params.hover_thrust,
+        thrust=cfg.bounds.uT_halfwidth,
+        torque=cfg.bounds.tau_max,
+        attitude=cfg.bounds.q_bar,
+    )

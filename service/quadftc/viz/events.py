@@ -1,0 +1,104 @@
+"""Fault events as the view shows them: the actuator state they imply and a one-line label.
+
+An event is the driver's record `{"kind", "k", "t", "params"}` (quadftc/sim/driver.py): a fault
+spec's fields without kind and at_s, taking effect from step k. The rotor health the view colours is
+the fold of the step faults (rotor_loe, rotor_bias, wrench, clear) with k <= the displayed step,
+computed with the simulation's own `service.sim.faults.apply`, so the two cannot disagree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import TypeAdapter, ValidationError
+
+from quadftc.plant.interface import Faults
+from quadftc.sim.faults import apply
+from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
+
+_FAULT = TypeAdapter(FaultSpec)
+
+
+def fault_spec(event: dict):
+    """The FaultSpec an event records, or None for non-fault events (e.g. run_failed)."""
+    try:
+        return _FAULT.validate_python({"kind": event.get("kind"), **(event.get("params") or {})})
+    except ValidationError:
+        return None
+
+
+@dataclass(frozen=True)
+class ActuatorState:
+    """Per-rotor health and the wrench-level factors at one step (see Faults for the units)."""
+
+    effectiveness: np.ndarray  # (4,) in [0, 1]
+    bias: np.ndarray  # (4,) [N]
+    sigma_T: float
+    sigma_tau: np.ndarray  # (3,)
+    sigma_T0: float
+    sigma_tau0: np.ndarray  # (3,)
+
+    @property
+    def wrench_faulted(self) -> bool:
+        return bool(self.sigma_T != 1.0 or np.any(self.sigma_tau != 1.0) or self.sigma_T0 != 0.0
+                    or np.any(self.sigma_tau0 != 0.0))
+
+    def key(self) -> tuple:
+        return (tuple(self.effectiveness), tuple(self.bias), self.sigma_T, tuple(self.sigma_tau),
+                self.sigma_T0, tuple(self.sigma_tau0))
+
+
+def actuator_state(events: list[dict], k: int) -> ActuatorState:
+    """The actuator state at step k after the step faults among `events` (in order of k, stable)."""
+    faults = Faults()
+    for event in sorted(events, key=lambda e: e["k"]):
+        if event["k"] > k:
+            break
+        spec = fault_spec(event)
+        if spec is None or isinstance(spec, Gust):
+            continue
+        faults = apply(faults, spec)
+    return ActuatorState(faults.effectiveness.copy(), faults.bias.copy(), float(faults.sigma_T),
+                         faults.sigma_tau.copy(), float(faults.sigma_T0), faults.sigma_tau0.copy())
+
+
+def _v(x) -> str:
+    return "(" + ", ".join(f"{float(c):g}" for c in x) + ")"
+
+
+def describe(event: dict) -> str:
+    """What the event does, e.g. 'rotor 1 bias +1.00 N' (no time)."""
+    kind, p = event.get("kind"), event.get("params") or {}
+    spec = fault_spec(event)
+    if isinstance(spec, RotorLoE):
+        return f"rotor {spec.rotor} effectiveness {spec.effectiveness:.2f}"
+    if isinstance(spec, RotorBias):
+        return f"rotor {spec.rotor} bias {spec.bias_n:+.2f} N"
+    if isinstance(spec, WrenchFault):
+        parts = [f"σT={spec.sigma_T:g}", f"στ={_v(spec.sigma_tau)}"]
+        if spec.sigma_T0:
+            parts.append(f"σT0={spec.sigma_T0:+g} N")
+        if any(spec.sigma_tau0):
+            parts.append(f"στ0={_v(spec.sigma_tau0)} N·m")
+        return "wrench " + " ".join(parts)
+    if isinstance(spec, Gust):
+        return f"gust {_v(spec.peak_n)} N over {spec.duration_s:g} s ({spec.profile})"
+    if isinstance(spec, MassRate):
+        return f"mass rate {spec.rate_kg_s:+.4f} kg/s"
+    if isinstance(spec, ClearFaults):
+        return "clear all faults"
+    if kind == "run_failed":
+        return f"run failed: {p.get('reason', '')}"
+    return f"{kind} {p}"
+
+
+def label(event: dict) -> str:
+    """The marker label: kind, rotor, magnitude and time, e.g. 'rotor_bias: rotor 1 bias +1.00 N @ 15.00 s'."""
+    return f"{event.get('kind')}: {describe(event)} @ {float(event.get('t', 0.0)):.2f} s"
+
+
+def event_key(event: dict) -> tuple:
+    """Identity of an event record, so that a hook called twice for one event draws it once."""
+    params = event.get("params") or {}
+    return (event.get("kind"), int(event.get("k", -1)), repr(sorted(params.items())))

@@ -1,0 +1,50 @@
+"""ViewerActions over the API's run manager (service.api.runs.RunManager), so the service plugs the
+view in with one line: `view.actions = RunManagerActions(manager)`.
+
+Duck-typed on the manager's methods (create, add_fault, list, telemetry, events); the API's
+schemas are imported only when a run is started from the view.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import TypeAdapter
+
+from quadftc.sim.scenario import FaultSpec
+
+_FAULT = TypeAdapter(FaultSpec)
+
+
+class RunManagerActions:
+    """With a token configured (settings.auth_enabled) the view is read-only: viser has no
+    authentication, so its GUI must not start runs or inject faults that the API guards."""
+
+    def __init__(self, manager):
+        self.manager = manager
+        settings = getattr(manager, "settings", None)
+        self.read_only = bool(getattr(settings, "auth_enabled", False))
+
+    def _writable(self) -> None:
+        if self.read_only:
+            raise PermissionError("this service requires a token for changes: use the API or the dashboard")
+
+    def start_run(self, preset_name: str, mode: str = "realtime", speed: float = 1.0) -> str:
+        self._writable()
+        from quadftc.api.schemas import RunCreate
+
+        record = self.manager.create(RunCreate(scenario=preset_name, mode=mode, speed=speed))
+        return str(record["id"])
+
+    def inject_fault(self, run_id: str, fault: dict) -> dict:
+        self._writable()
+        return self.manager.add_fault(run_id, _FAULT.validate_python(fault))
+
+    def list_runs(self) -> list[dict]:
+        return [{"id": r["id"], "status": r["status"], "scenario": r.get("name", "")} for r in self.manager.list()]
+
+    def telemetry(self, run_id: str) -> np.ndarray:
+        rows, _total = self.manager.telemetry(run_id, 0, None)
+        return np.asarray(rows, dtype=float)
+
+    def events(self, run_id: str) -> list[dict]:
+        return list(self.manager.events(run_id))

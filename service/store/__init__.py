@@ -1,5 +1,0 @@
-"""Durable storage of the service: runs, specs, events, telemetry and uploaded plants."""
-
-from service.store.sqlite import Store
-
-__all__ = ["Store"]
