@@ -75,9 +75,13 @@ def _service_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", default=None, help="data directory (default $QUADFTC_DATA or ~/.local/share/quadftc)")
     p.add_argument("--viser-port", type=int, default=None, help="port of the 3D view (default 8080; 0: any free port)")
     p.add_argument("--no-view", action="store_true", help="serve without the 3D view")
-    p.add_argument("--config", default=None, help="TOML settings file (default $QUADFTC_CONFIG or "
-                                                  "~/.config/quadftc/settings.toml); the token goes there or in "
-                                                  "$QUADFTC_TOKEN")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="TOML settings file (default $QUADFTC_CONFIG or "
+        "~/.config/quadftc/settings.toml); the token goes there or in "
+        "$QUADFTC_TOKEN",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,8 +108,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--connect", action="append", default=[], help="zenoh endpoint(s) to connect to")
     run.add_argument("--listen", action="append", default=[], help="zenoh endpoint(s) to listen on")
     run.add_argument("--plant", default="quadrotor", help="name of the remote plant node (with --connect)")
-    run.add_argument("--no-pin", action="store_true",
-                     help="zenoh: do not pin the lock-step run to one CPU (pinning saves cross-CPU wake-ups)")
+    run.add_argument(
+        "--no-pin",
+        action="store_true",
+        help="zenoh: do not pin the lock-step run to one CPU (pinning saves cross-CPU wake-ups)",
+    )
     run.set_defaults(func=_run)
 
     bench = sub.add_parser("bench", help="benchmarks (median, p99 and ratios against a baseline)")
@@ -133,12 +140,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--quick", action="store_true", help="a small version: coarse sweep, fewer initial positions")
     rep.add_argument("--jobs", type=int, default=None, help="worker processes (default: the usable cores)")
-    rep.add_argument("--transport", choices=["inproc", "zenoh"], default="zenoh",
-                     help="zenoh lock-step (default; falls back to inproc, with a note, when unavailable)")
+    rep.add_argument(
+        "--transport",
+        choices=["inproc", "zenoh"],
+        default="zenoh",
+        help="zenoh lock-step (default; falls back to inproc, with a note, when unavailable)",
+    )
     rep.add_argument("--fmu", default=None, help="the quadrotor FMU to fly (default: the built-in one)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    rep.add_argument("--publish", default=None, metavar="REPO",
-                     help="also write the README figures (REPO/web/figures) and README section")
+    rep.add_argument(
+        "--publish",
+        default=None,
+        metavar="REPO",
+        help="also write the README figures (REPO/web/figures) and README section",
+    )
     rep.set_defaults(func=_reproduce)
 
     serve = sub.add_parser("serve", help="the co-simulation service: HTTP API (/docs), dashboard, 3D view")

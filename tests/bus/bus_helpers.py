@@ -7,8 +7,22 @@ import numpy as np
 
 
 def state_vector(s) -> np.ndarray:
-    return np.concatenate(([s.k, s.t], s.p, s.v, s.q, s.omega, [s.thrust], s.torque, [s.sigma_T], s.sigma_tau,
-                           [s.sigma_T0], s.sigma_tau0, [s.mass]))
+    return np.concatenate(
+        (
+            [s.k, s.t],
+            s.p,
+            s.v,
+            s.q,
+            s.omega,
+            [s.thrust],
+            s.torque,
+            [s.sigma_T],
+            s.sigma_tau,
+            [s.sigma_T0],
+            s.sigma_tau0,
+            [s.mass],
+        )
+    )
 
 
 def assert_same_flight(states_a, states_b) -> None:

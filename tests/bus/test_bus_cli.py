@@ -38,8 +38,13 @@ START_TIMEOUT = 30.0
 @contextlib.contextmanager
 def quadftc(*args):
     """Run `python -m quadftc.cli ARGS`; yields (process, first stdout line); SIGTERM at the end."""
-    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "quadftc.cli", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-X", "faulthandler", "-m", "quadftc.cli", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines: queue.Queue[str] = queue.Queue()
     threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
     try:

@@ -30,17 +30,36 @@ from quadftc.plant.interface import Faults, InitialState, PlantState
 
 
 def a_state(k=7, **kw) -> PlantState:
-    base = dict(k=k, t=k * 0.02, p=np.array([1.0, -2.0, 3.5]), v=np.array([0.1, 0.2, -0.3]),
-                q=np.array([0.01, -0.02, 0.3]), omega=np.array([0.5, -0.5, 0.05]), thrust=25.7,
-                torque=np.array([0.1, -0.2, 0.0]), sigma_T=0.9, sigma_tau=np.full(3, 0.9), sigma_T0=2.0,
-                sigma_tau0=np.zeros(3), mass=2.618)
+    base = dict(
+        k=k,
+        t=k * 0.02,
+        p=np.array([1.0, -2.0, 3.5]),
+        v=np.array([0.1, 0.2, -0.3]),
+        q=np.array([0.01, -0.02, 0.3]),
+        omega=np.array([0.5, -0.5, 0.05]),
+        thrust=25.7,
+        torque=np.array([0.1, -0.2, 0.0]),
+        sigma_T=0.9,
+        sigma_tau=np.full(3, 0.9),
+        sigma_T0=2.0,
+        sigma_tau0=np.zeros(3),
+        mass=2.618,
+    )
     base.update(kw)
     return PlantState(**base)
 
 
 def an_outer(k=5) -> OuterSample:
-    return OuterSample(k=k, t=k * 0.02, q_r=[0.1, -0.1, 0.0], u_T=25.0, sigma_p=2.6, sigma_p0=[0.0, 0.1, -0.1],
-                       s_p=[0.3, 0.2, 0.1], stats=SolveStats(True, 12, 1.25, False, True, 3.5, retried=True))
+    return OuterSample(
+        k=k,
+        t=k * 0.02,
+        q_r=[0.1, -0.1, 0.0],
+        u_T=25.0,
+        sigma_p=2.6,
+        sigma_p0=[0.0, 0.1, -0.1],
+        s_p=[0.3, 0.2, 0.1],
+        stats=SolveStats(True, 12, 1.25, False, True, 3.5, retried=True),
+    )
 
 
 # ------------------------------------------------------------------------------------ keys ----
@@ -52,7 +71,11 @@ def test_keys_are_under_the_versioned_prefix_one_namespace_per_run():
     assert keys.outer("r1") == "quadftc/@v1/r1/ctrl/outer"
     assert keys.cmd("r1") == "quadftc/@v1/r1/ctrl/cmd"
     assert [keys.est("r1"), keys.fault("r1"), keys.events("r1"), keys.status("r1")] == [
-        "quadftc/@v1/r1/est", "quadftc/@v1/r1/fault", "quadftc/@v1/r1/events", "quadftc/@v1/r1/status"]
+        "quadftc/@v1/r1/est",
+        "quadftc/@v1/r1/fault",
+        "quadftc/@v1/r1/events",
+        "quadftc/@v1/r1/status",
+    ]
     assert keys.plant_token("quad") == "quadftc/@v1/plants/quad"
     assert keys.plant_start("quad") == "quadftc/@v1/plants/quad/start"
     assert keys.plant_name_of(keys.plant_token("quad")) == "quad"
@@ -96,8 +119,9 @@ def test_binary_layouts_match_the_documented_offsets():
     assert struct.unpack_from("<d", out, 48) == (25.0,)  # u_T
     assert out[112] == 0b1101  # success | relaxed | retried
     assert struct.unpack_from("<Idd", out, 116) == (12, 1.25, 3.5)
-    est = codec.encode_estimates(Estimates(k=1, t=0.02, sigma_p=2.5, sigma_p0=[1, 2, 3], sigma_q=[4, 5, 6],
-                                           sigma_q0=[7, 8, 9]))
+    est = codec.encode_estimates(
+        Estimates(k=1, t=0.02, sigma_p=2.5, sigma_p0=[1, 2, 3], sigma_q=[4, 5, 6], sigma_q0=[7, 8, 9])
+    )
     assert len(est) == 104 and est[4] == 4 and struct.unpack_from("<d3d", est, 24) == (2.5, 1.0, 2.0, 3.0)
     assert struct.unpack_from("<3d", est, 80) == (7.0, 8.0, 9.0)
 
@@ -124,8 +148,21 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 @given(k=st.integers(0, 2**63), vals=st.lists(finite, min_size=25, max_size=25), t=finite)
 def test_state_round_trip_property(k, vals, t):
     v = np.array(vals)
-    s = PlantState(k=k, t=t, p=v[0:3], v=v[3:6], q=v[6:9], omega=v[9:12], thrust=v[12], torque=v[13:16], sigma_T=v[16],
-                   sigma_tau=v[17:20], sigma_T0=v[20], sigma_tau0=v[21:24], mass=v[24])
+    s = PlantState(
+        k=k,
+        t=t,
+        p=v[0:3],
+        v=v[3:6],
+        q=v[6:9],
+        omega=v[9:12],
+        thrust=v[12],
+        torque=v[13:16],
+        sigma_T=v[16],
+        sigma_tau=v[17:20],
+        sigma_T0=v[20],
+        sigma_tau0=v[21:24],
+        mass=v[24],
+    )
     buf = codec.encode_state(s)
     assert codec.encode_state(codec.decode_state(buf)) == buf
 
@@ -184,45 +221,76 @@ def test_json_messages_round_trip():
     f = FaultCommand(at_k=750, faults=Faults(bias=np.array([1.0, 0, 0, 1.0]), sigma_T=0.9, sigma_tau=np.full(3, 0.9)))
     d = codec.decode_fault(codec.encode_fault(f))
     assert d.at_k == 750 and codec.faults_to_json(d.faults) == codec.faults_to_json(f.faults)
-    partial = codec.decode_fault(json.dumps({"schema": "quadftc.fault", "version": 1, "at_k": 3,
-                                             "faults": {"sigma_T": 0.5}}).encode())
+    partial = codec.decode_fault(
+        json.dumps({"schema": "quadftc.fault", "version": 1, "at_k": 3, "faults": {"sigma_T": 0.5}}).encode()
+    )
     assert partial.faults.sigma_T == 0.5 and partial.faults.bias.tolist() == [0.0] * 4
     ev = Event(k=3, t=0.06, source="plant", kind="watchdog", detail={"policy": "hover"})
     assert codec.decode_event(codec.encode_event(ev)) == ev
     stt = Status(k=50, t=1.0, source="plant", phase=Phase.running, stats={"steps": 50}, rejects={"bad_size": 1})
     dst = codec.decode_status(codec.encode_status(stt))
     assert (dst.k, dst.phase, dict(dst.stats), dict(dst.rejects)) == (50, Phase.running, {"steps": 50}, {"bad_size": 1})
-    req = RunRequest(run_id="r9", dt=0.02, n_steps=100, initial=InitialState(p=np.array([1.0, 2.0, 3.0])), speed=5.0,
-                     realtime=True, watchdog_s=0.5, safety=SafetyPolicy.hold, faults=(f,), status_every=10)
+    req = RunRequest(
+        run_id="r9",
+        dt=0.02,
+        n_steps=100,
+        initial=InitialState(p=np.array([1.0, 2.0, 3.0])),
+        speed=5.0,
+        realtime=True,
+        watchdog_s=0.5,
+        safety=SafetyPolicy.hold,
+        faults=(f,),
+        status_every=10,
+    )
     dreq = codec.decode_run_request(codec.encode_run_request(req))
     assert (dreq.run_id, dreq.dt, dreq.n_steps, dreq.speed, dreq.realtime, dreq.watchdog_s, dreq.safety) == (
-        "r9", 0.02, 100, 5.0, True, 0.5, SafetyPolicy.hold)
+        "r9",
+        0.02,
+        100,
+        5.0,
+        True,
+        0.5,
+        SafetyPolicy.hold,
+    )
     assert dreq.initial.p.tolist() == [1.0, 2.0, 3.0] and dreq.faults[0].at_k == 750 and dreq.status_every == 10
     rep = RunReply(run_id="r9", accepted=False, plant="quad", reason="busy")
     assert codec.decode_run_reply(codec.encode_run_reply(rep)) == rep
 
 
-@pytest.mark.parametrize("payload, reason", [
-    (b"{not json", Reject.json),
-    (b"\xff\xfe", Reject.json),
-    (b"[1, 2]", Reject.json),
-    (b'{"schema": "quadftc.event", "version": 1, "at_k": 1}', Reject.schema),
-    (b'{"schema": "quadftc.fault", "version": 2, "at_k": 1}', Reject.version),
-    (b'{"schema": "quadftc.fault", "version": 1, "at_k": -1}', Reject.value),
-    (b'{"schema": "quadftc.fault", "version": 1, "at_k": true}', Reject.value),
-    (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"bias": [1, 2]}}', Reject.value),
-    (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"gremlins": 1}}', Reject.value),
-    (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"sigma_T": NaN}}', Reject.non_finite),
-    (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"wind": [Infinity, 0, 0]}}', Reject.non_finite),
-])
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (b"{not json", Reject.json),
+        (b"\xff\xfe", Reject.json),
+        (b"[1, 2]", Reject.json),
+        (b'{"schema": "quadftc.event", "version": 1, "at_k": 1}', Reject.schema),
+        (b'{"schema": "quadftc.fault", "version": 2, "at_k": 1}', Reject.version),
+        (b'{"schema": "quadftc.fault", "version": 1, "at_k": -1}', Reject.value),
+        (b'{"schema": "quadftc.fault", "version": 1, "at_k": true}', Reject.value),
+        (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"bias": [1, 2]}}', Reject.value),
+        (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"gremlins": 1}}', Reject.value),
+        (b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"sigma_T": NaN}}', Reject.non_finite),
+        (
+            b'{"schema": "quadftc.fault", "version": 1, "at_k": 1, "faults": {"wind": [Infinity, 0, 0]}}',
+            Reject.non_finite,
+        ),
+    ],
+)
 def test_malformed_fault_commands_are_typed_rejects(payload, reason):
     assert _rejected(codec.decode_fault, payload) is reason
 
 
 def test_bad_run_requests_are_rejected_with_the_reason():
     good = json.loads(codec.encode_run_request(RunRequest(run_id="r", dt=0.02, n_steps=10)))
-    for change in ({"n_steps": 0}, {"dt": -1}, {"run_id": "a/b"}, {"speed": 0}, {"realtime": True},
-                   {"safety": "panic"}, {"initial": {"p": [0, 0]}}):
+    for change in (
+        {"n_steps": 0},
+        {"dt": -1},
+        {"run_id": "a/b"},
+        {"speed": 0},
+        {"realtime": True},
+        {"safety": "panic"},
+        {"initial": {"p": [0, 0]}},
+    ):
         with pytest.raises(CodecError) as info:
             codec.decode_run_request(json.dumps({**good, **change}).encode())
         assert info.value.reason in (Reject.value, Reject.non_finite), change
@@ -247,8 +315,17 @@ def test_encode_outer_takes_the_controllers_own_sample_shape():
     from quadftc.bus.lockstep import split_inner
 
     stats = SimpleNamespace(success=True, iterations=4, solve_ms=2.0, fallback_used=True, relaxed=False, cost=1.5)
-    theirs = SimpleNamespace(k=10, t=0.2, q_r=np.array([0.1, 0.0, 0.0]), u_T=25.0, sigma_p=2.6, sigma_p0=np.zeros(3),
-                             s_p=np.ones(3), stats=stats, pd=np.zeros(3))
+    theirs = SimpleNamespace(
+        k=10,
+        t=0.2,
+        q_r=np.array([0.1, 0.0, 0.0]),
+        u_T=25.0,
+        sigma_p=2.6,
+        sigma_p0=np.zeros(3),
+        s_p=np.ones(3),
+        stats=stats,
+        pd=np.zeros(3),
+    )
     d = codec.decode_outer(codec.encode_outer(theirs))
     assert d.stats.fallback and not d.stats.retried and d.stats.iterations == 4 and d.u_T == 25.0
     inner_sample = SimpleNamespace(rotors=np.array([6.0, 6.1, 6.2, 6.3]), u_T=25.0)

@@ -43,8 +43,13 @@ def _start_plant_node(fmu, name, endpoint, netns=None):
     cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(fmu), "--name", name, "--listen", endpoint]
     if netns:
         cmd = ["ip", "netns", "exec", netns] + cmd
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))))
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))),
+    )
     line = proc.stdout.readline()  # the node prints its banner once it serves: wait on it, no sleep
     if "quadftc plant" not in line:
         proc.kill()

@@ -36,9 +36,15 @@ from quadftc.plant.interface import Faults, InitialState
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
 # absolute fault inputs: the paper's fault plus 10 % loss on rotor 2
-ROTOR2_LOSS = FaultCommand(at_k=1200, faults=Faults(effectiveness=np.array([1.0, 0.9, 1.0, 1.0]),
-                                                    bias=np.array([1.0, 0, 0, 1.0]), sigma_T=0.9,
-                                                    sigma_tau=np.full(3, 0.9)))
+ROTOR2_LOSS = FaultCommand(
+    at_k=1200,
+    faults=Faults(
+        effectiveness=np.array([1.0, 0.9, 1.0, 1.0]),
+        bias=np.array([1.0, 0, 0, 1.0]),
+        sigma_T=0.9,
+        sigma_tau=np.full(3, 0.9),
+    ),
+)
 
 
 @contextlib.contextmanager
@@ -63,8 +69,9 @@ def fly(session, request, plant="toy", controller=None, **kw):
 def reference(request, faults_at=None):
     ctl = ToyController(dt=request.dt)
     plant = ToyQuadrotor(dt=request.dt, initial=request.initial)
-    return fly_inprocess(plant, ctl.outer, ctl.inner, N_DEFAULT, request.n_steps, faults_at=faults_at,
-                         schedule=request.faults)
+    return fly_inprocess(
+        plant, ctl.outer, ctl.inner, N_DEFAULT, request.n_steps, faults_at=faults_at, schedule=request.faults
+    )
 
 
 def test_two_threads_reproduce_the_inprocess_loop_bit_for_bit(pair):
@@ -130,8 +137,11 @@ def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endp
     # left it unreachable from the controller within 5 s on a loaded machine (seen in CI).
     b.close()  # replaced by a controller session on a known endpoint
     b_listen = loopback_endpoint()
-    with open_session(BusConfig(listen=(b_listen,), connect=(endpoint,))) as b, \
-            open_session(BusConfig(connect=(endpoint, b_listen))) as evil, plant_node(a) as node:
+    with (
+        open_session(BusConfig(listen=(b_listen,), connect=(endpoint,))) as b,
+        open_session(BusConfig(connect=(endpoint, b_listen))) as evil,
+        plant_node(a) as node,
+    ):
         assert wait_for_plant(b, "toy", 5.0)
         cmd_pub = evil.declare_publisher(keys.cmd(request.run_id))
         state_pub = evil.declare_publisher(keys.state(request.run_id))
@@ -168,8 +178,15 @@ def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endp
     assert outcome.phase is Phase.done
     assert_same_flight(outcome.states, reference(request).states)
     plant_rejects = node.finished[0].rejects.as_dict()
-    assert plant_rejects == {"bad_magic": 1, "bad_size": 1, "bad_version": 1, "duplicate": 1, "future": 1,
-                             "non_finite": 2, "out_of_order": 1}
+    assert plant_rejects == {
+        "bad_magic": 1,
+        "bad_size": 1,
+        "bad_version": 1,
+        "duplicate": 1,
+        "future": 1,
+        "non_finite": 2,
+        "out_of_order": 1,
+    }
     assert outcome.rejects == {"bad_magic": 1, "bad_schema": 1}
     final = outcome.plant_status or node.finished[0]
     assert final is not None

@@ -59,8 +59,9 @@ def test_plant_in_another_process_reproduces_the_inprocess_loop_bit_for_bit(endp
     assert proc.exitcode == 0
     assert outcome.phase is Phase.done and outcome.rejects == {}
     ref_ctl = ToyController()
-    ref = fly_inprocess(ToyQuadrotor(initial=request.initial), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 1500,
-                        faults_at=faults_at)
+    ref = fly_inprocess(
+        ToyQuadrotor(initial=request.initial), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 1500, faults_at=faults_at
+    )
     assert_same_flight(outcome.states, ref.states)
     assert final is not None and final.phase is Phase.done and final.stats["steps"] == 1500
     assert final.stats["delay"]["n"] == 1500 and final.rejects == {}
@@ -98,8 +99,9 @@ def test_killing_the_controller_process_makes_the_plant_watchdog_act(endpoint, s
     reached = threading.Event()
     with listening(endpoint) as session:
         node = PlantNode(session, "toy", toy_factory).start()
-        spy = session.declare_subscriber(keys.state(request.run_id),
-                                         lambda s: codec.decode_state(s.payload.to_bytes()).k >= 20 and reached.set())
+        spy = session.declare_subscriber(
+            keys.state(request.run_id), lambda s: codec.decode_state(s.payload.to_bytes()).k >= 20 and reached.set()
+        )
         try:
             proc = spawn(fly_toy_controller, loopback_peer(endpoint), "toy", codec.encode_run_request(request))
             assert reached.wait(SPAWN_TIMEOUT)
@@ -122,8 +124,9 @@ def test_killing_the_controller_process_makes_the_plant_watchdog_act(endpoint, s
 def test_fly_embedded_is_the_inprocess_flight(separate_process):
     request = RunRequest(run_id=f"emb{int(separate_process)}", dt=0.02, n_steps=300)
     ctl = ToyController()
-    outcome = fly_embedded(request, toy_factory, ctl.inner, N_DEFAULT, outer=ctl.outer,
-                           separate_process=separate_process)
+    outcome = fly_embedded(
+        request, toy_factory, ctl.inner, N_DEFAULT, outer=ctl.outer, separate_process=separate_process
+    )
     ref_ctl = ToyController()
     ref = fly_inprocess(ToyQuadrotor(), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 300)
     assert outcome.phase is Phase.done

@@ -36,8 +36,10 @@ def test_free_port_is_bindable():
 
 
 def test_low_latency_and_default_peers_still_talk(endpoint):
-    with zenoh.open(BusConfig(listen=(endpoint,), low_latency=True).to_zenoh()) as a, \
-            zenoh.open(BusConfig(connect=(endpoint,), low_latency=False).to_zenoh()) as b:
+    with (
+        zenoh.open(BusConfig(listen=(endpoint,), low_latency=True).to_zenoh()) as a,
+        zenoh.open(BusConfig(connect=(endpoint,), low_latency=False).to_zenoh()) as b,
+    ):
         got = threading.Event()
         sub = b.declare_subscriber("quadftc/@v1/t/x", lambda s: got.set())
         pub = a.declare_publisher("quadftc/@v1/t/x")
@@ -97,8 +99,10 @@ def test_one_waker_serves_several_inboxes_with_their_own_deadlines(pair):
             inbox.recv(t0 + timeout)
             results[name] = time.monotonic() - t0
 
-        threads = [threading.Thread(target=wait, args=("long", long_, 0.3)),
-                   threading.Thread(target=wait, args=("short", short, 0.05))]
+        threads = [
+            threading.Thread(target=wait, args=("long", long_, 0.3)),
+            threading.Thread(target=wait, args=("short", short, 0.05)),
+        ]
         for th in threads:
             th.start()
         for th in threads:

@@ -6,13 +6,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from tests.control.simple_plant import PAPER_FAULT, Fault, SimplePlant, fly
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import DualRateController, compose
 from quadftc.control.inner import InnerLoop
 from quadftc.control.outer import OuterLoop
 from quadftc.control.reference import PaperSpiral
-from tests.control.simple_plant import PAPER_FAULT, Fault, SimplePlant, fly
 
 CFG = ControllerConfig.paper()
 MG = CFG.params.hover_thrust

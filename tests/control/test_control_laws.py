@@ -27,8 +27,12 @@ def _outer_sample(q_r, u_T=P.hover_thrust, k=0) -> OuterSample:
 def test_thrust_direction_hand_values():
     assert np.allclose(thrust_direction(np.zeros(3)), [0, 0, 1], atol=1e-15)  # exact at zero angles up to rounding
     # pure pitch theta: [sin theta, 0, cos theta]; pure roll phi: [0, -sin phi, cos phi]
-    assert np.allclose(thrust_direction(np.array([0, 0.3, 0])), [math.sin(0.3), 0, math.cos(0.3)], atol=1e-15)  # closed form, rounding of sin/cos
-    assert np.allclose(thrust_direction(np.array([0.3, 0, 0])), [0, -math.sin(0.3), math.cos(0.3)], atol=1e-15)  # closed form, rounding of sin/cos
+    assert np.allclose(
+        thrust_direction(np.array([0, 0.3, 0])), [math.sin(0.3), 0, math.cos(0.3)], atol=1e-15
+    )  # closed form, rounding of sin/cos
+    assert np.allclose(
+        thrust_direction(np.array([0.3, 0, 0])), [0, -math.sin(0.3), math.cos(0.3)], atol=1e-15
+    )  # closed form, rounding of sin/cos
     r = thrust_direction(np.array([0.1, -0.2, 0.7]))
     assert abs(np.linalg.norm(r) - 1) < 1e-15  # unit vector up to rounding
 
@@ -52,7 +56,9 @@ def test_virtual_control_and_lemma1_hand_values():
         psi0 = rng.uniform(-1, 1)
         q, uT = lemma1_attitude(up, psi0)
         assert q[2] == psi0
-        assert np.allclose(thrust_direction(q) * uT, up, atol=1e-12)  # reconstruction of an O(25) N vector: rounding of asin/atan2 and products
+        assert np.allclose(
+            thrust_direction(q) * uT, up, atol=1e-12
+        )  # reconstruction of an O(25) N vector: rounding of asin/atan2 and products
 
 
 def test_mixer_inverts_allocation():
@@ -63,7 +69,9 @@ def test_mixer_inverts_allocation():
     assert np.allclose(rotors, P.hover_thrust / 4, atol=1e-14)  # hover: equal rotors
     u_tau = np.array([0.1, -0.2, 0.05])
     T, tau = mix.wrench(mix.rotors(26.0, u_tau))
-    assert T == pytest.approx(26.0, abs=1e-13) and np.allclose(tau, u_tau, atol=1e-14)  # forward/back through M and M^-1: rounding of O(26) N
+    assert pytest.approx(26.0, abs=1e-13) == T and np.allclose(
+        tau, u_tau, atol=1e-14
+    )  # forward/back through M and M^-1: rounding of O(26) N
     # the paper's fault, +1 N on rotors 1 and 4, maps to sigma_T0 = 2, sigma_tau0 = [l, l, 0]
     T0, tau0 = mix.wrench(np.array([1.0, 0.0, 0.0, 1.0]))
     assert T0 == 2.0 and np.allclose(tau0, [P.l, P.l, 0.0], atol=1e-15)  # exact integer sums except l
@@ -86,16 +94,22 @@ def test_outer_law_signs_decrease_Vp_on_a_frozen_instance():
         rp, rp0 = outer_rates(s_p, u_T, q_r, s_hat_p, kp, kp0)
 
         def V(h, sign=1.0):
-            return lyapunov_p(s_p + h * s_dot, s_hat_p + sign * h * rp, s_hat_p0 + sign * h * rp0, sig_p, sig_p0, kp, kp0)
+            return lyapunov_p(
+                s_p + h * s_dot, s_hat_p + sign * h * rp, s_hat_p0 + sign * h * rp0, sig_p, sig_p0, kp, kp0
+            )
 
         h = 1e-6
         Vdot = (V(h) - V(-h)) / (2 * h)  # central difference: O(h^2) error, far below the 1e-6 tolerance
         assert Vdot == pytest.approx(-cp * float(s_p @ s_p), abs=1e-6)  # central difference, h=1e-6: error ~1e-10
         assert Vdot < 0
         # with the signs of (17) flipped, the cross terms C are doubled instead of cancelled
-        cross = float(s_p @ (thrust_direction(q_r) * u_T)) * (1 / sig_p - 1 / s_hat_p) + float(s_p @ (sig_p0 - s_hat_p0))
+        cross = float(s_p @ (thrust_direction(q_r) * u_T)) * (1 / sig_p - 1 / s_hat_p) + float(
+            s_p @ (sig_p0 - s_hat_p0)
+        )
         Vdot_flipped = (V(h, -1.0) - V(-h, -1.0)) / (2 * h)
-        assert Vdot_flipped == pytest.approx(-cp * float(s_p @ s_p) + 2 * cross, abs=1e-6)  # central difference, h=1e-6: error ~1e-10
+        assert Vdot_flipped == pytest.approx(
+            -cp * float(s_p @ s_p) + 2 * cross, abs=1e-6
+        )  # central difference, h=1e-6: error ~1e-10
         assert abs(cross) > 1e-3  # so that the check above discriminates
 
 
@@ -139,7 +153,9 @@ def test_inner_law_eps_reading_switch():
     s, u, sig = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.5, -0.5]), np.array([0.04, 0.04, 0.06])
     lit_q, lit_q0 = inner_rates(s, u, sig, 0.2, 0.001, 5.0, literal=True)
     one_q, one_q0 = inner_rates(s, u, sig, 0.2, 0.001, 5.0, literal=False)
-    assert np.allclose(lit_q, 0.2 * one_q) and np.allclose(lit_q0, 0.2 * one_q0)  # the two readings differ by exactly one factor eps
+    assert np.allclose(lit_q, 0.2 * one_q) and np.allclose(
+        lit_q0, 0.2 * one_q0
+    )  # the two readings differ by exactly one factor eps
     assert np.allclose(lit_q0, 0.04 * 5.0 * s)  # eps^2 kappa_q0 = 0.2^2 * 5
 
 
@@ -147,8 +163,12 @@ def test_torque_saturation_is_radial():
     inner = InnerLoop(CFG)
     out = inner.step(0, np.array([0.3, -0.3, 0.1]), np.array([2.0, 1.0, 0.0]), _outer_sample(np.zeros(3)))
     assert out.saturated
-    assert np.linalg.norm(out.u_tau) == pytest.approx(CFG.bounds.tau_max, rel=1e-15)  # scaling to the bound: rounding only
-    assert np.allclose(out.u_tau / np.linalg.norm(out.u_tau), out.u_tau_raw / np.linalg.norm(out.u_tau_raw))  # radial: the direction is kept up to rounding
+    assert np.linalg.norm(out.u_tau) == pytest.approx(
+        CFG.bounds.tau_max, rel=1e-15
+    )  # scaling to the bound: rounding only
+    assert np.allclose(
+        out.u_tau / np.linalg.norm(out.u_tau), out.u_tau_raw / np.linalg.norm(out.u_tau_raw)
+    )  # radial: the direction is kept up to rounding
     # the adaptive law uses the applied (saturated) torque
     rate_q = (inner.state.sigma_q - out.sigma_q) / CFG.dt
     expected = -(CFG.gains.eps**2) * CFG.gains.kappa_q * out.s_q * out.u_tau / out.sigma_q
@@ -172,7 +192,9 @@ def test_inner_loop_holds_derivatives_between_outer_samples():
     inner.step(0, q, w, _outer_sample([0.0, 0.0, 0.0], k=0))
     o1 = inner.step(5, q, w, _outer_sample([0.01, 0.0, 0.0], k=5))
     o2 = inner.step(6, q, w, _outer_sample([0.01, 0.0, 0.0], k=5))
-    assert np.allclose(o1.q_r_dot, [0.1, 0, 0]) and np.array_equal(o1.q_r_dot, o2.q_r_dot)  # (0.01 - 0)/0.1 up to rounding
+    assert np.allclose(o1.q_r_dot, [0.1, 0, 0]) and np.array_equal(
+        o1.q_r_dot, o2.q_r_dot
+    )  # (0.01 - 0)/0.1 up to rounding
     with pytest.raises(ValueError):
         inner.step(6, q, w, _outer_sample([0, 0, 0], k=5))  # k must increase
     with pytest.raises(ValueError):

@@ -70,7 +70,9 @@ def test_optimum_is_feasible_and_never_worse_than_lemma1(fast):
         assert np.all(np.abs(sol.u_T - CFG.params.hover_thrust) <= CFG.bounds.uT_halfwidth + 1e-12)
         lemma_cost = fast.cost(prep.z_lemma, prob)
         assert st.cost <= lemma_cost + 1e-12  # the Lemma-1 point is feasible, so the optimum is no worse
-        assert st.cost == pytest.approx(fast.cost(z, prob), rel=1e-12)  # the solver's cost and a re-evaluation: same function, rounding only
+        assert st.cost == pytest.approx(
+            fast.cost(z, prob), rel=1e-12
+        )  # the solver's cost and a re-evaluation: same function, rounding only
         assert 1 <= st.iterations <= CFG.mpc.max_iter
 
 
@@ -97,7 +99,9 @@ def test_large_errors_relax_the_contraction_and_stay_feasible(fast):
     prob = MPCProblem(np.array([2.0, -1.0, 3.0]), np.array([1.0, 0.5, -2.0]), M, np.zeros(3), np.zeros((4, 3)))
     prep = fast.prepare(prob)
     assert prep.relaxed  # the Lemma-1 thrust needs far more than T_bar
-    assert abs(prep.u_proj - CFG.params.hover_thrust) == pytest.approx(CFG.bounds.uT_halfwidth)  # clipped exactly to the bound
+    assert abs(prep.u_proj - CFG.params.hover_thrust) == pytest.approx(
+        CFG.bounds.uT_halfwidth
+    )  # clipped exactly to the bound
     assert fast.violation(prep.z_lemma, prep.pvec) <= 1e-12  # the projected point is feasible by construction
     sol, _ = fast.solve(prob)
     assert sol.stats.relaxed

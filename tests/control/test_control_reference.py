@@ -11,7 +11,9 @@ def test_spiral_matches_the_paper_initial_state():
     assert np.allclose(p, [11.0, 0.0, 20.0], atol=1e-15)  # closed form at t = 0
     assert np.allclose(v, [0.0, 2.0, 0.0], atol=1e-15)  # closed form at t = 0
     p, v, a = PaperSpiral().eval(30.0)
-    assert np.allclose(p, 0.0, atol=1e-12) and np.allclose(v, 0.0, atol=1e-12) and np.allclose(a, 0.0, atol=1e-12)  # s = 1 at t = T up to rounding
+    assert (
+        np.allclose(p, 0.0, atol=1e-12) and np.allclose(v, 0.0, atol=1e-12) and np.allclose(a, 0.0, atol=1e-12)
+    )  # s = 1 at t = T up to rounding
     p_late, _, _ = PaperSpiral().eval(40.0)
     assert np.allclose(p_late, 0.0, atol=1e-12)  # held at the base point
 
@@ -42,9 +44,13 @@ def test_eval_is_eval_many_on_one_sample(ref):
 def test_waypoints_are_piecewise_linear():
     ref = Waypoints(points=((0, 0, 0), (2, 0, 0), (2, 4, 1)), times=(1.0, 3.0, 5.0))
     p, v, a = ref.eval_many(np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]))
-    assert np.allclose(p, [[0, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0], [2, 2, 0.5], [2, 4, 1], [2, 4, 1]])  # exact linear interpolation up to rounding
+    assert np.allclose(
+        p, [[0, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0], [2, 2, 0.5], [2, 4, 1], [2, 4, 1]]
+    )  # exact linear interpolation up to rounding
     # piecewise-constant velocity, right-continuous at the knots; zero outside
-    assert np.allclose(v, [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 2, 0.5], [0, 2, 0.5], [0, 0, 0], [0, 0, 0]])  # exact slopes up to rounding
+    assert np.allclose(
+        v, [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 2, 0.5], [0, 2, 0.5], [0, 0, 0], [0, 0, 0]]
+    )  # exact slopes up to rounding
     assert np.all(a == 0)
     with pytest.raises(ValueError):
         Waypoints(points=((0, 0, 0), (1, 0, 0)), times=(1.0, 1.0))

@@ -37,8 +37,14 @@ def main(n_threads: int, duration_s: float) -> int:
         t.start()
     for t in threads:
         t.join()
-    differ = sorted({c for out in flown.values() for j, c in enumerate(COLUMNS)
-                     if out.shape != ref.shape or not np.array_equal(out[:, j], ref[:, j], equal_nan=True)})
+    differ = sorted(
+        {
+            c
+            for out in flown.values()
+            for j, c in enumerate(COLUMNS)
+            if out.shape != ref.shape or not np.array_equal(out[:, j], ref[:, j], equal_nan=True)
+        }
+    )
     print(json.dumps({"runs": len(flown), "steps": int(ref.shape[0]), "differ": differ}))
     return 0
 

@@ -4,7 +4,6 @@ never reading the developer's settings file or QUADFTC_* environment."""
 from __future__ import annotations
 
 import pytest
-
 from tests.service.helpers import running_server
 
 

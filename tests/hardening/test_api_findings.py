@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import httpx
 import pytest
-
 from tests.service.helpers import ended, short_spec, wait_for
 
 
@@ -27,10 +26,12 @@ def test_a_step_index_past_sqlite_integers_is_a_422_not_a_500(client, finished, 
 
 
 def test_a_405_names_every_method_of_the_path(client, finished):
-    for method, path, allow in (("PATCH", f"/api/runs/{finished}", "DELETE, GET, HEAD"),
-                                ("OPTIONS", "/api/runs", "GET, HEAD, POST"),
-                                ("OPTIONS", f"/api/runs/{finished}/stop", "POST"),
-                                ("PUT", "/api/plants/builtin", "DELETE, GET, HEAD")):
+    for method, path, allow in (
+        ("PATCH", f"/api/runs/{finished}", "DELETE, GET, HEAD"),
+        ("OPTIONS", "/api/runs", "GET, HEAD, POST"),
+        ("OPTIONS", f"/api/runs/{finished}/stop", "POST"),
+        ("PUT", "/api/plants/builtin", "DELETE, GET, HEAD"),
+    ):
         r = client.request(method, path)
         assert r.status_code == 405 and r.headers["allow"] == allow, (method, path, r.headers.get("allow"))
 

@@ -14,9 +14,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import TypeAdapter, ValidationError
+from tests.service.helpers import TOKEN, running_server, short_spec, wait_for
 
 from quadftc.sim.scenario import FaultSpec
-from tests.service.helpers import TOKEN, running_server, short_spec, wait_for
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
@@ -39,20 +39,37 @@ def guarded(tmp_path_factory):
 
 # -- the fault schema --------------------------------------------------------------------------------
 
-scalars = (st.none() | st.booleans() | st.integers() | st.integers(-(10**30), 10**30)
-           | st.floats() | st.text(max_size=12))
-json_values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=4)
-                           | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
+scalars = (
+    st.none() | st.booleans() | st.integers() | st.integers(-(10**30), 10**30) | st.floats() | st.text(max_size=12)
+)
+json_values = st.recursive(
+    scalars,
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12,
+)
 KINDS = ["rotor_loe", "rotor_bias", "wrench", "gust", "mass_rate", "clear", "nope", ""]
-FIELDS = ["at_s", "rotor", "effectiveness", "bias_n", "sigma_T", "sigma_tau", "sigma_T0", "sigma_tau0", "peak_n",
-          "duration_s", "profile", "rate_kg_s", "extra"]
-fault_like = st.fixed_dictionaries({"kind": st.sampled_from(KINDS)},
-                                   optional={name: json_values for name in FIELDS})
+FIELDS = [
+    "at_s",
+    "rotor",
+    "effectiveness",
+    "bias_n",
+    "sigma_T",
+    "sigma_tau",
+    "sigma_T0",
+    "sigma_tau0",
+    "peak_n",
+    "duration_s",
+    "profile",
+    "rate_kg_s",
+    "extra",
+]
+fault_like = st.fixed_dictionaries({"kind": st.sampled_from(KINDS)}, optional={name: json_values for name in FIELDS})
 any_body = fault_like | json_values
 
 ADAPTER = TypeAdapter(FaultSpec)
-FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                         HealthCheck.function_scoped_fixture])
+FUZZ = settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 
 
 @FUZZ
@@ -85,8 +102,12 @@ def test_post_faults_never_answers_a_server_error(guarded, body):
     # The JSON as a client could send it: Python's json writes NaN/Infinity tokens, which the
     # service must refuse like any other bad body (no allow_nan=False here, on purpose).
     content = json.dumps(body)
-    r = httpx.post(f"{url}/api/runs/{flying}/faults", content=content, timeout=30,
-                   headers={**AUTH, "Content-Type": "application/json"})
+    r = httpx.post(
+        f"{url}/api/runs/{flying}/faults",
+        content=content,
+        timeout=30,
+        headers={**AUTH, "Content-Type": "application/json"},
+    )
     assert r.status_code < 500, r.text
     assert r.status_code in (201, 409, 422), r.text
     try:
@@ -101,6 +122,7 @@ def test_post_faults_never_answers_a_server_error(guarded, body):
 
 # -- last: it may stop or delete the runs it finds ------------------------------------------------
 
+
 def test_schemathesis_finds_no_server_error_and_no_schema_violation(guarded, tmp_path):
     url, _ = guarded
     # Two checks are left out. positive_data_acceptance: some constraints cannot be said in OpenAPI
@@ -108,11 +130,29 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(guarded, tmp
     # page of at most 10 000 rows while CSV has no such bound), so schema-valid bodies may get a
     # 422. negative_data_rejection: pydantic's lax mode takes 0 for false and "1.5" for 1.5.
     # The coverage phase (~7 000 cases, ~90 s here) is run by hand, not in the suite.
-    cmd = [sys.executable, "-m", "schemathesis.cli", "run", f"{url}/openapi.json", "--header",
-           f"Authorization: Bearer {TOKEN}", "--checks", "all",
-           "--exclude-checks", "positive_data_acceptance,negative_data_rejection",
-           "--max-examples", "15", "--seed", "8", "--phases", "examples,fuzzing",
-           "--request-timeout", "30", "--max-time", "45"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "schemathesis.cli",
+        "run",
+        f"{url}/openapi.json",
+        "--header",
+        f"Authorization: Bearer {TOKEN}",
+        "--checks",
+        "all",
+        "--exclude-checks",
+        "positive_data_acceptance,negative_data_rejection",
+        "--max-examples",
+        "15",
+        "--seed",
+        "8",
+        "--phases",
+        "examples,fuzzing",
+        "--request-timeout",
+        "30",
+        "--max-time",
+        "45",
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     tail = "\n".join(done.stdout.splitlines()[-80:])
     print(tail)

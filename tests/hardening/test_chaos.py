@@ -9,13 +9,13 @@ import sys
 
 import numpy as np
 import pytest
+from tests.service.helpers import REPO
 
 from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
 from quadftc.bus.messages import Phase, RunRequest, SafetyPolicy
 from quadftc.bus.plant_node import ChaosConfig, PlantNode
 from quadftc.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
 from quadftc.plant.interface import InitialState
-from tests.service.helpers import REPO
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
 
@@ -65,8 +65,7 @@ def test_lockstep_delays_slow_the_flight_but_do_not_change_it(pair):
     request = RunRequest(run_id="chaos-ls", dt=0.02, n_steps=200, initial=INITIAL)
     outcome, _, plant_run = fly(pair, request, ChaosConfig(delay_ms=3.0, seed=1))
     ctl = ToyController(dt=request.dt)
-    ref = fly_inprocess(ToyQuadrotor(dt=request.dt, initial=INITIAL), ctl.outer, ctl.inner, N_DEFAULT,
-                        request.n_steps)
+    ref = fly_inprocess(ToyQuadrotor(dt=request.dt, initial=INITIAL), ctl.outer, ctl.inner, N_DEFAULT, request.n_steps)
     assert outcome.phase is Phase.done and plant_run.stats.chaos_delayed == 200
     assert states_bytes(outcome.states) == states_bytes(ref.states)  # bit for bit
     assert plant_run.stats.delay.all and min(plant_run.stats.delay.all) >= 3000  # each command >= 3 ms late [us]
@@ -75,8 +74,9 @@ def test_lockstep_delays_slow_the_flight_but_do_not_change_it(pair):
 def test_lockstep_drop_trips_the_watchdog_into_the_safety_policy(pair):
     # Lock-step has no retransmission: a dropped command stalls the step until the plant's watchdog
     # flies the safety command (here: stop, so the run ends failed and the controller hears why).
-    request = RunRequest(run_id="chaos-dog", dt=0.02, n_steps=200, initial=INITIAL, watchdog_s=0.2,
-                         safety=SafetyPolicy.stop)
+    request = RunRequest(
+        run_id="chaos-dog", dt=0.02, n_steps=200, initial=INITIAL, watchdog_s=0.2, safety=SafetyPolicy.stop
+    )
     outcome, final, plant_run = fly(pair, request, ChaosConfig(drop=0.05, seed=3))
     assert plant_run.stats.chaos_dropped >= 1
     assert outcome.phase is Phase.failed and outcome.reason.startswith("plant_failed")
@@ -89,6 +89,11 @@ def test_chaos_options_are_checked():
     for bad in ({"drop": 1.5}, {"drop": -0.1}, {"delay_ms": -1.0}, {"delay_ms": float("nan")}):
         with pytest.raises(ValueError):
             ChaosConfig(**bad)
-    done = subprocess.run([sys.executable, "-m", "quadftc.cli", "plant", "--chaos-drop", "2"], cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "quadftc.cli", "plant", "--chaos-drop", "2"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2 and "chaos drop" in done.stderr

@@ -50,6 +50,7 @@ def decodes_or_codec_error(decode, buf):
 
 # -- any bytes -----------------------------------------------------------------------------------
 
+
 @FUZZ
 @given(buf=st.binary(max_size=400))
 @example(buf=b"[" * 50_000 + b"]" * 50_000)  # nesting deeper than the JSON parser's recursion limit
@@ -61,8 +62,13 @@ def test_any_bytes_decode_or_are_a_codec_error(buf):
 
 
 @FUZZ
-@given(schema=st.sampled_from(list(BINARY)), flags=st.integers(0, 2**16 - 1), k=st.integers(0, 2**64 - 1),
-       t=st.floats(allow_nan=True, allow_infinity=True), data=st.data())
+@given(
+    schema=st.sampled_from(list(BINARY)),
+    flags=st.integers(0, 2**16 - 1),
+    k=st.integers(0, 2**64 - 1),
+    t=st.floats(allow_nan=True, allow_infinity=True),
+    data=st.data(),
+)
 def test_binary_records_with_a_valid_header_and_any_body(schema, flags, k, t, data):
     body = data.draw(st.binary(min_size=codec.SIZE[schema] - 24, max_size=codec.SIZE[schema] - 24))
     buf = codec.HEADER.pack(codec.MAGIC, schema, codec.VERSION, flags, k, t) + body
@@ -73,26 +79,50 @@ def test_binary_records_with_a_valid_header_and_any_body(schema, flags, k, t, da
 
 # -- JSON: valid envelopes, arbitrary fields --------------------------------------------------------
 
-json_scalars = (st.none() | st.booleans() | st.integers() | st.integers(-(10**400), 10**400)
-                | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=20))
-json_values = st.recursive(json_scalars, lambda inner: st.lists(inner, max_size=5)
-                           | st.dictionaries(st.text(max_size=10), inner, max_size=5), max_leaves=20)
+json_scalars = (
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.integers(-(10**400), 10**400)
+    | st.floats(allow_nan=False, allow_infinity=False)
+    | st.text(max_size=20)
+)
+json_values = st.recursive(
+    json_scalars,
+    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=10), inner, max_size=5),
+    max_leaves=20,
+)
 
 VALID = {
     "quadftc.fault": json.loads(codec.encode_fault(FaultCommand(at_k=3, faults=Faults(bias=np.array([1.0, 0, 0, 1]))))),
-    "quadftc.event": json.loads(codec.encode_event(Event(k=3, t=0.06, source="plant", kind="watchdog",
-                                                         detail={"a": 1}))),
-    "quadftc.status": json.loads(codec.encode_status(Status(k=50, t=1.0, source="plant", phase="running",
-                                                            stats={"steps": 50}, rejects={}))),
-    "quadftc.run-request": json.loads(codec.encode_run_request(RunRequest(
-        run_id="r1", dt=0.02, n_steps=10, initial=InitialState(p=np.array([1.0, 2.0, 3.0])), speed=1.0,
-        realtime=True, faults=(FaultCommand(at_k=5, faults=Faults()),)))),
-    "quadftc.run-reply": json.loads(codec.encode_run_reply(RunReply(run_id="r1", accepted=False, plant="quad",
-                                                                    reason="busy"))),
+    "quadftc.event": json.loads(
+        codec.encode_event(Event(k=3, t=0.06, source="plant", kind="watchdog", detail={"a": 1}))
+    ),
+    "quadftc.status": json.loads(
+        codec.encode_status(Status(k=50, t=1.0, source="plant", phase="running", stats={"steps": 50}, rejects={}))
+    ),
+    "quadftc.run-request": json.loads(
+        codec.encode_run_request(
+            RunRequest(
+                run_id="r1",
+                dt=0.02,
+                n_steps=10,
+                initial=InitialState(p=np.array([1.0, 2.0, 3.0])),
+                speed=1.0,
+                realtime=True,
+                faults=(FaultCommand(at_k=5, faults=Faults()),),
+            )
+        )
+    ),
+    "quadftc.run-reply": json.loads(
+        codec.encode_run_reply(RunReply(run_id="r1", accepted=False, plant="quad", reason="busy"))
+    ),
 }
 FIELDS = {schema: sorted(set(obj) - {"schema", "version"}) for schema, obj in VALID.items()}
-NESTED = {"quadftc.fault": ("faults", sorted(VALID["quadftc.fault"]["faults"])),
-          "quadftc.run-request": ("initial", ["p", "v", "q", "omega"])}
+NESTED = {
+    "quadftc.fault": ("faults", sorted(VALID["quadftc.fault"]["faults"])),
+    "quadftc.run-request": ("initial", ["p", "v", "q", "omega"]),
+}
 
 
 @FUZZ
@@ -121,9 +151,19 @@ def test_json_envelopes_with_extra_fields(schema, extra):
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 vec = lambda n: st.lists(finite, min_size=n, max_size=n)  # noqa: E731
-faults = st.builds(lambda e, b, sT, stau, sT0, stau0, w, mr: Faults(np.array(e), np.array(b), sT, np.array(stau), sT0,
-                                                                    np.array(stau0), np.array(w), mr),
-                   vec(4), vec(4), finite, vec(3), finite, vec(3), vec(3), finite)
+faults = st.builds(
+    lambda e, b, sT, stau, sT0, stau0, w, mr: Faults(
+        np.array(e), np.array(b), sT, np.array(stau), sT0, np.array(stau0), np.array(w), mr
+    ),
+    vec(4),
+    vec(4),
+    finite,
+    vec(3),
+    finite,
+    vec(3),
+    vec(3),
+    finite,
+)
 
 
 def same_faults(a: Faults, b: Faults) -> bool:
@@ -138,9 +178,15 @@ def test_fault_commands_round_trip(at_k, f):
 
 
 @FUZZ
-@given(k=st.integers(0, 2**63), t=finite, source=st.text(min_size=1, max_size=10), kind=st.text(min_size=1, max_size=10),
-       detail=st.dictionaries(st.text(max_size=5), json_scalars.filter(lambda v: not isinstance(v, int)
-                                                                       or abs(v) < 10**300), max_size=4))
+@given(
+    k=st.integers(0, 2**63),
+    t=finite,
+    source=st.text(min_size=1, max_size=10),
+    kind=st.text(min_size=1, max_size=10),
+    detail=st.dictionaries(
+        st.text(max_size=5), json_scalars.filter(lambda v: not isinstance(v, int) or abs(v) < 10**300), max_size=4
+    ),
+)
 def test_events_round_trip(k, t, source, kind, detail):
     back = codec.decode_event(codec.encode_event(Event(k=k, t=t, source=source, kind=kind, detail=detail)))
     assert (back.k, back.t, back.source, back.kind, dict(back.detail)) == (k, t, source, kind, detail)
@@ -151,14 +197,30 @@ positive = st.floats(min_value=1e-6, max_value=1e6, allow_nan=False)
 
 
 @FUZZ
-@given(run_id=run_ids, dt=positive, n=st.integers(1, 10**9), p=vec(3), speed=st.none() | positive,
-       realtime=st.booleans(), watchdog=positive, every=st.integers(1, 10**6), at_ks=st.lists(st.integers(0, 10**9),
-                                                                                          max_size=3))
+@given(
+    run_id=run_ids,
+    dt=positive,
+    n=st.integers(1, 10**9),
+    p=vec(3),
+    speed=st.none() | positive,
+    realtime=st.booleans(),
+    watchdog=positive,
+    every=st.integers(1, 10**6),
+    at_ks=st.lists(st.integers(0, 10**9), max_size=3),
+)
 def test_run_requests_round_trip(run_id, dt, n, p, speed, realtime, watchdog, every, at_ks):
     realtime = realtime and speed is not None
-    req = RunRequest(run_id=run_id, dt=dt, n_steps=n, initial=InitialState(p=np.array(p)), speed=speed,
-                     realtime=realtime, watchdog_s=watchdog, status_every=every,
-                     faults=tuple(FaultCommand(at_k=k, faults=Faults()) for k in at_ks))
+    req = RunRequest(
+        run_id=run_id,
+        dt=dt,
+        n_steps=n,
+        initial=InitialState(p=np.array(p)),
+        speed=speed,
+        realtime=realtime,
+        watchdog_s=watchdog,
+        status_every=every,
+        faults=tuple(FaultCommand(at_k=k, faults=Faults()) for k in at_ks),
+    )
     back = codec.decode_run_request(codec.encode_run_request(req))
     assert codec.encode_run_request(back) == codec.encode_run_request(req)
 

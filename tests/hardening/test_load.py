@@ -15,7 +15,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
-
 from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -44,8 +43,10 @@ def hammer(url: str, run_ids: list[str], until: float, seed: int, counts: dict, 
                 what, r = "run", c.get(f"/api/runs/{run_id}")
                 ok = r.status_code == 200
             elif roll < 0.7:
-                what, r = "telemetry", c.get(f"/api/runs/{run_id}/telemetry",
-                                              params={"start": rng.randrange(0, 400), "limit": 100})
+                what, r = (
+                    "telemetry",
+                    c.get(f"/api/runs/{run_id}/telemetry", params={"start": rng.randrange(0, 400), "limit": 100}),
+                )
                 ok = r.status_code == 200 and r.json()["count"] <= 100
             elif roll < 0.8:
                 what, r = "events", c.get(f"/api/runs/{run_id}/events")
@@ -54,8 +55,13 @@ def hammer(url: str, run_ids: list[str], until: float, seed: int, counts: dict, 
                 what, r = "list", c.get("/api/runs")
                 ok = r.status_code == 200
             else:  # a small loss of effectiveness "now": the controller copes; 409 once a run ended
-                what, r = "fault", c.post(f"/api/runs/{run_id}/faults", json={
-                    "kind": "rotor_loe", "rotor": rng.randint(1, 4), "effectiveness": rng.uniform(0.97, 1.0)})
+                what, r = (
+                    "fault",
+                    c.post(
+                        f"/api/runs/{run_id}/faults",
+                        json={"kind": "rotor_loe", "rotor": rng.randint(1, 4), "effectiveness": rng.uniform(0.97, 1.0)},
+                    ),
+                )
                 ok = r.status_code in (201, 409)
             with lock:
                 counts[what] = counts.get(what, 0) + 1
@@ -68,8 +74,10 @@ def machine_stalls(seconds: float) -> subprocess.Popen:
     """The machine's own stalls while the runs fly, seen from a process of its own (a bare 1 ms
     sleep loop, quadftc.bench.cosim.sleep_loop_stalls): this VM stalls 70-250 ms a few times every
     20 s in any process, and no service can keep a deadline through that."""
-    code = ("import json; from quadftc.bench.cosim import sleep_loop_stalls; "
-            f"print(json.dumps(sleep_loop_stalls({seconds})))")
+    code = (
+        "import json; from quadftc.bench.cosim import sleep_loop_stalls; "
+        f"print(json.dumps(sleep_loop_stalls({seconds})))"
+    )
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
 
 
@@ -81,8 +89,10 @@ def excused_steps(gaps_ms: list[float], dt_ms: float = 20.0) -> int:
 
 def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_path):
     with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH, timeout=60) as c:
-        run_ids = [c.post("/api/runs", json={"spec": short_spec(FLIGHT_S), "mode": "realtime"}).json()["id"]
-                   for _ in range(RUNS)]
+        run_ids = [
+            c.post("/api/runs", json={"spec": short_spec(FLIGHT_S), "mode": "realtime"}).json()["id"]
+            for _ in range(RUNS)
+        ]
         monitor = machine_stalls(FLIGHT_S + 2.0)  # covers the flights from (about) their start
         for run_id in run_ids:
             wait_for(c, run_id, lambda r: r["k"] > 0, timeout=60)  # flying (plant processes started)
@@ -100,9 +110,11 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
 
     problems = [p for r in results for p in r]
     n = sum(counts.values())
-    print(f"{n} requests in {hammered_s:.1f} s {counts}; missed deadlines "
-          f"{[r['pacing']['missed'] for r in runs]}, late p99 ms "
-          f"{[round(r['pacing']['late_ms_p99'], 2) for r in runs]}; machine stalls {stalls['gaps_ms']}")
+    print(
+        f"{n} requests in {hammered_s:.1f} s {counts}; missed deadlines "
+        f"{[r['pacing']['missed'] for r in runs]}, late p99 ms "
+        f"{[round(r['pacing']['late_ms_p99'], 2) for r in runs]}; machine stalls {stalls['gaps_ms']}"
+    )
     assert not problems, problems[:10]  # every request answered as documented, none lost
     assert n >= 200, counts  # it did load the service (a few hundred requests in ~8 s at least)
     assert hammered_s < FLIGHT_S + 30, hammered_s  # bounded: it stopped by itself

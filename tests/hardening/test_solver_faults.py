@@ -10,15 +10,20 @@ import sys
 from dataclasses import replace
 
 import httpx
+from tests.service.helpers import REPO, ended, running_server, short_spec, wait_for
 
 from quadftc.sim.binding import build_controller
-from tests.service.helpers import REPO, ended, running_server, short_spec, wait_for
 
 
 def test_ipopt_runs_in_parallel_threads_neither_crash_nor_change_the_flight():
     # In a child: before the fix this process died (SIGSEGV or abort in IPOPT's MUMPS) in 3 of 3 tries.
-    done = subprocess.run([sys.executable, "-m", "tests.hardening._ipopt_threads", "3", "20"], cwd=REPO,
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "tests.hardening._ipopt_threads", "3", "20"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, f"exit {done.returncode}: {done.stderr[-2000:]}"
     out = json.loads(done.stdout.strip().splitlines()[-1])
     assert out["runs"] == 3 and out["steps"] == 1000

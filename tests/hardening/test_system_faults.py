@@ -17,11 +17,11 @@ from pathlib import Path
 
 import httpx
 import pytest
+from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 
 from quadftc.plant.build import default_fmu
 from quadftc.plant.interface import PlantError
 from quadftc.plant.runner import FmuPlant
-from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
@@ -66,7 +66,7 @@ def test_killing_the_plant_process_fails_the_run_and_keeps_every_row_served(tmp_
         assert wait_for(c, again, ended)["status"] == "finished"
     assert run["status"] == "failed" and "plant_lost" in run["error"], run["error"]
     assert detected_s < 5.0  # liveliness drops with the TCP link: ~immediate; 5 s for a loaded box
-    assert after[:len(served)] == served and len(after) == run["k"] >= len(served)  # nothing served is lost
+    assert after[: len(served)] == served and len(after) == run["k"] >= len(served)  # nothing served is lost
     assert events[-1]["kind"] == "run_failed" and "plant_lost" in events[-1]["params"]["reason"]
 
 
@@ -75,22 +75,29 @@ def failing_fmu(cache: Path, fail_time: float) -> bytes:
     compiled default, not only the XML start value): its doStep errors from that time on."""
     from dataclasses import replace
 
+    from tests.conftest import RIGIDBODY_SPEC, _rigidbody_rows
+
     from quadftc.plant.build import build_model
     from quadftc.plant.fmu_vars import make_table
-    from tests.conftest import RIGIDBODY_SPEC, _rigidbody_rows
 
     rows = [(r[0], r[1], r[2], fail_time, *r[4:]) if r[0] == "fail_time" else r for r in _rigidbody_rows()]
     return build_model(replace(RIGIDBODY_SPEC, variables=make_table(rows)), cache=cache).read_bytes()
 
 
-def test_an_fmu_whose_do_step_errors_fails_the_run_with_its_message_and_keeps_the_rows(tmp_path, fmu_cache,
-                                                                                       rigidbody_mapping):
+def test_an_fmu_whose_do_step_errors_fails_the_run_with_its_message_and_keeps_the_rows(
+    tmp_path, fmu_cache, rigidbody_mapping
+):
     mapping = tomllib.loads(rigidbody_mapping.read_text())
     mapping.pop("description", None)
-    with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH,
-                                                                          timeout=120) as c:
-        up = c.post("/api/plants", json={"name": "fails at 0.5 s", "mapping": mapping,
-                                         "fmu_base64": base64.b64encode(failing_fmu(fmu_cache, 0.5)).decode()})
+    with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH, timeout=120) as c:
+        up = c.post(
+            "/api/plants",
+            json={
+                "name": "fails at 0.5 s",
+                "mapping": mapping,
+                "fmu_base64": base64.b64encode(failing_fmu(fmu_cache, 0.5)).decode(),
+            },
+        )
         assert up.status_code == 201, up.text
         run_id = c.post("/api/runs", json={"spec": short_spec(2.0), "plant": up.json()["id"]}).json()["id"]
         run = wait_for(c, run_id, ended)
@@ -103,6 +110,7 @@ def test_an_fmu_whose_do_step_errors_fails_the_run_with_its_message_and_keeps_th
 
 
 # -- malformed FMUs --------------------------------------------------------------------------------
+
 
 def rebuilt(members_change) -> bytes:
     with zipfile.ZipFile(default_fmu()) as z:

@@ -75,10 +75,14 @@ def test_cache_is_reused_and_never_in_the_source_tree(fmu_cache, quadrotor_fmu, 
 
 def test_concurrent_builds_into_one_cache(tmp_path):
     """Two processes building the same FMU at once both succeed and leave one complete file."""
-    code = ("import sys; from quadftc.plant.build import build_model, quadrotor_spec; "
-            "print(build_model(quadrotor_spec(), cache=sys.argv[1], force=True))")
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
-             for _ in range(2)]
+    code = (
+        "import sys; from quadftc.plant.build import build_model, quadrotor_spec; "
+        "print(build_model(quadrotor_spec(), cache=sys.argv[1], force=True))"
+    )
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
     outs = [p.communicate(timeout=120)[0].strip() for p in procs]
     assert all(p.returncode == 0 for p in procs)
     assert outs[0] == outs[1]
@@ -87,8 +91,12 @@ def test_concurrent_builds_into_one_cache(tmp_path):
 
 
 def test_cli_build_prints_the_path_last(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "quadftc.cli", "fmu", "build", "--out", str(tmp_path / "q.fmu")],
-                         capture_output=True, text=True, timeout=120,
-                         env={**__import__("os").environ, "QUADFTC_CACHE": str(tmp_path / "cache")})
+    res = subprocess.run(
+        [sys.executable, "-m", "quadftc.cli", "fmu", "build", "--out", str(tmp_path / "q.fmu")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**__import__("os").environ, "QUADFTC_CACHE": str(tmp_path / "cache")},
+    )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().splitlines()[-1] == str((tmp_path / "q.fmu").resolve())

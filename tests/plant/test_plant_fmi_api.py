@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 MG4 = 2.618 * 9.81 / 4  # hover thrust per rotor with Table 1 [N]
 
@@ -18,8 +18,12 @@ class Raw:
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages: list[str] = []
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path), unzipdir=tmp_path / "fmu"),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="raw")
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(path), unzipdir=tmp_path / "fmu"),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName="raw",
+        )
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: self.messages.append(msg.decode()))
         cb.allocateMemory = defaultCallbacks.allocateMemory

@@ -38,8 +38,11 @@ def test_libcosim_and_fmpy_agree(quadrotor_fmu):
     lc = []
     for k, c in enumerate(cmds):
         if k == 50:
-            assert override.slave_real_values(idx, [vr["bias_1"], vr["bias_4"], vr["sigma_T"], vr["sigma_tau_x"],
-                                                    vr["sigma_tau_y"], vr["sigma_tau_z"]], [1.0, 1.0] + [0.9] * 4)
+            assert override.slave_real_values(
+                idx,
+                [vr["bias_1"], vr["bias_4"], vr["sigma_T"], vr["sigma_tau_x"], vr["sigma_tau_y"], vr["sigma_tau_z"]],
+                [1.0, 1.0] + [0.9] * 4,
+            )
         assert override.slave_real_values(idx, rotors, list(c))
         assert execution.step(1)
         lc.append(observer.last_real_values(idx, [vr[n] for n in STATE]))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from quadftc.params import QuadrotorParams
-from quadftc.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
+from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError
 from quadftc.plant.mapping import Mapping
 from quadftc.plant.runner import FmuPlant
 
@@ -92,8 +92,25 @@ def test_mapping_problems_are_named(rigidbody_fmu):
 
 
 def test_a_partly_mapped_fault_group_is_refused(quadrotor_fmu):
-    subset = ["T1", "T2", "T3", "T4", "p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "phi", "theta", "psi",
-              "omega_x", "omega_y", "omega_z", "eff_1"]
+    subset = [
+        "T1",
+        "T2",
+        "T3",
+        "T4",
+        "p_x",
+        "p_y",
+        "p_z",
+        "v_x",
+        "v_y",
+        "v_z",
+        "phi",
+        "theta",
+        "psi",
+        "omega_x",
+        "omega_y",
+        "omega_z",
+        "eff_1",
+    ]
     with pytest.raises(MappingError, match=r"rotor fault inputs partially mapped: missing eff_2, eff_3, eff_4, bias_1"):
         FmuPlant(quadrotor_fmu, mapping=Mapping.from_dict({"signals": {s: s for s in subset}}))
 
@@ -104,7 +121,7 @@ def test_a_partly_mapped_fault_group_is_refused(quadrotor_fmu):
         ('[signals]\nT1 = "a"\nbogus = "b"\n', "unknown standard signal 'bogus'"),
         ('[signals]\np_x = { variable = "a", scale = 0 }\n', "scale must be a finite non-zero"),
         ('[signals]\np_x = { var = "a" }\n', "expected a variable name"),
-        ('[signalz]\n', "expected a table 'signals'"),
+        ("[signalz]\n", "expected a table 'signals'"),
         ("[signals\n", "cannot read it"),
     ],
 )

@@ -91,12 +91,18 @@ def test_paper_fault_wrench(plant):
     # the equivalent parameters are 4x4 products and a Gauss-Jordan inverse in C: rounding only
     assert (s.sigma_T, s.sigma_T0) == (pytest.approx(0.9, abs=1e-13), pytest.approx(2.0, abs=1e-13))
     np.testing.assert_allclose(s.sigma_tau, 0.9, atol=1e-13)
-    np.testing.assert_allclose(s.sigma_tau0, [L, L, 0.0], atol=1e-15)  # M bias: products with 0 and 1, exact up to 1 ulp
+    np.testing.assert_allclose(
+        s.sigma_tau0, [L, L, 0.0], atol=1e-15
+    )  # M bias: products with 0 and 1, exact up to 1 ulp
 
 
 def test_non_uniform_effectiveness_reports_the_diagonal(plant):
-    f = Faults(effectiveness=np.array([0.7, 1.0, 0.9, 1.0]), bias=np.array([0.0, 0.5, 0.0, 0.0]),
-               sigma_T0=0.3, sigma_tau=np.array([1.0, 0.95, 1.0]))
+    f = Faults(
+        effectiveness=np.array([0.7, 1.0, 0.9, 1.0]),
+        bias=np.array([0.0, 0.5, 0.0, 0.0]),
+        sigma_T0=0.3,
+        sigma_tau=np.array([1.0, 0.95, 1.0]),
+    )
     plant.set_faults(f)
     s = plant.step(HOVER)
     A = np.diag([1, 1, 0.95, 1]) @ P.allocation @ np.diag(f.effectiveness) @ np.linalg.inv(P.allocation)
@@ -116,17 +122,30 @@ def _scenario(seed):
     "options,fmu_parameters",
     [
         (ReferenceOptions(), {}),
-        (ReferenceOptions(tau_motor=0.03, drag=0.4, full_kinematics=True),
-         {"tau_motor": 0.03, "drag": 0.4, "full_kinematics": True}),
+        (
+            ReferenceOptions(tau_motor=0.03, drag=0.4, full_kinematics=True),
+            {"tau_motor": 0.03, "drag": 0.4, "full_kinematics": True},
+        ),
     ],
     ids=["paper-model", "all-options-on"],
 )
 def test_agrees_with_an_independent_numpy_rk4(quadrotor_fmu, options, fmu_parameters):
-    initial = InitialState(p=np.array([11.0, 0.0, 20.0]), v=np.array([0.0, 2.0, 0.0]),
-                           q=np.array([0.05, -0.03, 0.2]), omega=np.array([0.1, -0.2, 0.3]))
-    faults = Faults(effectiveness=np.array([0.9, 1.0, 0.8, 1.0]), bias=np.array([1.0, 0, 0, 1.0]),
-                    sigma_T=0.95, sigma_tau=np.array([0.9, 1.0, 0.85]), sigma_T0=-0.2,
-                    sigma_tau0=np.array([0.01, -0.02, 0.0]), wind=np.array([0.5, -0.3, 0.1]), mass_rate=-0.01)
+    initial = InitialState(
+        p=np.array([11.0, 0.0, 20.0]),
+        v=np.array([0.0, 2.0, 0.0]),
+        q=np.array([0.05, -0.03, 0.2]),
+        omega=np.array([0.1, -0.2, 0.3]),
+    )
+    faults = Faults(
+        effectiveness=np.array([0.9, 1.0, 0.8, 1.0]),
+        bias=np.array([1.0, 0, 0, 1.0]),
+        sigma_T=0.95,
+        sigma_tau=np.array([0.9, 1.0, 0.85]),
+        sigma_T0=-0.2,
+        sigma_tau0=np.array([0.01, -0.02, 0.0]),
+        wind=np.array([0.5, -0.3, 0.1]),
+        mass_rate=-0.01,
+    )
     ref = ReferencePlant(options=options, initial=initial, motor0=HOVER)  # the runner settles the lag at hover
     with FmuPlant(quadrotor_fmu, initial=initial, fmu_parameters=fmu_parameters) as plant:
         for k, cmd in enumerate(_scenario(1)):

@@ -7,7 +7,7 @@ import pytest
 
 from quadftc.params import QuadrotorParams
 from quadftc.plant import mapping as sig
-from quadftc.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError
+from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError
 from quadftc.plant.mapping import Mapping
 from quadftc.plant.runner import FmuPlant
 
@@ -130,8 +130,13 @@ def test_runner_side_rotor_faults_equal_the_native_ones(quadrotor_fmu):
 
 def test_native_sigmas_without_native_rotor_faults_keep_the_order(quadrotor_fmu):
     """The runner folds M bias into the FMU's sigma0 so that bias is not scaled by sigma."""
-    f = Faults(effectiveness=np.array([0.9, 1.0, 1.0, 0.95]), bias=np.array([1.0, 0, 0, 1.0]),
-               sigma_T=0.9, sigma_tau=np.array([0.9, 0.8, 0.7]), sigma_T0=0.1)
+    f = Faults(
+        effectiveness=np.array([0.9, 1.0, 1.0, 0.95]),
+        bias=np.array([1.0, 0, 0, 1.0]),
+        sigma_T=0.9,
+        sigma_tau=np.array([0.9, 0.8, 0.7]),
+        sigma_T0=0.1,
+    )
     with FmuPlant(quadrotor_fmu) as native:
         expected = flight(native, f)
     mapping = only(sig.ROTOR_COMMANDS, sig.STATE, sig.WRENCH_FAULTS, sig.APPLIED_WRENCH)

@@ -27,9 +27,26 @@ def quick(tmp_path_factory, quadrotor_fmu):
     out = tmp_path_factory.mktemp("reproduce-quick")
     start = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "quadftc.cli", "reproduce", "--quick", "--out", str(out), "--jobs", "2",
-         "--transport", "inproc", "--fmu", str(quadrotor_fmu), "--no-progress"],
-        check=False, capture_output=True, text=True, timeout=240,  # generous: the target is < 60 s on 2 shared cores
+        [
+            sys.executable,
+            "-m",
+            "quadftc.cli",
+            "reproduce",
+            "--quick",
+            "--out",
+            str(out),
+            "--jobs",
+            "2",
+            "--transport",
+            "inproc",
+            "--fmu",
+            str(quadrotor_fmu),
+            "--no-progress",
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=240,  # generous: the target is < 60 s on 2 shared cores
     )
     wall = time.perf_counter() - start
     assert proc.returncode == 0, proc.stderr[-3000:]

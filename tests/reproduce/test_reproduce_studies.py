@@ -21,8 +21,9 @@ MG = P.m * P.g
 
 
 def test_study_names_are_unique_and_specs_validate():
-    runs = figure_runs(quick=False) + [envelope_run(s.axis, m, s.combined, s.T_bar)
-                                       for s in make_sweeps(quick=False) for m in s.grid]
+    runs = figure_runs(quick=False) + [
+        envelope_run(s.axis, m, s.combined, s.T_bar) for s in make_sweeps(quick=False) for m in s.grid
+    ]
     names = [r.name for r in runs]
     assert len(names) == len(set(names))
     assert all(r.spec.name == r.name for r in runs)
@@ -47,7 +48,7 @@ def test_alone_faults_are_one_wrench_fault_and_keep_the_other_fields_nominal():
     faults = envelope_faults("torque", 1.0, True)
     assert sum(isinstance(x, RotorBias) for x in faults) == 2
     (w,) = [x for x in faults if isinstance(x, WrenchFault)]
-    assert w.sigma_T == 0.9 and w.sigma_tau0[0] == pytest.approx(2 ** -0.5) and w.sigma_tau0[2] == 0.0
+    assert w.sigma_T == 0.9 and w.sigma_tau0[0] == pytest.approx(2**-0.5) and w.sigma_tau0[2] == 0.0
 
 
 def test_envelope_spec_sets_T_bar_and_keeps_the_paper_set_up():
@@ -87,16 +88,19 @@ def _extra(solves=150, fallbacks=0, finite=True):
     return {"solves_after": solves, "fallbacks_after": fallbacks, "finite": finite}
 
 
-@pytest.mark.parametrize("status, metrics, extra, ok, why", [
-    ("finished", _metrics(), _extra(), True, ""),
-    ("failed", _metrics(), _extra(), False, "run failed"),
-    ("finished", _metrics(peak=0.51), _extra(), False, "peak error"),
-    ("finished", _metrics(last5=0.19), _extra(), False, "last 5 s"),  # the paper fault without adaptation
-    ("finished", _metrics(), _extra(fallbacks=8), False, "fell back"),
-    ("finished", _metrics(), _extra(fallbacks=7), True, ""),  # 7 <= 5 % of 150
-    ("finished", _metrics(violated=["attitude"]), _extra(), False, "attitude"),
-    ("finished", _metrics(peak=None), _extra(finite=False), False, "not finite"),
-])
+@pytest.mark.parametrize(
+    "status, metrics, extra, ok, why",
+    [
+        ("finished", _metrics(), _extra(), True, ""),
+        ("failed", _metrics(), _extra(), False, "run failed"),
+        ("finished", _metrics(peak=0.51), _extra(), False, "peak error"),
+        ("finished", _metrics(last5=0.19), _extra(), False, "last 5 s"),  # the paper fault without adaptation
+        ("finished", _metrics(), _extra(fallbacks=8), False, "fell back"),
+        ("finished", _metrics(), _extra(fallbacks=7), True, ""),  # 7 <= 5 % of 150
+        ("finished", _metrics(violated=["attitude"]), _extra(), False, "attitude"),
+        ("finished", _metrics(peak=None), _extra(finite=False), False, "not finite"),
+    ],
+)
 def test_tolerance_criterion(status, metrics, extra, ok, why):
     tolerated, reasons = Tolerance().judge(status, metrics, extra)
     assert tolerated is ok
@@ -168,6 +172,7 @@ def test_zenoh_transport_flies_the_same_numbers_as_inproc(quadrotor_fmu):
     inproc = runner.fly_one(run, "inproc", str(quadrotor_fmu))
     assert over_zenoh.status == inproc.status == "finished"
     timing = {"mpc_solve_ms_median", "mpc_solve_ms_p99"}  # wall clock, differs between any two flights
-    assert {k: v for k, v in over_zenoh.metrics.items() if k not in timing} == \
-        {k: v for k, v in inproc.metrics.items() if k not in timing}
+    assert {k: v for k, v in over_zenoh.metrics.items() if k not in timing} == {
+        k: v for k, v in inproc.metrics.items() if k not in timing
+    }
     assert over_zenoh.extra == inproc.extra

@@ -22,7 +22,7 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from tests.service.helpers import end_process, start_cli_server  # noqa: E402
+from tests.service.helpers import end_process, start_cli_server
 
 
 def sample(c: httpx.Client, path: str, n: int, while_running: str | None = None) -> list[float]:
@@ -39,8 +39,12 @@ def sample(c: httpx.Client, path: str, n: int, while_running: str | None = None)
 
 def summary(ms: list[float]) -> dict:
     ms = sorted(ms)
-    return {"n": len(ms), "median_ms": round(statistics.median(ms), 3),
-            "p99_ms": round(ms[min(len(ms) - 1, int(0.99 * len(ms)))], 3), "max_ms": round(ms[-1], 3)}
+    return {
+        "n": len(ms),
+        "median_ms": round(statistics.median(ms), 3),
+        "p99_ms": round(ms[min(len(ms) - 1, int(0.99 * len(ms)))], 3),
+        "max_ms": round(ms[-1], 3),
+    }
 
 
 def main() -> int:
@@ -57,8 +61,9 @@ def main() -> int:
                 while c.get(f"/api/runs/{idle_id}").json()["status"] != "finished":
                     time.sleep(0.05)
                 idle = sample(c, f"/api/runs/{idle_id}", args.requests)
-                run = c.post("/api/runs", json={"scenario": "paper-fault", "mode": "lockstep",
-                                                "duration_s": args.duration}).json()
+                run = c.post(
+                    "/api/runs", json={"scenario": "paper-fault", "mode": "lockstep", "duration_s": args.duration}
+                ).json()
                 while c.get(f"/api/runs/{run['id']}").json()["k"] < 10:
                     time.sleep(0.01)
                 busy = sample(c, f"/api/runs/{run['id']}", args.requests, while_running=run["id"])
@@ -66,8 +71,17 @@ def main() -> int:
                 c.post(f"/api/runs/{run['id']}/stop")
         finally:
             end_process(proc, signal.SIGTERM)
-    print(json.dumps({"idle": summary(idle), "while_lockstep_run_flies": summary(busy),
-                      "run_k_at_end_of_sampling": final["k"], "run_status": final["status"]}, indent=2))
+    print(
+        json.dumps(
+            {
+                "idle": summary(idle),
+                "while_lockstep_run_flies": summary(busy),
+                "run_k_at_end_of_sampling": final["k"],
+                "run_status": final["status"],
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

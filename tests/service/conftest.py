@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from tests.service.helpers import running_server
 
 

@@ -65,17 +65,31 @@ def ended(run: dict) -> bool:
 
 def short_spec(duration_s: float = 2.0, **changes) -> dict:
     """A short hover (cheap to fly: the tests share two cores)."""
-    spec = {"name": "test-hover", "duration_s": duration_s,
-            "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
-            "initial": {"p": [0.0, 0.0, 1.0], "v": [0.0, 0.0, 0.0]}}
+    spec = {
+        "name": "test-hover",
+        "duration_s": duration_s,
+        "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
+        "initial": {"p": [0.0, 0.0, 1.0], "v": [0.0, 0.0, 0.0]},
+    }
     spec.update(changes)
     return spec
 
 
 def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
     """`quadftc serve --port 0` in a child process; (process, base URL read from its start-up line)."""
-    cmd = [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--viser-port", "0",
-           "--data", str(data_dir), *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "quadftc.cli",
+        "serve",
+        "--port",
+        "0",
+        "--viser-port",
+        "0",
+        "--data",
+        str(data_dir),
+        *extra,
+    ]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []
     for line in proc.stdout:

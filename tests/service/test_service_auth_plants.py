@@ -9,13 +9,11 @@ import zipfile
 
 import httpx
 import pytest
-
 from fmpy import read_model_description
+from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 
 from quadftc.plant.build import default_fmu
 from quadftc.plant.mapping import ALL_SIGNALS
-
-from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 UPLOAD_LIMIT = 2 * 1024 * 1024
@@ -138,13 +136,16 @@ def test_broken_or_unsafe_uploads_are_refused(admin, guarded, what, payload, why
 
 def test_an_fmu_missing_signals_is_refused_with_the_names(admin):
     mapping = {"signals": {"T1": "T1", "T2": "T2", "T3": "T3", "T4": "T4", "p_x": "no_such_variable"}}
-    r = admin.post("/api/plants", json={"name": "partial", "fmu_base64": b64(default_fmu().read_bytes()),
-                                        "mapping": mapping})
+    r = admin.post(
+        "/api/plants", json={"name": "partial", "fmu_base64": b64(default_fmu().read_bytes()), "mapping": mapping}
+    )
     assert r.status_code == 422
     detail = r.json()["detail"]
     assert "no_such_variable" in detail and "missing state outputs" in detail and "omega_z" in detail
-    bad_map = admin.post("/api/plants", json={"name": "m", "fmu_base64": b64(default_fmu().read_bytes()),
-                                              "mapping": {"signals": {"warp_drive": "T1"}}})
+    bad_map = admin.post(
+        "/api/plants",
+        json={"name": "m", "fmu_base64": b64(default_fmu().read_bytes()), "mapping": {"signals": {"warp_drive": "T1"}}},
+    )
     assert bad_map.status_code == 422 and "warp_drive" in bad_map.json()["detail"]
 
 

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import httpx
 import pytest
+from tests.service.helpers import short_spec, wait_for
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
-
-from tests.service.helpers import short_spec, wait_for
 
 
 def reason(response: httpx.Response) -> str:
@@ -26,10 +25,18 @@ BAD_RUNS = [
     ({"scenario": "hover", "plant": "no-such-plant"}, "unknown plant"),
     ({"scenario": "hover", "colour": "red"}, "colour"),
     ({"spec": short_spec(2.0, faults=[{"kind": "rotor_loe", "rotor": 7, "effectiveness": 0.5, "at_s": 1}])}, "rotor"),
-    ({"spec": short_spec(2.0, faults=[{"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": 9}])},
-     "after the run's end"),
-    ({"scenario": "hover", "duration_s": 1.0,
-      "faults": [{"kind": "gust", "peak_n": [1, 0, 0], "duration_s": 0, "at_s": 0.5}]}, "duration_s"),
+    (
+        {"spec": short_spec(2.0, faults=[{"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": 9}])},
+        "after the run's end",
+    ),
+    (
+        {
+            "scenario": "hover",
+            "duration_s": 1.0,
+            "faults": [{"kind": "gust", "peak_n": [1, 0, 0], "duration_s": 0, "at_s": 0.5}],
+        },
+        "duration_s",
+    ),
     ({"spec": {**short_spec(), "initial": {"p": [0, 0]}}, "mode": "lockstep"}, "initial"),
 ]
 
@@ -44,8 +51,9 @@ def test_bad_run_bodies_are_refused_and_create_nothing(client, body, why):
 
 
 def test_nan_malformed_and_oversized_bodies(client):
-    nan = client.post("/api/runs", content='{"scenario": "hover", "speed": NaN}',
-                      headers={"content-type": "application/json"})
+    nan = client.post(
+        "/api/runs", content='{"scenario": "hover", "speed": NaN}', headers={"content-type": "application/json"}
+    )
     assert nan.status_code == 422 and "finite" in reason(nan)
     broken = client.post("/api/runs", content='{"scenario": ', headers={"content-type": "application/json"})
     assert broken.status_code == 422 and "JSON" in reason(broken)
@@ -53,9 +61,20 @@ def test_nan_malformed_and_oversized_bodies(client):
     assert huge.status_code == 413
 
 
-@pytest.mark.parametrize("path", ["/api/runs/nope", "/api/runs/nope/telemetry", "/api/runs/nope/telemetry?format=csv",
-                                  "/api/runs/nope/events", "/api/runs/nope/mpc", "/api/runs/nope/faults",
-                                  "/api/runs/nope/sse", "/api/scenarios/nope", "/api/plants/nope"])
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/api/runs/nope",
+        "/api/runs/nope/telemetry",
+        "/api/runs/nope/telemetry?format=csv",
+        "/api/runs/nope/events",
+        "/api/runs/nope/mpc",
+        "/api/runs/nope/faults",
+        "/api/runs/nope/sse",
+        "/api/scenarios/nope",
+        "/api/plants/nope",
+    ],
+)
 def test_unknown_resources_are_404(client, path):
     r = client.get(path)
     assert r.status_code == 404 and "nope" in reason(r)
@@ -70,7 +89,7 @@ def test_unknown_run_for_changes_is_404(client):
 
 def test_stream_of_an_unknown_run_is_refused(service):
     with pytest.raises(InvalidStatus):
-        connect("ws" + service[len("http"):] + "/api/runs/nope/stream", open_timeout=10)
+        connect("ws" + service[len("http") :] + "/api/runs/nope/stream", open_timeout=10)
 
 
 @pytest.fixture(scope="module")
@@ -113,17 +132,21 @@ def test_bad_faults_are_refused_and_not_applied(client, flying, body, why):
     assert client.get(f"/api/runs/{flying}/events").json() == before
 
 
-@pytest.mark.parametrize("raw", ['{"kind": "rotor_loe", "rotor": 1, "effectiveness": NaN}',
-                                 '{"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": NaN}',
-                                 '{"kind": "gust", "peak_n": [Infinity, 0, 0]}'])
+@pytest.mark.parametrize(
+    "raw",
+    [
+        '{"kind": "rotor_loe", "rotor": 1, "effectiveness": NaN}',
+        '{"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": NaN}',
+        '{"kind": "gust", "peak_n": [Infinity, 0, 0]}',
+    ],
+)
 def test_non_finite_faults_are_refused(client, flying, raw):
     r = client.post(f"/api/runs/{flying}/faults", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 422, r.text
     assert client.get(f"/api/runs/{flying}/events").json() == []
 
 
-@pytest.mark.parametrize("params", [{"start": -1}, {"limit": 0}, {"limit": 20000}, {"format": "xml"},
-                                    {"start": "abc"}])
+@pytest.mark.parametrize("params", [{"start": -1}, {"limit": 0}, {"limit": 20000}, {"format": "xml"}, {"start": "abc"}])
 def test_bad_telemetry_parameters(client, flying, params):
     r = client.get(f"/api/runs/{flying}/telemetry", params=params)
     assert r.status_code == 422, r.text

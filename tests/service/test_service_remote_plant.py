@@ -9,11 +9,11 @@ import time
 from pathlib import Path
 
 import httpx
+from tests.service.helpers import ended, running_server, short_spec, wait_for
 
 from quadftc.bus.session import free_tcp_port
 from quadftc.sim.driver import fly
 from quadftc.sim.scenario import ScenarioSpec
-from tests.service.helpers import ended, running_server, short_spec, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -22,8 +22,23 @@ def test_remote_plant_node_is_listed_and_flies_like_the_built_in_one(tmp_path, q
     zenoh_ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     with running_server(tmp_path / "data", zenoh_listen=[zenoh_ep]) as (url, _):
         node = subprocess.Popen(
-            [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(quadrotor_fmu), "--name", "rig",
-             "--connect", zenoh_ep], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-m",
+                "quadftc.cli",
+                "plant",
+                "--fmu",
+                str(quadrotor_fmu),
+                "--name",
+                "rig",
+                "--connect",
+                zenoh_ep,
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             assert "quadftc plant" in node.stdout.readline()  # serving
             with httpx.Client(base_url=url, timeout=60) as client:

@@ -10,20 +10,26 @@ import sys
 
 import httpx
 import pytest
-
 from tests.service.helpers import REPO, end_process, ended, running_server, short_spec, start_cli_server, wait_for
 
 
 def snapshot(c: httpx.Client, run_id: str) -> tuple:
     run = c.get(f"/api/runs/{run_id}").json()
-    return (run, c.get(f"/api/runs/{run_id}/telemetry", params={"format": "csv"}).text,
-            c.get(f"/api/runs/{run_id}/events").json())
+    return (
+        run,
+        c.get(f"/api/runs/{run_id}/telemetry", params={"format": "csv"}).text,
+        c.get(f"/api/runs/{run_id}/events").json(),
+    )
 
 
 def test_runs_survive_a_restart(tmp_path):
     with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
-        done = c.post("/api/runs", json={"spec": short_spec(1.0, faults=[
-            {"kind": "rotor_loe", "rotor": 2, "effectiveness": 0.8, "at_s": 0.5}])}).json()["id"]
+        done = c.post(
+            "/api/runs",
+            json={
+                "spec": short_spec(1.0, faults=[{"kind": "rotor_loe", "rotor": 2, "effectiveness": 0.8, "at_s": 0.5}])
+            },
+        ).json()["id"]
         wait_for(c, done, ended)
         stopped = c.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime", "speed": 2}).json()["id"]
         wait_for(c, stopped, lambda r: r["k"] >= 10)

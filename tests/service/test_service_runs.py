@@ -13,13 +13,12 @@ import time
 import httpx
 import numpy as np
 import pytest
+from tests.service.helpers import ended, short_spec, wait_for
 from websockets.sync.client import connect
 
 from quadftc.sim.driver import fly
 from quadftc.sim.presets import preset
 from quadftc.sim.telemetry import COLUMNS, INDEX
-
-from tests.service.helpers import ended, short_spec, wait_for
 
 # Wall-clock timings of the MPC solves: the only numbers two flights of one spec may not share.
 TIMING_METRICS = ("mpc_solve_ms_median", "mpc_solve_ms_p99")
@@ -73,12 +72,15 @@ def test_paper_fault_lockstep_equals_the_in_process_driver(client):
 
     events = client.get(f"/api/runs/{run_id}/events").json()
     assert [(e["kind"], e["k"], e["source"]) for e in events] == [
-        (e["kind"], e["k"], "scenario") for e in expected.events]
+        (e["kind"], e["k"], "scenario") for e in expected.events
+    ]
 
     ms = sorted(1000 * x for x in latencies)
     p99 = ms[min(len(ms) - 1, int(0.99 * len(ms)))]
-    print(f"\nGET /api/runs/{{id}} while a lock-step run flies: n={len(ms)} "
-          f"median={statistics.median(ms):.2f} ms p99={p99:.2f} ms max={ms[-1]:.2f} ms")
+    print(
+        f"\nGET /api/runs/{{id}} while a lock-step run flies: n={len(ms)} "
+        f"median={statistics.median(ms):.2f} ms p99={p99:.2f} ms max={ms[-1]:.2f} ms"
+    )
     assert statistics.median(ms) < 50.0
 
 
@@ -88,8 +90,9 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     run_id = r.json()["id"]
     wait_for(client, run_id, lambda run: run["k"] >= 25)
 
-    now = client.post(f"/api/runs/{run_id}/faults",
-                      json={"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": None})
+    now = client.post(
+        f"/api/runs/{run_id}/faults", json={"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": None}
+    )
     assert now.status_code == 201, now.text
     event = now.json()
     assert event["kind"] == "rotor_loe" and event["source"] == "api"
@@ -116,7 +119,7 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     # (quadftc.sim.faults), so rows 0..k are healthy and row k + 1 is the first it shows in.
     last_healthy = int(next(row["k"] for row in rows if faulty(row))) - 1
     assert last_healthy == event["k"]
-    cleared = int(next(row["k"] for row in rows[last_healthy + 1:] if not faulty(row))) - 1
+    cleared = int(next(row["k"] for row in rows[last_healthy + 1 :] if not faulty(row))) - 1
     assert cleared == event["k"] + 40
 
     kinds = [(e["kind"], e["k"]) for e in client.get(f"/api/runs/{run_id}/events").json()]
@@ -162,8 +165,15 @@ def fly_metrics_keys() -> list[str]:
 def test_openapi_docs_and_dashboard(client):
     assert client.get("/docs").status_code == 200
     paths = client.get("/openapi.json").json()["paths"]
-    assert {"/api/runs", "/api/runs/{run_id}", "/api/runs/{run_id}/faults", "/api/runs/{run_id}/telemetry",
-            "/api/runs/{run_id}/events", "/api/scenarios", "/api/plants"} <= set(paths)
+    assert {
+        "/api/runs",
+        "/api/runs/{run_id}",
+        "/api/runs/{run_id}/faults",
+        "/api/runs/{run_id}/telemetry",
+        "/api/runs/{run_id}/events",
+        "/api/scenarios",
+        "/api/plants",
+    } <= set(paths)
     assert "<html" in client.get("/").text.lower()
     scenarios = {s["name"]: s for s in client.get("/api/scenarios").json()}
     assert scenarios["paper-fault"]["spec"] == preset("paper-fault").model_dump(mode="json")
@@ -176,8 +186,9 @@ def test_paging_json_and_csv(client):
     assert (first["count"], first["next"], first["total"]) == (20, 20, 50)
     rest = client.get(f"/api/runs/{run_id}/telemetry", params={"start": 40, "limit": 20}).json()
     assert [r["k"] for r in rest["rows"]] == list(range(40, 50)) and rest["next"] is None
-    header, part = csv_table(client.get(f"/api/runs/{run_id}/telemetry",
-                                        params={"format": "csv", "start": 10, "limit": 5}).text)
+    header, part = csv_table(
+        client.get(f"/api/runs/{run_id}/telemetry", params={"format": "csv", "start": 10, "limit": 5}).text
+    )
     assert header == list(COLUMNS) and part[:, INDEX["k"]].tolist() == [10, 11, 12, 13, 14]
     assert part[:, INDEX["p_z"]].tolist() == [r["p_z"] for r in first["rows"][10:15]]
     mpc = client.get(f"/api/runs/{run_id}/mpc").json()
@@ -187,7 +198,7 @@ def test_paging_json_and_csv(client):
 
 def test_live_stream_websocket_and_sse(client, service):
     run_id = client.post("/api/runs", json={"spec": short_spec(2.0), "mode": "realtime", "speed": 4.0}).json()["id"]
-    ws_url = "ws" + service[len("http"):] + f"/api/runs/{run_id}/stream"
+    ws_url = "ws" + service[len("http") :] + f"/api/runs/{run_id}/stream"
     with httpx.stream("GET", f"{service}/api/runs/{run_id}/sse", params={"every": 10}, timeout=30) as sse:
         assert sse.status_code == 200 and sse.headers["content-type"].startswith("text/event-stream")
         with connect(ws_url, open_timeout=10) as ws:
@@ -206,8 +217,8 @@ def test_live_stream_websocket_and_sse(client, service):
         kinds, sse_ks = [], []
         for line in sse.iter_lines():
             if line.startswith("event: "):
-                kinds.append(line[len("event: "):])
+                kinds.append(line[len("event: ") :])
             elif line.startswith("data: ") and kinds[-1] == "row":
-                sse_ks.append(json.loads(line[len("data: "):])["row"]["k"])
+                sse_ks.append(json.loads(line[len("data: ") :])["row"]["k"])
         assert kinds[0] == "hello" and kinds[-1] == "status"
         assert sse_ks and all(k % 10 == 0 for k in sse_ks) and sse_ks[-1] == 90

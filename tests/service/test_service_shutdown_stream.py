@@ -18,17 +18,32 @@ REPO = Path(__file__).resolve().parents[2]
 def test_clients_leaving_and_a_sigterm_with_streams_open_log_no_traceback(tmp_path):
     log = tmp_path / "serve.log"
     with log.open("w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--no-view",
-                                 "--data", str(tmp_path / "data")], cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "quadftc.cli",
+                "serve",
+                "--port",
+                "0",
+                "--no-view",
+                "--data",
+                str(tmp_path / "data"),
+            ],
+            cwd=REPO,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
     try:
         deadline = time.monotonic() + 60
         while "quadftc: serving on " not in log.read_text():
             assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
             time.sleep(0.05)
         url = next(line for line in log.read_text().splitlines() if line.startswith("quadftc: serving on ")).split()[-1]
-        run = httpx.post(f"{url}/api/runs", json={"scenario": "paper-nominal", "mode": "realtime", "speed": 1},
-                         timeout=30).json()
-        ws_url = "ws" + url[len("http"):] + f"/api/runs/{run['id']}/stream"
+        run = httpx.post(
+            f"{url}/api/runs", json={"scenario": "paper-nominal", "mode": "realtime", "speed": 1}, timeout=30
+        ).json()
+        ws_url = "ws" + url[len("http") :] + f"/api/runs/{run['id']}/stream"
         for _ in range(3):  # clients that leave while the stream waits for the next row
             with connect(ws_url, open_timeout=30) as ws:
                 assert '"hello"' in ws.recv(timeout=30)

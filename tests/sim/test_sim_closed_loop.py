@@ -10,7 +10,7 @@ from quadftc.plant.interface import InitialState
 from quadftc.plant.runner import FmuPlant
 from quadftc.sim.driver import RunStatus, fly
 from quadftc.sim.presets import preset
-from quadftc.sim.scenario import ReferenceSpec, ScenarioSpec, InitialSpec
+from quadftc.sim.scenario import InitialSpec, ReferenceSpec, ScenarioSpec
 from quadftc.sim.telemetry import INDEX
 
 
@@ -73,13 +73,20 @@ def test_two_runs_give_identical_telemetry(quadrotor_fmu, runs):
 
 def test_a_failing_plant_step_ends_the_run_failed_with_its_data_kept(rigidbody_fmu, rigidbody_mapping):
     spec = ScenarioSpec(
-        name="hover-fail", duration_s=3.0,
+        name="hover-fail",
+        duration_s=3.0,
         reference=ReferenceSpec(kind="hover", center=[0.0, 0.0, 1.0]),
         initial=InitialSpec(p=[0.0, 0.0, 1.0], v=[0.0, 0.0, 0.0]),
     )
     # the test FMU's own defaults differ from Table 1: fly it with the controller's parameters
-    plant = FmuPlant(rigidbody_fmu, mapping=rigidbody_mapping, dt=0.02, params=QuadrotorParams(),
-                     initial=InitialState(p=np.array([0.0, 0.0, 1.0])), fmu_parameters={"fail_time": 1.0})
+    plant = FmuPlant(
+        rigidbody_fmu,
+        mapping=rigidbody_mapping,
+        dt=0.02,
+        params=QuadrotorParams(),
+        initial=InitialState(p=np.array([0.0, 0.0, 1.0])),
+        fmu_parameters={"fail_time": 1.0},
+    )
     result = fly(spec, plant=plant)
     assert result.status is RunStatus.failed
     assert "fmi2DoStep" in result.error

@@ -28,8 +28,14 @@ def test_gust_is_a_one_minus_cos_pulse_peaking_at_mid_duration():
 
 
 def test_clear_resets_and_later_faults_apply_again():
-    sched = FaultSchedule([RotorLoE(rotor=2, effectiveness=0.5, at_s=1.0), ClearFaults(at_s=2.0),
-                           RotorLoE(rotor=3, effectiveness=0.7, at_s=3.0)], dt=0.02)
+    sched = FaultSchedule(
+        [
+            RotorLoE(rotor=2, effectiveness=0.5, at_s=1.0),
+            ClearFaults(at_s=2.0),
+            RotorLoE(rotor=3, effectiveness=0.7, at_s=3.0),
+        ],
+        dt=0.02,
+    )
     assert sched.faults_at(60).effectiveness[1] == 0.5
     assert sched.faults_at(120).is_healthy()
     assert list(sched.faults_at(150).effectiveness) == [1.0, 1.0, 0.7, 1.0]
@@ -41,12 +47,15 @@ def test_a_fault_in_the_past_is_refused():
         sched.add(RotorLoE(rotor=1, effectiveness=0.5, at_s=1.0), now_k=100)
 
 
-@pytest.mark.parametrize("bad", [
-    {"kind": "rotor_loe", "rotor": 5, "effectiveness": 0.5},
-    {"kind": "rotor_loe", "rotor": 1, "effectiveness": 1.5},
-    {"kind": "rotor_loe", "rotor": 1, "effectiveness": float("nan")},
-    {"kind": "warp_drive"},
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"kind": "rotor_loe", "rotor": 5, "effectiveness": 0.5},
+        {"kind": "rotor_loe", "rotor": 1, "effectiveness": 1.5},
+        {"kind": "rotor_loe", "rotor": 1, "effectiveness": float("nan")},
+        {"kind": "warp_drive"},
+    ],
+)
 def test_invalid_fault_specs_are_rejected_with_a_reason(bad):
     with pytest.raises(ValidationError):
         ScenarioSpec.model_validate({"faults": [bad]})

@@ -23,11 +23,17 @@ if str(ROOT) not in sys.path:  # make `tests.web.helpers` importable however pyt
 from tests.web.helpers import INJECT_AT_K  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 ARTIFACTS = ROOT / "artifacts" / "web"
-
-
 
 
 @pytest.fixture(scope="session")
@@ -47,8 +53,9 @@ def flight(quadrotor_fmu):
     finally:
         run.close()
     assert run.status.value == "finished", run.error
-    return SimpleNamespace(spec=run.spec, rows=run.telemetry.data.copy(), events=list(run.events), dt=run.dt,
-                           n_steps=run.n_steps)
+    return SimpleNamespace(
+        spec=run.spec, rows=run.telemetry.data.copy(), events=list(run.events), dt=run.dt, n_steps=run.n_steps
+    )
 
 
 @pytest.fixture

@@ -13,10 +13,10 @@ import io
 import httpx
 import numpy as np
 import pytest
+from tests.web.helpers import wait_for
 
 from quadftc.sim.telemetry import COLUMNS, span
 from quadftc.viz.geometry import rotor_colour
-from tests.web.helpers import wait_for
 
 expect = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extra)").expect
 
@@ -45,8 +45,7 @@ def dashboard_run(service, browser, tmp_path_factory):
         page.click("#start-btn")
         page.wait_for_function("document.querySelector('#run-status').textContent === 'running'", timeout=30_000)
         run_id = page.inner_text("#run-id")
-        page.wait_for_function("document.querySelector('#stream-state').textContent === 'stream: live'",
-                               timeout=10_000)
+        page.wait_for_function("document.querySelector('#stream-state').textContent === 'stream: live'", timeout=10_000)
         page.wait_for_function("state.series.n > 20", timeout=15_000)  # rows arrive on the stream
 
         page.select_option("#fault-kind", "rotor_loe")
@@ -55,8 +54,7 @@ def dashboard_run(service, browser, tmp_path_factory):
         page.click("#fault-btn")
         page.wait_for_selector("#events tbody tr[data-kind='rotor_loe']", timeout=10_000)
         fault_msg = page.inner_text("#fault-msg")
-        page.wait_for_function("parseFloat(document.querySelector('#progress-bar').style.width) >= 40",
-                               timeout=30_000)
+        page.wait_for_function("parseFloat(document.querySelector('#progress-bar').style.width) >= 40", timeout=30_000)
         page.screenshot(path=str(out / "dashboard-running.png"), full_page=True)
 
         page.wait_for_function("document.querySelector('#run-status').textContent === 'finished'", timeout=60_000)
@@ -67,9 +65,14 @@ def dashboard_run(service, browser, tmp_path_factory):
             page.click("#csv-link")
         csv_text = dl.value.path().read_text()
         result = {
-            "run_id": run_id, "fault_msg": fault_msg, "csv": csv_text,
-            "events_text": page.inner_text("#events"), "series_n": page.evaluate("state.series.n"),
-            "metrics_text": page.inner_text("#metrics"), "log": log, "dir": out,
+            "run_id": run_id,
+            "fault_msg": fault_msg,
+            "csv": csv_text,
+            "events_text": page.inner_text("#events"),
+            "series_n": page.evaluate("state.series.n"),
+            "metrics_text": page.inner_text("#metrics"),
+            "log": log,
+            "dir": out,
         }
     except Exception:  # keep what the page showed and said; pytest prints the captured output
         page.screenshot(path=str(out / "failure.png"), full_page=True)
@@ -86,7 +89,9 @@ def test_dashboard_starts_a_run_injects_a_fault_and_follows_it(dashboard_run, se
     assert r["fault_msg"].startswith("rotor_loe takes effect at k = ")
     events = httpx.get(f"{service.url}/api/runs/{r['run_id']}/events").json()
     injected = [e for e in events if e["source"] == "api"]
-    assert [(e["kind"], e["params"]["rotor"], e["params"]["effectiveness"]) for e in injected] == [("rotor_loe", 3, 0.9)]
+    assert [(e["kind"], e["params"]["rotor"], e["params"]["effectiveness"]) for e in injected] == [
+        ("rotor_loe", 3, 0.9)
+    ]
     assert f"k = {injected[0]['k']} " in r["fault_msg"] + " "
     assert "rotor 3 effectiveness 0.90" in r["events_text"]  # the event list shows it ...
     assert "rotor 1 bias +1.00 N" in r["events_text"]  # ... and the scenario's own faults
@@ -123,8 +128,7 @@ def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, art
     info = httpx.get(f"{service.url}/api/info").json()
     assert info["viewer_url"] == view.url
     page.goto(view.url)
-    wait_for(lambda: any("Connected!" in line for line in page.console_log), 20, "viser's client to connect",
-             page=page)
+    wait_for(lambda: any("Connected!" in line for line in page.console_log), 20, "viser's client to connect", page=page)
     wait_for(lambda: len(view.server.get_clients()) >= 1, 5, "the server to see the client", page=page)
     page.locator("strong", has_text=dashboard_run["run_id"]).first.wait_for(timeout=10_000)  # the status panel
     page.wait_for_timeout(1500)  # let the software renderer draw the scene
@@ -137,8 +141,12 @@ def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, art
     page.wait_for_timeout(1500)
     page.screenshot(path=str(artifacts / "viser-follow.png"))
     client = next(iter(view.server.get_clients().values()))
-    wait_for(lambda: np.linalg.norm(client.camera.look_at - view.node("/quad").position) < 0.5, 5,
-             "the camera to look at the quadrotor", page=page)
+    wait_for(
+        lambda: np.linalg.norm(client.camera.look_at - view.node("/quad").position) < 0.5,
+        5,
+        "the camera to look at the quadrotor",
+        page=page,
+    )
     assert not [line for line in page.console_log if line.startswith("pageerror")], page.console_log
 
     page.get_by_text("tracking error").first.scroll_into_view_if_needed()
@@ -163,17 +171,20 @@ def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page
     try:
         wait_for(lambda: view.selected == new and view.run_buffer(new).n > 25, 10, "the view to show it", page=page)
         page.get_by_role("button", name="Inject rotor bias").dispatch_event("click")  # rotor 1, +1 N (defaults)
-        ev = wait_for(lambda: [e for e in manager.events(new) if e["source"] == "api"], 10, "the injected event",
-                      page=page)[0]
+        ev = wait_for(
+            lambda: [e for e in manager.events(new) if e["source"] == "api"], 10, "the injected event", page=page
+        )[0]
         assert (ev["kind"], ev["params"]) == ("rotor_bias", {"rotor": 1, "bias_n": 1.0})
+
         def marker_index():  # the injected event's place in the view's event list
             events = view.run_buffer(new).snapshot()[1]
             return next(((j,) for j, e in enumerate(events) if e["kind"] == "rotor_bias" and e["k"] == ev["k"]), None)
 
         (idx,) = wait_for(marker_index, 5, "the event in the view", page=page)
         wait_for(lambda: view.node(f"/run/events/{idx}") is not None, 5, "its marker", page=page)
-        wait_for(lambda: tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0), 5, "rotor 1 purple",
-                 page=page)
+        wait_for(
+            lambda: tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0), 5, "rotor 1 purple", page=page
+        )
         assert "| rotor_bias | rotor 1 bias +1.00 N |" in view.gui_events.content  # the GUI's event list
         # ... as the browser shows it (a markdown table; the scene's own label may be culled by the camera)
         try:

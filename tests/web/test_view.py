@@ -13,12 +13,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from tests.web.helpers import INJECT_AT_K, p_at, wait_for
 
 from quadftc.sim.telemetry import INDEX, span
 from quadftc.viz.geometry import euler_zyx_to_wxyz, rotor_colour
 from quadftc.viz.scene import HUB_WRENCH_FAULT, TRAIL_CHUNK
 from quadftc.viz.view import FlightView
-from tests.web.helpers import INJECT_AT_K, p_at, wait_for
 
 HEALTHY = rotor_colour(1.0, 0.0)
 
@@ -56,7 +56,7 @@ def test_markers_and_rotor_health_follow_the_flight(view, flight):
     assert not any(view.node(f"/run/events/{i}") for i in range(4))  # no fault has taken effect yet
     assert _colours(view) == [HEALTHY] * 4
 
-    for r in rows[k_loe:k_fault + 1]:
+    for r in rows[k_loe : k_fault + 1]:
         view.on_row("r1", r)
     view.render_once()
     events = view.run_buffer("r1").snapshot()[1]
@@ -80,8 +80,9 @@ def test_markers_and_rotor_health_follow_the_flight(view, flight):
     np.testing.assert_allclose(quad.wxyz, euler_zyx_to_wxyz(last[span("q")]))
     thrust = view.node("/quad/thrust").points  # (4, 2, 3) in the body frame, length ∝ command
     lengths = thrust[:, 1, 2] - thrust[:, 0, 2]
-    np.testing.assert_allclose(lengths / lengths.sum(), last[span("rotor", 4)] / last[span("rotor", 4)].sum(),
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        lengths / lengths.sum(), last[span("rotor", 4)] / last[span("rotor", 4)].sum(), rtol=1e-5
+    )
 
 
 def test_trail_grows_in_chunks_and_frozen_chunks_are_not_resent(view, flight):
@@ -89,7 +90,7 @@ def test_trail_grows_in_chunks_and_frozen_chunks_are_not_resent(view, flight):
     rows = flight.rows
     sent = []
     for start in range(0, len(rows), 37):  # a frame every 37 rows
-        for r in rows[start:start + 37]:
+        for r in rows[start : start + 37]:
             view.on_row("r1", r)
         view.render_once()
         sent.append(view.node("/run/trail/0").points.copy())
@@ -199,8 +200,12 @@ class FakeActions:
 
     def inject_fault(self, run_id, fault):
         self.calls.append(("inject_fault", run_id, fault))
-        return {"kind": fault["kind"], "k": 12, "t": 0.24, "params": {k: v for k, v in fault.items()
-                                                                     if k not in ("kind", "at_s")}}
+        return {
+            "kind": fault["kind"],
+            "k": 12,
+            "t": 0.24,
+            "params": {k: v for k, v in fault.items() if k not in ("kind", "at_s")},
+        }
 
     def list_runs(self):
         return [{"id": "old", "status": "finished", "scenario": "paper-fault"}]
@@ -234,8 +239,11 @@ def test_gui_actions_call_the_service_and_replay_loads_a_stored_run(view, flight
     view.render_once()
     view.gui_rotor.value, view.gui_eff.value = "3", 0.4
     view._inject({"kind": "rotor_loe", "rotor": int(view.gui_rotor.value), "effectiveness": view.gui_eff.value})
-    assert actions.calls[-1] == ("inject_fault", "live",
-                                 {"kind": "rotor_loe", "rotor": 3, "effectiveness": 0.4, "at_s": None})
+    assert actions.calls[-1] == (
+        "inject_fault",
+        "live",
+        {"kind": "rotor_loe", "rotor": 3, "effectiveness": 0.4, "at_s": None},
+    )
     assert view.run_buffer("live").snapshot()[1][-1]["kind"] == "rotor_loe"
 
 

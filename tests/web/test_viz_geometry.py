@@ -21,8 +21,7 @@ from quadftc.viz.geometry import (
 )
 from quadftc.viz.plots import CHARTS, MAX_POINTS, chart_data
 
-angles = arrays(np.float64, st.integers(1, 8).map(lambda n: (n, 3)),
-                elements=st.floats(-3.0, 3.0, allow_nan=False))
+angles = arrays(np.float64, st.integers(1, 8).map(lambda n: (n, 3)), elements=st.floats(-3.0, 3.0, allow_nan=False))
 
 
 @settings(max_examples=60, deadline=None)
@@ -121,7 +120,7 @@ def test_chart_data_decimates_fills_nan_and_counts_fallbacks():
     n = 1501
     rows = np.full((n, len(COLUMNS)), np.nan)
     rows[:, INDEX["t"]] = np.arange(n) * 0.02
-    rows[:, INDEX["outer"]] = (np.arange(n) % 5 == 0)
+    rows[:, INDEX["outer"]] = np.arange(n) % 5 == 0
     rows[:, INDEX["mpc_fallback"]] = 0.0
     rows[::50, INDEX["mpc_fallback"]] = 1.0
     rows[:, INDEX["mpc_solve_ms"]] = 2.0

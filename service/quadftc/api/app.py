@@ -70,11 +70,19 @@ async def lifespan(app: FastAPI):
         yield
 
 
-def create_app(settings: Settings | None = None, engine_factory: EngineFactory | None = None,
-               viewer: Viewer | None = None, startup_runs: list[RunCreate] = ()) -> FastAPI:
+def create_app(
+    settings: Settings | None = None,
+    engine_factory: EngineFactory | None = None,
+    viewer: Viewer | None = None,
+    startup_runs: list[RunCreate] = (),
+) -> FastAPI:
     settings = settings or Settings()
-    app = FastAPI(title="quadftc", summary="Co-simulation of fault-tolerant quadrotor control",
-                  lifespan=lifespan, max_body_size=settings.max_body_bytes)
+    app = FastAPI(
+        title="quadftc",
+        summary="Co-simulation of fault-tolerant quadrotor control",
+        lifespan=lifespan,
+        max_body_size=settings.max_body_bytes,
+    )
     app.state.settings = settings
     app.state.engine_factory = engine_factory or ENGINES[settings.engine]
     app.state.viewer = viewer
@@ -120,9 +128,9 @@ def _allowed_methods(app: FastAPI, path: str) -> list[str]:
     patterns = getattr(app.state, "path_methods", None)
     if patterns is None:
         patterns = app.state.path_methods = [
-            (re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template)) + "$"),
-             {m.upper() for m in ops})
-            for template, ops in app.openapi().get("paths", {}).items()]
+            (re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template)) + "$"), {m.upper() for m in ops})
+            for template, ops in app.openapi().get("paths", {}).items()
+        ]
     methods = set().union(*(ms for pattern, ms in patterns if pattern.match(path)))
     if "GET" in methods:
         methods.add("HEAD")

@@ -32,16 +32,20 @@ Plants = Annotated[PlantRegistry, Depends(_plants)]
 _bearer = HTTPBearer(auto_error=False, description="required by state-changing endpoints when a token is configured")
 
 
-def require_token(settings: AppSettings,
-                  credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+def require_token(
+    settings: AppSettings, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> None:
     """With a token configured, a state-changing request must carry `Authorization: Bearer <token>`."""
     if not settings.auth_enabled:
         return
     expected = settings.token.get_secret_value().encode()
     given = b"" if credentials is None else credentials.credentials.encode()
     if not hmac.compare_digest(given, expected):
-        raise HTTPException(401, "a valid bearer token is required (Authorization: Bearer <token>)",
-                            headers={"WWW-Authenticate": "Bearer"})
+        raise HTTPException(
+            401,
+            "a valid bearer token is required (Authorization: Bearer <token>)",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
 
 
 Authorized = Depends(require_token)

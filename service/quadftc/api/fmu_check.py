@@ -21,8 +21,13 @@ def check(fmu: str, mapping: str | None) -> dict:
     if problems:
         return {"ok": False, "problems": ["modelDescription.xml: " + p for p in problems], "info": {}}
     md = read_model_description(fmu)
-    info = {"model_name": md.modelName, "fmi_version": md.fmiVersion, "guid": md.guid,
-            "generation_tool": md.generationTool, "variables": len(md.modelVariables)}
+    info = {
+        "model_name": md.modelName,
+        "fmi_version": md.fmiVersion,
+        "guid": md.guid,
+        "generation_tool": md.generationTool,
+        "variables": len(md.modelVariables),
+    }
     if md.coSimulation is None:
         return {"ok": False, "problems": ["not a co-simulation FMU (no <CoSimulation> element)"], "info": info}
     if md.fmiVersion != "2.0":

@@ -27,8 +27,8 @@ from pathlib import Path, PurePosixPath
 from quadftc.api.engine import PlantRef
 from quadftc.api.errors import Conflict, Invalid, NotFound
 from quadftc.api.schemas import BUILTIN_PLANT, PlantCreate
-from quadftc.bus.directory import REMOTE_PREFIX
 from quadftc.api.settings import Settings
+from quadftc.bus.directory import REMOTE_PREFIX
 from quadftc.store import Store
 
 log = logging.getLogger(__name__)
@@ -36,10 +36,18 @@ log = logging.getLogger(__name__)
 MAX_MEMBERS = 10_000
 FMU_FILE = "model.fmu"
 MAPPING_FILE = "mapping.json"
-BUILTIN = {"id": BUILTIN_PLANT, "name": "Quadrotor", "kind": "builtin", "mapping": None,
-           "info": {"model_name": "Quadrotor", "fmi_version": "2.0",
-                    "description": "the built-in FMU, built from fmu/ on first use"},
-           "created_at": None}
+BUILTIN = {
+    "id": BUILTIN_PLANT,
+    "name": "Quadrotor",
+    "kind": "builtin",
+    "mapping": None,
+    "info": {
+        "model_name": "Quadrotor",
+        "fmi_version": "2.0",
+        "description": "the built-in FMU, built from fmu/ on first use",
+    },
+    "created_at": None,
+}
 
 
 def decode_upload(data: str, limit: int) -> bytes:
@@ -126,8 +134,9 @@ def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
         verdict = json.loads(done.stdout.strip().splitlines()[-1])
     except (IndexError, ValueError):
         log.error("fmu_check gave no verdict (exit %d): %s", done.returncode, done.stderr[-2000:])
-        raise Invalid(f"the FMU checker ended without a verdict (exit {done.returncode}): "
-                      f"{done.stderr.strip()[-500:]}") from None
+        raise Invalid(
+            f"the FMU checker ended without a verdict (exit {done.returncode}): {done.stderr.strip()[-500:]}"
+        ) from None
     if not verdict.get("ok"):
         raise Invalid("FMU refused: " + "; ".join(verdict.get("problems") or ["no reason given"]))
     return verdict.get("info", {})
@@ -173,8 +182,14 @@ class PlantRegistry:
                 mapping_file.write_text(json.dumps(body.mapping, indent=2), encoding="utf-8")
             info = check_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s)
             info.update(sha256=hashlib.sha256(raw).hexdigest(), size=len(raw))
-            record = {"id": plant_id, "name": body.name, "filename": str(fmu.relative_to(self.settings.data_dir)),
-                      "mapping": body.mapping, "info": info, "created_at": time.time()}
+            record = {
+                "id": plant_id,
+                "name": body.name,
+                "filename": str(fmu.relative_to(self.settings.data_dir)),
+                "mapping": body.mapping,
+                "info": info,
+                "created_at": time.time(),
+            }
             self.store.insert_plant(record).result()
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
@@ -186,7 +201,7 @@ class PlantRegistry:
         if plant_id == BUILTIN_PLANT:
             return PlantRef(BUILTIN_PLANT)
         if plant_id.startswith(REMOTE_PREFIX):
-            name = plant_id[len(REMOTE_PREFIX):]
+            name = plant_id[len(REMOTE_PREFIX) :]
             if self.bus is None or not self.bus.has(name):
                 raise Invalid(f"no remote plant node {name!r} is announced (see GET /api/plants)")
             return PlantRef(plant_id, remote=name, session=self.bus.session)

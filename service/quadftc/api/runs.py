@@ -16,8 +16,8 @@ import logging
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -75,15 +75,20 @@ class Pacing:
     def report(self) -> dict:
         late = np.asarray(self.late_s) * 1e3
         stat = (lambda f: float(f(late))) if late.size else (lambda f: None)
-        return {"steps": int(late.size), "missed": self.missed, "first_missed": list(self.first_missed),
-                "late_ms_median": stat(np.median),
-                "late_ms_p99": stat(lambda x: np.percentile(x, 99)), "late_ms_max": stat(np.max)}
+        return {
+            "steps": int(late.size),
+            "missed": self.missed,
+            "first_missed": list(self.first_missed),
+            "late_ms_median": stat(np.median),
+            "late_ms_p99": stat(lambda x: np.percentile(x, 99)),
+            "late_ms_max": stat(np.max),
+        }
 
 
 class Run:
     """One live run and its worker thread."""
 
-    def __init__(self, run_id: str, request: RunCreate, spec: ScenarioSpec, plant: PlantRef, manager: "RunManager"):
+    def __init__(self, run_id: str, request: RunCreate, spec: ScenarioSpec, plant: PlantRef, manager: RunManager):
         self.id = run_id
         self.request = request
         self.spec = spec
@@ -119,10 +124,23 @@ class Run:
     def record(self) -> dict:
         """The run as the store keeps it (see service.store.sqlite)."""
         return {
-            "id": self.id, "name": self.spec.name, "status": self.status, "mode": self.mode, "speed": self.speed,
-            "plant_id": self.plant.id, "spec": self._spec_json, "request": self._request_json, "columns": list(COLUMNS),
-            "dt": self.dt, "n_steps": self.n_steps, "k": self.k, "created_at": self.created_at,
-            "started_at": self.started_at, "ended_at": self.ended_at, "metrics": self.metrics, "error": self.error,
+            "id": self.id,
+            "name": self.spec.name,
+            "status": self.status,
+            "mode": self.mode,
+            "speed": self.speed,
+            "plant_id": self.plant.id,
+            "spec": self._spec_json,
+            "request": self._request_json,
+            "columns": list(COLUMNS),
+            "dt": self.dt,
+            "n_steps": self.n_steps,
+            "k": self.k,
+            "created_at": self.created_at,
+            "started_at": self.started_at,
+            "ended_at": self.ended_at,
+            "metrics": self.metrics,
+            "error": self.error,
             "pacing": self.pacing_report,
         }
 
@@ -169,8 +187,9 @@ class Run:
         self.started_at = time.time()
         self.status = "running"
         m.store.update_run(self.id, status="running", dt=self.dt, n_steps=self.n_steps, started_at=self.started_at)
-        m.call_viewer("on_run_started", RunInfo(self.id, self.spec, self.mode, self.speed, self.dt, self.n_steps,
-                                                 self.plant.id))
+        m.call_viewer(
+            "on_run_started", RunInfo(self.id, self.spec, self.mode, self.speed, self.dt, self.n_steps, self.plant.id)
+        )
         status, error = self._fly(engine)
         self._finish(status, error)
 
@@ -246,13 +265,20 @@ class Run:
     def _sync_events(self, source: str) -> list[dict]:
         """Publish the engine's events not yet seen (call with the lock held)."""
         engine = self.engine
-        fresh = engine.events[self._engine_events_seen:]
+        fresh = engine.events[self._engine_events_seen :]
         self._engine_events_seen = len(engine.events)
         return [self._publish_event(e, source) for e in fresh]
 
     def _publish_event(self, raw: dict, source: str) -> dict:
-        event = {"id": len(self.events), "kind": raw["kind"], "k": int(raw["k"]), "t": float(raw["t"]),
-                 "params": finite_json(dict(raw.get("params", {}))), "source": source, "created_at": time.time()}
+        event = {
+            "id": len(self.events),
+            "kind": raw["kind"],
+            "k": int(raw["k"]),
+            "t": float(raw["t"]),
+            "params": finite_json(dict(raw.get("params", {}))),
+            "source": source,
+            "created_at": time.time(),
+        }
         self.events.append(event)
         self.manager.publish_event(self.id, event)
         return event
@@ -260,21 +286,41 @@ class Run:
     def _finish(self, status: str, error: str | None) -> None:
         m = self.manager
         if status == "failed" and not any(e["kind"] == "run_failed" for e in self.events):
-            self._publish_event({"kind": "run_failed", "k": self.k, "t": self.k * (self.dt or 0.0),
-                                 "params": {"reason": error}}, "service")
+            self._publish_event(
+                {"kind": "run_failed", "k": self.k, "t": self.k * (self.dt or 0.0), "params": {"reason": error}},
+                "service",
+            )
         self.status, self.error, self.ended_at = status, error, time.time()
         self.ready.set()
-        final = m.store.update_run(self.id, status=status, error=error, k=self.k, metrics=self.metrics,
-                                   ended_at=self.ended_at, dt=self.dt, n_steps=self.n_steps,
-                                   pacing=self.pacing_report)
+        final = m.store.update_run(
+            self.id,
+            status=status,
+            error=error,
+            k=self.k,
+            metrics=self.metrics,
+            ended_at=self.ended_at,
+            dt=self.dt,
+            n_steps=self.n_steps,
+            pacing=self.pacing_report,
+        )
         try:
             final.result()  # every batch handed over before this one is on disk too
         except Exception:
             log.exception("run %s: final write failed; its rows stay in memory", self.id)
         else:
             self.buffer = None
-        m.hub.publish(self.id, {"type": "status", "run_id": self.id, "status": status, "k": self.k,
-                                "metrics": self.metrics, "error": error}, end=True)
+        m.hub.publish(
+            self.id,
+            {
+                "type": "status",
+                "run_id": self.id,
+                "status": status,
+                "k": self.k,
+                "metrics": self.metrics,
+                "error": error,
+            },
+            end=True,
+        )
         if hasattr(m.viewer, "on_run_ended"):
             m.call_viewer("on_run_ended", self.id, status)
         m.ended(self)
@@ -283,8 +329,15 @@ class Run:
 class RunManager:
     """Creates, tracks, stops and deletes runs; the single owner of the run worker threads."""
 
-    def __init__(self, settings: Settings, store: Store, hub: StreamHub, engine_factory: EngineFactory,
-                 plant_ref: Callable[[str], PlantRef], viewer: Viewer | None = None):
+    def __init__(
+        self,
+        settings: Settings,
+        store: Store,
+        hub: StreamHub,
+        engine_factory: EngineFactory,
+        plant_ref: Callable[[str], PlantRef],
+        viewer: Viewer | None = None,
+    ):
         self.settings = settings
         self.store = store
         self.plant_ref = plant_ref
@@ -334,8 +387,7 @@ class RunManager:
                 raise Conflict("the service is shutting down")
             live = sum(1 for r in self._runs.values() if r.live)
             if live >= self.settings.max_live_runs:
-                raise Conflict(f"{live} runs are flying, the most this service flies at once "
-                               f"(settings: max_live_runs)")
+                raise Conflict(f"{live} runs are flying, the most this service flies at once (settings: max_live_runs)")
             run = Run(uuid.uuid4().hex[:12], request, spec, plant, self)
             self._runs[run.id] = run
         try:
@@ -407,7 +459,7 @@ class RunManager:
         buffer = None if run is None else run.buffer
         if buffer is not None:
             n = buffer.n
-            return buffer.data[start:n if stop is None else min(stop, n)].copy(), n
+            return buffer.data[start : n if stop is None else min(stop, n)].copy(), n
         record = self.get(run_id)
         return self.store.rows(run_id, record["columns"], start, stop), self.store.count_rows(run_id)
 
@@ -415,7 +467,7 @@ class RunManager:
         run = self._live(run_id)
         if run is not None:
             events = list(run.events)
-            return events[start:None if limit is None else start + limit]
+            return events[start : None if limit is None else start + limit]
         self.get(run_id)
         return self.store.events(run_id, start, limit)
 
@@ -440,10 +492,12 @@ class RunManager:
         for run in runs:
             run.thread.join(max(0.0, deadline - time.monotonic()))
             if run.thread.is_alive():
-                log.error("run %s did not end within %.0f s of shutdown; marking it stopped",
-                          run.id, self.settings.shutdown_timeout_s)
-                self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, k=run.k,
-                                      ended_at=time.time())
+                log.error(
+                    "run %s did not end within %.0f s of shutdown; marking it stopped",
+                    run.id,
+                    self.settings.shutdown_timeout_s,
+                )
+                self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, k=run.k, ended_at=time.time())
 
 
 def _check_flyable(spec: ScenarioSpec) -> None:
@@ -459,8 +513,10 @@ def _check_flyable(spec: ScenarioSpec) -> None:
     except ValueError as exc:
         raise Invalid(f"the scenario cannot be flown: {exc}") from None
     if round(spec.duration_s / cfg.dt) < 1:
-        raise Invalid(f"the scenario cannot be flown: duration_s = {spec.duration_s} s is shorter than one "
-                      f"inner step ({cfg.dt} s)")
+        raise Invalid(
+            f"the scenario cannot be flown: duration_s = {spec.duration_s} s is shorter than one "
+            f"inner step ({cfg.dt} s)"
+        )
 
 
 def _join(run: Run, timeout: float) -> None:
@@ -469,4 +525,3 @@ def _join(run: Run, timeout: float) -> None:
         time.sleep(0.005)
     if run.thread.ident is not None:
         run.thread.join(max(0.0, deadline - time.monotonic()))
-

@@ -31,10 +31,12 @@ class RunCreate(_Body):
 
     scenario: str | None = Field(None, description="a preset name from GET /api/scenarios", examples=["paper-fault"])
     spec: ScenarioSpec | None = Field(None, description="a full scenario spec (instead of `scenario`)")
-    mode: RunMode = Field("lockstep",
-                          description="lockstep: as fast as possible; realtime: paced to wall clock x speed")
-    speed: float = Field(1.0, gt=0.0, le=1000.0, allow_inf_nan=False,
-                         description="real-time factor (realtime mode only)")
+    mode: RunMode = Field(
+        "lockstep", description="lockstep: as fast as possible; realtime: paced to wall clock x speed"
+    )
+    speed: float = Field(
+        1.0, gt=0.0, le=1000.0, allow_inf_nan=False, description="real-time factor (realtime mode only)"
+    )
     plant: str = Field(BUILTIN_PLANT, description="`builtin` or the id of an uploaded plant (GET /api/plants)")
     duration_s: float | None = Field(None, allow_inf_nan=False, description="override the scenario's duration [s]")
     reference: ReferenceSpec | None = Field(None, description="override the scenario's reference")
@@ -89,23 +91,39 @@ class RunPublic(BaseModel):
     n_steps: int | None = None
     progress: float = Field(description="fraction of the run flown, 0..1")
     metrics: dict[str, Any] | None = Field(
-        None, description="live while flying, final once ended (service.sim.metrics keys)")
+        None, description="live while flying, final once ended (service.sim.metrics keys)"
+    )
     error: str | None = None
     pacing: dict[str, Any] | None = Field(
-        None, description="real-time runs: steps, missed deadlines, lateness median/p99/max [ms] against the "
-        "wall clock (a step misses its deadline when its row comes after the next step was due)")
+        None,
+        description="real-time runs: steps, missed deadlines, lateness median/p99/max [ms] against the "
+        "wall clock (a step misses its deadline when its row comes after the next step was due)",
+    )
     spec: ScenarioSpec
 
     @classmethod
-    def from_record(cls, r: dict) -> "RunPublic":
+    def from_record(cls, r: dict) -> RunPublic:
         """From a run record of the store (or of a live run, same shape)."""
         spec = ScenarioSpec.model_validate(r["spec"])
         k, n = r["k"], r["n_steps"]
         return cls(
-            id=r["id"], name=r["name"], status=r["status"], mode=r["mode"], speed=r["speed"], plant=r["plant_id"],
-            created_at=r["created_at"], started_at=r["started_at"], ended_at=r["ended_at"], k=k,
-            sim_time_s=k * (r["dt"] or 0.0), duration_s=spec.duration_s, n_steps=n,
-            progress=min(1.0, k / n) if n else 0.0, metrics=r["metrics"], error=r["error"], spec=spec,
+            id=r["id"],
+            name=r["name"],
+            status=r["status"],
+            mode=r["mode"],
+            speed=r["speed"],
+            plant=r["plant_id"],
+            created_at=r["created_at"],
+            started_at=r["started_at"],
+            ended_at=r["ended_at"],
+            k=k,
+            sim_time_s=k * (r["dt"] or 0.0),
+            duration_s=spec.duration_s,
+            n_steps=n,
+            progress=min(1.0, k / n) if n else 0.0,
+            metrics=r["metrics"],
+            error=r["error"],
+            spec=spec,
             pacing=r.get("pacing"),
         )
 
@@ -164,7 +182,8 @@ class PlantCreate(_Body):
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
     fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
     mapping: dict[str, Any] | None = Field(
-        None, description='{"signals": {standard signal: FMU variable}} (service.plant.mapping); null: standard names')
+        None, description='{"signals": {standard signal: FMU variable}} (service.plant.mapping); null: standard names'
+    )
 
 
 class PlantPublic(BaseModel):
@@ -184,13 +203,15 @@ class Problem(BaseModel):
 
 def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI `responses` entries for the error statuses an endpoint can answer."""
-    what = {400: "the request body could not be read (e.g. not UTF-8)",
-            401: "a bearer token is required (a token is configured)",
-            403: "uploads are disabled while no token is configured",
-            404: "an unknown run, plant or scenario in the path",
-            409: "the request does not fit the resource's state",
-            413: "the request body is too large",
-            422: "a malformed request, or one that cannot be applied"}
+    what = {
+        400: "the request body could not be read (e.g. not UTF-8)",
+        401: "a bearer token is required (a token is configured)",
+        403: "uploads are disabled while no token is configured",
+        404: "an unknown run, plant or scenario in the path",
+        409: "the request does not fit the resource's state",
+        413: "the request body is too large",
+        422: "a malformed request, or one that cannot be applied",
+    }
     return {code: {"model": Problem, "description": what[code]} for code in codes}
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 import uvicorn
 from fastapi import FastAPI
@@ -27,7 +27,7 @@ GRACEFUL_S = 5.0  # how long uvicorn waits for open requests at shutdown before 
 class Server(uvicorn.Server):
     """uvicorn's server that reports where it listens once bound, and ends live streams at shutdown."""
 
-    def __init__(self, config: uvicorn.Config, app: FastAPI, on_started: Callable[["Server"], None] | None = None):
+    def __init__(self, config: uvicorn.Config, app: FastAPI, on_started: Callable[[Server], None] | None = None):
         super().__init__(config)
         self.app = app
         self.on_started = on_started
@@ -53,17 +53,24 @@ class Server(uvicorn.Server):
         await super().shutdown(sockets)
 
 
-def make_server(settings: Settings, startup_runs: list[RunCreate] = (), on_started=None, log_level: str = "info",
-                **app_options) -> Server:
+def make_server(
+    settings: Settings, startup_runs: list[RunCreate] = (), on_started=None, log_level: str = "info", **app_options
+) -> Server:
     app = create_app(settings, startup_runs=startup_runs, **app_options)
-    config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
-                            timeout_graceful_shutdown=GRACEFUL_S, log_level=log_level)
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        lifespan="on",
+        timeout_graceful_shutdown=GRACEFUL_S,
+        log_level=log_level,
+    )
     return Server(config, app, on_started=on_started)
 
 
 def _print_urls(server: Server) -> None:
     app, url = server.app, server.url
-    ws = "ws" + url[len("http"):]
+    ws = "ws" + url[len("http") :]
     print(f"quadftc: serving on {url}", flush=True)  # contract: tests and scripts read the port here
     print(f"  API docs   {url}/docs", flush=True)
     print(f"  dashboard  {url}/", flush=True)
@@ -81,8 +88,10 @@ def _print_urls(server: Server) -> None:
 def serve(settings: Settings, demo: bool = False) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if settings.host not in ("127.0.0.1", "localhost", "::1") and not settings.auth_enabled:
-        log.warning("listening on %s without a token: anyone who reaches it can start and stop runs "
-                    "(set QUADFTC_TOKEN)", settings.host)
+        log.warning(
+            "listening on %s without a token: anyone who reaches it can start and stop runs (set QUADFTC_TOKEN)",
+            settings.host,
+        )
     runs = [RunCreate(scenario=DEMO_SCENARIO, mode="realtime")] if demo else []
     server = make_server(settings, startup_runs=runs, on_started=_print_urls)
     try:

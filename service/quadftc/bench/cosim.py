@@ -61,11 +61,18 @@ def lockstep(repeats: int = 3) -> dict:
     for name, options in variants.items():
         runs = [_zenoh_flight(spec, fmu, options) for _ in range(repeats)]
         wall, flight = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
-        out[name] = {"wall_s_median": wall, "flight_s_median": flight, "speed_factor_total": sim_s / wall,
-                     "speed_factor_flight": sim_s / flight, "flight_over_inproc_ratio": flight / inproc}
+        out[name] = {
+            "wall_s_median": wall,
+            "flight_s_median": flight,
+            "speed_factor_total": sim_s / wall,
+            "speed_factor_flight": sim_s / flight,
+            "flight_over_inproc_ratio": flight / inproc,
+        }
     out["lockstep_speed_factor"] = out["inline_pinned"]["speed_factor_flight"]
-    out["note"] = ("speed_factor_flight: sim time over the flight's wall time (the controller's mean step period x "
-                   "steps); speed_factor_total also counts spawning the plant process and loading the FMU")
+    out["note"] = (
+        "speed_factor_flight: sim time over the flight's wall time (the controller's mean step period x "
+        "steps); speed_factor_total also counts spawning the plant process and loading the FMU"
+    )
     return out
 
 
@@ -113,9 +120,14 @@ def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
         if now - last > threshold_ms / 1e3:
             gaps.append((now - last) * 1e3)
         last = now
-    return {"seconds": seconds, "threshold_ms": threshold_ms, "stalls": len(gaps),
-            "stall_max_ms": max(gaps, default=0.0), "stalls_over_20ms": sum(g > 20.0 for g in gaps),
-            "gaps_ms": gaps}
+    return {
+        "seconds": seconds,
+        "threshold_ms": threshold_ms,
+        "stalls": len(gaps),
+        "stall_max_ms": max(gaps, default=0.0),
+        "stalls_over_20ms": sum(g > 20.0 for g in gaps),
+        "gaps_ms": gaps,
+    }
 
 
 def rtt(n: int = 2000) -> dict:

@@ -31,8 +31,11 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
-HOVER = {"name": "bench-hover", "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
-         "initial": {"p": [0.0, 0.0, 1.0], "v": [0.0, 0.0, 0.0]}}
+HOVER = {
+    "name": "bench-hover",
+    "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
+    "initial": {"p": [0.0, 0.0, 1.0], "v": [0.0, 0.0, 0.0]},
+}
 
 
 def _spec(duration_s: float) -> dict:
@@ -70,8 +73,12 @@ def _ms(samples: list[float]) -> dict:
     s = sorted(samples)
     if not s:
         return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
-    return {"n": len(s), "median_ms": statistics.median(s), "p99_ms": s[min(len(s) - 1, int(0.99 * len(s)))],
-            "max_ms": s[-1]}
+    return {
+        "n": len(s),
+        "median_ms": statistics.median(s),
+        "p99_ms": s[min(len(s) - 1, int(0.99 * len(s)))],
+        "max_ms": s[-1],
+    }
 
 
 def _timed(c, path: str, n: int, **params) -> list[float]:
@@ -110,19 +117,31 @@ def latency(url: str, n: int, lockstep: int, realtime: int) -> dict:
     with httpx.Client(base_url=url, timeout=60) as c:
         idle_id = c.post("/api/runs", json={"spec": _spec(2.0)}).json()["id"]
         _wait(c, idle_id, _ended)
-        idle = {"run": _ms(_timed(c, f"/api/runs/{idle_id}", n)),
-                "telemetry": _ms(_timed(c, f"/api/runs/{idle_id}/telemetry", n, start=0, limit=100))}
+        idle = {
+            "run": _ms(_timed(c, f"/api/runs/{idle_id}", n)),
+            "telemetry": _ms(_timed(c, f"/api/runs/{idle_id}/telemetry", n, start=0, limit=100)),
+        }
         flying = _start(c, lockstep, 3600.0, "lockstep") + _start(c, realtime, 3600.0, "realtime")
         target = flying[-1]
-        busy = {"run": _ms(_timed(c, f"/api/runs/{target}", n)),
-                "telemetry": _ms(_timed(c, f"/api/runs/{target}/telemetry", n, start=0, limit=100))}
+        busy = {
+            "run": _ms(_timed(c, f"/api/runs/{target}", n)),
+            "telemetry": _ms(_timed(c, f"/api/runs/{target}/telemetry", n, start=0, limit=100)),
+        }
         live = [c.get(f"/api/runs/{r}").json()["status"] for r in flying]
         for run_id in flying:
             c.post(f"/api/runs/{run_id}/stop")
     ratio = {what: busy[what]["median_ms"] / idle[what]["median_ms"] for what in idle}
     ratio_p99 = {what: busy[what]["p99_ms"] / idle[what]["p99_ms"] for what in idle}
-    return {"requests_each": n, "lockstep_runs": lockstep, "realtime_runs": realtime, "idle": idle, "busy": busy,
-            "median_ratio": ratio, "p99_ratio": ratio_p99, "runs_still_flying": live.count("running")}
+    return {
+        "requests_each": n,
+        "lockstep_runs": lockstep,
+        "realtime_runs": realtime,
+        "idle": idle,
+        "busy": busy,
+        "median_ratio": ratio,
+        "p99_ratio": ratio_p99,
+        "runs_still_flying": live.count("running"),
+    }
 
 
 def capacity(url: str, seconds: float, largest: int) -> dict:
@@ -138,9 +157,16 @@ def capacity(url: str, seconds: float, largest: int) -> dict:
             pacing = [r.get("pacing") or {} for r in runs]
             missed = [p.get("missed") for p in pacing]
             ok = all(r["status"] == "finished" for r in runs) and all(m == 0 for m in missed)
-            steps.append({"runs": n, "missed": missed, "first_missed": [p.get("first_missed") for p in pacing], "all_finished": all(r["status"] == "finished" for r in runs),
-                          "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
-                          "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing)})
+            steps.append(
+                {
+                    "runs": n,
+                    "missed": missed,
+                    "first_missed": [p.get("first_missed") for p in pacing],
+                    "all_finished": all(r["status"] == "finished" for r in runs),
+                    "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
+                    "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing),
+                }
+            )
             if not ok:
                 break
             best = n
@@ -169,14 +195,24 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
                     if roll < 0.4:
                         r, ok = c.get(f"/api/runs/{run_id}"), (200,)
                     elif roll < 0.8:
-                        r, ok = c.get(f"/api/runs/{run_id}/telemetry", params={"start": rng.randrange(400),
-                                                                                "limit": 100}), (200,)
+                        r, ok = (
+                            c.get(f"/api/runs/{run_id}/telemetry", params={"start": rng.randrange(400), "limit": 100}),
+                            (200,),
+                        )
                     elif roll < 0.9:
                         r, ok = c.get(f"/api/runs/{run_id}/events"), (200,)
                     else:
-                        r, ok = c.post(f"/api/runs/{run_id}/faults", json={
-                            "kind": "rotor_loe", "rotor": rng.randint(1, 4),
-                            "effectiveness": rng.uniform(0.97, 1.0)}), (201, 409)
+                        r, ok = (
+                            c.post(
+                                f"/api/runs/{run_id}/faults",
+                                json={
+                                    "kind": "rotor_loe",
+                                    "rotor": rng.randint(1, 4),
+                                    "effectiveness": rng.uniform(0.97, 1.0),
+                                },
+                            ),
+                            (201, 409),
+                        )
                     status = r.status_code
                 except httpx.HTTPError as exc:
                     status, ok = f"{type(exc).__name__}", ()
@@ -195,11 +231,19 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
     with httpx.Client(base_url=url, timeout=60) as c:
         runs = [_wait(c, run_id, _ended, seconds + 120) for run_id in ids]
     pacing = [r.get("pacing") or {} for r in runs]
-    return {"seconds": seconds, "realtime_runs": realtime, "clients": clients, "requests": sent,
-            "requests_per_s": sent / wall, "errors": len(errors), "error_kinds": sorted(set(errors)),
-            "latency": _ms(lat), "runs_finished": sum(r["status"] == "finished" for r in runs),
-            "missed_deadlines": [p.get("missed") for p in pacing],
-            "late_ms_p99": [p.get("late_ms_p99") for p in pacing]}
+    return {
+        "seconds": seconds,
+        "realtime_runs": realtime,
+        "clients": clients,
+        "requests": sent,
+        "requests_per_s": sent / wall,
+        "errors": len(errors),
+        "error_kinds": sorted(set(errors)),
+        "latency": _ms(lat),
+        "runs_finished": sum(r["status"] == "finished" for r in runs),
+        "missed_deadlines": [p.get("missed") for p in pacing],
+        "late_ms_p99": [p.get("late_ms_p99") for p in pacing],
+    }
 
 
 def run(quick: bool = False) -> dict:
@@ -207,8 +251,13 @@ def run(quick: bool = False) -> dict:
     with serving() as url:
         lat = latency(url, n=200 if quick else 1000, lockstep=1 if quick else 2, realtime=1 if quick else 2)
         cap = capacity(url, seconds=3.0 if quick else 6.0, largest=4 if quick else 32)
-        big = load(url, seconds=5.0 if quick else 20.0, realtime=2 if quick else 4, clients=4 if quick else 8,
-                   max_requests=2000 if quick else 20000)
+        big = load(
+            url,
+            seconds=5.0 if quick else 20.0,
+            realtime=2 if quick else 4,
+            clients=4 if quick else 8,
+            max_requests=2000 if quick else 20000,
+        )
     return {
         "what": "HTTP latency while runs fly (ratio to idle), real-time runs held without a missed deadline, load",
         "get_run_busy_median_ms": lat["busy"]["run"]["median_ms"],

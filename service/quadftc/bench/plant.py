@@ -54,8 +54,25 @@ def _time_raw_fmi(fmu_path, cmds) -> list[int]:
 
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    outs = ["p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "phi", "theta", "psi", "omega_x", "omega_y", "omega_z",
-            "thrust", "torque_x", "torque_y", "torque_z", "mass"]
+    outs = [
+        "p_x",
+        "p_y",
+        "p_z",
+        "v_x",
+        "v_y",
+        "v_z",
+        "phi",
+        "theta",
+        "psi",
+        "omega_x",
+        "omega_y",
+        "omega_z",
+        "thrust",
+        "torque_x",
+        "torque_y",
+        "torque_z",
+        "mass",
+    ]
     unzipdir = extract(str(fmu_path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier)
     try:

@@ -36,15 +36,24 @@ class NullController:
         self._stats = SolveStats(success=True)
 
     def outer(self, k, t, p, v) -> OuterSample:
-        return OuterSample(k=k, t=t, q_r=np.zeros(3), u_T=4 * self._rotors[0], sigma_p=1.0, sigma_p0=np.zeros(3),
-                           s_p=np.zeros(3), stats=self._stats)
+        return OuterSample(
+            k=k,
+            t=t,
+            q_r=np.zeros(3),
+            u_T=4 * self._rotors[0],
+            sigma_p=1.0,
+            sigma_p0=np.zeros(3),
+            s_p=np.zeros(3),
+            stats=self._stats,
+        )
 
     def inner(self, k, q, omega, outer):
         return self._rotors
 
 
-def lockstep_bench(n_steps: int = 1500, controller: str = "null", same_cpu: bool = False,
-                   timeout: float = 60.0) -> dict:
+def lockstep_bench(
+    n_steps: int = 1500, controller: str = "null", same_cpu: bool = False, timeout: float = 60.0
+) -> dict:
     ep = loopback_endpoint()
     cpu = min(os.sched_getaffinity(0)) if same_cpu else None
     if cpu is not None:
@@ -56,8 +65,9 @@ def lockstep_bench(n_steps: int = 1500, controller: str = "null", same_cpu: bool
         with open_session(BusConfig(listen=(ep,))) as session:
             child.start()
             # wait for the plant's token, or for the child to die (its sentinel), whichever first
-            threading.Thread(target=lambda: mp_connection.wait([child.sentinel], timeout) and wake.set(),
-                             daemon=True).start()
+            threading.Thread(
+                target=lambda: mp_connection.wait([child.sentinel], timeout) and wake.set(), daemon=True
+            ).start()
             if not wait_for_plant(session, "bench", timeout, also=wake):
                 raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
             ctl = NullController() if controller == "null" else ToyController()
@@ -82,10 +92,17 @@ def lockstep_bench(n_steps: int = 1500, controller: str = "null", same_cpu: bool
         raise RuntimeError(f"bench run failed: {outcome.reason}")
     plant = dict(final.stats) if final is not None else {}
     return {
-        "n_steps": n_steps, "controller": controller, "same_cpu": same_cpu, "wall_s": wall,
-        "per_step_us": wall / n_steps * 1e6, "speed_factor": n_steps * request.dt / wall,
-        "delay": plant.get("delay"), "plant_step": plant.get("step"), "period": outcome.stats["period"],
-        "inner": outcome.stats["inner"], "outer": outcome.stats["outer"],
+        "n_steps": n_steps,
+        "controller": controller,
+        "same_cpu": same_cpu,
+        "wall_s": wall,
+        "per_step_us": wall / n_steps * 1e6,
+        "speed_factor": n_steps * request.dt / wall,
+        "delay": plant.get("delay"),
+        "plant_step": plant.get("step"),
+        "period": outcome.stats["period"],
+        "inner": outcome.stats["inner"],
+        "outer": outcome.stats["outer"],
     }
 
 

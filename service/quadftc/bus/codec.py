@@ -100,8 +100,9 @@ import json
 import math
 import struct
 import threading
+from collections.abc import Mapping
 from enum import Enum
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -280,8 +281,19 @@ def _no_inf(values: list[float], what: str) -> None:
 
 def encode_state(s: PlantState) -> bytes:
     body = np.concatenate(
-        (s.p, s.v, s.q, s.omega, (s.thrust,), s.torque, (s.sigma_T,), s.sigma_tau, (s.sigma_T0,), s.sigma_tau0,
-         (s.mass,)),
+        (
+            s.p,
+            s.v,
+            s.q,
+            s.omega,
+            (s.thrust,),
+            s.torque,
+            (s.sigma_T,),
+            s.sigma_tau,
+            (s.sigma_T0,),
+            s.sigma_tau0,
+            (s.mass,),
+        ),
         dtype="<f8",
     )
     if body.shape != (_STATE_N,):
@@ -297,8 +309,19 @@ def decode_state(buf) -> PlantState:
     _require_finite(f[:12], "p, v, q, omega")
     _no_inf(f[12:], "applied wrench / fault parameters / mass")
     return PlantState(
-        k=k, t=t, p=b[0:3], v=b[3:6], q=b[6:9], omega=b[9:12], thrust=f[12], torque=b[13:16],
-        sigma_T=f[16], sigma_tau=b[17:20], sigma_T0=f[20], sigma_tau0=b[21:24], mass=f[24],
+        k=k,
+        t=t,
+        p=b[0:3],
+        v=b[3:6],
+        q=b[6:9],
+        omega=b[9:12],
+        thrust=f[12],
+        torque=b[13:16],
+        sigma_T=f[16],
+        sigma_tau=b[17:20],
+        sigma_T0=f[20],
+        sigma_tau0=b[21:24],
+        mass=f[24],
     )
 
 
@@ -321,8 +344,11 @@ def encode_outer(o) -> bytes:
     fallback = getattr(st, "fallback", None)
     if fallback is None:
         fallback = getattr(st, "fallback_used", False)
-    flags = (_F_SUCCESS * bool(st.success)) | (_F_FALLBACK * bool(fallback)) | (_F_RELAXED * bool(st.relaxed)) | (
-        _F_RETRIED * bool(getattr(st, "retried", False))
+    flags = (
+        (_F_SUCCESS * bool(st.success))
+        | (_F_FALLBACK * bool(fallback))
+        | (_F_RELAXED * bool(st.relaxed))
+        | (_F_RETRIED * bool(getattr(st, "retried", False)))
     )
     iterations = int(st.iterations)
     if not 0 <= iterations < 2**32:
@@ -331,7 +357,8 @@ def encode_outer(o) -> bytes:
     if vec.shape != (11,):
         raise ValueError(f"outer sample vectors have the wrong shapes ({vec.shape[0]} values, expected 11)")
     return _pack_header(Schema.OUTER, int(o.k), float(o.t)) + _OUTER_F.pack(
-        *vec.tolist(), flags, iterations, float(st.solve_ms), float(st.cost))
+        *vec.tolist(), flags, iterations, float(st.solve_ms), float(st.cost)
+    )
 
 
 def decode_outer(buf) -> OuterSample:
@@ -344,11 +371,24 @@ def decode_outer(buf) -> OuterSample:
     if flags & ~_F_KNOWN:
         raise CodecError(Reject.value, f"unknown solve flags 0x{flags:02x}")
     stats = SolveStats(
-        success=bool(flags & _F_SUCCESS), iterations=iterations, solve_ms=solve_ms, fallback=bool(flags & _F_FALLBACK),
-        relaxed=bool(flags & _F_RELAXED), cost=cost, retried=bool(flags & _F_RETRIED),
+        success=bool(flags & _F_SUCCESS),
+        iterations=iterations,
+        solve_ms=solve_ms,
+        fallback=bool(flags & _F_FALLBACK),
+        relaxed=bool(flags & _F_RELAXED),
+        cost=cost,
+        retried=bool(flags & _F_RETRIED),
     )
-    return OuterSample(k=k, t=t, q_r=values[0:3], u_T=float(values[3]), sigma_p=float(values[4]),
-                       sigma_p0=values[5:8], s_p=values[8:11], stats=stats)
+    return OuterSample(
+        k=k,
+        t=t,
+        q_r=values[0:3],
+        u_T=float(values[3]),
+        sigma_p=float(values[4]),
+        sigma_p0=values[5:8],
+        s_p=values[8:11],
+        stats=stats,
+    )
 
 
 def encode_estimates(e: Estimates) -> bytes:
@@ -426,8 +466,10 @@ def _num(obj: Mapping, name: str, default: float | None = None) -> float:
 
 def _vec(obj: Mapping, name: str, n: int, default=None) -> np.ndarray:
     v = obj.get(name, default)
-    if not isinstance(v, (list, tuple)) or len(v) != n or not all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+    if (
+        not isinstance(v, (list, tuple))
+        or len(v) != n
+        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
     ):
         raise CodecError(Reject.value, f"{name} must be a list of {n} numbers, got {_short(v)}")
     values = [_float(x) for x in v]
@@ -510,19 +552,43 @@ def decode_fault(buf) -> FaultCommand:
 
 
 def encode_event(e: Event) -> bytes:
-    return _dumps({"schema": "quadftc.event", "version": VERSION, "k": int(e.k), "t": float(e.t),
-                   "source": e.source, "kind": e.kind, "detail": dict(e.detail)})
+    return _dumps(
+        {
+            "schema": "quadftc.event",
+            "version": VERSION,
+            "k": int(e.k),
+            "t": float(e.t),
+            "source": e.source,
+            "kind": e.kind,
+            "detail": dict(e.detail),
+        }
+    )
 
 
 def decode_event(buf) -> Event:
     obj = _loads(buf, "quadftc.event")
-    return Event(k=_int(obj, "k"), t=_num(obj, "t"), source=_str(obj, "source"), kind=_str(obj, "kind"),
-                 detail=_map(obj, "detail"))
+    return Event(
+        k=_int(obj, "k"),
+        t=_num(obj, "t"),
+        source=_str(obj, "source"),
+        kind=_str(obj, "kind"),
+        detail=_map(obj, "detail"),
+    )
 
 
 def encode_status(s: Status) -> bytes:
-    return _dumps({"schema": "quadftc.status", "version": VERSION, "k": int(s.k), "t": float(s.t), "source": s.source,
-                   "phase": s.phase.value, "stats": dict(s.stats), "rejects": dict(s.rejects)})
+    return _dumps(
+        {
+            "schema": "quadftc.status",
+            "version": VERSION,
+            "k": int(s.k),
+            "t": float(s.t),
+            "source": s.source,
+            "phase": s.phase.value,
+            "stats": dict(s.stats),
+            "rejects": dict(s.rejects),
+        }
+    )
 
 
 def decode_status(buf) -> Status:
@@ -531,19 +597,35 @@ def decode_status(buf) -> Status:
         phase = Phase(obj.get("phase"))
     except (ValueError, TypeError):
         raise CodecError(Reject.value, f"phase {obj.get('phase')!r}") from None
-    return Status(k=_int(obj, "k"), t=_num(obj, "t"), source=_str(obj, "source"), phase=phase,
-                  stats=_map(obj, "stats"), rejects=_map(obj, "rejects"))
+    return Status(
+        k=_int(obj, "k"),
+        t=_num(obj, "t"),
+        source=_str(obj, "source"),
+        phase=phase,
+        stats=_map(obj, "stats"),
+        rejects=_map(obj, "rejects"),
+    )
 
 
 def encode_run_request(r: RunRequest) -> bytes:
     i = r.initial
-    return _dumps({
-        "schema": "quadftc.run-request", "version": VERSION, "run_id": r.run_id, "dt": r.dt, "n_steps": r.n_steps,
-        "initial": {name: np.asarray(getattr(i, name), float).tolist() for name in ("p", "v", "q", "omega")},
-        "speed": r.speed, "realtime": r.realtime, "watchdog_s": r.watchdog_s, "safety": r.safety.value,
-        "faults": [_fault_obj(f) for f in r.faults], "status_every": r.status_every,
-        "start_timeout_s": r.start_timeout_s,
-    })
+    return _dumps(
+        {
+            "schema": "quadftc.run-request",
+            "version": VERSION,
+            "run_id": r.run_id,
+            "dt": r.dt,
+            "n_steps": r.n_steps,
+            "initial": {name: np.asarray(getattr(i, name), float).tolist() for name in ("p", "v", "q", "omega")},
+            "speed": r.speed,
+            "realtime": r.realtime,
+            "watchdog_s": r.watchdog_s,
+            "safety": r.safety.value,
+            "faults": [_fault_obj(f) for f in r.faults],
+            "status_every": r.status_every,
+            "start_timeout_s": r.start_timeout_s,
+        }
+    )
 
 
 def decode_run_request(buf) -> RunRequest:
@@ -559,11 +641,16 @@ def decode_run_request(buf) -> RunRequest:
         raise CodecError(Reject.value, f"realtime must be true or false, got {_short(realtime)}")
     try:
         return RunRequest(
-            run_id=_str(obj, "run_id"), dt=_num(obj, "dt"), n_steps=_int(obj, "n_steps", 1),
+            run_id=_str(obj, "run_id"),
+            dt=_num(obj, "dt"),
+            n_steps=_int(obj, "n_steps", 1),
             initial=InitialState(**{n: _vec(init, n, 3, [0.0, 0.0, 0.0]) for n in ("p", "v", "q", "omega")}),
-            speed=None if speed is None else _num(obj, "speed"), realtime=realtime,
-            watchdog_s=_num(obj, "watchdog_s", 1.0), safety=SafetyPolicy(obj.get("safety", "hover")),
-            faults=tuple(_fault_from(f) for f in faults), status_every=status_every,
+            speed=None if speed is None else _num(obj, "speed"),
+            realtime=realtime,
+            watchdog_s=_num(obj, "watchdog_s", 1.0),
+            safety=SafetyPolicy(obj.get("safety", "hover")),
+            faults=tuple(_fault_from(f) for f in faults),
+            status_every=status_every,
             start_timeout_s=_num(obj, "start_timeout_s", 5.0),
         )
     except CodecError:
@@ -573,8 +660,16 @@ def decode_run_request(buf) -> RunRequest:
 
 
 def encode_run_reply(r: RunReply) -> bytes:
-    return _dumps({"schema": "quadftc.run-reply", "version": VERSION, "run_id": r.run_id, "accepted": r.accepted,
-                   "plant": r.plant, "reason": r.reason})
+    return _dumps(
+        {
+            "schema": "quadftc.run-reply",
+            "version": VERSION,
+            "run_id": r.run_id,
+            "accepted": r.accepted,
+            "plant": r.plant,
+            "reason": r.reason,
+        }
+    )
 
 
 def decode_run_reply(buf) -> RunReply:
@@ -583,5 +678,9 @@ def decode_run_reply(buf) -> RunReply:
     if not isinstance(accepted, bool):
         raise CodecError(Reject.value, f"accepted must be true or false, got {_short(accepted)}")
     reason = obj.get("reason", "")
-    return RunReply(run_id=_str(obj, "run_id"), accepted=accepted, plant=_str(obj, "plant"),
-                    reason=reason if isinstance(reason, str) else str(reason))
+    return RunReply(
+        run_id=_str(obj, "run_id"),
+        accepted=accepted,
+        plant=_str(obj, "plant"),
+        reason=reason if isinstance(reason, str) else str(reason),
+    )

@@ -45,8 +45,15 @@ class _WireOuter:
 
 def _wire_outer(o, reference) -> _WireOuter:
     st = o.stats
-    stats = MPCStats(success=st.success, iterations=st.iterations, solve_ms=st.solve_ms, fallback_used=st.fallback,
-                     relaxed=st.relaxed, cost=st.cost, retried=st.retried)
+    stats = MPCStats(
+        success=st.success,
+        iterations=st.iterations,
+        solve_ms=st.solve_ms,
+        fallback_used=st.fallback,
+        relaxed=st.relaxed,
+        cost=st.cost,
+        retried=st.retried,
+    )
     pd = reference.eval(o.t)[0]
     return _WireOuter(pd=pd, e_p=np.full(3, np.nan), s_p=o.s_p, sigma_p=o.sigma_p, sigma_p0=o.sigma_p0, stats=stats)
 
@@ -153,8 +160,9 @@ class ZenohRun(RunCore):
         finally:
             self.close()
         self._conclude()
-        return RunResult(self.spec, self.telemetry, self.metrics(), self.status, self.error, self.events,
-                         time.perf_counter() - t0)
+        return RunResult(
+            self.spec, self.telemetry, self.metrics(), self.status, self.error, self.events, time.perf_counter() - t0
+        )
 
     def close(self) -> None:
         self._stop.set()
@@ -176,9 +184,15 @@ class ZenohRun(RunCore):
 
         opt = self.options
         try:  # a request that fails its own checks must end the run, not the thread
-            request = RunRequest(run_id=uuid.uuid4().hex[:12], dt=self.dt, n_steps=self.n_steps,
-                                 initial=initial_state(self.spec), watchdog_s=opt.watchdog_s, realtime=opt.realtime,
-                                 speed=opt.speed if opt.speed is not None else (1.0 if opt.realtime else None))
+            request = RunRequest(
+                run_id=uuid.uuid4().hex[:12],
+                dt=self.dt,
+                n_steps=self.n_steps,
+                initial=initial_state(self.spec),
+                watchdog_s=opt.watchdog_s,
+                realtime=opt.realtime,
+                speed=opt.speed if opt.speed is not None else (1.0 if opt.realtime else None),
+            )
             self.outcome = self._launch(request)
         except _Stopped:
             pass
@@ -193,14 +207,24 @@ class ZenohRun(RunCore):
         from quadftc.bus.plant_node import FmuFactory
 
         split = self.options.outer_participant
-        loops = dict(inner=self._inner, N=self.cfg.N, outer=None if split else self._outer,
-                     outer_participant=self._outer if split else None, faults_at=self._faults_at,
-                     on_state=self._on_state, start_timeout_s=self.options.start_timeout_s)
+        loops = dict(
+            inner=self._inner,
+            N=self.cfg.N,
+            outer=None if split else self._outer,
+            outer_participant=self._outer if split else None,
+            faults_at=self._faults_at,
+            on_state=self._on_state,
+            start_timeout_s=self.options.start_timeout_s,
+        )
         if self.options.session is not None:
             return self._fly_on(self.options.session, request, loops)
         if not self.options.connect:
-            return fly_embedded(request, FmuFactory(self.fmu_path, self.mapping),
-                                separate_process=self.options.separate_process, **loops)
+            return fly_embedded(
+                request,
+                FmuFactory(self.fmu_path, self.mapping),
+                separate_process=self.options.separate_process,
+                **loops,
+            )
         return self._fly_remote(request, loops)
 
     def _fly_remote(self, request, loops):
@@ -217,7 +241,9 @@ class ZenohRun(RunCore):
 
         name = self.options.plant
         if not wait_for_plant(session, name, self.options.start_timeout_s):
-            raise PlantUnavailable(f"no plant node {name!r} seen through {where} within {self.options.start_timeout_s} s")
+            raise PlantUnavailable(
+                f"no plant node {name!r} seen through {where} within {self.options.start_timeout_s} s"
+            )
         return fly_on_session(session, request, plant=name, **loops)
 
     def _on_state(self, state: PlantState) -> None:
@@ -271,10 +297,18 @@ class ZenohRun(RunCore):
             self.status = RunStatus.finished
 
 
-
-def fly_zenoh(spec: ScenarioSpec, fmu_path=None, mapping=None, connect=(), listen=(), plant: str = "quadrotor",
-              separate_process: bool = True, pin_cpu: int | None = None) -> RunResult:
+def fly_zenoh(
+    spec: ScenarioSpec,
+    fmu_path=None,
+    mapping=None,
+    connect=(),
+    listen=(),
+    plant: str = "quadrotor",
+    separate_process: bool = True,
+    pin_cpu: int | None = None,
+) -> RunResult:
     """Fly `spec` to the end with the loops and the plant as Zenoh participants."""
-    options = ZenohOptions(connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process,
-                           pin_cpu=pin_cpu)
+    options = ZenohOptions(
+        connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process, pin_cpu=pin_cpu
+    )
     return ZenohRun(spec, fmu_path=fmu_path, mapping=mapping, options=options).run()

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import zenoh
 
@@ -48,8 +48,8 @@ def wait_for_plant(session: zenoh.Session, name: str, timeout: float, also: thre
     seen = also if also is not None else threading.Event()
     found = []
     sub = session.liveliness().declare_subscriber(
-        keys.plant_token(name), lambda s: s.kind == zenoh.SampleKind.PUT and (found.append(1), seen.set()),
-        history=True)
+        keys.plant_token(name), lambda s: s.kind == zenoh.SampleKind.PUT and (found.append(1), seen.set()), history=True
+    )
     try:
         seen.wait(timeout)
         return bool(found)
@@ -59,8 +59,9 @@ def wait_for_plant(session: zenoh.Session, name: str, timeout: float, also: thre
 
 def request_run(session: zenoh.Session, plant: str, request: RunRequest, timeout: float = 10.0) -> RunReply:
     """Send a run request to plant node `plant`; raises PlantUnavailable if refused or unanswered."""
-    replies = session.get(keys.plant_start(plant), payload=codec.encode_run_request(request),
-                          encoding=enc("run-request"), timeout=timeout)
+    replies = session.get(
+        keys.plant_start(plant), payload=codec.encode_run_request(request), encoding=enc("run-request"), timeout=timeout
+    )
     for reply in replies:
         sample = reply.ok
         payload = sample.payload if sample is not None else reply.err.payload
@@ -211,10 +212,19 @@ class ControllerRun:
     `on_state(state)` is called for every state received (e.g. for live telemetry).
     """
 
-    def __init__(self, session: zenoh.Session, request: RunRequest, inner: InnerFn, N: int,
-                 outer: OuterFn | None = None, plant: str | None = None, faults_at: FaultsAt | None = None,
-                 state_timeout_s: float | None = None, outer_timeout_s: float = 1.0,
-                 on_state: Callable[[PlantState], None] | None = None):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        request: RunRequest,
+        inner: InnerFn,
+        N: int,
+        outer: OuterFn | None = None,
+        plant: str | None = None,
+        faults_at: FaultsAt | None = None,
+        state_timeout_s: float | None = None,
+        outer_timeout_s: float = 1.0,
+        on_state: Callable[[PlantState], None] | None = None,
+    ):
         if not (isinstance(N, int) and N >= 1):
             raise ValueError(f"N must be a positive integer, got {N!r}")
         self.session = session
@@ -234,13 +244,18 @@ class ControllerRun:
         if outer is None:
             self._outer_in = Inbox(session, keys.outer(rid), self._waker)
             self.follower.also_interrupt(self._outer_in)
-        self._cmd_pub = session.declare_publisher(keys.cmd(rid), encoding=enc(codec.Schema.COMMAND),
-                                                  congestion_control=BLOCK, express=True)
-        self._outer_pub = session.declare_publisher(keys.outer(rid), encoding=enc(codec.Schema.OUTER),
-                                                    congestion_control=BLOCK, express=True) if outer else None
+        self._cmd_pub = session.declare_publisher(
+            keys.cmd(rid), encoding=enc(codec.Schema.COMMAND), congestion_control=BLOCK, express=True
+        )
+        self._outer_pub = (
+            session.declare_publisher(
+                keys.outer(rid), encoding=enc(codec.Schema.OUTER), congestion_control=BLOCK, express=True
+            )
+            if outer
+            else None
+        )
         self._est_pub = session.declare_publisher(keys.est(rid), encoding=enc(codec.Schema.ESTIMATES))
-        self._fault_pub = session.declare_publisher(keys.fault(rid), encoding=enc("fault"),
-                                                    congestion_control=BLOCK)
+        self._fault_pub = session.declare_publisher(keys.fault(rid), encoding=enc("fault"), congestion_control=BLOCK)
         self._events_pub = session.declare_publisher(keys.events(rid), encoding=enc("event"))
 
     def start(self, timeout: float = 10.0) -> RunReply:
@@ -328,17 +343,30 @@ class ControllerRun:
         watch = self.follower.watch
         if phase is Phase.failed:
             last = states[-1] if states else None
-            ev = Event(k=last.k if last else 0, t=last.t if last else 0.0, source="controller", kind="run_failed",
-                       detail={"reason": reason})
+            ev = Event(
+                k=last.k if last else 0,
+                t=last.t if last else 0.0,
+                source="controller",
+                kind="run_failed",
+                detail={"reason": reason},
+            )
             self._events_pub.put(codec.encode_event(ev))
         rejects = self.rejects.as_dict()
         for name, value in watch.rejects.as_dict().items():
             rejects[f"watch_{name}"] = value
         return RunOutcome(
-            run_id=req.run_id, phase=phase, reason=reason, states=tuple(states), commands=tuple(cmds),
-            outers=tuple(outers), estimates=tuple(ests), rejects=rejects,
+            run_id=req.run_id,
+            phase=phase,
+            reason=reason,
+            states=tuple(states),
+            commands=tuple(cmds),
+            outers=tuple(outers),
+            estimates=tuple(ests),
+            rejects=rejects,
             stats={"inner": summarize_us(inner_us), "outer": summarize_us(outer_us), "period": summarize_us(period_us)},
-            plant_events=tuple(watch.events), plant_status=watch.status, detected_at=watch.detected_at,
+            plant_events=tuple(watch.events),
+            plant_status=watch.status,
+            detected_at=watch.detected_at,
             inner_samples=tuple(inners),
         )
 
@@ -356,13 +384,22 @@ class OuterNode:
     """The outer loop as a separate participant: follows the plant state of a run and publishes
     an outer sample at every outer instant (k % N == 0). Construct before the run request."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, n_steps: int, outer: OuterFn, N: int,
-                 plant: str | None = None, state_timeout_s: float = 1.0):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str,
+        n_steps: int,
+        outer: OuterFn,
+        N: int,
+        plant: str | None = None,
+        state_timeout_s: float = 1.0,
+    ):
         self.outer, self.N, self.n_steps = outer, N, n_steps
         self._waker = Waker(name=f"quadftc-outer-{run_id}-waker")
         self.follower = _StateFollower(session, run_id, plant, self._waker, state_timeout_s)
-        self._pub = session.declare_publisher(keys.outer(run_id), encoding=enc(codec.Schema.OUTER),
-                                              congestion_control=BLOCK, express=True)
+        self._pub = session.declare_publisher(
+            keys.outer(run_id), encoding=enc(codec.Schema.OUTER), congestion_control=BLOCK, express=True
+        )
         self.published = 0
 
     def run(self) -> tuple[Phase, str]:

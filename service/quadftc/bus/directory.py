@@ -39,8 +39,11 @@ class PlantDirectory:
             self.session = open_session(self.cfg)
         except Exception as exc:  # e.g. the port is taken by another service: fall back, say so
             fallback = BusConfig(listen=("tcp/127.0.0.1:0",), connect=self.cfg.connect)
-            log.warning("zenoh: cannot listen on %s (%s); listening on a free loopback port instead",
-                        ", ".join(self.cfg.listen), exc)
+            log.warning(
+                "zenoh: cannot listen on %s (%s); listening on a free loopback port instead",
+                ", ".join(self.cfg.listen),
+                exc,
+            )
             self.session = open_session(fallback)
         self._sub = self.session.liveliness().declare_subscriber(keys.ALL_PLANTS, self._on_token, history=True)
 
@@ -55,8 +58,10 @@ class PlantDirectory:
     def plants(self) -> list[dict]:
         with self._lock:
             names = sorted(self._names)
-        return [{"id": remote_plant_id(n), "name": n, "kind": "remote", "mapping": None, "info": {},
-                 "created_at": None} for n in names]
+        return [
+            {"id": remote_plant_id(n), "name": n, "kind": "remote", "mapping": None, "info": {}, "created_at": None}
+            for n in names
+        ]
 
     def has(self, name: str) -> bool:
         with self._lock:

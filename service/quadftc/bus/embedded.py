@@ -14,8 +14,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
 import threading
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Callable
 
 from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
@@ -25,10 +25,18 @@ from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, ope
 from quadftc.plant.interface import PlantState
 
 
-def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: int, outer: OuterFn | None = None,
-                 faults_at: FaultsAt | None = None, on_state: Callable[[PlantState], None] | None = None,
-                 separate_process: bool = False, start_timeout_s: float = 30.0,
-                 outer_participant: OuterFn | None = None) -> RunOutcome:
+def fly_embedded(
+    request: RunRequest,
+    factory: PlantFactory,
+    inner: InnerFn,
+    N: int,
+    outer: OuterFn | None = None,
+    faults_at: FaultsAt | None = None,
+    on_state: Callable[[PlantState], None] | None = None,
+    separate_process: bool = False,
+    start_timeout_s: float = 30.0,
+    outer_participant: OuterFn | None = None,
+) -> RunOutcome:
     """Fly one run over Zenoh on loopback and return the controller's outcome (its
     plant_status is the plant's final status when it arrived in time). With `outer_participant`
     (and outer None) the outer loop is a participant of its own (an OuterNode on this session)
@@ -41,19 +49,32 @@ def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: 
         try:
             if separate_process:
                 child = mp.get_context("spawn").Process(
-                    target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True)
+                    target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True
+                )
                 child.start()
-                threading.Thread(target=lambda: mp_connection.wait([child.sentinel], start_timeout_s) and ready.set(),
-                                 daemon=True).start()
+                threading.Thread(
+                    target=lambda: mp_connection.wait([child.sentinel], start_timeout_s) and ready.set(), daemon=True
+                ).start()
             else:
                 plant_session = open_session(loopback_peer(endpoint))
                 node = PlantNode(plant_session, name, factory).start()
             if not wait_for_plant(session, name, start_timeout_s, also=ready):
-                raise PlantUnavailable(f"the embedded plant node did not come up within {start_timeout_s} s"
-                                       + (f" (exit code {child.exitcode})" if child is not None else ""))
-            return fly_on_session(session, request, inner, N, outer=outer, plant=name, faults_at=faults_at,
-                                  on_state=on_state, start_timeout_s=start_timeout_s,
-                                  outer_participant=outer_participant)
+                raise PlantUnavailable(
+                    f"the embedded plant node did not come up within {start_timeout_s} s"
+                    + (f" (exit code {child.exitcode})" if child is not None else "")
+                )
+            return fly_on_session(
+                session,
+                request,
+                inner,
+                N,
+                outer=outer,
+                plant=name,
+                faults_at=faults_at,
+                on_state=on_state,
+                start_timeout_s=start_timeout_s,
+                outer_participant=outer_participant,
+            )
         finally:
             if node is not None:
                 node.close()
@@ -65,9 +86,18 @@ def fly_embedded(request: RunRequest, factory: PlantFactory, inner: InnerFn, N: 
                     child.join()
 
 
-def fly_on_session(session, request: RunRequest, inner: InnerFn, N: int, outer: OuterFn | None, plant: str,
-                   faults_at: FaultsAt | None = None, on_state: Callable[[PlantState], None] | None = None,
-                   start_timeout_s: float = 30.0, outer_participant: OuterFn | None = None) -> RunOutcome:
+def fly_on_session(
+    session,
+    request: RunRequest,
+    inner: InnerFn,
+    N: int,
+    outer: OuterFn | None,
+    plant: str,
+    faults_at: FaultsAt | None = None,
+    on_state: Callable[[PlantState], None] | None = None,
+    start_timeout_s: float = 30.0,
+    outer_participant: OuterFn | None = None,
+) -> RunOutcome:
     """Fly one run on an open session against the plant node `plant` (already seen): the
     controller (and, with `outer_participant`, an outer-loop participant beside it)."""
     node = thread = None

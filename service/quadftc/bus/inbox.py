@@ -41,16 +41,16 @@ class Waker:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def _register(self, inbox: "Inbox") -> None:
+    def _register(self, inbox: Inbox) -> None:
         with self._cond:
             self._inboxes.append(inbox)
 
-    def _unregister(self, inbox: "Inbox") -> None:
+    def _unregister(self, inbox: Inbox) -> None:
         with self._cond:
             if inbox in self._inboxes:
                 self._inboxes.remove(inbox)
 
-    def _arm(self, inbox: "Inbox", deadline: float | None) -> None:
+    def _arm(self, inbox: Inbox, deadline: float | None) -> None:
         # under the lock, so that the timer thread's "fired, clear it" cannot erase a newer deadline
         with self._cond:
             inbox._deadline = deadline

@@ -85,6 +85,6 @@ def plant_start(name: str) -> str:
 def plant_name_of(token_key: str) -> str:
     """The plant name of a liveliness token key (inverse of plant_token)."""
     head = PLANTS + "/"
-    if not token_key.startswith(head) or "/" in token_key[len(head):]:
+    if not token_key.startswith(head) or "/" in token_key[len(head) :]:
         raise ValueError(f"not a plant token key: {token_key!r}")
-    return token_key[len(head):]
+    return token_key[len(head) :]

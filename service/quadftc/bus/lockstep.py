@@ -60,7 +60,8 @@ reports a failed status, or when no state arrives for state_timeout_s.
 
 from __future__ import annotations
 
-from typing import Callable, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import zenoh
@@ -95,7 +96,7 @@ InnerFn = Callable[[int, np.ndarray, np.ndarray, OuterSample], object]
 FaultsAt = Callable[[int], Faults]
 
 
-def enc(what: "codec.Schema | str") -> zenoh.Encoding:
+def enc(what: codec.Schema | str) -> zenoh.Encoding:
     """The Zenoh encoding of a binary schema (codec.Schema) or of a JSON message ("fault", ...)."""
     return zenoh.Encoding(codec.ENCODING[what] if isinstance(what, codec.Schema) else codec.JSON_ENCODING[what])
 
@@ -128,8 +129,6 @@ def decode_sample(sample: zenoh.Sample, decode, rejects: RejectCounter):
     except CodecError as exc:
         rejects.add(exc)
         return None
-
-
 
 
 class Window:

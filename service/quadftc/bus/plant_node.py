@@ -74,7 +74,7 @@ class ChaosConfig:
 class _ChaosInbox:
     """The command inbox as seen through a ChaosConfig: recv(deadline) and poll() like Inbox."""
 
-    def __init__(self, inbox: Inbox, chaos: ChaosConfig, stats: "PlantRunStats"):
+    def __init__(self, inbox: Inbox, chaos: ChaosConfig, stats: PlantRunStats):
         self.inbox, self.chaos, self.stats = inbox, chaos, stats
         self._rng = random.Random(chaos.seed)
         self._delayed: deque = deque()  # (release time, sample), in arrival order
@@ -132,11 +132,17 @@ class PlantRunStats:
 
     def report(self, whole: bool = False) -> dict:
         return {
-            "steps": self.steps, "held_steps": self.held_steps, "late_arrivals": self.late_arrivals,
-            "missing": self.held_steps - self.late_arrivals, "safety_steps": self.safety_steps,
-            "faults_applied": self.faults_applied, "chaos_dropped": self.chaos_dropped,
-            "chaos_delayed": self.chaos_delayed, "delay": self.delay.report(whole),
-            "jitter": self.jitter.report(whole), "step": self.step.report(whole),
+            "steps": self.steps,
+            "held_steps": self.held_steps,
+            "late_arrivals": self.late_arrivals,
+            "missing": self.held_steps - self.late_arrivals,
+            "safety_steps": self.safety_steps,
+            "faults_applied": self.faults_applied,
+            "chaos_dropped": self.chaos_dropped,
+            "chaos_delayed": self.chaos_delayed,
+            "delay": self.delay.report(whole),
+            "jitter": self.jitter.report(whole),
+            "step": self.step.report(whole),
         }
 
 
@@ -148,8 +154,16 @@ SPIN_S = 0.002
 class PlantRun:
     """One run on the plant side: the lock-step engine. `run()` blocks until the run ends."""
 
-    def __init__(self, session: zenoh.Session, request: RunRequest, plant: SteppablePlant, name: str,
-                 waker: Waker, hover_thrust_n: float | None = None, chaos: ChaosConfig | None = None):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        request: RunRequest,
+        plant: SteppablePlant,
+        name: str,
+        waker: Waker,
+        hover_thrust_n: float | None = None,
+        chaos: ChaosConfig | None = None,
+    ):
         self.request = request
         self.plant = plant
         self.name = name
@@ -167,8 +181,8 @@ class PlantRun:
             self._cmd_in = _ChaosInbox(self._cmd_in, chaos, self.stats)
         self._fault_in = Inbox(session, keys.fault(rid), waker)
         self._state_pub = session.declare_publisher(
-            keys.state(rid), encoding=enc(codec.Schema.STATE), congestion_control=BLOCK,
-            express=True)
+            keys.state(rid), encoding=enc(codec.Schema.STATE), congestion_control=BLOCK, express=True
+        )
         self._event_pub = session.declare_publisher(keys.events(rid), encoding=enc("event"))
         self._status_pub = session.declare_publisher(keys.status(rid), encoding=enc("status"))
         self._pending: list[FaultCommand] = list(request.faults)
@@ -239,8 +253,12 @@ class PlantRun:
 
     def _trip(self) -> np.ndarray | None:
         self._tripped = True
-        self._event("watchdog", policy=self.request.safety.value, watchdog_s=self.request.watchdog_s,
-                    last_cmd_k=None if self._last is None else self._last.k)
+        self._event(
+            "watchdog",
+            policy=self.request.safety.value,
+            watchdog_s=self.request.watchdog_s,
+            last_cmd_k=None if self._last is None else self._last.k,
+        )
         return self._safety_cmd()
 
     def _await_command(self, k: int, t_sent: float, due_next: float | None) -> tuple[np.ndarray | None, str]:
@@ -341,8 +359,9 @@ class PlantRun:
                 if self._stop.is_set():
                     self._fail("stopped", "stop requested before the start")
                 else:
-                    self._fail("no_subscriber",
-                               f"nobody subscribed to {keys.state(req.run_id)} within {req.start_timeout_s} s")
+                    self._fail(
+                        "no_subscriber", f"nobody subscribed to {keys.state(req.run_id)} within {req.start_timeout_s} s"
+                    )
                 return self.phase
             self.phase = Phase.running
             wall_dt = req.step_wall_s()
@@ -409,8 +428,15 @@ class PlantNode:
     its plant (FmuFactory) passes False. serve() blocks (start() runs it in a thread); stop() ends it.
     """
 
-    def __init__(self, session: zenoh.Session, name: str, factory: PlantFactory, hover_thrust_n: float | None = None,
-                 close_after_run: bool = True, chaos: ChaosConfig | None = None):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        name: str,
+        factory: PlantFactory,
+        hover_thrust_n: float | None = None,
+        close_after_run: bool = True,
+        chaos: ChaosConfig | None = None,
+    ):
         self.session = session
         self.chaos = chaos  # applied to every run's incoming commands (tests of fault tolerance)
         self.name = keys.check_chunk(name, "plant name")
@@ -494,7 +520,7 @@ class PlantNode:
                 request, query = self._queue.pop(0)
             self._serve_one(request, query)
 
-    def start(self) -> "PlantNode":
+    def start(self) -> PlantNode:
         self._thread = threading.Thread(target=self.serve, name=f"quadftc-plant-{self.name}", daemon=True)
         self._thread.start()
         return self
@@ -521,8 +547,15 @@ class PlantNode:
         self._waker.close()
 
 
-def serve_plant(cfg: BusConfig, name: str, factory: PlantFactory, runs: int = 1, timeout: float = 3600.0,
-                close_after_run: bool = True, chaos: ChaosConfig | None = None) -> int:
+def serve_plant(
+    cfg: BusConfig,
+    name: str,
+    factory: PlantFactory,
+    runs: int = 1,
+    timeout: float = 3600.0,
+    close_after_run: bool = True,
+    chaos: ChaosConfig | None = None,
+) -> int:
     """Host `factory`'s plant as `name` on a session of `cfg` until `runs` runs have finished (or
     timeout); returns the number finished. A process entry point (multiprocessing spawn): the
     factory must be picklable, e.g. a module-level function or an FmuFactory."""
@@ -574,8 +607,11 @@ def main(args) -> int:
     cfg = BusConfig(listen=listen, connect=tuple(args.connect))
     factory = FmuFactory(args.fmu, args.mapping)
     try:
-        chaos = ChaosConfig(drop=getattr(args, "chaos_drop", 0.0), delay_ms=getattr(args, "chaos_delay_ms", 0.0),
-                            seed=getattr(args, "chaos_seed", 0))
+        chaos = ChaosConfig(
+            drop=getattr(args, "chaos_drop", 0.0),
+            delay_ms=getattr(args, "chaos_delay_ms", 0.0),
+            seed=getattr(args, "chaos_seed", 0),
+        )
     except ValueError as exc:
         print(f"quadftc plant: {exc}", file=sys.stderr)
         return 2

@@ -131,8 +131,9 @@ def summarize_us(samples: list[float]) -> dict[str, float]:
     }
 
 
-def measure_rtt_us(n: int = 1000, warmup: int = 100, payload_size: int = 224, low_latency: bool = True,
-                   timeout: float = 5.0) -> list[float]:
+def measure_rtt_us(
+    n: int = 1000, warmup: int = 100, payload_size: int = 224, low_latency: bool = True, timeout: float = 5.0
+) -> list[float]:
     """Ping/pong round trips [us] between two peer sessions of this process over TCP loopback.
 
     The echo side runs in a thread blocked on a FIFO channel; the pinger waits on its own FIFO.

@@ -42,8 +42,9 @@ DT_DEFAULT = 0.02
 class ToyQuadrotor:
     """Implements lockstep.SteppablePlant."""
 
-    def __init__(self, dt: float = DT_DEFAULT, initial: InitialState | None = None,
-                 params: QuadrotorParams | None = None):
+    def __init__(
+        self, dt: float = DT_DEFAULT, initial: InitialState | None = None, params: QuadrotorParams | None = None
+    ):
         self.dt = dt
         self.params = params or QuadrotorParams()
         init = initial or InitialState()
@@ -65,10 +66,19 @@ class ToyQuadrotor:
     def state(self) -> PlantState:
         f = self._faults
         return PlantState(
-            k=self._k, t=self._k * self.dt, p=self._p.copy(), v=self._v.copy(), q=self._q.copy(), omega=self._w.copy(),
-            thrust=float(self._wrench[0]), torque=self._wrench[1:].copy(), sigma_T=float(f.sigma_T),
-            sigma_tau=np.array(f.sigma_tau, float), sigma_T0=float(f.sigma_T0),
-            sigma_tau0=np.array(f.sigma_tau0, float), mass=self._m,
+            k=self._k,
+            t=self._k * self.dt,
+            p=self._p.copy(),
+            v=self._v.copy(),
+            q=self._q.copy(),
+            omega=self._w.copy(),
+            thrust=float(self._wrench[0]),
+            torque=self._wrench[1:].copy(),
+            sigma_T=float(f.sigma_T),
+            sigma_tau=np.array(f.sigma_tau, float),
+            sigma_T0=float(f.sigma_T0),
+            sigma_tau0=np.array(f.sigma_tau0, float),
+            mass=self._m,
         )
 
     def step(self, rotor_cmd: np.ndarray) -> PlantState:
@@ -128,16 +138,30 @@ class ToyController:
         s_p = v - 0.5 * e
         self._sigma_p = self._sigma_p + 1e-3 * float(s_p[2])  # a made-up "adaptation", deterministic
         stats = SolveStats(success=True, iterations=k % 7, solve_ms=0.0, cost=float(e @ e))
-        return OuterSample(k=k, t=t, q_r=np.array([phi, theta, 0.0]), u_T=u_T, sigma_p=self._sigma_p,
-                           sigma_p0=np.zeros(3), s_p=s_p, stats=stats)
+        return OuterSample(
+            k=k,
+            t=t,
+            q_r=np.array([phi, theta, 0.0]),
+            u_T=u_T,
+            sigma_p=self._sigma_p,
+            sigma_p0=np.zeros(3),
+            s_p=s_p,
+            stats=stats,
+        )
 
     def inner(self, k: int, q: np.ndarray, omega: np.ndarray, outer: OuterSample):
         G = self.gains
         tau = self.params.inertia * (G.kq * (outer.q_r - q) - G.kw * omega)
         self._sigma_q = self._sigma_q + 1e-4 * (q - outer.q_r)
         rotors = self._Minv @ np.concatenate(((outer.u_T,), tau))
-        est = Estimates(k=k, t=outer.t + (k - outer.k) * self.dt, sigma_p=outer.sigma_p, sigma_p0=outer.sigma_p0,
-                        sigma_q=self._sigma_q, sigma_q0=np.zeros(3))
+        est = Estimates(
+            k=k,
+            t=outer.t + (k - outer.k) * self.dt,
+            sigma_p=outer.sigma_p,
+            sigma_p0=outer.sigma_p0,
+            sigma_q=self._sigma_q,
+            sigma_q0=np.zeros(3),
+        )
         return rotors, est
 
 
@@ -148,8 +172,9 @@ class InprocessResult:
     outers: tuple[OuterSample, ...]
 
 
-def fly_inprocess(plant, outer: OuterFn, inner: InnerFn, N: int, n_steps: int, faults_at: FaultsAt | None = None,
-                  schedule: tuple = ()) -> InprocessResult:
+def fly_inprocess(
+    plant, outer: OuterFn, inner: InnerFn, N: int, n_steps: int, faults_at: FaultsAt | None = None, schedule: tuple = ()
+) -> InprocessResult:
     """The reference loop (no transport). `schedule`: FaultCommands as in a RunRequest."""
     pending = sorted(schedule, key=lambda f: f.at_k)
     fkey = Faults().key()
@@ -191,8 +216,7 @@ def paper_like_faults(k_fault: int) -> FaultsAt:
     return at
 
 
-def serve_toy_plant(cfg: BusConfig, name: str, runs: int = 1, cpu: int | None = None,
-                    timeout: float = 120.0) -> None:
+def serve_toy_plant(cfg: BusConfig, name: str, runs: int = 1, cpu: int | None = None, timeout: float = 120.0) -> None:
     """Child-process entry: host the toy plant as `name` for `runs` runs, then exit."""
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})

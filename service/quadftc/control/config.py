@@ -197,15 +197,15 @@ class ControllerConfig:
             raise ValueError("ControllerConfig.psi0 must be finite")
 
     @classmethod
-    def paper(cls) -> "ControllerConfig":
+    def paper(cls) -> ControllerConfig:
         """Section 6 of the paper with the CHOICEs of paper-notes."""
         return cls()
 
-    def with_(self, **changes) -> "ControllerConfig":
+    def with_(self, **changes) -> ControllerConfig:
         """A variant: `cfg.with_(adapt=False)`; nested parts through dataclasses.replace."""
         return replace(self, **changes)
 
-    def with_solver(self, solver: Literal["fast", "ipopt"]) -> "ControllerConfig":
+    def with_solver(self, solver: Literal["fast", "ipopt"]) -> ControllerConfig:
         return replace(self, mpc=replace(self.mpc, solver=solver))
 
     # Derived quantities, computed in one place.

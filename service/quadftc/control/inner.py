@@ -95,7 +95,9 @@ class InnerLoop:
     def reset(self) -> None:
         """Back to the initial estimates of Section 6, no q_r history."""
         zero = np.zeros(3)
-        self._state = InnerState(self.cfg.sigma_q_init, np.array(self.cfg.init.sigma_q0, dtype=float), (), zero, zero, None)
+        self._state = InnerState(
+            self.cfg.sigma_q_init, np.array(self.cfg.init.sigma_q0, dtype=float), (), zero, zero, None
+        )
 
     @property
     def state(self) -> InnerState:
@@ -135,7 +137,9 @@ class InnerLoop:
         tau_max = cfg.bounds.tau_max
         n = math.sqrt(float(u_raw @ u_raw))
         saturated = n > tau_max
-        u_tau = u_raw * (tau_max / n) if saturated else u_raw  # (6b) CHOICE (paper-notes): radial saturation onto Omega_tau
+        u_tau = (
+            u_raw * (tau_max / n) if saturated else u_raw
+        )  # (6b) CHOICE (paper-notes): radial saturation onto Omega_tau
 
         _, _, kq, kq0 = cfg.kappa
         if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated

@@ -73,7 +73,7 @@ class MPCStats:
     contraction_active: bool = False  # (18e) holds with equality at the applied point (1e-8)
 
     @classmethod
-    def empty(cls) -> "MPCStats":
+    def empty(cls) -> MPCStats:
         return cls(False, 0, 0.0, False, False, float("nan"), solver="none")
 
 
@@ -200,7 +200,9 @@ def nlp_expressions(cfg: ControllerConfig, z, p):
     gvec = ca.DM([0.0, 0.0, cfg.params.g])
     e_v, sigma_p, sigma_p0, s_hat, rhs = p[3:6], p[6], p[7:10], p[10:13], p[13]
     a0 = -gvec + _r(z[0:_NQ]) * z[_NQ * Np] / sigma_p + sigma_p0 - p[14:17]
-    g.append(ca.dot(s_hat, cfg.gains.lambda_p * e_v + a0) - rhs)  # (18e) CHOICE (paper-notes): at ko only; scaled by 1/||s_p||
+    g.append(
+        ca.dot(s_hat, cfg.gains.lambda_p * e_v + a0) - rhs
+    )  # (18e) CHOICE (paper-notes): at ko only; scaled by 1/||s_p||
     return cost, ca.vertcat(*g)
 
 
@@ -410,7 +412,18 @@ _IPOPT_LOCK = threading.Lock()
 def _build(cfg: ControllerConfig) -> _Built:
     """The solver for `cfg`, built once per process for each NLP (cached on what it depends on)."""
     m = cfg.mpc
-    key = (_key(cfg), m.solver, m.codegen, m.max_iter, m.tol, m.hessian, m.qp_max_iter, m.line_search_steps, m.ipopt_max_iter, m.hessian_shifts)
+    key = (
+        _key(cfg),
+        m.solver,
+        m.codegen,
+        m.max_iter,
+        m.tol,
+        m.hessian,
+        m.qp_max_iter,
+        m.line_search_steps,
+        m.ipopt_max_iter,
+        m.hessian_shifts,
+    )
     if key not in _BUILDS:
         _BUILDS[key] = _build_uncached(cfg, m.solver, m.codegen, m.max_iter, m.tol)
     return _BUILDS[key]
@@ -495,7 +508,7 @@ class LyapunovMPC:
         u_proj = min(max(u0T, mg - b.uT_halfwidth), mg + b.uT_halfwidth)  # onto Omega_T
         return q0, u0T, q_proj, u_proj
 
-    def prepare(self, prob: MPCProblem) -> "_Prepared":
+    def prepare(self, prob: MPCProblem) -> _Prepared:
         """Everything about `prob` computed before a solver runs: u_p (12), the Lemma-1 point
         (21) and its projection, the (possibly relaxed) right-hand side of (18e), the parameter
         vector of the NLP and the Lemma-1 decision vector (21) over the horizon."""

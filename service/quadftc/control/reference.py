@@ -10,10 +10,9 @@ Every reference is a frozen dataclass with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
-
-import math
 
 import numpy as np
 
@@ -73,8 +72,9 @@ class PaperSpiral(_Base):
         c, sn = math.cos(W * t), math.sin(W * t)
         p = np.array([R * c, R * sn, self.Z0 * (1.0 - s)])
         v = np.array([Rd * c - R * W * sn, Rd * sn + R * W * c, -self.Z0 * sd])
-        a = np.array([Rdd * c - 2.0 * Rd * W * sn - R * W**2 * c, Rdd * sn + 2.0 * Rd * W * c - R * W**2 * sn,
-                      -self.Z0 * sdd])
+        a = np.array(
+            [Rdd * c - 2.0 * Rd * W * sn - R * W**2 * c, Rdd * sn + 2.0 * Rd * W * c - R * W**2 * sn, -self.Z0 * sdd]
+        )
         return p, v, a
 
     def eval_many(self, ts) -> Triple:

@@ -108,8 +108,18 @@ def _plan(spec: ModelSpec) -> _Plan:
     cc = tuple(_compiler())
     h = hashlib.sha256()
     # the model folder's location is not part of the key: the same sources give the same FMU
-    what = (BUILD_FORMAT, spec.identifier, spec.description, spec.variables, spec.step_size, spec.stop_time,
-            _compiler_identity(cc), cc, CFLAGS, fmpy.platform)
+    what = (
+        BUILD_FORMAT,
+        spec.identifier,
+        spec.description,
+        spec.variables,
+        spec.step_size,
+        spec.stop_time,
+        _compiler_identity(cc),
+        cc,
+        CFLAGS,
+        fmpy.platform,
+    )
     h.update(repr(what).encode())
     hdr = fmi_header_dir()
     for name in FMI2_HEADERS:
@@ -121,8 +131,13 @@ def _plan(spec: ModelSpec) -> _Plan:
     files["variables.h"] = variables_header(spec.identifier, spec.variables, guid).encode()
     c_files = sorted(n for n in files if n.endswith(".c"))
     xml = model_description_xml(
-        spec.identifier, spec.variables, guid, spec.description, c_files,
-        step_size=spec.step_size, stop_time=spec.stop_time,
+        spec.identifier,
+        spec.variables,
+        guid,
+        spec.description,
+        c_files,
+        step_size=spec.step_size,
+        stop_time=spec.stop_time,
     )
     return _Plan(key=key, files=files, model_description=xml, c_files=c_files)
 
@@ -137,8 +152,18 @@ def _compile_into(spec: ModelSpec, plan: _Plan, staging: Path) -> None:
     bindir.mkdir(parents=True)
     lib = bindir / (spec.identifier + fmpy.sharedLibraryExtension)
     # Compile from the staged sources/ only: proves the shipped sources are self-sufficient.
-    cmd = [*_compiler(), *CFLAGS, "-I", str(src), "-I", str(fmi_header_dir()), "-o", str(lib),
-           *[str(src / n) for n in plan.c_files], "-lm"]
+    cmd = [
+        *_compiler(),
+        *CFLAGS,
+        "-I",
+        str(src),
+        "-I",
+        str(fmi_header_dir()),
+        "-o",
+        str(lib),
+        *[str(src / n) for n in plan.c_files],
+        "-lm",
+    ]
     try:
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     except (OSError, subprocess.TimeoutExpired) as e:
@@ -165,8 +190,7 @@ def _atomic_copy(src: Path, dst: Path) -> None:
         raise
 
 
-def build_model(spec: ModelSpec, out: str | Path | None = None, force: bool = False,
-                cache: Path | None = None) -> Path:
+def build_model(spec: ModelSpec, out: str | Path | None = None, force: bool = False, cache: Path | None = None) -> Path:
     """Build `spec` into the cache (unless a matching build exists) and return its path; with
     `out`, also copy it there (a directory gets <identifier>.fmu)."""
     if fmpy.platform != "linux64":  # the cc command line below is the Linux one

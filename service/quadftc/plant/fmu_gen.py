@@ -95,7 +95,7 @@ def model_description_xml(
         unit = f" unit={quoteattr(v.unit)}" if v.type == "Real" else ""
         lines += [
             f"    <!-- index {v.vr + 1} -->",
-            f"    <ScalarVariable name={quoteattr(v.name)} valueReference=\"{v.vr}\""
+            f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{v.vr}"'
             f' causality="{v.causality}" variability="{v.variability}"{initial}'
             f" description={quoteattr(v.description)}>",
             f"      <{v.type}{_xml_start(v)}{unit}/>",

@@ -60,9 +60,10 @@ UNITS: dict[str, dict[str, int]] = {
 UNIT_FACTORS: dict[str, float] = {"deg": 3.141592653589793 / 180.0, "mm": 1e-3}
 
 # (name, causality, variability, start, unit, description, type); vr assigned by position.
-Row = tuple[str, Causality, Variability, float | int | bool | None, str, str] | tuple[
-    str, Causality, Variability, float | int | bool | None, str, str, VarType
-]
+Row = (
+    tuple[str, Causality, Variability, float | int | bool | None, str, str]
+    | tuple[str, Causality, Variability, float | int | bool | None, str, str, VarType]
+)
 
 
 def make_table(rows: list[Row]) -> tuple[FmuVar, ...]:
@@ -109,8 +110,15 @@ def _quadrotor_rows() -> list[Row]:
         ("h", "parameter", "fixed", 1e-3, "s", "internal fixed RK4 step"),
         ("tau_motor", "parameter", "fixed", 0.0, "s", "first-order motor lag time constant (0 = off)"),
         ("drag", "parameter", "fixed", 0.0, "N.s/m", "linear drag coefficient, force -drag*v inertial (0 = off)"),
-        ("full_kinematics", "parameter", "fixed", False, "1",
-         "use q' = W(q) omega (ZYX Euler rates) instead of the paper's q' = omega", "Boolean"),
+        (
+            "full_kinematics",
+            "parameter",
+            "fixed",
+            False,
+            "1",
+            "use q' = W(q) omega (ZYX Euler rates) instead of the paper's q' = omega",
+            "Boolean",
+        ),
         ("m_min", "parameter", "fixed", 0.1, "kg", "lower clamp of the mass when mass_rate < 0"),
     ]
     rows += _vec3("p0_", "parameter", 0.0, "m", "initial position (inertial)")
@@ -123,8 +131,9 @@ def _quadrotor_rows() -> list[Row]:
     rows += _vec3("omega0_", "parameter", 0.0, "rad/s", "initial angular velocity (body)")
     # Inputs: rotor thrust commands of eq. (2), then faults (Faults docstring order) and disturbances.
     rows += [(f"T{i}", "input", "continuous", 0.0, "N", f"thrust command of rotor {i}") for i in range(1, 5)]
-    rows += [(f"eff_{i}", "input", "continuous", 1.0, "1", f"effectiveness of rotor {i} (1 = healthy)")
-             for i in range(1, 5)]
+    rows += [
+        (f"eff_{i}", "input", "continuous", 1.0, "1", f"effectiveness of rotor {i} (1 = healthy)") for i in range(1, 5)
+    ]
     rows += [(f"bias_{i}", "input", "continuous", 0.0, "N", f"additive thrust bias of rotor {i}") for i in range(1, 5)]
     rows.append(("sigma_T", "input", "continuous", 1.0, "1", "multiplicative thrust fault sigma_T of eq. (5)"))
     rows += _vec3("sigma_tau_", "input", 1.0, "1", "multiplicative torque fault sigma_tau of eq. (5)")
@@ -143,8 +152,16 @@ def _quadrotor_rows() -> list[Row]:
     rows += _vec3("omega_", "output", None, "rad/s", "angular velocity (body)")
     rows.append(("thrust", "output", "continuous", None, "N", "applied total thrust T after faults"))
     rows += _vec3("torque_", "output", None, "N.m", "applied torque after faults")
-    rows.append(("sigma_T_eq", "output", "continuous", None, "1",
-                 "true equivalent sigma_T: diagonal of diag(sigma) M diag(eff) M^-1"))
+    rows.append(
+        (
+            "sigma_T_eq",
+            "output",
+            "continuous",
+            None,
+            "1",
+            "true equivalent sigma_T: diagonal of diag(sigma) M diag(eff) M^-1",
+        )
+    )
     rows += _vec3("sigma_tau_", "output", None, "1", "true equivalent sigma_tau (diagonal part)", suffix="_eq")
     rows.append(("sigma_T0_eq", "output", "continuous", None, "N", "true equivalent sigma_T0: (M bias)_T + sigma_T0"))
     rows += _vec3("sigma_tau0_", "output", None, "N.m", "true equivalent sigma_tau0: M bias + sigma_tau0", suffix="_eq")

@@ -46,21 +46,35 @@ class Faults:
     wind: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
     mass_rate: float = 0.0
 
-    def with_(self, **changes) -> "Faults":
+    def with_(self, **changes) -> Faults:
         return replace(self, **changes)
 
     def key(self) -> tuple:
         """A hashable, exact identity of the fault inputs (to act only when they change)."""
         arr = lambda x: np.asarray(x, float).tobytes()  # noqa: E731
-        return (arr(self.effectiveness), arr(self.bias), float(self.sigma_T), arr(self.sigma_tau),
-                float(self.sigma_T0), arr(self.sigma_tau0), arr(self.wind), float(self.mass_rate))
+        return (
+            arr(self.effectiveness),
+            arr(self.bias),
+            float(self.sigma_T),
+            arr(self.sigma_tau),
+            float(self.sigma_T0),
+            arr(self.sigma_tau0),
+            arr(self.wind),
+            float(self.mass_rate),
+        )
 
     def is_healthy(self) -> bool:
         """True when nothing is faulted or disturbed (== Faults(); dataclass == fails on arrays)."""
-        return (bool(np.all(np.asarray(self.effectiveness) == 1.0)) and not np.any(self.bias)
-                and self.sigma_T == 1.0 and bool(np.all(np.asarray(self.sigma_tau) == 1.0))
-                and self.sigma_T0 == 0.0 and not np.any(self.sigma_tau0) and not np.any(self.wind)
-                and self.mass_rate == 0.0)
+        return (
+            bool(np.all(np.asarray(self.effectiveness) == 1.0))
+            and not np.any(self.bias)
+            and self.sigma_T == 1.0
+            and bool(np.all(np.asarray(self.sigma_tau) == 1.0))
+            and self.sigma_T0 == 0.0
+            and not np.any(self.sigma_tau0)
+            and not np.any(self.wind)
+            and self.mass_rate == 0.0
+        )
 
 
 @dataclass(frozen=True)

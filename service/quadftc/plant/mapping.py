@@ -82,11 +82,11 @@ class Mapping:
     source: str = "<mapping>"
 
     @classmethod
-    def identity_mapping(cls) -> "Mapping":
+    def identity_mapping(cls) -> Mapping:
         return cls(identity=True, source="identity (standard names)")
 
     @classmethod
-    def load(cls, path: str | Path) -> "Mapping":
+    def load(cls, path: str | Path) -> Mapping:
         """Read a TOML (.toml) or JSON (.json) mapping file."""
         path = Path(path)
         try:
@@ -102,7 +102,7 @@ class Mapping:
         return cls.from_dict(data, source=str(path))
 
     @classmethod
-    def from_dict(cls, data: object, source: str = "<mapping>") -> "Mapping":
+    def from_dict(cls, data: object, source: str = "<mapping>") -> Mapping:
         where = f"mapping {source}"
         if not isinstance(data, dict) or not isinstance(data.get("signals"), dict):
             raise MappingError(f"{where}: expected a table 'signals' of standard signal -> FMU variable")
@@ -125,8 +125,13 @@ class Mapping:
                 problems.append(f"{signal}: unknown keys {sorted(unknown)}")
                 continue
             scale, offset = entry.get("scale", 1.0), entry.get("offset", 0.0)
-            if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-                       for x in (scale, offset)) or scale == 0:
+            if (
+                not all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                    for x in (scale, offset)
+                )
+                or scale == 0
+            ):
                 problems.append(f"{signal}: scale must be a finite non-zero number and offset finite")
                 continue
             maps.append(SignalMap(signal, entry["variable"], float(scale), float(offset)))
@@ -189,15 +194,20 @@ def bind(model_description, mapping: Mapping) -> Binding:
         targets: dict[str, list[str]] = {}
         for m in mapping.signals:
             targets.setdefault(m.variable, []).append(m.signal)
-        problems += [f"variable {v!r} is mapped to more than one signal ({', '.join(s)})"
-                     for v, s in targets.items() if len(s) > 1]
+        problems += [
+            f"variable {v!r} is mapped to more than one signal ({', '.join(s)})"
+            for v, s in targets.items()
+            if len(s) > 1
+        ]
         for m in mapping.signals:
             var = variables.get(m.variable)
             if var is None:
                 problems.append(f"{m.signal} -> {m.variable!r}: no such variable")
             elif not fits(m.signal, var):
-                problems.append(f"{m.signal} -> {m.variable!r}: is a {var.causality} {var.type}, "
-                                f"needs a Real {' or '.join(_ALLOWED_CAUSALITY[m.signal])}")
+                problems.append(
+                    f"{m.signal} -> {m.variable!r}: is a {var.causality} {var.type}, "
+                    f"needs a Real {' or '.join(_ALLOWED_CAUSALITY[m.signal])}"
+                )
             else:
                 resolved[m.signal] = Bound(m.signal, m.variable, var.valueReference, m.scale, m.offset)
 

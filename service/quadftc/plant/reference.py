@@ -32,11 +32,13 @@ class ReferenceOptions:
 def r_of_q(q: np.ndarray) -> np.ndarray:
     """r(q) of eq. (1a): body z axis in the inertial frame (ZYX Euler angles phi, theta, psi)."""
     phi, th, psi = q
-    return np.array([
-        np.sin(th) * np.cos(psi) * np.cos(phi) + np.sin(psi) * np.sin(phi),
-        np.sin(th) * np.sin(psi) * np.cos(phi) - np.cos(psi) * np.sin(phi),
-        np.cos(th) * np.cos(phi),
-    ])
+    return np.array(
+        [
+            np.sin(th) * np.cos(psi) * np.cos(phi) + np.sin(psi) * np.sin(phi),
+            np.sin(th) * np.sin(psi) * np.cos(phi) - np.cos(psi) * np.sin(phi),
+            np.cos(th) * np.cos(phi),
+        ]
+    )
 
 
 def euler_rates(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
@@ -75,8 +77,11 @@ class ReferencePlant:
 
     def wrench(self, motor: np.ndarray, faults: Faults) -> np.ndarray:
         M = self._M
-        return (sigma_vector(faults) * (M @ (np.asarray(faults.effectiveness) * motor))
-                + M @ np.asarray(faults.bias) + sigma0_vector(faults))
+        return (
+            sigma_vector(faults) * (M @ (np.asarray(faults.effectiveness) * motor))
+            + M @ np.asarray(faults.bias)
+            + sigma0_vector(faults)
+        )
 
     def _f(self, x: np.ndarray, w: np.ndarray, mass: float, faults: Faults) -> np.ndarray:
         P = self.params

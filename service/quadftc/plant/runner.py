@@ -31,9 +31,9 @@ import logging
 import math
 import shutil
 from collections import deque
+from collections.abc import Callable
 from itertools import count
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -54,7 +54,7 @@ from fmpy.fmi2 import (
 from quadftc.params import QuadrotorParams
 from quadftc.plant import mapping as sig
 from quadftc.plant.allocation import equivalent_faults, sigma0_vector, sigma_vector
-from quadftc.plant.interface import FMICallError, Faults, InitialState, MappingError, PlantError, PlantState
+from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError, PlantState
 from quadftc.plant.mapping import Binding, Bound, Mapping, bind
 
 _log = logging.getLogger(__name__)
@@ -131,8 +131,10 @@ class FmuPlant:
         except Exception as e:  # fmpy raises plain Exceptions for unreadable archives and XML
             raise PlantError(f"cannot read FMU {self.fmu_path}: {e}") from e
         if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise PlantError(f"FMU {self.fmu_path}: need FMI 2.0 Co-Simulation, got FMI {md.fmiVersion}"
-                             f"{'' if md.coSimulation else ' without Co-Simulation'}")
+            raise PlantError(
+                f"FMU {self.fmu_path}: need FMI 2.0 Co-Simulation, got FMI {md.fmiVersion}"
+                f"{'' if md.coSimulation else ' without Co-Simulation'}"
+            )
         self.model_description = md
         if mapping is None:
             mapping = Mapping.identity_mapping()
@@ -149,8 +151,12 @@ class FmuPlant:
 
         try:
             self._unzipdir = extract(str(self.fmu_path))
-            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzipdir,
-                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+            self._fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=instance_name,
+            )
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _LOGGER
             self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
@@ -158,9 +164,15 @@ class FmuPlant:
             self._callbacks.componentEnvironment = self._env
             _add_logger_proxy(self._callbacks)
             _LOG_BUFFERS[self._env] = self._log_buffer
-            self._c = self._fmu.fmi2Instantiate(instance_name.encode(), 1, md.guid.encode(),
-                                                Path(self._unzipdir, "resources").as_uri().encode(),
-                                                ctypes.byref(self._callbacks), fmi2False, fmi2False)
+            self._c = self._fmu.fmi2Instantiate(
+                instance_name.encode(),
+                1,
+                md.guid.encode(),
+                Path(self._unzipdir, "resources").as_uri().encode(),
+                ctypes.byref(self._callbacks),
+                fmi2False,
+                fmi2False,
+            )
             if not self._c:  # fmi2Instantiate has no status: NULL is its failure
                 raise FMICallError("fmi2Instantiate", "NULL", self._log_detail())
             self._fmu.component = self._c
@@ -179,11 +191,16 @@ class FmuPlant:
         """Explicit params must reach the FMU, except l of a wrench FMU (then only the runner's M uses it)."""
         if not self._set_params:
             return
-        missing = [name for name, b in zip(sig.PARAMETERS, self.binding.parameters)
-                   if b is None and not (name == "l" and self.binding.mode == "wrench")]
+        missing = [
+            name
+            for name, b in zip(sig.PARAMETERS, self.binding.parameters)
+            if b is None and not (name == "l" and self.binding.mode == "wrench")
+        ]
         if missing:
-            raise MappingError(f"FMU {self.binding.fmu!r} (mapping: {self.binding.mapping}) cannot take the "
-                               f"parameters {', '.join(missing)}; pass params=None to keep the FMU's own values")
+            raise MappingError(
+                f"FMU {self.binding.fmu!r} (mapping: {self.binding.mapping}) cannot take the "
+                f"parameters {', '.join(missing)}; pass params=None to keep the FMU's own values"
+            )
 
     def _resolve_fmu_parameters(self, values: dict[str, float]) -> list[tuple[str, int, object]]:
         by_name = {v.name: v for v in self.model_description.modelVariables}
@@ -206,8 +223,10 @@ class FmuPlant:
             raise ValueError("InitialState needs finite p, v, q, omega of shape (3,) each")
         missing = [s for s, b, x in zip(sig.INITIAL_STATE, self.binding.initial, values) if b is None and x != 0.0]
         if missing:
-            raise MappingError(f"FMU {self.binding.fmu!r} (mapping: {self.binding.mapping}) has no initial-state "
-                               f"parameters {', '.join(missing)} for the non-zero initial state asked for")
+            raise MappingError(
+                f"FMU {self.binding.fmu!r} (mapping: {self.binding.mapping}) has no initial-state "
+                f"parameters {', '.join(missing)} for the non-zero initial state asked for"
+            )
 
     def _prepare_buffers(self) -> None:
         b = self.binding
@@ -251,8 +270,9 @@ class FmuPlant:
         return (prefix + " | ".join(self._log_buffer)) if self._log_buffer else ""
 
     def _set(self, group: tuple[Bound, ...], values) -> None:
-        raw = _to_fmu(np.asarray(values, float), np.array([x.scale for x in group]),
-                      np.array([x.offset for x in group]))
+        raw = _to_fmu(
+            np.asarray(values, float), np.array([x.scale for x in group]), np.array([x.offset for x in group])
+        )
         vr = (fmi2ValueReference * len(group))(*[x.vr for x in group])
         self._call("fmi2SetReal", self._fmu.fmi2SetReal, self._c, vr, len(group), (fmi2Real * len(group))(*raw))
 
@@ -271,8 +291,9 @@ class FmuPlant:
             elif typ == "Integer":
                 self._call("fmi2SetInteger", fmu.fmi2SetInteger, c, vrs, 1, (fmi2Integer * 1)(int(value)))
             else:
-                self._call("fmi2SetBoolean", fmu.fmi2SetBoolean, c, vrs, 1,
-                           (fmi2Boolean * 1)(fmi2True if value else fmi2False))
+                self._call(
+                    "fmi2SetBoolean", fmu.fmi2SetBoolean, c, vrs, 1, (fmi2Boolean * 1)(fmi2True if value else fmi2False)
+                )
         x0 = np.concatenate([initial.p, initial.v, initial.q, initial.omega]).astype(float)
         pairs = [(bd, x) for bd, x in zip(b.initial, x0) if bd is not None]
         if pairs:
@@ -280,8 +301,11 @@ class FmuPlant:
         self._call("fmi2EnterInitializationMode", fmu.fmi2EnterInitializationMode, c)
         # commands at hover while initializing, so a motor lag starts settled in hover
         mg = self.params.hover_thrust
-        self._cmd_np[:] = _to_fmu(np.full(4, mg / 4) if b.mode == "rotor" else np.array([mg, 0.0, 0.0, 0.0]),
-                                  self._cmd_scale, self._cmd_offset)
+        self._cmd_np[:] = _to_fmu(
+            np.full(4, mg / 4) if b.mode == "rotor" else np.array([mg, 0.0, 0.0, 0.0]),
+            self._cmd_scale,
+            self._cmd_offset,
+        )
         self._call("fmi2SetReal", fmu.fmi2SetReal, c, self._cmd_vr, 4, self._cmd_buf)
         self._apply_faults(Faults())
         self._call("fmi2ExitInitializationMode", fmu.fmi2ExitInitializationMode, c)
@@ -305,8 +329,10 @@ class FmuPlant:
         unsupported = []
         wrench_faulty = np.any(sigma != 1.0) or np.any(sigma0 != 0.0)
         if b.wrench_faults is None and b.mode == "rotor" and wrench_faulty:
-            unsupported.append("wrench-level sigma_T/sigma_tau/sigma_T0/sigma_tau0 (the FMU takes rotor thrusts "
-                               "and has no sigma inputs)")
+            unsupported.append(
+                "wrench-level sigma_T/sigma_tau/sigma_T0/sigma_tau0 (the FMU takes rotor thrusts "
+                "and has no sigma inputs)"
+            )
         if b.wind is None and np.any(wind != 0.0):
             unsupported.append("wind (no wind inputs)")
         if b.mass_rate is None and f.mass_rate != 0.0:
@@ -352,14 +378,23 @@ class FmuPlant:
         self._call("fmi2GetReal", self._fmu.fmi2GetReal, self._c, self._out_vr, self._n_out, self._out_buf)
         y = self._out_np * self._out_scale + self._out_offset
         if self._i_wrench >= 0:
-            w = y[self._i_wrench:self._i_wrench + 4]
+            w = y[self._i_wrench : self._i_wrench + 4]
         else:
             w = self._last_wrench
-        eq = y[self._i_eq:self._i_eq + 8] if self._i_eq >= 0 else np.concatenate([self._eq.sigma, self._eq.sigma0])
+        eq = y[self._i_eq : self._i_eq + 8] if self._i_eq >= 0 else np.concatenate([self._eq.sigma, self._eq.sigma0])
         return PlantState(
-            k=self.k, t=self.k * self.dt, p=y[0:3], v=y[3:6], q=y[6:9], omega=y[9:12],
-            thrust=float(w[0]), torque=np.array(w[1:4]),
-            sigma_T=float(eq[0]), sigma_tau=np.array(eq[1:4]), sigma_T0=float(eq[4]), sigma_tau0=np.array(eq[5:8]),
+            k=self.k,
+            t=self.k * self.dt,
+            p=y[0:3],
+            v=y[3:6],
+            q=y[6:9],
+            omega=y[9:12],
+            thrust=float(w[0]),
+            torque=np.array(w[1:4]),
+            sigma_T=float(eq[0]),
+            sigma_tau=np.array(eq[1:4]),
+            sigma_T0=float(eq[4]),
+            sigma_tau0=np.array(eq[5:8]),
             mass=float(y[self._i_mass]) if self._i_mass >= 0 else float("nan"),
         )
 
@@ -457,7 +492,7 @@ class FmuPlant:
         finally:
             self._release()
 
-    def __enter__(self) -> "FmuPlant":
+    def __enter__(self) -> FmuPlant:
         return self
 
     def __exit__(self, *exc) -> None:

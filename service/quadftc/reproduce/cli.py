@@ -15,13 +15,27 @@ def main(args: argparse.Namespace) -> int:
         print("quadftc reproduce: --jobs must be at least 1", file=sys.stderr)
         return 2
     start = time.perf_counter()
-    argv = ["quadftc", "reproduce", "--out", args.out] + (["--quick"] if args.quick else []) + \
-        (["--jobs", str(args.jobs)] if args.jobs else []) + ["--transport", args.transport]
-    doc = reproduce(args.out, quick=args.quick, jobs=args.jobs, transport=args.transport, fmu_path=args.fmu,
-                    progress=not args.no_progress, publish=args.publish, command=shlex.join(argv))
+    argv = (
+        ["quadftc", "reproduce", "--out", args.out]
+        + (["--quick"] if args.quick else [])
+        + (["--jobs", str(args.jobs)] if args.jobs else [])
+        + ["--transport", args.transport]
+    )
+    doc = reproduce(
+        args.out,
+        quick=args.quick,
+        jobs=args.jobs,
+        transport=args.transport,
+        fmu_path=args.fmu,
+        progress=not args.no_progress,
+        publish=args.publish,
+        command=shlex.join(argv),
+    )
     failed = [n for n, r in doc["runs"].items() if r["status"] != "finished"]
-    print(f"quadftc reproduce: {doc['meta']['n_runs']} flights ({doc['transport']['name']}), "
-          f"{time.perf_counter() - start:.1f} s; wrote {args.out}/report.md, metrics.json and "
-          f"{len(doc['figures'])} figures" + (f"; {len(failed)} run(s) did not finish" if failed else ""),
-          file=sys.stderr)
+    print(
+        f"quadftc reproduce: {doc['meta']['n_runs']} flights ({doc['transport']['name']}), "
+        f"{time.perf_counter() - start:.1f} s; wrote {args.out}/report.md, metrics.json and "
+        f"{len(doc['figures'])} figures" + (f"; {len(failed)} run(s) did not finish" if failed else ""),
+        file=sys.stderr,
+    )
     return 0

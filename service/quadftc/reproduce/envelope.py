@@ -31,6 +31,7 @@ from quadftc.sim.faults import FaultSchedule
 # "Tolerated"
 # --------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Tolerance:
     """A run tolerates its fault when all of these hold (CHOICE: the paper states no criterion):
@@ -69,10 +70,12 @@ class Tolerance:
         return not why, why
 
     def describe(self) -> str:
-        return (f"finished with a finite state; peak error after the fault ≤ {self.peak_m:g} m; mean error over "
-                f"the last 5 s ≤ {self.last5_m:g} m; MPC fallbacks after the fault ≤ {100 * self.fallback_frac:g} % "
-                "of the solves after it; no constraint violated (command sets Ω_T, Ω_τ of (6) and the "
-                "attitude set ‖q‖ ≤ q̄ of (4))")
+        return (
+            f"finished with a finite state; peak error after the fault ≤ {self.peak_m:g} m; mean error over "
+            f"the last 5 s ≤ {self.last5_m:g} m; MPC fallbacks after the fault ≤ {100 * self.fallback_frac:g} % "
+            "of the solves after it; no constraint violated (command sets Ω_T, Ω_τ of (6) and the "
+            "attitude set ‖q‖ ≤ q̄ of (4))"
+        )
 
 
 def _m(x) -> str:
@@ -83,8 +86,10 @@ def _m(x) -> str:
 # Hover feasibility: a bound no controller can beat
 # --------------------------------------------------------------------------------------------
 
-def hover_inputs(axis: str, magnitude: float, combined: bool, cfg: ControllerConfig | None = None
-                 ) -> tuple[float, np.ndarray]:
+
+def hover_inputs(
+    axis: str, magnitude: float, combined: bool, cfg: ControllerConfig | None = None
+) -> tuple[float, np.ndarray]:
     """The commands (u_T [N], u_tau [N m]) that hold a level hover under the sweep point's fault,
     from the plant's fault model (quadftc/plant/interface.py Faults):
     T = sigma_T u_T + (M bias)_T + sigma_T0 = m g and tau = sigma_tau u_tau + (M bias)_tau +
@@ -102,17 +107,29 @@ def hover_inputs(axis: str, magnitude: float, combined: bool, cfg: ControllerCon
     return float(u_T), u_tau
 
 
-def hover_feasible(axis: str, magnitude: float, combined: bool, thrust_halfwidth: float, torque_max: float,
-                   cfg: ControllerConfig | None = None) -> bool:
+def hover_feasible(
+    axis: str,
+    magnitude: float,
+    combined: bool,
+    thrust_halfwidth: float,
+    torque_max: float,
+    cfg: ControllerConfig | None = None,
+) -> bool:
     """|u_T - m g| <= thrust_halfwidth and ||u_tau|| <= torque_max at the hover of hover_inputs."""
     cfg = cfg or ControllerConfig.paper()
     u_T, u_tau = hover_inputs(axis, magnitude, combined, cfg)
     return abs(u_T - cfg.params.hover_thrust) <= thrust_halfwidth and float(np.linalg.norm(u_tau)) <= torque_max
 
 
-def hover_interval(axis: str, combined: bool, thrust_halfwidth: float, torque_max: float,
-                   limits: tuple[float, float], cfg: ControllerConfig | None = None, tol: float = 1e-9
-                   ) -> tuple[float, float] | None:
+def hover_interval(
+    axis: str,
+    combined: bool,
+    thrust_halfwidth: float,
+    torque_max: float,
+    limits: tuple[float, float],
+    cfg: ControllerConfig | None = None,
+    tol: float = 1e-9,
+) -> tuple[float, float] | None:
     """The hover-feasible magnitudes around the anchor, inside `limits`, by bisection (the set is
     an interval: linear in the thrust, convex in the torque). None if the anchor cannot hover."""
     cfg = cfg or ControllerConfig.paper()
@@ -148,6 +165,7 @@ def min_torque_bound(axis: str, magnitude: float, combined: bool, cfg: Controlle
 # --------------------------------------------------------------------------------------------
 # The sweep
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass
 class Point:
@@ -190,16 +208,26 @@ class Sweep:
             raise ValueError(f"{self.key}: the anchor {a} was not flown")
         i0 = mags.index(a)
         if not pts[i0].tolerated:
-            return {"lo": None, "hi": None, "lo_fail": a, "hi_fail": a,
-                    "isolated": [p.magnitude for p in pts if p.tolerated]}
+            return {
+                "lo": None,
+                "hi": None,
+                "lo_fail": a,
+                "hi_fail": a,
+                "isolated": [p.magnitude for p in pts if p.tolerated],
+            }
         i, j = i0, i0
         while i > 0 and pts[i - 1].tolerated:
             i -= 1
         while j < len(pts) - 1 and pts[j + 1].tolerated:
             j += 1
         isolated = [p.magnitude for k, p in enumerate(pts) if p.tolerated and not i <= k <= j]
-        return {"lo": mags[i], "hi": mags[j], "lo_fail": mags[i - 1] if i > 0 else None,
-                "hi_fail": mags[j + 1] if j < len(pts) - 1 else None, "isolated": isolated}
+        return {
+            "lo": mags[i],
+            "hi": mags[j],
+            "lo_fail": mags[i - 1] if i > 0 else None,
+            "hi_fail": mags[j + 1] if j < len(pts) - 1 else None,
+            "isolated": isolated,
+        }
 
     def refinements(self) -> list[float]:
         """The midpoints that halve each edge of the tolerated interval."""
@@ -233,9 +261,17 @@ def record(sweep: Sweep, magnitudes, outcomes: dict, tolerance: Tolerance) -> No
         run = envelope_run(sweep.axis, m, sweep.combined, sweep.T_bar)
         o = outcomes[run.name]
         tolerated, reasons = tolerance.judge(o.status, o.metrics, o.extra)
-        sweep.points[m] = Point(m, run.name, tolerated, reasons, o.metrics.get("max_err_post_fault_m"),
-                                o.metrics.get("mean_err_last_5s_m"), o.extra.get("relaxed_after"),
-                                o.extra.get("fallbacks_after"), o.extra.get("thrust_on_bound_frac_after"))
+        sweep.points[m] = Point(
+            m,
+            run.name,
+            tolerated,
+            reasons,
+            o.metrics.get("max_err_post_fault_m"),
+            o.metrics.get("mean_err_last_5s_m"),
+            o.extra.get("relaxed_after"),
+            o.extra.get("fallbacks_after"),
+            o.extra.get("thrust_on_bound_frac_after"),
+        )
 
 
 # Where hover_interval looks (wider than any grid, so a bound never reads as the grid's end).
@@ -249,8 +285,9 @@ def bounds_for(sweep: Sweep, cfg: ControllerConfig | None = None) -> dict:
     b = base.bounds
     limits = HOVER_SEARCH[sweep.axis]
     physical = hover_interval(sweep.axis, sweep.combined, sweep.T_bar, b.tau_bar, limits, base)
-    command = hover_interval(sweep.axis, sweep.combined, sweep.T_bar - b.sigma_T0_bar, b.tau_bar - b.sigma_tau0_bar,
-                             limits, base)
+    command = hover_interval(
+        sweep.axis, sweep.combined, sweep.T_bar - b.sigma_T0_bar, b.tau_bar - b.sigma_tau0_bar, limits, base
+    )
     return {"physical": physical, "command_set": command}
 
 

@@ -107,6 +107,7 @@ def _label3d(ax) -> None:
 # Fig. 5-8
 # --------------------------------------------------------------------------------------------
 
+
 def fig5_translation(tels: dict[str, np.ndarray]) -> Figure:
     """Fig. 5: positions against the reference, the 3D path, the tracking error."""
     cases = _paper_tels(tels)
@@ -149,8 +150,11 @@ def fig5_translation(tels: dict[str, np.ndarray]) -> Figure:
     ax.set_title("after the fault", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.suptitle("Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
-                 "loss of effectiveness at 15 s)", fontsize=11)
+    fig.suptitle(
+        "Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
+        "loss of effectiveness at 15 s)",
+        fontsize=11,
+    )
     fig.tight_layout()
     return fig
 
@@ -176,9 +180,12 @@ def fig6_rotation(tels: dict[str, np.ndarray]) -> Figure:
     axes[0, 0].legend(fontsize=8)
     for ax in axes.flat:
         ax.ticklabel_format(axis="y", useOffset=False)
-    fig.suptitle("Fig. 6 analogue — rotational motion: Euler angles (top), tracking error against the outer loop's "
-                 "q^r (middle), body rates (bottom)\nthe small 2.5 Hz ripple comes from (18e) being active almost "
-                 "always (a property of the method, see report)", fontsize=10.5)
+    fig.suptitle(
+        "Fig. 6 analogue — rotational motion: Euler angles (top), tracking error against the outer loop's "
+        "q^r (middle), body rates (bottom)\nthe small 2.5 Hz ripple comes from (18e) being active almost "
+        "always (a property of the method, see report)",
+        fontsize=10.5,
+    )
     fig.tight_layout()
     return fig
 
@@ -198,8 +205,11 @@ def fig7_estimates(tels: dict[str, np.ndarray]) -> Figure:
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7.5, loc="upper left")
-    groups = (("sigma_p0", "σ_p0 = (r(q)σ_T0 + wind)/m [m/s²]"), ("sigma_q", "σ_q = I / σ_τ [kg m²]"),
-              ("sigma_q0", "σ_q0 = σ_τ0 / I [rad/s²]"))
+    groups = (
+        ("sigma_p0", "σ_p0 = (r(q)σ_T0 + wind)/m [m/s²]"),
+        ("sigma_q", "σ_q = I / σ_τ [kg m²]"),
+        ("sigma_q0", "σ_q0 = σ_τ0 / I [rad/s²]"),
+    )
     for c, (key, title) in enumerate(groups, start=1):
         for i in range(3):
             ax = fig.add_subplot(gs[i, c])
@@ -215,8 +225,11 @@ def fig7_estimates(tels: dict[str, np.ndarray]) -> Figure:
                 ax.set_title(title, fontsize=10)
             if i == 2:
                 ax.set_xlabel("t [s]")
-    fig.suptitle("Fig. 7 analogue — online estimates (solid) against the true values (dashed); without "
-                 "adaptation the estimates stay at their initial values", fontsize=11)
+    fig.suptitle(
+        "Fig. 7 analogue — online estimates (solid) against the true values (dashed); without "
+        "adaptation the estimates stay at their initial values",
+        fontsize=11,
+    )
     fig.tight_layout()
     return fig
 
@@ -227,8 +240,12 @@ def fig8_inputs(tels: dict[str, np.ndarray], cfg: ControllerConfig | None = None
     b, mg = cfg.bounds, cfg.params.hover_thrust
     cases = _paper_tels(tels)
     fig, axes = plt.subplots(4, 2, figsize=(12, 9), sharex=True)
-    rows = (("uT", "thrust", "T [N]"), ("u_tau_x", "torque_x", "τ_x [N·m]"), ("u_tau_y", "torque_y", "τ_y [N·m]"),
-            ("u_tau_z", "torque_z", "τ_z [N·m]"))
+    rows = (
+        ("uT", "thrust", "T [N]"),
+        ("u_tau_x", "torque_x", "τ_x [N·m]"),
+        ("u_tau_y", "torque_y", "τ_y [N·m]"),
+        ("u_tau_z", "torque_z", "τ_z [N·m]"),
+    )
     for r, (cmd, applied, ylabel) in enumerate(rows):
         for name, label, color, tel in cases:
             axes[r, 0].plot(tel.t, tel.col(cmd), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
@@ -247,15 +264,20 @@ def fig8_inputs(tels: dict[str, np.ndarray], cfg: ControllerConfig | None = None
             axes[r, c].set_ylabel(ylabel)
             axes[r, c].grid(alpha=0.3)
             _fault_line(axes[r, c])
-    axes[0, 0].set_title(f"commanded (u_T, u_τ); dashed: (6) |u_T − m g| ≤ {b.uT_halfwidth:g} N, ‖u_τ‖ ≤ {b.tau_max:g} N·m",
-                         fontsize=9.5)
-    axes[0, 1].set_title(f"applied through the fault model (5) (T, τ); dashed: (3) |T − m g| ≤ {b.T_bar:g} N, "
-                         f"‖τ‖ ≤ {b.tau_bar:g} N·m", fontsize=9.5)
+    axes[0, 0].set_title(
+        f"commanded (u_T, u_τ); dashed: (6) |u_T − m g| ≤ {b.uT_halfwidth:g} N, ‖u_τ‖ ≤ {b.tau_max:g} N·m", fontsize=9.5
+    )
+    axes[0, 1].set_title(
+        f"applied through the fault model (5) (T, τ); dashed: (3) |T − m g| ≤ {b.T_bar:g} N, ‖τ‖ ≤ {b.tau_bar:g} N·m",
+        fontsize=9.5,
+    )
     for c in range(2):
         axes[3, c].set_xlabel("t [s]")
     handles = [plt.Line2D([], [], color=color, lw=1.2, label=label) for _, label, color, _ in cases]
-    handles += [plt.Line2D([], [], color="crimson", ls="--", lw=1.0, label="input bounds"),
-                plt.Line2D([], [], color="0.5", lw=0.6, label=f"m g = {mg:.2f} N")]
+    handles += [
+        plt.Line2D([], [], color="crimson", ls="--", lw=1.0, label="input bounds"),
+        plt.Line2D([], [], color="0.5", lw=0.6, label=f"m g = {mg:.2f} N"),
+    ]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8.5, frameon=False)
     fig.suptitle("Fig. 8 analogue — control commands (left) and applied force and torques (right)", fontsize=11)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
@@ -265,6 +287,7 @@ def fig8_inputs(tels: dict[str, np.ndarray], cfg: ControllerConfig | None = None
 # --------------------------------------------------------------------------------------------
 # Fig. 9-11
 # --------------------------------------------------------------------------------------------
+
 
 def fig9_convergence(tels: dict[str, np.ndarray], far_starts) -> Figure:
     """Fig. 9: several initial positions (left), smooth against waypoint references (right)."""
@@ -287,8 +310,14 @@ def fig9_convergence(tels: dict[str, np.ndarray], far_starts) -> Figure:
         aw = tels.get(far_start_name(p0, anti_windup=True))
         if aw is not None:
             _log_err(ax, Tel(aw).t, Tel(aw).err, color=col, lw=0.8, ls="--")
-    _log_err(ax, nominal.t, nominal.err, color="k", lw=0.9, label="the paper's start p(0) = [11, 0, 20] m, "
-                                                                  "v(0) = [0, 2, 0] m/s")
+    _log_err(
+        ax,
+        nominal.t,
+        nominal.err,
+        color="k",
+        lw=0.9,
+        label="the paper's start p(0) = [11, 0, 20] m, v(0) = [0, 2, 0] m/s",
+    )
     _floor(ax)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖p − p_d‖ [m] (log)")
@@ -317,8 +346,9 @@ def fig9_convergence(tels: dict[str, np.ndarray], far_starts) -> Figure:
     ax.set_ylabel("‖p − p_d‖ [m] (log)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.suptitle("Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free",
-                 fontsize=11)
+    fig.suptitle(
+        "Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free", fontsize=11
+    )
     fig.tight_layout()
     return fig
 
@@ -355,8 +385,11 @@ def fig10_gust(tels: dict[str, np.ndarray], t_gust: float, gust_s: float) -> Fig
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
     peak = float(np.max(np.linalg.norm(a.vec("sigma_p0_true"), axis=1) * mass))
-    fig.suptitle(f"Fig. 10 analogue — wind gust (1 − cos force pulse, peak {peak:.2g} N along x, "
-                 f"{t_gust:g}–{t_gust + gust_s:g} s)", fontsize=11)
+    fig.suptitle(
+        f"Fig. 10 analogue — wind gust (1 − cos force pulse, peak {peak:.2g} N along x, "
+        f"{t_gust:g}–{t_gust + gust_s:g} s)",
+        fontsize=11,
+    )
     fig.tight_layout()
     return fig
 
@@ -376,8 +409,11 @@ def fig11_mass(tels: dict[str, np.ndarray]) -> Figure:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=9)
     m0, m1 = float(a.col("mass")[0]), float(a.col("mass")[-1])
-    fig.suptitle(f"Fig. 11 analogue — mass falling from {m0:.3f} kg to {m1:.3f} kg during flight "
-                 f"({100 * (1 - m1 / m0):.1f} %, inertia scaled with it)", fontsize=11)
+    fig.suptitle(
+        f"Fig. 11 analogue — mass falling from {m0:.3f} kg to {m1:.3f} kg during flight "
+        f"({100 * (1 - m1 / m0):.1f} %, inertia scaled with it)",
+        fontsize=11,
+    )
     fig.tight_layout()
     return fig
 
@@ -386,13 +422,15 @@ def fig11_mass(tels: dict[str, np.ndarray]) -> Figure:
 # The envelope
 # --------------------------------------------------------------------------------------------
 
+
 def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[float, float]) -> Figure:
     """Peak error after the fault and mean error over the last 5 s against the fault size, one
     column per axis, one row per T-bar; hollow markers: not tolerated."""
     t_bars = sorted({s.T_bar for s in sweeps})
     axes_keys = [k for k in AXIS if any(s.axis == k for s in sweeps)]
-    fig, axes = plt.subplots(len(t_bars), len(axes_keys), figsize=(4.4 * len(axes_keys), 3.6 * len(t_bars)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(t_bars), len(axes_keys), figsize=(4.4 * len(axes_keys), 3.6 * len(t_bars)), squeeze=False
+    )
     style = {False: ("tab:blue", "alone"), True: ("tab:orange", "with the paper's fault")}
     for r, tb in enumerate(t_bars):
         for c, key in enumerate(axes_keys):
@@ -401,8 +439,10 @@ def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[flo
                 color, what = style[s.combined]
                 pts = s.sorted_points()
                 x = np.array([p.magnitude * axis.scale for p in pts])
-                for attr, marker, ls, name in (("peak_m", "o", "-", "peak after fault"),
-                                               ("last5_m", "s", "--", "mean last 5 s")):
+                for attr, marker, ls, name in (
+                    ("peak_m", "o", "-", "peak after fault"),
+                    ("last5_m", "s", "--", "mean last 5 s"),
+                ):
                     y = np.array([np.nan if getattr(p, attr) is None else getattr(p, attr) for p in pts], float)
                     y = np.clip(y, 1e-3, 1e2)
                     ax.plot(x, y, color=color, ls=ls, lw=0.9, label=f"{name}, {what}")
@@ -414,9 +454,14 @@ def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[flo
                     for edge in hb:
                         if min(s.grid) < edge < max(s.grid):
                             ax.axvline(edge * axis.scale, color=color, ls=":", lw=1.2)
-            for sgn in ((1,) if key == "loe" else (-1, 1)):
-                ax.axvline(sgn * axis.claim * axis.scale, color="crimson", ls="-.", lw=1.0,
-                           label="paper's claim" if sgn > 0 else None)
+            for sgn in (1,) if key == "loe" else (-1, 1):
+                ax.axvline(
+                    sgn * axis.claim * axis.scale,
+                    color="crimson",
+                    ls="-.",
+                    lw=1.0,
+                    label="paper's claim" if sgn > 0 else None,
+                )
             ax.axhline(limits[0], color="0.3", lw=0.8)
             ax.axhline(limits[1], color="0.3", lw=0.8, ls="--")
             ax.set_yscale("log")
@@ -427,9 +472,12 @@ def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[flo
             ax.grid(alpha=0.3, which="both")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.suptitle(f"Fault-tolerance envelope (Section 6.2.1), fault at 15 s: filled = tolerated, hollow = not; grey lines: "
-                 f"limits {limits[0]:g} m (peak) and {limits[1]:g} m (dashed, last 5 s)\ndotted: hover-feasibility "
-                 "bound of the command set Ω_T (same colour as its sweep); dash-dot: the paper's claim; errors "
-                 "clipped to [1 mm, 100 m]", fontsize=10)
+    fig.suptitle(
+        f"Fault-tolerance envelope (Section 6.2.1), fault at 15 s: filled = tolerated, hollow = not; grey lines: "
+        f"limits {limits[0]:g} m (peak) and {limits[1]:g} m (dashed, last 5 s)\ndotted: hover-feasibility "
+        "bound of the command set Ω_T (same colour as its sweep); dash-dot: the paper's claim; errors "
+        "clipped to [1 mm, 100 m]",
+        fontsize=10,
+    )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return fig

@@ -18,9 +18,16 @@ QUICK_BISECTION_ROUNDS = 1
 
 # Figure files of the report (and, small, of the README under web/figures/).
 FIGURES = {
-    "fig5": "fig5_translation.png", "fig6": "fig6_rotation.png", "fig7": "fig7_estimates.png",
-    "fig8": "fig8_inputs.png", "fig9": "fig9_convergence.png", "fig10": "fig10_gust.png",
-    "fig11": "fig11_mass.png", "envelope": "envelope.png", "c2": "fig3_c2.png", "c1": "fig4_c1.png",
+    "fig5": "fig5_translation.png",
+    "fig6": "fig6_rotation.png",
+    "fig7": "fig7_estimates.png",
+    "fig8": "fig8_inputs.png",
+    "fig9": "fig9_convergence.png",
+    "fig10": "fig10_gust.png",
+    "fig11": "fig11_mass.png",
+    "envelope": "envelope.png",
+    "c2": "fig3_c2.png",
+    "c1": "fig4_c1.png",
 }
 README_FIGURES = ("fig5", "fig7", "envelope", "c2")
 REPORT_DPI, README_DPI = 100, 80
@@ -49,8 +56,15 @@ def fly_studies(pool: Pool, quick: bool, tolerance: env.Tolerance) -> tuple[dict
     return outcomes, sweeps, flown
 
 
-def draw(outcomes: dict, sweeps: list[env.Sweep], bounds: dict, tolerance: env.Tolerance, far_starts,
-         targets: list[tuple[Path, int, tuple[str, ...], bool]], cfg: ControllerConfig) -> None:
+def draw(
+    outcomes: dict,
+    sweeps: list[env.Sweep],
+    bounds: dict,
+    tolerance: env.Tolerance,
+    far_starts,
+    targets: list[tuple[Path, int, tuple[str, ...], bool]],
+    cfg: ControllerConfig,
+) -> None:
     """Draw each figure once and save it to every (folder, dpi, keys, palette) target that wants it."""
     from quadftc.reproduce import figures as F
     from quadftc.reproduce.stability_plots import plot_c1, plot_c2
@@ -84,9 +98,17 @@ def draw(outcomes: dict, sweeps: list[env.Sweep], bounds: dict, tolerance: env.T
                 F.close(fig)
 
 
-def reproduce(out: str | Path, quick: bool = False, jobs: int | None = None, transport: str = "zenoh",
-              fmu_path: str | None = None, progress: bool = True, publish: str | Path | None = None,
-              tolerance: env.Tolerance | None = None, command: str | None = None) -> dict:
+def reproduce(
+    out: str | Path,
+    quick: bool = False,
+    jobs: int | None = None,
+    transport: str = "zenoh",
+    fmu_path: str | None = None,
+    progress: bool = True,
+    publish: str | Path | None = None,
+    tolerance: env.Tolerance | None = None,
+    command: str | None = None,
+) -> dict:
     """Fly every Section 6 study and write figures, report.md and metrics.json into `out`.
     With `publish` (a checkout's root): also the small README figures under web/figures/ and the
     README section between its markers. Returns the metrics document."""
@@ -121,21 +143,38 @@ def reproduce(out: str | Path, quick: bool = False, jobs: int | None = None, tra
     doc = {
         "meta": {
             "command": command or f"quadftc reproduce{' --quick' if quick else ''}",
-            "quick": quick, "jobs": jobs, "n_runs": n_runs, "flights_wall_s": t_flights,
+            "quick": quick,
+            "jobs": jobs,
+            "n_runs": n_runs,
+            "flights_wall_s": t_flights,
             "generated_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-            "python": platform.python_version(), "fmu": str(fmu_path),
+            "python": platform.python_version(),
+            "fmu": str(fmu_path),
         },
         "transport": {"name": tr.name, "requested": tr.requested, "note": tr.note},
-        "tolerance": {"peak_m": tolerance.peak_m, "last5_m": tolerance.last5_m,
-                      "fallback_frac": tolerance.fallback_frac, "text": tolerance.describe()},
+        "tolerance": {
+            "peak_m": tolerance.peak_m,
+            "last5_m": tolerance.last5_m,
+            "fallback_frac": tolerance.fallback_frac,
+            "text": tolerance.describe(),
+        },
         "stability": stability_numbers(cfg),
         "hover_loe_bound_T2": env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, (0.0, 1.0), cfg)[1],
         "envelope_meta": {"bisection_rounds": rounds, "fault_time_s": 15.0},
         "envelope": {s.key: R.sweep_doc(s, bounds[s.key]) for s in sweeps},
         "claims": R.claims(sweeps, bounds, cfg),
         "figures": {k: FIGURES[k] for k in FIGURES},
-        "runs": {n: {"spec": o.spec, "status": o.status, "error": o.error, "metrics": o.metrics, "extra": o.extra,
-                     "wall_s": o.wall_s} for n, o in outcomes.items()},
+        "runs": {
+            n: {
+                "spec": o.spec,
+                "status": o.status,
+                "error": o.error,
+                "metrics": o.metrics,
+                "extra": o.extra,
+                "wall_s": o.wall_s,
+            }
+            for n, o in outcomes.items()
+        },
     }
     doc["meta"]["wall_s"] = time.perf_counter() - t0  # the report's own writing is milliseconds
     report = R.report_md(doc, outcomes, sweeps, bounds, tolerance, FIGURES, far_starts, cfg)

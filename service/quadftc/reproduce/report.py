@@ -21,6 +21,7 @@ README_END = "<!-- reproduce:end -->"
 # JSON
 # --------------------------------------------------------------------------------------------
 
+
 def clean(x):
     """JSON-safe: NaN and infinities become null, numpy scalars plain Python numbers."""
     if isinstance(x, dict):
@@ -44,16 +45,22 @@ def write_json(path: Path, doc: dict) -> Path:
 
 def sweep_doc(s: Sweep, bounds: dict) -> dict:
     return {
-        "axis": s.axis, "label": AXIS[s.axis].label, "unit_si": "1" if s.axis == "loe" else AXIS[s.axis].unit,
-        "combined_with_paper_fault": s.combined, "T_bar_N": s.T_bar, "grid": list(s.grid),
+        "axis": s.axis,
+        "label": AXIS[s.axis].label,
+        "unit_si": "1" if s.axis == "loe" else AXIS[s.axis].unit,
+        "combined_with_paper_fault": s.combined,
+        "T_bar_N": s.T_bar,
+        "grid": list(s.grid),
         "points": [vars(p) for p in s.sorted_points()],
-        "tolerated_interval": s.interval(), "hover_feasible": bounds,
+        "tolerated_interval": s.interval(),
+        "hover_feasible": bounds,
     }
 
 
 # --------------------------------------------------------------------------------------------
 # Formatting
 # --------------------------------------------------------------------------------------------
+
 
 def fmt_mag(axis: str, x: float | None, signed: bool = True) -> str:
     if x is None:
@@ -78,8 +85,11 @@ def fmt_tolerated(s: Sweep) -> str:
     if iv["lo"] is None:
         return "none (the anchor itself fails)"
     text = fmt_interval(s.axis, iv["lo"], iv["hi"])
-    fails = [f"{fmt_mag(s.axis, f)}: {s.points[f].reasons[0]}" for f in (iv["lo_fail"], iv["hi_fail"])
-             if f is not None and s.points[f].reasons]
+    fails = [
+        f"{fmt_mag(s.axis, f)}: {s.points[f].reasons[0]}"
+        for f in (iv["lo_fail"], iv["hi_fail"])
+        if f is not None and s.points[f].reasons
+    ]
     at_end = []
     if iv["lo_fail"] is None and s.axis != "loe":
         at_end.append("low")
@@ -116,6 +126,7 @@ def _viol(m: dict) -> str:
 # Claims of Section 6.2.1 against the hover bound and the measured envelope
 # --------------------------------------------------------------------------------------------
 
+
 def claims(sweeps: list[Sweep], bounds: dict, cfg) -> list[dict]:
     """For each claim of Section 6.2.1 (17 %, ±3.2 N, ±1.6 N m; the fault alone) and each T-bar:
     the bound it needs, the hover-feasibility edge on its side (physical (3) and command set (6)),
@@ -123,7 +134,7 @@ def claims(sweeps: list[Sweep], bounds: dict, cfg) -> list[dict]:
     out = []
     for key in ("loe", "thrust", "torque"):
         axis = AXIS[key]
-        for sgn in ((1,) if key == "loe" else (1, -1)):
+        for sgn in (1,) if key == "loe" else (1, -1):
             c = sgn * axis.claim
             if key == "torque":
                 need = min_torque_bound(key, c, False, cfg)
@@ -136,15 +147,22 @@ def claims(sweeps: list[Sweep], bounds: dict, cfg) -> list[dict]:
                 side = 1 if sgn > 0 else 0
                 b = bounds[s.key]
                 edge = {k: (None if b[k] is None else b[k][side]) for k in ("physical", "command_set")}
+
                 def reach(e, c=c, sgn=sgn) -> bool:
                     return e is not None and (e >= c - 1e-9 if sgn > 0 else e <= c + 1e-9)
 
                 iv = s.interval()
                 flown = None if iv["lo"] is None else (iv["hi"] if sgn > 0 else iv["lo"])
-                per.append({"T_bar_N": s.T_bar, "hover_edge": edge,
-                            "hover_feasible_physical": reach(edge["physical"]),
-                            "hover_feasible_command_set": reach(edge["command_set"]),
-                            "tolerated_max": flown, "holds_as_flown": reach(flown)})
+                per.append(
+                    {
+                        "T_bar_N": s.T_bar,
+                        "hover_edge": edge,
+                        "hover_feasible_physical": reach(edge["physical"]),
+                        "hover_feasible_command_set": reach(edge["command_set"]),
+                        "tolerated_max": flown,
+                        "holds_as_flown": reach(flown),
+                    }
+                )
             out.append({"axis": key, "claim": c, "needs": need, "per_T_bar": per})
     return out
 
@@ -157,20 +175,31 @@ def claims_text(cl: list[dict], cfg) -> list[str]:
         torque = key == "torque"
         bname, unit = ("τ̄", "N·m") if torque else ("T̄", "N")
         tight = cfg.bounds.sigma_tau0_bar if torque else cfg.bounds.sigma_T0_bar
-        head = (f"**{fmt_mag(key, c['claim'])}** ({AXIS[key].label}, alone): hovering needs {bname} ≥ "
-                f"{need['physical']:.2f} {unit} under (3{'b' if torque else 'a'})")
-        head += (f" (≥ {need['command_set']:.2f} {unit} for the command set tightened by {tight:g} {unit})."
-                 if tight else ", also for the command set (no tightening).")
+        head = (
+            f"**{fmt_mag(key, c['claim'])}** ({AXIS[key].label}, alone): hovering needs {bname} ≥ "
+            f"{need['physical']:.2f} {unit} under (3{'b' if torque else 'a'})"
+        )
+        head += (
+            f" (≥ {need['command_set']:.2f} {unit} for the command set tightened by {tight:g} {unit})."
+            if tight
+            else ", also for the command set (no tightening)."
+        )
         parts = []
         for p in c["per_T_bar"]:
             e = p["hover_edge"]
-            bound = (f"hover bound {fmt_mag(key, e['physical'])}" +
-                     (f" ({fmt_mag(key, e['command_set'])} for the command set)" if tight else ""))
-            reach = "is reachable" if p["hover_feasible_command_set"] else (
-                "is reachable only without the tightening" if p["hover_feasible_physical"] else "cannot hold")
+            bound = f"hover bound {fmt_mag(key, e['physical'])}" + (
+                f" ({fmt_mag(key, e['command_set'])} for the command set)" if tight else ""
+            )
+            reach = (
+                "is reachable"
+                if p["hover_feasible_command_set"]
+                else ("is reachable only without the tightening" if p["hover_feasible_physical"] else "cannot hold")
+            )
             flown = "—" if p["tolerated_max"] is None else fmt_mag(key, p["tolerated_max"])
-            parts.append(f"T̄ = {p['T_bar_N']:g} N: {bound}, so the claim {reach}; as flown tolerated up to "
-                         f"{flown}: **{'holds' if p['holds_as_flown'] else 'does not hold'}**")
+            parts.append(
+                f"T̄ = {p['T_bar_N']:g} N: {bound}, so the claim {reach}; as flown tolerated up to "
+                f"{flown}: **{'holds' if p['holds_as_flown'] else 'does not hold'}**"
+            )
         lines.append(head + " " + "; ".join(parts) + ".")
     return lines
 
@@ -179,19 +208,28 @@ def claims_text(cl: list[dict], cfg) -> list[str]:
 # Tables
 # --------------------------------------------------------------------------------------------
 
+
 def envelope_table(sweeps: list[Sweep], bounds: dict) -> list[str]:
-    rows = [("| T̄ | fault | swept quantity | tolerated (as flown) | hover-feasible, T̄ (3a) | hover-feasible, Ω_T (6a) "
-             "| paper's claim |"), "|---|---|---|---|---|---|---|"]
+    rows = [
+        (
+            "| T̄ | fault | swept quantity | tolerated (as flown) | hover-feasible, T̄ (3a) | hover-feasible, Ω_T (6a) "
+            "| paper's claim |"
+        ),
+        "|---|---|---|---|---|---|---|",
+    ]
     for s in sweeps:
         b = bounds[s.key]
         hp = b["physical"]
         hc = b["command_set"]
         a = AXIS[s.axis]
-        claim = fmt_mag(s.axis, a.claim, signed=False) if s.axis == "loe" else "±" + fmt_mag(s.axis, a.claim, signed=False)
+        claim = (
+            fmt_mag(s.axis, a.claim, signed=False) if s.axis == "loe" else "±" + fmt_mag(s.axis, a.claim, signed=False)
+        )
         rows.append(
             f"| {s.T_bar:g} N | {'with the paper fault' if s.combined else 'alone'} | {a.label} | {fmt_tolerated(s)} | "
             f"{'none' if hp is None else fmt_interval(s.axis, *hp)} | {'none' if hc is None else fmt_interval(s.axis, *hc)} "
-            f"| {claim if not s.combined else '–'} |")
+            f"| {claim if not s.combined else '–'} |"
+        )
     return rows
 
 
@@ -207,19 +245,26 @@ def convergence_summary(outcomes: dict, far_starts, band_m: float = 0.05, anti_w
     viol = [n for n in names if outcomes[n].ok and outcomes[n].metrics.get("constraints_violated")]
     worst = max(names, key=lambda n: math.inf if last5[n] is None else last5[n])
     who = "With the anti-windup CHOICE" if anti_windup else "With the paper's laws"
-    text = (f"{who}: of {len(names)} starts {min(dist):.1f}–{max(dist):.1f} m from the path's start, from rest, {len(ok)} end "
-            f"within {100 * band_m:g} cm (mean error over the last 5 s); {len(viol)} violate a constraint on the way "
-            f"(the attitude set (4), ‖q‖ ≤ q̄); the worst, `{worst}`, ends at {_cm(last5[worst])}.")
+    text = (
+        f"{who}: of {len(names)} starts {min(dist):.1f}–{max(dist):.1f} m from the path's start, from rest, {len(ok)} end "
+        f"within {100 * band_m:g} cm (mean error over the last 5 s); {len(viol)} violate a constraint on the way "
+        f"(the attitude set (4), ‖q‖ ≤ q̄); the worst, `{worst}`, ends at {_cm(last5[worst])}."
+    )
     if len(ok) < len(names) and not anti_windup:
-        text += (" The paper's Fig. 9 shows its far starts converging; here the large initial errors saturate the "
-                 "thrust (relaxed (18e)) and wind the estimates up (see below).")
+        text += (
+            " The paper's Fig. 9 shows its far starts converging; here the large initial errors saturate the "
+            "thrust (relaxed (18e)) and wind the estimates up (see below)."
+        )
     return text
 
 
 def envelope_compact_table(sweeps: list[Sweep], bounds: dict) -> list[str]:
     """One row per (T-bar, alone/with the paper fault): the tolerated interval of each axis, with
     the hover-feasible interval of the command set Omega_T in brackets."""
-    rows = ["| T̄ | fault | loss of effectiveness L | additive thrust ΔT | additive torque Δτ |", "|---|---|---|---|---|"]
+    rows = [
+        "| T̄ | fault | loss of effectiveness L | additive thrust ΔT | additive torque Δτ |",
+        "|---|---|---|---|---|",
+    ]
     combos = sorted({(s.T_bar, s.combined) for s in sweeps})
     for tb, comb in combos:
         cells = []
@@ -243,17 +288,23 @@ def claims_compact(cl: list[dict]) -> list[str]:
         for p in c["per_T_bar"]:
             e = p["hover_edge"]["physical"]
             flown = "—" if p["tolerated_max"] is None else fmt_mag(key, p["tolerated_max"])
-            parts.append(f"T̄ = {p['T_bar_N']:g} N: hover bound (3) {fmt_mag(key, e)}, tolerated up to {flown} → "
-                         f"**{'holds' if p['holds_as_flown'] else 'does not hold'}**")
+            parts.append(
+                f"T̄ = {p['T_bar_N']:g} N: hover bound (3) {fmt_mag(key, e)}, tolerated up to {flown} → "
+                f"**{'holds' if p['holds_as_flown'] else 'does not hold'}**"
+            )
         short = {"loe": "loss of effectiveness", "thrust": "thrust change", "torque": "torque change"}[key]
         lines.append(f"{fmt_mag(key, c['claim'])} {short}: " + "; ".join(parts))
     return lines
 
 
 def case_table(outcomes: dict, names: list[str]) -> list[str]:
-    rows = [("| run | status | RMSE | RMSE before / after fault | peak error after fault | mean error last 5 s | "
-             "recovery (5 cm) | MPC solves / fallbacks / relaxed (18e) | constraints violated | max tilt |"),
-            "|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        (
+            "| run | status | RMSE | RMSE before / after fault | peak error after fault | mean error last 5 s | "
+            "recovery (5 cm) | MPC solves / fallbacks / relaxed (18e) | constraints violated | max tilt |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name in names:
         o = outcomes[name]
         m, e = o.metrics, o.extra
@@ -266,7 +317,8 @@ def case_table(outcomes: dict, names: list[str]) -> list[str]:
             f"| {name} | {o.status} | {_cm(m['rmse_m'])} | {_cm(m['rmse_pre_fault_m'])} / {_cm(m['rmse_post_fault_m'])} | "
             f"{_cm(m['max_err_post_fault_m'])} | {_cm(m['mean_err_last_5s_m'])} | {rec_s} | "
             f"{m['mpc_solves']} / {m['mpc_fallbacks']} / {m['mpc_relaxed']} | {_viol(m)} | "
-            f"{_num(e.get('max_tilt_deg'), '°')} |")
+            f"{_num(e.get('max_tilt_deg'), '°')} |"
+        )
     return rows
 
 
@@ -295,35 +347,58 @@ def estimate_drift(outcomes: dict, names: list[str], tol: float = 0.10) -> list[
 # report.md
 # --------------------------------------------------------------------------------------------
 
-def report_md(doc: dict, outcomes: dict, sweeps: list[Sweep], bounds: dict, tolerance: Tolerance,
-              figures: dict[str, str], far_starts, cfg) -> str:
+
+def report_md(
+    doc: dict,
+    outcomes: dict,
+    sweeps: list[Sweep],
+    bounds: dict,
+    tolerance: Tolerance,
+    figures: dict[str, str],
+    far_starts,
+    cfg,
+) -> str:
     meta, st = doc["meta"], doc["stability"]
     L = []
     L.append("# Reproduction of Section 6 — Xu, Suleman & Shi, Automatica 153 (2023) 111015\n")
-    L.append(f"Generated by `{meta['command']}` ({'quick' if meta['quick'] else 'full'} version): "
-             f"{meta['n_runs']} flights on {meta['jobs']} worker process(es), {meta['wall_s']:.1f} s wall time "
-             f"(flights {meta['flights_wall_s']:.1f} s), {meta['generated_utc']}.\n")
+    L.append(
+        f"Generated by `{meta['command']}` ({'quick' if meta['quick'] else 'full'} version): "
+        f"{meta['n_runs']} flights on {meta['jobs']} worker process(es), {meta['wall_s']:.1f} s wall time "
+        f"(flights {meta['flights_wall_s']:.1f} s), {meta['generated_utc']}.\n"
+    )
     L.append(f"**Transport:** `{doc['transport']['name']}` — {doc['transport']['note']}.\n")
     failed = [n for n, o in outcomes.items() if not o.ok]
     if failed:
-        L.append(f"**{len(failed)} run(s) did not finish:** " + ", ".join(f"`{n}` ({outcomes[n].status})" for n in failed[:20])
-                 + (" …" if len(failed) > 20 else "") + ". They count as not tolerated.\n")
-    L.append("Set-up: Section 6 gains, Table 1 parameters, the CHOICEs of paper-notes (spiral reference, "
-             "q̄ = π/6, tightening σ̄_T0 = 0.5 N), Δ = 20 ms, N = 5. All numbers below are read from the "
-             "runs (`metrics.json` holds every run's spec and metrics).\n")
+        L.append(
+            f"**{len(failed)} run(s) did not finish:** "
+            + ", ".join(f"`{n}` ({outcomes[n].status})" for n in failed[:20])
+            + (" …" if len(failed) > 20 else "")
+            + ". They count as not tolerated.\n"
+        )
+    L.append(
+        "Set-up: Section 6 gains, Table 1 parameters, the CHOICEs of paper-notes (spiral reference, "
+        "q̄ = π/6, tightening σ̄_T0 = 0.5 N), Δ = 20 ms, N = 5. All numbers below are read from the "
+        "runs (`metrics.json` holds every run's spec and metrics).\n"
+    )
 
     L.append("## Fault tolerance — Fig. 5–8 (Section 6.2.1)\n")
     L += case_table(outcomes, list(PAPER_CASES))
     L.append("")
     for key in ("fig5", "fig6", "fig7", "fig8"):
         L.append(f"![{key}]({figures[key]})\n")
-    L.append("The small (±0.2°) 2.5 Hz attitude ripple in fault-free flight (Fig. 6, middle row) comes from the "
-             "contractive constraint (18e) being active almost always, amplified by the finite-differenced "
-             "q̇ʳ, q̈ʳ (Remark 3): a property of the method, not a bug.\n")
+    L.append(
+        "The small (±0.2°) 2.5 Hz attitude ripple in fault-free flight (Fig. 6, middle row) comes from the "
+        "contractive constraint (18e) being active almost always, amplified by the finite-differenced "
+        "q̇ʳ, q̈ʳ (Remark 3): a property of the method, not a bug.\n"
+    )
 
     L.append("## Region of convergence and a non-smooth reference — Fig. 9 (Section 6.2.2)\n")
-    names9 = (["paper-nominal"] + [far_start_name(p) for p in far_starts] + [far_start_name(p, True) for p in far_starts]
-              + ["waypoints", "waypoints-noadapt", "waypoints-aw"])
+    names9 = (
+        ["paper-nominal"]
+        + [far_start_name(p) for p in far_starts]
+        + [far_start_name(p, True) for p in far_starts]
+        + ["waypoints", "waypoints-noadapt", "waypoints-aw"]
+    )
     L += case_table(outcomes, names9)
     L.append("")
     L.append(convergence_summary(outcomes, far_starts) + "\n")
@@ -332,56 +407,74 @@ def report_md(doc: dict, outcomes: dict, sweeps: list[Sweep], bounds: dict, tole
     L.append("## Wind gust — Fig. 10 (Section 6.2.3) and mass decreasing — Fig. 11 (Section 6.2.4)\n")
     L += case_table(outcomes, ["gust", "gust-noadapt", "mass-drop", "mass-drop-noadapt"])
     L.append(f"\n![fig10]({figures['fig10']})\n\n![fig11]({figures['fig11']})\n")
-    drift = estimate_drift(outcomes, ["paper-fault", "gust", "mass-drop", "waypoints"]
-                           + [far_start_name(p) for p in far_starts])
+    drift = estimate_drift(
+        outcomes, ["paper-fault", "gust", "mass-drop", "waypoints"] + [far_start_name(p) for p in far_starts]
+    )
     if drift:
-        L.append("**Estimate drift.** In these adaptive runs σ̂_p wanders more than 10 % from its true value; "
-                 "the laws (17) have no projection, and they keep integrating while the inputs saturate "
-                 "(the relaxed (18e) count in the tables), so large transients wind the estimate up:\n")
+        L.append(
+            "**Estimate drift.** In these adaptive runs σ̂_p wanders more than 10 % from its true value; "
+            "the laws (17) have no projection, and they keep integrating while the inputs saturate "
+            "(the relaxed (18e) count in the tables), so large transients wind the estimate up:\n"
+        )
         L += [f"- {d}" for d in drift]
         L.append("")
-        L.append("The anti-windup CHOICE (`controller.anti_windup`, off by default so that the paper's laws are "
-                 "flown; not in the paper) holds the estimates while the inputs saturate; the `roc-aw/…` and "
-                 "`waypoints-aw` runs above fly it.\n")
+        L.append(
+            "The anti-windup CHOICE (`controller.anti_windup`, off by default so that the paper's laws are "
+            "flown; not in the paper) holds the estimates while the inputs saturate; the `roc-aw/…` and "
+            "`waypoints-aw` runs above fly it.\n"
+        )
 
     L.append("## Fault-tolerance envelope (Section 6.2.1)\n")
-    L.append(f"A run **tolerates** its fault when it {tolerance.describe()}. The fault acts from 15 s on the "
-             "spiral. *Alone*: only the swept fault; *with the paper fault*: the paper's fault (+1 N on rotors 1 and 4, "
-             "10 % loss) with its loss replaced by the swept L, or with the swept additive term added on top. "
-             "The additive torque acts along (1, 1, 0)/√2, the direction of the paper's own (CHOICE). The tolerated "
-             "interval grows from no extra fault (or the paper's 10 %) over a grid, then bisects each edge "
-             f"{doc['envelope_meta']['bisection_rounds']} time(s). *Hover-feasible*: the fault sizes at which a level hover is "
-             "possible at all with the inputs in their bounds (necessary for any controller): under the "
-             "physical bound |T − m g| ≤ T̄ of (3a), as paper-notes reads it, and under the tightened command "
-             "set Ω_T = T̄ − σ̄_T0 of (6a) that this controller actually enforces. The hover bound is necessary for holding a "
-             "hover indefinitely; a 30 s flight that ends decelerating may stay within the limits slightly beyond it "
-             "(the reference's own acceleration helps), and a tolerated edge well inside it is the margin that "
-             "manoeuvring and the transient at the fault need.\n")
+    L.append(
+        f"A run **tolerates** its fault when it {tolerance.describe()}. The fault acts from 15 s on the "
+        "spiral. *Alone*: only the swept fault; *with the paper fault*: the paper's fault (+1 N on rotors 1 and 4, "
+        "10 % loss) with its loss replaced by the swept L, or with the swept additive term added on top. "
+        "The additive torque acts along (1, 1, 0)/√2, the direction of the paper's own (CHOICE). The tolerated "
+        "interval grows from no extra fault (or the paper's 10 %) over a grid, then bisects each edge "
+        f"{doc['envelope_meta']['bisection_rounds']} time(s). *Hover-feasible*: the fault sizes at which a level hover is "
+        "possible at all with the inputs in their bounds (necessary for any controller): under the "
+        "physical bound |T − m g| ≤ T̄ of (3a), as paper-notes reads it, and under the tightened command "
+        "set Ω_T = T̄ − σ̄_T0 of (6a) that this controller actually enforces. The hover bound is necessary for holding a "
+        "hover indefinitely; a 30 s flight that ends decelerating may stay within the limits slightly beyond it "
+        "(the reference's own acceleration helps), and a tolerated edge well inside it is the margin that "
+        "manoeuvring and the transient at the fault need.\n"
+    )
     L += envelope_table(sweeps, bounds)
     L.append(f"\n![envelope]({figures['envelope']})\n")
     L.append("### Which of the paper's claims hold\n")
-    L.append(f"The paper reports (Section 6.2.1) tolerating up to 17 % loss of effectiveness, a 3.2 N thrust change "
-             f"and a 1.6 N·m torque change, with T̄ = 2 N. Hovering with a loss L needs m g/(1 − L) − m g ≤ T̄, so "
-             f"at T̄ = 2 N no controller can tolerate more than L = {100 * doc['hover_loe_bound_T2']:.1f} % "
-             "(paper-notes), and no thrust change larger than T̄ itself: the 17 % and 3.2 N claims cannot hold "
-             "with T̄ = 2 N; the 1.6 N·m claim is bounded by τ̄ = 2 N·m, not by T̄.\n")
+    L.append(
+        f"The paper reports (Section 6.2.1) tolerating up to 17 % loss of effectiveness, a 3.2 N thrust change "
+        f"and a 1.6 N·m torque change, with T̄ = 2 N. Hovering with a loss L needs m g/(1 − L) − m g ≤ T̄, so "
+        f"at T̄ = 2 N no controller can tolerate more than L = {100 * doc['hover_loe_bound_T2']:.1f} % "
+        "(paper-notes), and no thrust change larger than T̄ itself: the 17 % and 3.2 N claims cannot hold "
+        "with T̄ = 2 N; the 1.6 N·m claim is bounded by τ̄ = 2 N·m, not by T̄.\n"
+    )
     L += [f"- {line}" for line in claims_text(doc["claims"], cfg)]
     L.append("")
 
     L.append("## Stability conditions (C1), (C2) of Theorem 1 — Fig. 3/4 analogues\n")
     k = st["constants"]
-    L.append(f"Constants of Section 6.1: ρ_s = {k['rho_s']:g}, ϵ = {k['eps_step']:g}, µ = {k['mu']:g}, "
-             f"α = {k['alpha']:g}, γ_p = {k['gamma_p']:g}, ζ = {k['zeta']:g}, η = {k['eta']:g}, γ_q = {k['gamma_q']:g}; "
-             f"Δ = {1e3 * st['parameters']['dt_s']:g} ms, N = {st['parameters']['N']}, ε = {st['parameters']['eps']:g}, "
-             f"c_p = c_q = {st['parameters']['c_p']:g}.\n")
+    L.append(
+        f"Constants of Section 6.1: ρ_s = {k['rho_s']:g}, ϵ = {k['eps_step']:g}, µ = {k['mu']:g}, "
+        f"α = {k['alpha']:g}, γ_p = {k['gamma_p']:g}, ζ = {k['zeta']:g}, η = {k['eta']:g}, γ_q = {k['gamma_q']:g}; "
+        f"Δ = {1e3 * st['parameters']['dt_s']:g} ms, N = {st['parameters']['N']}, ε = {st['parameters']['eps']:g}, "
+        f"c_p = c_q = {st['parameters']['c_p']:g}.\n"
+    )
     L.append(f"- (C1) c_p c_q/ε > α²/4: {st['c1_lhs']:.4g} > {st['c1_rhs']:.4g} — {'holds' if st['c1'] else 'fails'}.")
-    L.append(f"- (C2): LHS {st['c2_lhs']:.4f} ≤ RHS {st['c2_rhs']:.4f} — {'holds' if st['c2'] else 'fails'} "
-             f"(λ_min(C) = {st['lambda_min_C']:.4g}).")
-    L.append(f"- Admissible ranges at these values: Δ ∈ [{1e3 * st['dt_min_s']:.3f}, {1e3 * st['dt_max_s']:.2f}] ms, "
-             f"ε ≤ ε_max = {st['eps_max']:.3f}, c_p ≥ {st['c_p_min']:.2f} (the paper: \"c_p should be at least 7\").")
-    L.append("- Δ_max by c_p (c_q = c_p): " + ", ".join(
-        f"c_p = {c}: {1e3 * v['dt_max_s']:.1f} ms" for c, v in st["per_c_p"].items()) + " — larger c_p, larger Δ_max, "
-        "as Section 6.1 says.\n")
+    L.append(
+        f"- (C2): LHS {st['c2_lhs']:.4f} ≤ RHS {st['c2_rhs']:.4f} — {'holds' if st['c2'] else 'fails'} "
+        f"(λ_min(C) = {st['lambda_min_C']:.4g})."
+    )
+    L.append(
+        f"- Admissible ranges at these values: Δ ∈ [{1e3 * st['dt_min_s']:.3f}, {1e3 * st['dt_max_s']:.2f}] ms, "
+        f'ε ≤ ε_max = {st["eps_max"]:.3f}, c_p ≥ {st["c_p_min"]:.2f} (the paper: "c_p should be at least 7").'
+    )
+    L.append(
+        "- Δ_max by c_p (c_q = c_p): "
+        + ", ".join(f"c_p = {c}: {1e3 * v['dt_max_s']:.1f} ms" for c, v in st["per_c_p"].items())
+        + " — larger c_p, larger Δ_max, "
+        "as Section 6.1 says.\n"
+    )
     L.append(f"![C2]({figures['c2']})\n\n![C1]({figures['c1']})\n")
     return "\n".join(L) + "\n"
 
@@ -390,35 +483,49 @@ def report_md(doc: dict, outcomes: dict, sweeps: list[Sweep], bounds: dict, tole
 # README section
 # --------------------------------------------------------------------------------------------
 
-def readme_section(doc: dict, sweeps: list[Sweep], bounds: dict, tolerance: Tolerance, figures: dict[str, str],
-                   cfg) -> str:
+
+def readme_section(
+    doc: dict, sweeps: list[Sweep], bounds: dict, tolerance: Tolerance, figures: dict[str, str], cfg
+) -> str:
     meta, st = doc["meta"], doc["stability"]
     runs = doc["runs"]
     pf, pn = runs["paper-fault"]["metrics"], runs["paper-fault-noadapt"]["metrics"]
     nom = runs["paper-nominal"]["metrics"]
     L = [README_START, "## Reproducing Section 6 of the paper", ""]
-    L.append("```sh\nquadftc reproduce --out out/reproduce          # full: every study, "
-             f"{meta['wall_s'] / 60:.1f} min on {meta['jobs']} cores\n"
-             "quadftc reproduce --quick --out out/quick      # coarse sweep, fewer starts (the test suite runs it)\n```\n")
-    L.append(f"It flies every Section 6 study ({meta['n_runs']} flights, transport `{doc['transport']['name']}`) and "
-             "writes Fig. 3–11 analogues as PNGs, `report.md` and `metrics.json`. Fault-free tracking: RMSE "
-             f"{100 * nom['rmse_m']:.2f} cm over 30 s; the paper's fault at 15 s: peak error "
-             f"{100 * pf['max_err_post_fault_m']:.1f} cm, then decaying with adaptation "
-             f"({100 * pf['mean_err_last_5s_m']:.1f} cm over the last 5 s) against "
-             f"{100 * pn['mean_err_last_5s_m']:.1f} cm without. (C1) {st['c1_lhs']:.4g} > {st['c1_rhs']:.4g} and "
-             f"(C2) {st['c2_lhs']:.4f} ≤ {st['c2_rhs']:.4f} hold at the Section 6 parameters.\n")
-    for key, caption in (("fig5", "Translational motion (Fig. 5 analogue)"), ("fig7", "Online estimates (Fig. 7 analogue)"),
-                         ("envelope", "Fault-tolerance envelope"), ("c2", "Stability condition (C2) (Fig. 3 analogue)")):
+    L.append(
+        "```sh\nquadftc reproduce --out out/reproduce          # full: every study, "
+        f"{meta['wall_s'] / 60:.1f} min on {meta['jobs']} cores\n"
+        "quadftc reproduce --quick --out out/quick      # coarse sweep, fewer starts (the test suite runs it)\n```\n"
+    )
+    L.append(
+        f"It flies every Section 6 study ({meta['n_runs']} flights, transport `{doc['transport']['name']}`) and "
+        "writes Fig. 3–11 analogues as PNGs, `report.md` and `metrics.json`. Fault-free tracking: RMSE "
+        f"{100 * nom['rmse_m']:.2f} cm over 30 s; the paper's fault at 15 s: peak error "
+        f"{100 * pf['max_err_post_fault_m']:.1f} cm, then decaying with adaptation "
+        f"({100 * pf['mean_err_last_5s_m']:.1f} cm over the last 5 s) against "
+        f"{100 * pn['mean_err_last_5s_m']:.1f} cm without. (C1) {st['c1_lhs']:.4g} > {st['c1_rhs']:.4g} and "
+        f"(C2) {st['c2_lhs']:.4f} ≤ {st['c2_rhs']:.4f} hold at the Section 6 parameters.\n"
+    )
+    for key, caption in (
+        ("fig5", "Translational motion (Fig. 5 analogue)"),
+        ("fig7", "Online estimates (Fig. 7 analogue)"),
+        ("envelope", "Fault-tolerance envelope"),
+        ("c2", "Stability condition (C2) (Fig. 3 analogue)"),
+    ):
         L.append(f"![{caption}]({figures[key]})\n")
-    L.append(f"Fault-tolerance envelope: the tolerated fault sizes as flown, with in brackets the sizes at which "
-             f"a hover is possible at all within the controller's command set Ω_T (the fault at 15 s on the spiral; "
-             f"tolerated = {tolerance.describe()}; details in `report.md`).\n")
+    L.append(
+        f"Fault-tolerance envelope: the tolerated fault sizes as flown, with in brackets the sizes at which "
+        f"a hover is possible at all within the controller's command set Ω_T (the fault at 15 s on the spiral; "
+        f"tolerated = {tolerance.describe()}; details in `report.md`).\n"
+    )
     L += envelope_compact_table(sweeps, bounds)
     L.append("")
-    L.append(f"The paper's claims (17 %, 3.2 N, 1.6 N·m at T̄ = 2 N): hovering with a loss L needs "
-             f"m g/(1 − L) − m g ≤ T̄, i.e. L ≤ {100 * doc['hover_loe_bound_T2']:.1f} % at T̄ = 2 N, and a thrust "
-             f"change needs |ΔT| ≤ T̄, so the first two cannot hold with T̄ = 2 N; the torque claim is bounded by "
-             f"τ̄ = 2 N·m instead.\n")
+    L.append(
+        f"The paper's claims (17 %, 3.2 N, 1.6 N·m at T̄ = 2 N): hovering with a loss L needs "
+        f"m g/(1 − L) − m g ≤ T̄, i.e. L ≤ {100 * doc['hover_loe_bound_T2']:.1f} % at T̄ = 2 N, and a thrust "
+        f"change needs |ΔT| ≤ T̄, so the first two cannot hold with T̄ = 2 N; the torque claim is bounded by "
+        f"τ̄ = 2 N·m instead.\n"
+    )
     L += [f"- {line}" for line in claims_compact(doc["claims"])]
     L += ["", README_END]
     return "\n".join(L) + "\n"

@@ -57,12 +57,19 @@ def resolve_transport(requested: str) -> Transport:
         else:
             found, why = callable(fn), f"{ZENOH_MODULE} has no callable fly_zenoh"
     if not found:
-        return Transport("inproc", requested,
-                         f"Zenoh lock-step transport unavailable: {why}; the runs were flown by the in-process "
-                         "driver (service.sim.driver.fly), which the lock-step path reproduces bit for bit")
-    return Transport("zenoh", requested, f"Zenoh lock-step co-simulation ({ZENOH_MODULE}.fly_zenoh): the loops "
-                     "and the plant node as Zenoh peers on loopback, the plant node in a thread of each worker "
-                     "process (the worker already is a process of its own)")
+        return Transport(
+            "inproc",
+            requested,
+            f"Zenoh lock-step transport unavailable: {why}; the runs were flown by the in-process "
+            "driver (service.sim.driver.fly), which the lock-step path reproduces bit for bit",
+        )
+    return Transport(
+        "zenoh",
+        requested,
+        f"Zenoh lock-step co-simulation ({ZENOH_MODULE}.fly_zenoh): the loops "
+        "and the plant node as Zenoh peers on loopback, the plant node in a thread of each worker "
+        "process (the worker already is a process of its own)",
+    )
 
 
 def _fly_function(transport: str):
@@ -112,12 +119,14 @@ def post_fault_extras(data: np.ndarray, t_fault: float | None, hover_thrust: flo
     outer = (data[:, INDEX["outer"]] == 1.0) & after
     uT = data[:, INDEX["uT"]]
     on_bound = np.abs(uT - hover_thrust) >= uT_halfwidth * (1.0 - 1e-9)
-    extra.update({
-        "solves_after": int(outer.sum()),
-        "fallbacks_after": int(data[outer, INDEX["mpc_fallback"]].sum()),
-        "relaxed_after": int(data[outer, INDEX["mpc_relaxed"]].sum()),
-        "thrust_on_bound_frac_after": float(on_bound[after].mean()) if after.any() else None,
-    })
+    extra.update(
+        {
+            "solves_after": int(outer.sum()),
+            "fallbacks_after": int(data[outer, INDEX["mpc_fallback"]].sum()),
+            "relaxed_after": int(data[outer, INDEX["mpc_relaxed"]].sum()),
+            "thrust_on_bound_frac_after": float(on_bound[after].mean()) if after.any() else None,
+        }
+    )
     return extra
 
 
@@ -129,13 +138,21 @@ def fly_one(run: Run, transport: str, fmu_path: str | None) -> Outcome:
     spec_dump = run.spec.model_dump()
     try:
         result = _fly_function(transport)(run.spec, fmu_path=fmu_path)
-    except Exception:  # noqa: BLE001 - reported per run (status 'error'), see the report's run table
+    except Exception:
         return Outcome(run.name, spec_dump, "error", traceback.format_exc(limit=8), {}, {}, 0.0)
     cfg = controller_config(run.spec)
     data = result.telemetry.data
     extra = post_fault_extras(data, run.spec.first_fault_s, cfg.params.hover_thrust, cfg.bounds.uT_halfwidth)
-    return Outcome(run.name, spec_dump, result.status.value, result.error, result.metrics, extra, result.wall_s,
-                   data.copy() if run.keep else None)
+    return Outcome(
+        run.name,
+        spec_dump,
+        result.status.value,
+        result.error,
+        result.metrics,
+        extra,
+        result.wall_s,
+        data.copy() if run.keep else None,
+    )
 
 
 def default_jobs() -> int:
@@ -238,4 +255,3 @@ class Pool:
                     self._bar.tick()
         self.flown += len(runs)
         return {name: out[name] for name in names}
-

@@ -28,10 +28,18 @@ def stability_numbers(cfg: ControllerConfig | None = None) -> dict:
     return {
         "parameters": {"dt_s": cfg.dt, "N": cfg.N, "eps": g.eps, "c_p": g.c_p, "c_q": g.c_q},
         "constants": asdict(SECTION6),
-        "c1": r.c1, "c1_lhs": r.c1_lhs, "c1_rhs": r.c1_rhs,
-        "c2": r.c2, "c2_lhs": r.c2_lhs, "c2_rhs": r.c2_rhs,
-        "lambda_min_C": r.lambda_min_C, "eps_max": r.eps_max, "dt_max_s": r.dt_max, "dt_min_s": r.dt_min,
-        "c_p_min": r.c_p_min, "per_c_p": per_cp,
+        "c1": r.c1,
+        "c1_lhs": r.c1_lhs,
+        "c1_rhs": r.c1_rhs,
+        "c2": r.c2,
+        "c2_lhs": r.c2_lhs,
+        "c2_rhs": r.c2_rhs,
+        "lambda_min_C": r.lambda_min_C,
+        "eps_max": r.eps_max,
+        "dt_max_s": r.dt_max,
+        "dt_min_s": r.dt_min,
+        "c_p_min": r.c_p_min,
+        "per_c_p": per_cp,
     }
 
 
@@ -51,8 +59,14 @@ def plot_c2(cfg: ControllerConfig | None = None):
     colors = plt.cm.viridis(np.linspace(0.0, 0.85, len(C_P_CURVES)))
     for c, col in zip(C_P_CURVES, colors):
         s_all = [stability_conditions(float(d), cfg.N, g.eps, c, c) for d in dts]
-        ax.plot(dts * 1e3, [s.c2_rhs for s in s_all], color=col, lw=1.6,
-                label=f"RHS, c_p = c_q = {c:g}" + (f"  (Δ_max = {s_all[0].dt_max * 1e3:.1f} ms)" if s_all[0].dt_max > 0 else ""))
+        ax.plot(
+            dts * 1e3,
+            [s.c2_rhs for s in s_all],
+            color=col,
+            lw=1.6,
+            label=f"RHS, c_p = c_q = {c:g}"
+            + (f"  (Δ_max = {s_all[0].dt_max * 1e3:.1f} ms)" if s_all[0].dt_max > 0 else ""),
+        )
         dmax = s_all[0].dt_max
         if dmax > 0:
             ax.axvline(dmax * 1e3, color=col, ls=":", lw=1)
@@ -63,11 +77,21 @@ def plot_c2(cfg: ControllerConfig | None = None):
     ax.set_ylabel("(C2) terms [–]")
     ax.set_ylim(0, 8)
     ax.set_xlim(0, dts[-1] * 1e3)
-    ax.set_title(f"(C2) against Δ  (N = {cfg.N}, ε = {g.eps:g}; dotted: Δ_max per c_p)\n"
-                 f"at c_p = {g.c_p:g}, Δ = {cfg.dt * 1e3:g} ms: LHS {r.c2_lhs:.3f} ≤ RHS {r.c2_rhs:.3f}", fontsize=10)
+    ax.set_title(
+        f"(C2) against Δ  (N = {cfg.N}, ε = {g.eps:g}; dotted: Δ_max per c_p)\n"
+        f"at c_p = {g.c_p:g}, Δ = {cfg.dt * 1e3:g} ms: LHS {r.c2_lhs:.3f} ≤ RHS {r.c2_rhs:.3f}",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False,
-              title="RHS = 2λ_min(C)(ρ_s − µ) − c_p η (N−1) Δ;  (C2) holds where RHS ≥ LHS", title_fontsize=8)
+    ax.legend(
+        fontsize=8,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.13),
+        ncol=2,
+        frameon=False,
+        title="RHS = 2λ_min(C)(ρ_s − µ) − c_p η (N−1) Δ;  (C2) holds where RHS ≥ LHS",
+        title_fontsize=8,
+    )
     fig.tight_layout()
     return fig
 
@@ -97,18 +121,30 @@ def plot_c1(cfg: ControllerConfig | None = None):
     ax.plot(eps, c1_edge, color="k", lw=1.2)
     r = check_config(cfg)
     ax.plot([g.eps], [g.c_p], "o", color="tab:red", ms=6)
-    ax.annotate(f"Section 6: ε = {g.eps:g}, c_p = c_q = {g.c_p:g}\nε_max(c_p = {g.c_p:g}) = {r.eps_max:.3f} (×)\nc_p,min(ε = {g.eps:g}) = {r.c_p_min:.2f}",
-                (g.eps, g.c_p), xytext=(0.40, 11.0), fontsize=8.5, arrowprops={"arrowstyle": "->", "lw": 0.8})
+    ax.annotate(
+        f"Section 6: ε = {g.eps:g}, c_p = c_q = {g.c_p:g}\nε_max(c_p = {g.c_p:g}) = {r.eps_max:.3f} (×)\nc_p,min(ε = {g.eps:g}) = {r.c_p_min:.2f}",
+        (g.eps, g.c_p),
+        xytext=(0.40, 11.0),
+        fontsize=8.5,
+        arrowprops={"arrowstyle": "->", "lw": 0.8},
+    )
     if r.eps_max > 0:
         ax.plot([r.eps_max], [g.c_p], "x", color="tab:red", ms=7)
     ax.set_xlabel("singular-perturbation parameter ε [–]")
     ax.set_ylabel("gain c_p = c_q [1/s]")
-    ax.set_title(f"(C1) c_p c_q/ε > α²/4 (α = {SECTION6.alpha:g}); with (C2) at Δ = {cfg.dt * 1e3:g} ms, N = {cfg.N}",
-                 fontsize=10)
-    ax.legend(handles=[Patch(color="#c6dbef", label="(C1) holds"),
-                       Patch(color="#6baed6", label="(C1) and (C2) hold"),
-                       plt.Line2D([], [], color="k", lw=1.2, label="(C1) boundary c_p = α√ε / 2")],
-              fontsize=8, loc="lower right")
+    ax.set_title(
+        f"(C1) c_p c_q/ε > α²/4 (α = {SECTION6.alpha:g}); with (C2) at Δ = {cfg.dt * 1e3:g} ms, N = {cfg.N}",
+        fontsize=10,
+    )
+    ax.legend(
+        handles=[
+            Patch(color="#c6dbef", label="(C1) holds"),
+            Patch(color="#6baed6", label="(C1) and (C2) hold"),
+            plt.Line2D([], [], color="k", lw=1.2, label="(C1) boundary c_p = α√ε / 2"),
+        ],
+        fontsize=8,
+        loc="lower right",
+    )
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig

@@ -24,9 +24,17 @@ class Run:
     keep: bool = False
 
 
-def variant(spec: ScenarioSpec, name: str, *, adapt: bool | None = None, T_bar: float | None = None,
-            faults: list | None = None, initial: InitialSpec | None = None, description: str | None = None,
-            anti_windup: bool | None = None) -> ScenarioSpec:
+def variant(
+    spec: ScenarioSpec,
+    name: str,
+    *,
+    adapt: bool | None = None,
+    T_bar: float | None = None,
+    faults: list | None = None,
+    initial: InitialSpec | None = None,
+    description: str | None = None,
+    anti_windup: bool | None = None,
+) -> ScenarioSpec:
     """`spec` with some fields replaced, re-validated through the scenario model."""
     data = spec.model_dump()
     data["name"] = name
@@ -53,8 +61,14 @@ def variant(spec: ScenarioSpec, name: str, *, adapt: bool | None = None, T_bar: 
 # from rest. CHOICE: the paper gives neither the positions nor the velocities; these are 4-6 m
 # off along each axis and two diagonals (one is the far-start preset).
 FAR_STARTS_FULL: tuple[tuple[float, float, float], ...] = (
-    (16.0, 0.0, 20.0), (6.0, 0.0, 20.0), (11.0, 5.0, 20.0), (11.0, -5.0, 20.0),
-    (11.0, 0.0, 25.0), (11.0, 0.0, 15.0), (14.0, -3.0, 17.0), (8.0, 4.0, 23.0),
+    (16.0, 0.0, 20.0),
+    (6.0, 0.0, 20.0),
+    (11.0, 5.0, 20.0),
+    (11.0, -5.0, 20.0),
+    (11.0, 0.0, 25.0),
+    (11.0, 0.0, 15.0),
+    (14.0, -3.0, 17.0),
+    (8.0, 4.0, 23.0),
 )
 FAR_STARTS_QUICK: tuple[tuple[float, float, float], ...] = ((14.0, -3.0, 17.0), (11.0, 0.0, 25.0))
 
@@ -81,11 +95,21 @@ def figure_runs(quick: bool = False) -> list[Run]:
     for name in ("waypoints", "gust", "mass-drop"):
         spec = preset(name)
         runs.append(Run(name, spec, keep=True))
-        runs.append(Run(f"{name}-noadapt", variant(spec, f"{name}-noadapt", adapt=False,
-                                                   description=spec.description + "; adaptation off"), keep=True))
+        runs.append(
+            Run(
+                f"{name}-noadapt",
+                variant(spec, f"{name}-noadapt", adapt=False, description=spec.description + "; adaptation off"),
+                keep=True,
+            )
+        )
     wp = preset("waypoints")
-    runs.append(Run("waypoints-aw", variant(wp, "waypoints-aw", anti_windup=True,
-                                            description=wp.description + "; anti-windup"), keep=True))
+    runs.append(
+        Run(
+            "waypoints-aw",
+            variant(wp, "waypoints-aw", anti_windup=True, description=wp.description + "; anti-windup"),
+            keep=True,
+        )
+    )
     return runs
 
 
@@ -118,12 +142,25 @@ def _grid(lo: float, hi: float, step: float) -> tuple[float, ...]:
 
 
 AXES: tuple[Axis, ...] = (
-    Axis("loe", "loss of effectiveness L (all forces and torques)", "%", 100.0,
-         _grid(0.0, 0.30, 0.01), (0.0, 0.04, 0.08, 0.10, 0.20), 0.17),
-    Axis("thrust", "additive thrust ΔT (sigma_T0)", "N", 1.0,
-         _grid(-7.5, 7.5, 0.5), (-4.0, -1.0, 0.0, 1.0, 4.0), 3.2),
-    Axis("torque", "additive torque Δτ along (1,1,0)/√2 (sigma_tau0)", "N·m", 1.0,
-         _grid(-3.0, 3.0, 0.2), (-2.0, -1.0, 0.0, 1.0, 2.5), 1.6),
+    Axis(
+        "loe",
+        "loss of effectiveness L (all forces and torques)",
+        "%",
+        100.0,
+        _grid(0.0, 0.30, 0.01),
+        (0.0, 0.04, 0.08, 0.10, 0.20),
+        0.17,
+    ),
+    Axis("thrust", "additive thrust ΔT (sigma_T0)", "N", 1.0, _grid(-7.5, 7.5, 0.5), (-4.0, -1.0, 0.0, 1.0, 4.0), 3.2),
+    Axis(
+        "torque",
+        "additive torque Δτ along (1,1,0)/√2 (sigma_tau0)",
+        "N·m",
+        1.0,
+        _grid(-3.0, 3.0, 0.2),
+        (-2.0, -1.0, 0.0, 1.0, 2.5),
+        1.6,
+    ),
 )
 AXIS = {a.key: a for a in AXES}
 
@@ -176,9 +213,13 @@ def envelope_name(axis: str, magnitude: float, combined: bool, T_bar: float) -> 
 def envelope_spec(axis: str, magnitude: float, combined: bool, T_bar: float) -> ScenarioSpec:
     """The paper's spiral with the sweep point's fault at 15 s and thrust bound T-bar [N]."""
     what = "with the paper's fault" if combined else "alone"
-    return variant(preset("paper-nominal"), envelope_name(axis, magnitude, combined, T_bar), T_bar=T_bar,
-                   faults=envelope_faults(axis, magnitude, combined),
-                   description=f"Section 6.2.1 envelope: {AXIS[axis].label} = {magnitude:g} {what}, T_bar = {T_bar:g} N")
+    return variant(
+        preset("paper-nominal"),
+        envelope_name(axis, magnitude, combined, T_bar),
+        T_bar=T_bar,
+        faults=envelope_faults(axis, magnitude, combined),
+        description=f"Section 6.2.1 envelope: {AXIS[axis].label} = {magnitude:g} {what}, T_bar = {T_bar:g} N",
+    )
 
 
 def envelope_run(axis: str, magnitude: float, combined: bool, T_bar: float) -> Run:

@@ -36,14 +36,26 @@ def main(args: argparse.Namespace) -> int:
         from quadftc.bus.affinity import default_cpu
         from quadftc.bus.cosim import fly_zenoh
 
-        result = fly_zenoh(spec, fmu_path=args.fmu, mapping=args.mapping, connect=args.connect, listen=args.listen,
-                           plant=args.plant, pin_cpu=None if args.no_pin else default_cpu())
+        result = fly_zenoh(
+            spec,
+            fmu_path=args.fmu,
+            mapping=args.mapping,
+            connect=args.connect,
+            listen=args.listen,
+            plant=args.plant,
+            pin_cpu=None if args.no_pin else default_cpu(),
+        )
     else:
         from quadftc.sim.driver import fly
 
         result = fly(spec, fmu_path=args.fmu, mapping=args.mapping)
-    out = {"scenario": spec.name, "status": result.status.value, "error": result.error,
-           "wall_s": round(result.wall_s, 3), **result.metrics}
+    out = {
+        "scenario": spec.name,
+        "status": result.status.value,
+        "error": result.error,
+        "wall_s": round(result.wall_s, 3),
+        **result.metrics,
+    }
     text = json.dumps(out, indent=2)
     print(text)
     if args.json:

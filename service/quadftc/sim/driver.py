@@ -43,7 +43,9 @@ class RunResult:
 
 def initial_state(spec: ScenarioSpec) -> InitialState:
     i = spec.initial
-    return InitialState(p=np.array(i.p, float), v=np.array(i.v, float), q=np.array(i.q, float), omega=np.array(i.omega, float))
+    return InitialState(
+        p=np.array(i.p, float), v=np.array(i.v, float), q=np.array(i.q, float), omega=np.array(i.omega, float)
+    )
 
 
 def fault_event(spec: FaultSpec, k: int, dt: float) -> dict:
@@ -55,9 +57,17 @@ def telemetry_metrics(tel: Telemetry, cfg, t_fault: float | None) -> dict:
     """The run metrics over the rows flown so far; MPC statistics from the outer-step rows."""
     outer = tel.col("outer") == 1.0
     return compute_metrics(
-        t=tel.col("t"), p=tel.vec("p"), pd=tel.vec("pd"), uT=tel.col("uT"), u_tau=tel.vec("u_tau"),
-        q=tel.vec("q"), solve_ms=tel.col("mpc_solve_ms")[outer], fallbacks=tel.col("mpc_fallback")[outer],
-        relaxed=tel.col("mpc_relaxed")[outer], bounds=metrics_bounds(cfg), t_fault=t_fault,
+        t=tel.col("t"),
+        p=tel.vec("p"),
+        pd=tel.vec("pd"),
+        uT=tel.col("uT"),
+        u_tau=tel.vec("u_tau"),
+        q=tel.vec("q"),
+        solve_ms=tel.col("mpc_solve_ms")[outer],
+        fallbacks=tel.col("mpc_fallback")[outer],
+        relaxed=tel.col("mpc_relaxed")[outer],
+        bounds=metrics_bounds(cfg),
+        t_fault=t_fault,
     )
 
 
@@ -69,8 +79,15 @@ def run_to_end(engine) -> RunResult:
             engine.step()
     finally:
         engine.close()
-    return RunResult(engine.spec, engine.telemetry, engine.metrics(), engine.status, engine.error, engine.events,
-                     time.perf_counter() - start)
+    return RunResult(
+        engine.spec,
+        engine.telemetry,
+        engine.metrics(),
+        engine.status,
+        engine.error,
+        engine.events,
+        time.perf_counter() - start,
+    )
 
 
 def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
@@ -163,7 +180,6 @@ class InProcessRun(RunCore):
         close = getattr(self.plant, "close", None)
         if close:
             close()
-
 
 
 def fly(spec: ScenarioSpec, fmu_path=None, mapping=None, plant=None) -> RunResult:

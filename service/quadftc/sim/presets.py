@@ -28,7 +28,14 @@ def paper_fault_events(at_s: float = PAPER_FAULT_S) -> list:
 
 def _presets() -> dict[str, ScenarioSpec]:
     m = QuadrotorParams().m
-    waypoints = [[11.0, 0.0, 20.0], [6.0, 6.0, 15.0], [0.0, 6.0, 10.0], [-4.0, 0.0, 6.0], [0.0, -4.0, 2.0], [0.0, 0.0, 0.0]]
+    waypoints = [
+        [11.0, 0.0, 20.0],
+        [6.0, 6.0, 15.0],
+        [0.0, 6.0, 10.0],
+        [-4.0, 0.0, 6.0],
+        [0.0, -4.0, 2.0],
+        [0.0, 0.0, 0.0],
+    ]
     specs = [
         ScenarioSpec(name="paper-nominal", description="Section 6.2: the spiral, fault-free"),
         ScenarioSpec(

@@ -17,9 +17,26 @@ from quadftc.plant.interface import Faults, PlantState
 from quadftc.sim.telemetry import COLUMNS, INDEX, span
 
 _N = len(COLUMNS)
-_S = {name: span(name) for name in
-      ("p", "pd", "v", "vd", "q", "qr", "omega", "u_tau", "torque", "sigma_p0_hat", "sigma_p0_true",
-       "sigma_q_hat", "sigma_q_true", "sigma_q0_hat", "sigma_q0_true")}
+_S = {
+    name: span(name)
+    for name in (
+        "p",
+        "pd",
+        "v",
+        "vd",
+        "q",
+        "qr",
+        "omega",
+        "u_tau",
+        "torque",
+        "sigma_p0_hat",
+        "sigma_p0_true",
+        "sigma_q_hat",
+        "sigma_q_true",
+        "sigma_q0_hat",
+        "sigma_q0_true",
+    )
+}
 _ROTOR = span("rotor", 4)
 
 

@@ -8,7 +8,7 @@ Units are SI throughout: positions [m], velocities [m/s], angles [rad], forces [
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -123,9 +123,7 @@ class ClearFaults(_FaultBase):
     kind: Literal["clear"] = "clear"
 
 
-FaultSpec = Annotated[
-    Union[RotorLoE, RotorBias, WrenchFault, Gust, MassRate, ClearFaults], Field(discriminator="kind")
-]
+FaultSpec = Annotated[RotorLoE | RotorBias | WrenchFault | Gust | MassRate | ClearFaults, Field(discriminator="kind")]
 
 
 class ControllerOverrides(_Model):

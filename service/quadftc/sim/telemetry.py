@@ -22,12 +22,26 @@ def _vec(name: str, n: int = 3) -> list[str]:
 
 COLUMNS: tuple[str, ...] = tuple(
     ["k", "t"]
-    + _vec("p") + _vec("pd") + _vec("v") + _vec("vd") + _vec("q") + _vec("qr") + _vec("omega")
+    + _vec("p")
+    + _vec("pd")
+    + _vec("v")
+    + _vec("vd")
+    + _vec("q")
+    + _vec("qr")
+    + _vec("omega")
     + ["err"]
-    + ["uT"] + _vec("u_tau") + _vec("rotor", 4)
-    + ["thrust"] + _vec("torque")
-    + ["sigma_p_hat", "sigma_p_true"] + _vec("sigma_p0_hat") + _vec("sigma_p0_true")
-    + _vec("sigma_q_hat") + _vec("sigma_q_true") + _vec("sigma_q0_hat") + _vec("sigma_q0_true")
+    + ["uT"]
+    + _vec("u_tau")
+    + _vec("rotor", 4)
+    + ["thrust"]
+    + _vec("torque")
+    + ["sigma_p_hat", "sigma_p_true"]
+    + _vec("sigma_p0_hat")
+    + _vec("sigma_p0_true")
+    + _vec("sigma_q_hat")
+    + _vec("sigma_q_true")
+    + _vec("sigma_q0_hat")
+    + _vec("sigma_q0_true")
     + ["mass", "outer", "mpc_success", "mpc_iterations", "mpc_solve_ms", "mpc_fallback", "mpc_relaxed", "mpc_cost"]
 )
 INDEX = {name: i for i, name in enumerate(COLUMNS)}

@@ -20,9 +20,10 @@ import queue
 import sqlite3
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -84,14 +85,31 @@ CREATE TABLE IF NOT EXISTS plants (
 """
 
 _RUN_FIELDS = (
-    "id", "name", "status", "mode", "speed", "plant_id", "spec", "request", "columns", "dt", "n_steps", "k",
-    "created_at", "started_at", "ended_at", "metrics", "error", "pacing",
+    "id",
+    "name",
+    "status",
+    "mode",
+    "speed",
+    "plant_id",
+    "spec",
+    "request",
+    "columns",
+    "dt",
+    "n_steps",
+    "k",
+    "created_at",
+    "started_at",
+    "ended_at",
+    "metrics",
+    "error",
+    "pacing",
 )
 _JSON_RUN_FIELDS = ("spec", "request", "columns", "metrics", "pacing")
 # Columns added to a table after a database was first made (still schema version 1): added at open.
 _ADDED_COLUMNS = {"runs": (("pacing", "TEXT"),)}
-_INSERT_EVENT = ("INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) "
-                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
+_INSERT_EVENT = (
+    "INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"
+)
 
 
 class StoreClosed(RuntimeError):
@@ -178,8 +196,9 @@ class Store:
             fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             self._lock_file.close()
-            raise RuntimeError(f"{self.path} is in use by another quadftc service "
-                               f"(lock {self.path.with_suffix('.lock')})") from None
+            raise RuntimeError(
+                f"{self.path} is in use by another quadftc service (lock {self.path.with_suffix('.lock')})"
+            ) from None
 
     @staticmethod
     def _recover(conn: sqlite3.Connection) -> list[str]:
@@ -191,14 +210,17 @@ class Store:
             last_k = conn.execute("SELECT MAX(k) FROM telemetry WHERE run_id = ?", (run_id,)).fetchone()[0]
             k = 0 if last_k is None else last_k + 1
             dt = conn.execute("SELECT dt FROM runs WHERE id = ?", (run_id,)).fetchone()[0] or 0.0
-            next_id = conn.execute("SELECT COALESCE(MAX(id) + 1, 0) FROM events WHERE run_id = ?",
-                                   (run_id,)).fetchone()[0]
+            next_id = conn.execute(
+                "SELECT COALESCE(MAX(id) + 1, 0) FROM events WHERE run_id = ?", (run_id,)
+            ).fetchone()[0]
             conn.execute(
                 "UPDATE runs SET status = 'failed', error = ?, ended_at = ?, k = ? WHERE id = ?",
                 (RESTART_REASON, now, k, run_id),
             )
-            conn.execute(_INSERT_EVENT, (run_id, next_id, "run_failed", k, k * dt,
-                                         _dumps({"reason": RESTART_REASON}), "service", now))
+            conn.execute(
+                _INSERT_EVENT,
+                (run_id, next_id, "run_failed", k, k * dt, _dumps({"reason": RESTART_REASON}), "service", now),
+            )
         conn.execute("COMMIT")
         if ids:
             log.warning("marked %d run(s) left live by a previous service as failed: %s", len(ids), ", ".join(ids))
@@ -261,8 +283,9 @@ class Store:
         """Telemetry rows, shape (n, len(COLUMNS)), columns 0 and 1 being k and t."""
         rows = np.ascontiguousarray(rows, dtype="<f8")
         values = [(run_id, int(r[0]), float(r[1]), r.tobytes()) for r in rows]
-        return self._submit(lambda conn: conn.executemany(
-            "INSERT INTO telemetry (run_id, k, t, row) VALUES (?, ?, ?, ?)", values))
+        return self._submit(
+            lambda conn: conn.executemany("INSERT INTO telemetry (run_id, k, t, row) VALUES (?, ?, ?, ?)", values)
+        )
 
     def insert_events(self, run_id: str, events: list[dict]) -> Future:
         values = [
@@ -275,11 +298,19 @@ class Store:
         return self._submit(lambda conn: conn.execute("DELETE FROM runs WHERE id = ?", (run_id,)).rowcount)
 
     def insert_plant(self, record: dict) -> Future:
-        values = (record["id"], record["name"], record["filename"],
-                  None if record.get("mapping") is None else _dumps(record["mapping"]),
-                  _dumps(record["info"]), record["created_at"])
-        return self._submit(lambda conn: conn.execute(
-            "INSERT INTO plants (id, name, filename, mapping, info, created_at) VALUES (?, ?, ?, ?, ?, ?)", values))
+        values = (
+            record["id"],
+            record["name"],
+            record["filename"],
+            None if record.get("mapping") is None else _dumps(record["mapping"]),
+            _dumps(record["info"]),
+            record["created_at"],
+        )
+        return self._submit(
+            lambda conn: conn.execute(
+                "INSERT INTO plants (id, name, filename, mapping, info, created_at) VALUES (?, ?, ?, ?, ?, ?)", values
+            )
+        )
 
     def delete_plant(self, plant_id: str) -> Future:
         return self._submit(lambda conn: conn.execute("DELETE FROM plants WHERE id = ?", (plant_id,)).rowcount)
@@ -320,8 +351,12 @@ class Store:
     def rows(self, run_id: str, columns: list[str], start: int = 0, stop: int | None = None) -> np.ndarray:
         """Telemetry rows with k in [start, stop), in the order of today's COLUMNS, shape (n, len(COLUMNS))."""
         stop = 2**62 if stop is None else stop
-        blobs = [r[0] for r in self._reader().execute(
-            "SELECT row FROM telemetry WHERE run_id = ? AND k >= ? AND k < ? ORDER BY k", (run_id, start, stop))]
+        blobs = [
+            r[0]
+            for r in self._reader().execute(
+                "SELECT row FROM telemetry WHERE run_id = ? AND k >= ? AND k < ? ORDER BY k", (run_id, start, stop)
+            )
+        ]
         stored = np.frombuffer(b"".join(blobs), dtype="<f8").reshape(len(blobs), len(columns))
         if tuple(columns) == COLUMNS:
             return stored.astype(np.float64, copy=True)
@@ -333,9 +368,15 @@ class Store:
         return out
 
     def events(self, run_id: str, start: int = 0, limit: int | None = None) -> list[dict]:
-        rows = self._reader().execute(
-            "SELECT id, kind, k, t, params, source, created_at FROM events WHERE run_id = ? AND id >= ? "
-            "ORDER BY id LIMIT ?", (run_id, start, -1 if limit is None else limit)).fetchall()
+        rows = (
+            self._reader()
+            .execute(
+                "SELECT id, kind, k, t, params, source, created_at FROM events WHERE run_id = ? AND id >= ? "
+                "ORDER BY id LIMIT ?",
+                (run_id, start, -1 if limit is None else limit),
+            )
+            .fetchall()
+        )
         return [{**dict(r), "params": json.loads(r["params"])} for r in rows]
 
     def list_plants(self) -> list[dict]:

@@ -47,5 +47,4 @@ class ViewerEventSource(Protocol):
     """Optional extra: if the actions object also has `events(run_id)`, a run picked for replay
     that this view did not watch live gets its fault markers too."""
 
-    def events(self, run_id: str) -> list[dict]:
-        ...
+    def events(self, run_id: str) -> list[dict]: ...

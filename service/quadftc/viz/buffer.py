@@ -37,8 +37,14 @@ class RunBuffer:
         self.version = 0  # bumped on every change other than a row (events, status), for the view
 
     @classmethod
-    def from_telemetry(cls, run_id: str, rows: np.ndarray, status: str = "finished", spec: dict | None = None,
-                       events: list[dict] | None = None) -> RunBuffer:
+    def from_telemetry(
+        cls,
+        run_id: str,
+        rows: np.ndarray,
+        status: str = "finished",
+        spec: dict | None = None,
+        events: list[dict] | None = None,
+    ) -> RunBuffer:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != N_COLUMNS:
             raise ValueError(f"telemetry must have shape (n, {N_COLUMNS}), got {rows.shape}")
@@ -100,4 +106,4 @@ class RunBuffer:
         if self.reference is not None and len(self.reference) >= 2:
             return self.reference
         rows, *_ = self.snapshot()
-        return rows[:, INDEX["pd_x"]: INDEX["pd_x"] + 3]
+        return rows[:, INDEX["pd_x"] : INDEX["pd_x"] + 3]

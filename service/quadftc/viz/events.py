@@ -41,12 +41,22 @@ class ActuatorState:
 
     @property
     def wrench_faulted(self) -> bool:
-        return bool(self.sigma_T != 1.0 or np.any(self.sigma_tau != 1.0) or self.sigma_T0 != 0.0
-                    or np.any(self.sigma_tau0 != 0.0))
+        return bool(
+            self.sigma_T != 1.0
+            or np.any(self.sigma_tau != 1.0)
+            or self.sigma_T0 != 0.0
+            or np.any(self.sigma_tau0 != 0.0)
+        )
 
     def key(self) -> tuple:
-        return (tuple(self.effectiveness), tuple(self.bias), self.sigma_T, tuple(self.sigma_tau),
-                self.sigma_T0, tuple(self.sigma_tau0))
+        return (
+            tuple(self.effectiveness),
+            tuple(self.bias),
+            self.sigma_T,
+            tuple(self.sigma_tau),
+            self.sigma_T0,
+            tuple(self.sigma_tau0),
+        )
 
 
 def actuator_state(events: list[dict], k: int) -> ActuatorState:
@@ -59,8 +69,14 @@ def actuator_state(events: list[dict], k: int) -> ActuatorState:
         if spec is None or isinstance(spec, Gust):
             continue
         faults = apply(faults, spec)
-    return ActuatorState(faults.effectiveness.copy(), faults.bias.copy(), float(faults.sigma_T),
-                         faults.sigma_tau.copy(), float(faults.sigma_T0), faults.sigma_tau0.copy())
+    return ActuatorState(
+        faults.effectiveness.copy(),
+        faults.bias.copy(),
+        float(faults.sigma_T),
+        faults.sigma_tau.copy(),
+        float(faults.sigma_T0),
+        faults.sigma_tau0.copy(),
+    )
 
 
 def _v(x) -> str:

@@ -44,19 +44,31 @@ def _xyz(hat: str, true: str, hat_label: str, true_label: str) -> tuple[Line, ..
 
 
 CHARTS: tuple[Chart, ...] = (
-    Chart("sigma_p", "σ̂p vs true m/σT [kg]",
-          (Line("sigma_p_hat", "σ̂p", "#e6550d"), Line("sigma_p_true", "m/σT", "#444444", dashed=True))),
+    Chart(
+        "sigma_p",
+        "σ̂p vs true m/σT [kg]",
+        (Line("sigma_p_hat", "σ̂p", "#e6550d"), Line("sigma_p_true", "m/σT", "#444444", dashed=True)),
+    ),
     Chart("sigma_p0", "σ̂p0 vs true [m/s²]", _xyz("sigma_p0_hat", "sigma_p0_true", "σ̂p0", "true")),
     Chart("sigma_q", "σ̂q vs true [kg·m²]", _xyz("sigma_q_hat", "sigma_q_true", "σ̂q", "true")),
     Chart("sigma_q0", "σ̂q0 vs true [rad/s²]", _xyz("sigma_q0_hat", "sigma_q0_true", "σ̂q0", "true")),
     Chart("err", "tracking error ‖p − pd‖ [m]", (Line("err", "err", "#d62728"),)),
-    Chart("thrust", "thrust: commanded uT vs applied [N]",
-          (Line("uT", "uT", "#1f77b4"), Line("thrust", "applied", "#444444", dashed=True))),
+    Chart(
+        "thrust",
+        "thrust: commanded uT vs applied [N]",
+        (Line("uT", "uT", "#1f77b4"), Line("thrust", "applied", "#444444", dashed=True)),
+    ),
     Chart("torque", "torque: commanded uτ vs applied [N·m]", _xyz("u_tau", "torque", "uτ", "applied")),
-    Chart("mpc", "MPC solve time [ms] and fallbacks (count)",
-          (Line("mpc_solve_ms", "solve ms", "#9467bd", scale="ms"),
-           Line("mpc_fallback", "fallbacks", "#d62728", scale="n")),
-          outer_only=True, cumulative=("mpc_fallback",)),
+    Chart(
+        "mpc",
+        "MPC solve time [ms] and fallbacks (count)",
+        (
+            Line("mpc_solve_ms", "solve ms", "#9467bd", scale="ms"),
+            Line("mpc_fallback", "fallbacks", "#d62728", scale="n"),
+        ),
+        outer_only=True,
+        cumulative=("mpc_fallback",),
+    ),
 )
 
 

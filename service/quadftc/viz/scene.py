@@ -46,8 +46,9 @@ MARKER_DEFAULT = (128, 128, 128)
 class Trail:
     """A growing polyline sent in chunks: appending re-sends only the last, partial chunk."""
 
-    def __init__(self, scene: viser.SceneApi, name: str, chunk: int = TRAIL_CHUNK,
-                 colour=TRAIL_COLOUR, thickness: float = 0.06):
+    def __init__(
+        self, scene: viser.SceneApi, name: str, chunk: int = TRAIL_CHUNK, colour=TRAIL_COLOUR, thickness: float = 0.06
+    ):
         self._scene, self._name, self._chunk = scene, name, int(chunk)
         self._colour, self._thickness = colour, thickness
         self._handles: list = []  # full chunks, then the live one
@@ -63,7 +64,7 @@ class Trail:
         live = np.concatenate([self._live, points])
         while len(live) > self._chunk + 1:  # freeze a full chunk, carry its last point over
             self._send(live[: self._chunk + 1], frozen=True)
-            live = live[self._chunk:]
+            live = live[self._chunk :]
         self._live = live
         if len(live) >= 2:
             self._send(live, frozen=False)
@@ -73,8 +74,11 @@ class Trail:
         if self._live_open:  # re-shape the live chunk in place
             self._handles[-1].points = segs
         else:
-            self._handles.append(self._scene.add_line_segments(
-                f"{self._name}/{len(self._handles)}", segs, self._colour, thickness=self._thickness))
+            self._handles.append(
+                self._scene.add_line_segments(
+                    f"{self._name}/{len(self._handles)}", segs, self._colour, thickness=self._thickness
+                )
+            )
         self._live_open = not frozen
 
     @property
@@ -94,8 +98,9 @@ class QuadBody:
     in a 20 m scene); positions, attitude and the rotors' layout are exact.
     """
 
-    def __init__(self, scene: viser.SceneApi, params: QuadrotorParams | None = None, magnify: float = 3.0,
-                 name: str = "/quad"):
+    def __init__(
+        self, scene: viser.SceneApi, params: QuadrotorParams | None = None, magnify: float = 3.0, name: str = "/quad"
+    ):
         params = params or QuadrotorParams()
         self._scene, self.name, self.params = scene, name, params
         self.rotor_body = rotor_positions(params.allocation)  # (4, 3) true body positions [m]
@@ -124,15 +129,27 @@ class QuadBody:
         self.rotors, self.rotor_labels = [], []
         for i in range(4):
             pos = self.rotor_body[i] * s + np.array([0.0, 0.0, 0.03 * s])
-            disc = self._scene.add_cylinder(f"{n}/rotor_{i + 1}", radius=0.12 * s, height=0.02 * s,
-                                            color=rotor_colour(1.0, 0.0), position=pos)
-            lab = self._scene.add_label(f"{n}/rotor_{i + 1}/label", f"R{i + 1}", position=(0.0, 0.0, 0.05 * s),
-                                        font_screen_scale=0.8, anchor="bottom-center")
+            disc = self._scene.add_cylinder(
+                f"{n}/rotor_{i + 1}", radius=0.12 * s, height=0.02 * s, color=rotor_colour(1.0, 0.0), position=pos
+            )
+            lab = self._scene.add_label(
+                f"{n}/rotor_{i + 1}/label",
+                f"R{i + 1}",
+                position=(0.0, 0.0, 0.05 * s),
+                font_screen_scale=0.8,
+                anchor="bottom-center",
+            )
             self.rotors.append(disc)
             self.rotor_labels.append(lab)
             self._children += [disc, lab]
-        self.thrust = self._scene.add_arrows(f"{n}/thrust", self._thrust_points(self._cmd), THRUST_COLOUR,
-                                             shaft_radius=0.012 * s, head_radius=0.03 * s, head_length=0.06 * s)
+        self.thrust = self._scene.add_arrows(
+            f"{n}/thrust",
+            self._thrust_points(self._cmd),
+            THRUST_COLOUR,
+            shaft_radius=0.012 * s,
+            head_radius=0.03 * s,
+            head_length=0.06 * s,
+        )
         self._children.append(self.thrust)
         if self._health is not None:
             health, self._health = self._health, None
@@ -188,11 +205,20 @@ class Markers:
         j = self._stack.get(k, 0)
         self._stack[k] = j + 1
         colour = MARKER_COLOURS.get(str(event.get("kind")), MARKER_DEFAULT)
-        sphere = self._scene.add_icosphere(f"{self._name}/{index}", radius=self._radius, color=colour,
-                                           position=np.asarray(position, float), subdivisions=2)
-        lab = self._scene.add_label(f"{self._name}/{index}/label", label(event),
-                                    position=(0.0, 0.0, self._radius + 0.9 * j), anchor="bottom-left",
-                                    font_screen_scale=0.9)
+        sphere = self._scene.add_icosphere(
+            f"{self._name}/{index}",
+            radius=self._radius,
+            color=colour,
+            position=np.asarray(position, float),
+            subdivisions=2,
+        )
+        lab = self._scene.add_label(
+            f"{self._name}/{index}/label",
+            label(event),
+            position=(0.0, 0.0, self._radius + 0.9 * j),
+            anchor="bottom-left",
+            font_screen_scale=0.9,
+        )
         self.handles[index] = (sphere, lab)
 
     def set_visible_until(self, events: list[dict], k: int) -> None:
@@ -209,8 +235,9 @@ class Markers:
 def add_world(scene: viser.SceneApi, half_size: float = 20.0) -> None:
     """Ground grid (z = 0, 1 m cells, 5 m sections) and world axes at the origin (+Z up)."""
     scene.set_up_direction("+z")
-    scene.add_grid("/world/grid", width=2 * half_size, height=2 * half_size, plane="xy", cell_size=1.0,
-                   section_size=5.0)
+    scene.add_grid(
+        "/world/grid", width=2 * half_size, height=2 * half_size, plane="xy", cell_size=1.0, section_size=5.0
+    )
     scene.add_frame("/world/axes", show_axes=True, axes_length=2.0, axes_radius=0.05)
 
 

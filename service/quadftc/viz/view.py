@@ -44,6 +44,7 @@ def reference_path_of(spec: dict, n: int = 600) -> np.ndarray | None:
     ts = np.linspace(0.0, s.duration_s, n)
     return make_reference(s.reference).eval_many(ts)[0]
 
+
 log = logging.getLogger(__name__)
 
 _P, _Q, _ROTOR = span("p"), span("q"), span("rotor", 4)
@@ -68,10 +69,20 @@ class FlightView:
     start:       start the drawing thread now (tests pass False and call render_once()).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, actions: ViewerActions | None = None,
-                 fps: float = 25.0, plot_hz: float = 2.0, presets: list[str] | None = None,
-                 params: QuadrotorParams | None = None, magnify: float = 3.0, max_runs: int = 8,
-                 start: bool = True, label: str = "quadftc"):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        actions: ViewerActions | None = None,
+        fps: float = 25.0,
+        plot_hz: float = 2.0,
+        presets: list[str] | None = None,
+        params: QuadrotorParams | None = None,
+        magnify: float = 3.0,
+        max_runs: int = 8,
+        start: bool = True,
+        label: str = "quadftc",
+    ):
         if not 1.0 <= fps <= 60.0:
             raise ValueError(f"fps must lie in [1, 60] Hz, got {fps}")
         self._actions = actions
@@ -174,8 +185,9 @@ class FlightView:
         with self._lock:
             buf = self._runs.get(run_id)
             if buf is None:
-                self._runs[run_id] = RunBuffer(run_id, spec=spec, reference=ref, status="running", n_steps=n_steps,
-                                               capacity=(n_steps or 1024) + 16)
+                self._runs[run_id] = RunBuffer(
+                    run_id, spec=spec, reference=ref, status="running", n_steps=n_steps, capacity=(n_steps or 1024) + 16
+                )
             else:  # events (the scenario's scheduled faults) may have come first: keep them
                 buf.spec, buf.reference, buf.n_steps = spec, ref, n_steps
                 buf.set_status("running")
@@ -319,9 +331,11 @@ class FlightView:
             self.gui_refresh = gui.add_button("Refresh run list")
             self.gui_status = gui.add_markdown("No run yet.")
         with gui.add_folder("Start"):
-            self.gui_preset = gui.add_dropdown("Preset", self._presets,
-                                               initial_value="paper-fault" if "paper-fault" in self._presets
-                                               else self._presets[0])
+            self.gui_preset = gui.add_dropdown(
+                "Preset",
+                self._presets,
+                initial_value="paper-fault" if "paper-fault" in self._presets else self._presets[0],
+            )
             self.gui_mode = gui.add_dropdown("Mode", ["realtime", "lockstep"], initial_value="realtime")
             self.gui_speed_start = gui.add_number("Speed ×", 1.0, min=0.1, max=100.0, step=0.1)
             self.gui_start = gui.add_button("Start run", disabled=self.actions is None)
@@ -352,21 +366,52 @@ class FlightView:
             for chart in plots.CHARTS:
                 data = plots.chart_data(chart, np.zeros((0, len(INDEX))))
                 self.gui_plots[chart.key] = gui.add_uplot(
-                    data, plots.uplot_series(chart), title=chart.title, axes=plots.uplot_axes(chart),
+                    data,
+                    plots.uplot_series(chart),
+                    title=chart.title,
+                    axes=plots.uplot_axes(chart),
                     scales=plots.uplot_scales(chart),
-                    aspect=1.6, cursor={"show": True}, legend={"show": True})
+                    aspect=1.6,
+                    cursor={"show": True},
+                    legend={"show": True},
+                )
 
         self._action_buttons = [self.gui_start, self.gui_loss, self.gui_bias_btn, self.gui_gust_btn, self.gui_clear]
         self.gui_run.on_update(self._on_pick_run)
         self.gui_refresh.on_click(lambda ev: self._guarded(ev, self._refresh_runs))
         self.gui_start.on_click(lambda ev: self._guarded(ev, self._start))
-        self.gui_loss.on_click(lambda ev: self._guarded(ev, lambda: self._inject(
-            {"kind": "rotor_loe", "rotor": int(self.gui_rotor.value), "effectiveness": float(self.gui_eff.value)})))
-        self.gui_bias_btn.on_click(lambda ev: self._guarded(ev, lambda: self._inject(
-            {"kind": "rotor_bias", "rotor": int(self.gui_rotor.value), "bias_n": float(self.gui_bias.value)})))
-        self.gui_gust_btn.on_click(lambda ev: self._guarded(ev, lambda: self._inject(
-            {"kind": "gust", "peak_n": [float(x) for x in self.gui_gust.value],
-             "duration_s": float(self.gui_gust_s.value)})))
+        self.gui_loss.on_click(
+            lambda ev: self._guarded(
+                ev,
+                lambda: self._inject(
+                    {
+                        "kind": "rotor_loe",
+                        "rotor": int(self.gui_rotor.value),
+                        "effectiveness": float(self.gui_eff.value),
+                    }
+                ),
+            )
+        )
+        self.gui_bias_btn.on_click(
+            lambda ev: self._guarded(
+                ev,
+                lambda: self._inject(
+                    {"kind": "rotor_bias", "rotor": int(self.gui_rotor.value), "bias_n": float(self.gui_bias.value)}
+                ),
+            )
+        )
+        self.gui_gust_btn.on_click(
+            lambda ev: self._guarded(
+                ev,
+                lambda: self._inject(
+                    {
+                        "kind": "gust",
+                        "peak_n": [float(x) for x in self.gui_gust.value],
+                        "duration_s": float(self.gui_gust_s.value),
+                    }
+                ),
+            )
+        )
         self.gui_clear.on_click(lambda ev: self._guarded(ev, lambda: self._inject({"kind": "clear"})))
         self.gui_replay.on_update(self._on_replay_slider)
         self.gui_play.on_update(self._on_play)
@@ -378,17 +423,17 @@ class FlightView:
             message = action()
             if message and event.client is not None:
                 event.client.add_notification("quadftc", message, auto_close_seconds=4.0)
-        except Exception as exc:  # noqa: BLE001 - shown to the user who clicked and counted, never swallowed
+        except Exception as exc:
             self._count_error("gui", exc)
             if event.client is not None:
-                event.client.add_notification("quadftc: action failed", str(exc), color="red",
-                                              auto_close_seconds=8.0)
+                event.client.add_notification("quadftc: action failed", str(exc), color="red", auto_close_seconds=8.0)
 
     def _start(self) -> str:
         if self.actions is None:
             raise RuntimeError("no service actions plugged in")
-        run_id = self.actions.start_run(str(self.gui_preset.value), mode=str(self.gui_mode.value),
-                                        speed=float(self.gui_speed_start.value))
+        run_id = self.actions.start_run(
+            str(self.gui_preset.value), mode=str(self.gui_mode.value), speed=float(self.gui_speed_start.value)
+        )
         if not self._follow_newest:
             self.select(str(run_id))
         return f"started {self.gui_preset.value} as run {run_id}"
@@ -458,7 +503,7 @@ class FlightView:
         try:
             with self.server.atomic():
                 self._frame(t0)
-        except Exception as exc:  # noqa: BLE001 - counted and logged once; the next frame tries again
+        except Exception as exc:
             self._count_error("frame", exc)
         dt = time.perf_counter() - t0
         s = self._stats
@@ -494,7 +539,7 @@ class FlightView:
         if self.reference is None and len(rows) >= 2:
             self.reference = add_reference(self.server.scene, buf.reference_path())
         if target > self._drawn_n:
-            self.trail.extend(rows[self._drawn_n:target, _P])
+            self.trail.extend(rows[self._drawn_n : target, _P])
             self._drawn_n = target
         if target == 0:
             return
@@ -611,8 +656,9 @@ class FlightView:
                 cam.position = p + offset
                 cam.look_at = p
 
-    def _update_text(self, buf: RunBuffer, rows: np.ndarray, target: int, events: list[dict], status: str,
-                     k_now: int) -> None:
+    def _update_text(
+        self, buf: RunBuffer, rows: np.ndarray, target: int, events: list[dict], status: str, k_now: int
+    ) -> None:
         row = rows[target - 1]
         name = buf.spec.get("name", "")
         mode = "live" if self._replay_t is None else "replay"

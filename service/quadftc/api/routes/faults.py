@@ -10,8 +10,7 @@ from quadftc.api.deps import Authorized, Manager
 from quadftc.api.schemas import EventPublic, problems
 from quadftc.sim.scenario import FaultSpec
 
-router = APIRouter(prefix="/runs/{run_id}/faults", tags=["faults"],
-                   responses=problems(400, 401, 404, 409, 413, 422))
+router = APIRouter(prefix="/runs/{run_id}/faults", tags=["faults"], responses=problems(400, 401, 404, 409, 413, 422))
 
 FAULT_KINDS = ("rotor_loe", "rotor_bias", "wrench", "gust", "mass_rate", "clear")
 

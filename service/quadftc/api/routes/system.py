@@ -27,6 +27,12 @@ def health() -> dict:
 @router.get("/info")
 def info(request: Request, settings: AppSettings, manager: Manager) -> ServiceInfo:
     viewer = request.app.state.viewer
-    return ServiceInfo(version=_version(), data_dir=str(settings.data_dir), auth=settings.auth_enabled,
-                       live_runs=manager.live_count(), max_live_runs=settings.max_live_runs,
-                       viewer_url=getattr(viewer, "url", None), docs_url="/docs")
+    return ServiceInfo(
+        version=_version(),
+        data_dir=str(settings.data_dir),
+        auth=settings.auth_enabled,
+        live_runs=manager.live_count(),
+        max_live_runs=settings.max_live_runs,
+        viewer_url=getattr(viewer, "url", None),
+        docs_url="/docs",
+    )

@@ -39,8 +39,10 @@ MAX_PAGE = 10_000
 CSV_CHUNK = 5000
 
 Start = Annotated[int, Query(ge=0, le=MAX_STEP, description="first step k")]
-Limit = Annotated[int | None, Query(ge=1, le=MAX_STEP, description=f"rows (JSON: default {DEFAULT_PAGE}, at most {MAX_PAGE}; "
-                                                      "CSV: default all)")]
+Limit = Annotated[
+    int | None,
+    Query(ge=1, le=MAX_STEP, description=f"rows (JSON: default {DEFAULT_PAGE}, at most {MAX_PAGE}; CSV: default all)"),
+]
 Every = Annotated[int, Query(ge=1, le=1000, description="stream every n-th inner step only")]
 
 
@@ -48,23 +50,41 @@ def _cell(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-@router.get("/telemetry", response_model=TelemetryPage,
-            responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}},
-                             "description": "a JSON page, or CSV with one header line (the column names)"}})
-def telemetry(run_id: str, manager: Manager, start: Start = 0, limit: Limit = None,
-              format: Literal["json", "csv"] = "json") -> Response:
+@router.get(
+    "/telemetry",
+    response_model=TelemetryPage,
+    responses={
+        200: {
+            "content": {"text/csv": {"schema": {"type": "string"}}},
+            "description": "a JSON page, or CSV with one header line (the column names)",
+        }
+    },
+)
+def telemetry(
+    run_id: str, manager: Manager, start: Start = 0, limit: Limit = None, format: Literal["json", "csv"] = "json"
+) -> Response:
     """Every inner-step sample of the run (COLUMNS of service.sim.telemetry), from step `start` on."""
     record = manager.get(run_id)  # 404 before any byte is sent
     if format == "csv":
-        return StreamingResponse(_csv(manager, run_id, start, limit), media_type="text/csv",
-                                 headers={"Content-Disposition": f'attachment; filename="{run_id}.csv"'})
+        return StreamingResponse(
+            _csv(manager, run_id, start, limit),
+            media_type="text/csv",
+            headers={"Content-Disposition": f'attachment; filename="{run_id}.csv"'},
+        )
     limit = DEFAULT_PAGE if limit is None else limit
     if limit > MAX_PAGE:
         raise HTTPException(422, f"limit must be at most {MAX_PAGE} for JSON pages (use format=csv for more)")
     rows, total = manager.telemetry(run_id, start, start + limit)
     more = start + len(rows) < total or record["status"] in LIVE
-    page = {"run_id": run_id, "columns": list(COLUMNS), "start": start, "count": len(rows), "total": total,
-            "next": start + len(rows) if more else None, "rows": [row_json(r) for r in rows]}
+    page = {
+        "run_id": run_id,
+        "columns": list(COLUMNS),
+        "start": start,
+        "count": len(rows),
+        "total": total,
+        "next": start + len(rows) if more else None,
+        "rows": [row_json(r) for r in rows],
+    }
     return Response(json.dumps(page, allow_nan=False), media_type="application/json")
 
 
@@ -90,8 +110,12 @@ def _csv(manager: RunManager, run_id: str, start: int, limit: int | None) -> Ite
 
 
 @router.get("/events")
-def events(run_id: str, manager: Manager, start: Annotated[int, Query(ge=0, le=MAX_STEP)] = 0,
-           limit: Annotated[int | None, Query(ge=1, le=MAX_PAGE)] = None) -> list[EventPublic]:
+def events(
+    run_id: str,
+    manager: Manager,
+    start: Annotated[int, Query(ge=0, le=MAX_STEP)] = 0,
+    limit: Annotated[int | None, Query(ge=1, le=MAX_PAGE)] = None,
+) -> list[EventPublic]:
     """The run's events (faults scheduled or injected, failures), each with the step k it takes effect."""
     return [EventPublic.model_validate(e) for e in manager.events(run_id, start, limit)]
 
@@ -102,17 +126,29 @@ def mpc(run_id: str, manager: Manager) -> MpcStats:
     record = manager.get(run_id)
     rows, _ = manager.telemetry(run_id, 0, None)
     c = INDEX
-    solves = [
-        MpcSolve(k=int(r[c["k"]]), t=r[c["t"]], success=bool(r[c["mpc_success"]]),
-                 iterations=_cell(r[c["mpc_iterations"]]), solve_ms=_cell(r[c["mpc_solve_ms"]]),
-                 fallback=bool(r[c["mpc_fallback"]]), relaxed=bool(r[c["mpc_relaxed"]]), cost=_cell(r[c["mpc_cost"]]))
-        for r in rows[rows[:, c["outer"]] == 1].tolist()
-    ] if len(rows) else []
+    solves = (
+        [
+            MpcSolve(
+                k=int(r[c["k"]]),
+                t=r[c["t"]],
+                success=bool(r[c["mpc_success"]]),
+                iterations=_cell(r[c["mpc_iterations"]]),
+                solve_ms=_cell(r[c["mpc_solve_ms"]]),
+                fallback=bool(r[c["mpc_fallback"]]),
+                relaxed=bool(r[c["mpc_relaxed"]]),
+                cost=_cell(r[c["mpc_cost"]]),
+            )
+            for r in rows[rows[:, c["outer"]] == 1].tolist()
+        ]
+        if len(rows)
+        else []
+    )
     metrics = record["metrics"] or {}
     return MpcStats(run_id=run_id, solves=solves, summary={k: v for k, v in metrics.items() if k.startswith("mpc_")})
 
 
 # -- live streams -------------------------------------------------------------------------------
+
 
 async def _messages(hub: StreamHub, manager: RunManager, run_id: str, every: int) -> AsyncIterator[dict]:
     """hello (the run now), then its rows, events and final status as they happen; ends with the run."""
@@ -178,8 +214,9 @@ def _existing_run(run_id: str, manager: Manager) -> dict:
 
 
 @router.get("/sse", response_class=EventSourceResponse)
-async def stream_sse(run_id: str, request: Request, _run: Annotated[dict, Depends(_existing_run)],
-                     every: Every = 1) -> AsyncIterator[ServerSentEvent]:
+async def stream_sse(
+    run_id: str, request: Request, _run: Annotated[dict, Depends(_existing_run)], every: Every = 1
+) -> AsyncIterator[ServerSentEvent]:
     """The live stream as server-sent events (event: hello|row|event|status|dropped, data: JSON)."""
     state = request.app.state
     async for message in _messages(state.hub, state.manager, run_id, every):
