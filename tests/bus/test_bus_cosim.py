@@ -15,9 +15,10 @@ import uuid
 import numpy as np
 import pytest
 
-from quadftc.bus.cosim import ZenohOptions, ZenohRun, fly_zenoh
 from quadftc.bus.session import free_tcp_port
-from quadftc.sim.driver import RunStatus, fly
+from quadftc.engine.inprocess import fly
+from quadftc.engine.zenoh import ZenohOptions, ZenohRun, fly_zenoh
+from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
 from quadftc.sim.scenario import ScenarioSpec
 from quadftc.sim.telemetry import INDEX

@@ -1,7 +1,7 @@
 import argparse
 import json
 
-from quadftc.bench.cli_bench import main
+from quadftc.cli.bench import main
 
 
 def test_bench_mpc_quick_writes_the_promised_keys(tmp_path, capsys):
@@ -19,7 +19,7 @@ def test_bench_mpc_quick_writes_the_promised_keys(tmp_path, capsys):
 
 
 def test_bench_reports_unavailable_benchmarks(capsys, monkeypatch):
-    import quadftc.bench.cli_bench as cb
+    import quadftc.cli.bench as cb
 
     monkeypatch.setattr(cb, "_available", lambda name: False)
     assert main(argparse.Namespace(what="cosim", json=None, quick=True)) == 2

@@ -10,7 +10,7 @@ import threading
 
 import numpy as np
 
-from quadftc.sim.driver import InProcessRun
+from quadftc.engine.inprocess import InProcessRun
 from quadftc.sim.presets import preset
 from quadftc.sim.scenario import ScenarioSpec
 from quadftc.sim.telemetry import COLUMNS

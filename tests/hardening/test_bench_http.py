@@ -3,7 +3,7 @@ job; here: they exist, are consistent, and nothing failed)."""
 
 from __future__ import annotations
 
-from quadftc.bench import cli_bench
+from quadftc.cli import bench as cli_bench
 from quadftc.bench import http as bench
 
 

@@ -33,7 +33,7 @@ def test_ipopt_runs_in_parallel_threads_neither_crash_nor_change_the_flight():
 def failing_solver_engine(spec, plant):
     """The service's default engine (plant in its own process over Zenoh) whose every MPC solve
     fails (MPCConfig.force_fail), so that each outer step applies the Lemma-1 fallback."""
-    from quadftc.bus.cosim import ZenohOptions, ZenohRun
+    from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 
     run = ZenohRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping, options=ZenohOptions(separate_process=True))
     run.cfg = run.cfg.with_(mpc=replace(run.cfg.mpc, force_fail=True))

@@ -11,10 +11,10 @@ import time
 
 import pytest
 
+from quadftc.engine.inprocess import fly
 from quadftc.reproduce.envelope import Tolerance
 from quadftc.reproduce.pipeline import FIGURES
 from quadftc.reproduce.report import fmt_tolerated
-from quadftc.sim.driver import fly
 from quadftc.sim.scenario import ScenarioSpec
 
 # Wall-clock timings differ between any two flights; every other metric is deterministic.

@@ -12,7 +12,7 @@ import httpx
 from tests.service.helpers import ended, running_server, short_spec, wait_for
 
 from quadftc.bus.session import free_tcp_port
-from quadftc.sim.driver import fly
+from quadftc.engine.inprocess import fly
 from quadftc.sim.scenario import ScenarioSpec
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,7 +16,7 @@ import pytest
 from tests.service.helpers import ended, short_spec, wait_for
 from websockets.sync.client import connect
 
-from quadftc.sim.driver import fly
+from quadftc.engine.inprocess import fly
 from quadftc.sim.presets import preset
 from quadftc.sim.telemetry import COLUMNS, INDEX
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from quadftc.engine.inprocess import fly
 from quadftc.params import QuadrotorParams
 from quadftc.plant.interface import InitialState
 from quadftc.plant.runner import FmuPlant
-from quadftc.sim.driver import RunStatus, fly
+from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
 from quadftc.sim.scenario import InitialSpec, ReferenceSpec, ScenarioSpec
 from quadftc.sim.telemetry import INDEX

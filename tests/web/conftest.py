@@ -40,7 +40,7 @@ ARTIFACTS = ROOT / "artifacts" / "web"
 def flight(quadrotor_fmu):
     """The paper's fault scenario flown in-process (FMU and controller), with one fault injected while
     it flies, as the service does: rows, events (3 scheduled, 1 injected) and the spec."""
-    from quadftc.sim.driver import InProcessRun
+    from quadftc.engine.inprocess import InProcessRun
     from quadftc.sim.presets import preset
     from quadftc.sim.scenario import RotorLoE
 

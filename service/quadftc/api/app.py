@@ -21,7 +21,6 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from quadftc.api.engine import ENGINES, EngineFactory
 from quadftc.api.errors import Conflict, Invalid, NotFound
 from quadftc.api.parts import Viewer, make_bus, make_viewer, viewer_actions
 from quadftc.api.plants import PlantRegistry
@@ -30,6 +29,7 @@ from quadftc.api.runs import RunManager
 from quadftc.api.schemas import RunCreate
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
+from quadftc.engine import ENGINES, EngineFactory
 from quadftc.store import Store
 from quadftc.store.sqlite import finite_json
 

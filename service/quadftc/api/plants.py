@@ -24,11 +24,11 @@ import uuid
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from quadftc.api.engine import PlantRef
 from quadftc.api.errors import Conflict, Invalid, NotFound
 from quadftc.api.schemas import BUILTIN_PLANT, PlantCreate
 from quadftc.api.settings import Settings
 from quadftc.bus.directory import REMOTE_PREFIX
+from quadftc.engine import PlantRef
 from quadftc.store import Store
 
 log = logging.getLogger(__name__)

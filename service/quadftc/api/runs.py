@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadftc.api.engine import EngineFactory, PlantRef, RunEngine, status_value
 from quadftc.api.errors import Conflict, Invalid, NotFound
 from quadftc.api.parts import Viewer
 from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
+from quadftc.engine import EngineFactory, PlantRef, RunEngine, status_value
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import COLUMNS, Telemetry
 from quadftc.store import Store

@@ -29,7 +29,7 @@ def _wall(fn, repeats: int) -> list[float]:
 def _zenoh_flight(spec, fmu, options) -> tuple[float, float]:
     """(wall time of the whole run [s], of the flight alone: the controller's mean step period
     times the steps, i.e. without spawning the plant process and loading the FMU [s])."""
-    from quadftc.bus.cosim import ZenohRun
+    from quadftc.engine.zenoh import ZenohRun
 
     t0 = time.perf_counter()
     run = ZenohRun(spec, fmu_path=fmu, options=options)
@@ -44,9 +44,9 @@ def lockstep(repeats: int = 3) -> dict:
     """The 30 s paper scenario: in-process (the baseline) and over Zenoh with the plant node in its
     own process, the outer loop a participant of its own or inline, pinned to one CPU or not."""
     from quadftc.bus.affinity import default_cpu
-    from quadftc.bus.cosim import ZenohOptions
+    from quadftc.engine.inprocess import fly
+    from quadftc.engine.zenoh import ZenohOptions
     from quadftc.plant.build import default_fmu
-    from quadftc.sim.driver import fly
 
     spec, fmu = preset("paper-fault"), default_fmu()
     fly(spec, fmu_path=fmu)  # warm: compiled MPC, built FMU
@@ -77,7 +77,7 @@ def lockstep(repeats: int = 3) -> dict:
 
 
 def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
-    from quadftc.bus.cosim import ZenohOptions, ZenohRun
+    from quadftc.engine.zenoh import ZenohOptions, ZenohRun
     from quadftc.plant.build import default_fmu
     from quadftc.sim.scenario import ScenarioSpec
 

@@ -11,7 +11,6 @@ import zenoh
 from quadftc.bus.session import (
     DEFAULT_ROUTER_ENDPOINT,
     BusConfig,
-    block_termination_signals,
     open_session,
 )
 
@@ -23,13 +22,3 @@ def router_config(listen: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,), low_late
 def open_router(listen: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,)) -> zenoh.Session:
     """A router session (for tests and embedding); close it to stop routing."""
     return open_session(router_config(listen))
-
-
-def main(args) -> int:
-    """Route until SIGINT or SIGTERM; exit status 0."""
-    wait_for_signal = block_termination_signals()
-    cfg = router_config(tuple(args.listen))
-    with open_session(cfg) as session:
-        print(f"quadftc router {session.zid()} listening on {', '.join(cfg.listen)}", flush=True)
-        wait_for_signal()
-    return 0

@@ -25,7 +25,7 @@ import numpy as np
 from quadftc.reproduce.studies import Run
 
 TRANSPORTS = ("inproc", "zenoh")
-ZENOH_MODULE = "quadftc.bus.cosim"
+ZENOH_MODULE = "quadftc.engine.zenoh"
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,7 @@ def _fly_function(transport: str):
             # messages still take the lock-step path, and the worker isolates the FMU already.
             return functools.partial(fly_zenoh, separate_process=False)
         return fly_zenoh
-    from quadftc.sim.driver import fly
+    from quadftc.engine.inprocess import fly
 
     return fly
 

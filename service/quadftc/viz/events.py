@@ -1,6 +1,6 @@
 """Fault events as the view shows them: the actuator state they imply and a one-line label.
 
-An event is the driver's record `{"kind", "k", "t", "params"}` (quadftc/sim/driver.py): a fault
+An event is the driver's record `{"kind", "k", "t", "params"}` (quadftc.sim.core): a fault
 spec's fields without kind and at_s, taking effect from step k. The rotor health the view colours is
 the fold of the step faults (rotor_loe, rotor_bias, wrench, clear) with k <= the displayed step,
 computed with the simulation's own `service.sim.faults.apply`, so the two cannot disagree.

@@ -34,7 +34,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.transport == "zenoh":
         from quadftc.bus.affinity import default_cpu
-        from quadftc.bus.cosim import fly_zenoh
+        from quadftc.engine.zenoh import fly_zenoh
 
         result = fly_zenoh(
             spec,
@@ -46,7 +46,7 @@ def main(args: argparse.Namespace) -> int:
             pin_cpu=None if args.no_pin else default_cpu(),
         )
     else:
-        from quadftc.sim.driver import fly
+        from quadftc.engine.inprocess import fly
 
         result = fly(spec, fmu_path=args.fmu, mapping=args.mapping)
     out = {

@@ -71,7 +71,7 @@ EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]
 
 def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     """The in-process driver (controller and FMU in the calling thread)."""
-    from quadftc.sim.driver import InProcessRun
+    from quadftc.engine.inprocess import InProcessRun
 
     if plant.remote is not None:
         raise ValueError("a remote plant node flies only with the process engine (QUADFTC_ENGINE=process)")
@@ -81,7 +81,7 @@ def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
 def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     """The default: the plant node in a process of its own, the loops in this one, over Zenoh on
     loopback (an FMU is native code: its crash fails the run, not the service)."""
-    from quadftc.bus.cosim import ZenohOptions, ZenohRun
+    from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 
     if plant.remote is not None:
         options = ZenohOptions(plant=plant.remote, session=plant.session)

@@ -1,8 +1,7 @@
-"""The in-process co-simulation driver: controller and FMU in one deterministic loop.
-
-This is the reference that every other transport (Zenoh, the service) must reproduce sample for
-sample. It is stepwise (`InProcessRun.step`) so that a service can fly it in a thread, inject
-faults while it flies and stop it; `fly(spec)` runs it to the end.
+"""What every run engine holds alike: the controller built from the spec, the fault schedule, the
+telemetry, the events and the status (one `RunStatus` for the engines, the store, the API and the
+view); how a run fails and how it is scored. The engines themselves (in-process, Zenoh) live in
+quadftc.engine.
 """
 
 from __future__ import annotations
@@ -13,11 +12,10 @@ from enum import Enum
 
 import numpy as np
 
-from quadftc.plant.interface import Faults, InitialState, PlantError, PlantState
+from quadftc.plant.interface import InitialState
 from quadftc.sim.binding import build_controller, controller_config, make_reference, metrics_bounds
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import compute_metrics
-from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import Telemetry
 
@@ -90,12 +88,6 @@ def run_to_end(engine) -> RunResult:
     )
 
 
-def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
-    from quadftc.plant.runner import FmuPlant  # I/O at the edge: only the driver touches the FMU
-
-    return FmuPlant(fmu_path, mapping=mapping, dt=dt, initial=initial_state(spec))
-
-
 class RunCore:
     """What every run engine (in-process, Zenoh) holds alike: the controller built from the spec,
     the fault schedule, the telemetry, the events, the status; and how it fails and scores."""
@@ -126,62 +118,3 @@ class RunCore:
 
     def run(self) -> RunResult:
         return run_to_end(self)
-
-
-class InProcessRun(RunCore):
-    """One run: `step()` advances one inner step Δ; `add_fault()` schedules a fault while it flies."""
-
-    def __init__(self, spec: ScenarioSpec, plant=None, fmu_path=None, mapping=None):
-        super().__init__(spec)
-        self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
-        self._state: PlantState = self.plant.state()
-        self._faults_key = Faults().key()
-        self._faults = Faults()
-
-    @property
-    def k(self) -> int:
-        return self._state.k
-
-    def add_fault(self, spec: FaultSpec) -> dict:
-        """Schedule a fault (now if at_s is None); returns its event record."""
-        k = self.schedule.add(spec, now_k=self.k)
-        event = fault_event(spec, k, self.dt)
-        self.events.append(event)
-        return event
-
-    def step(self) -> np.ndarray | None:
-        """Advance one inner step; returns the telemetry row of step k (None once done)."""
-        if self.done:
-            return None
-        self.status = RunStatus.running
-        k, state = self.k, self._state
-        faults = self.schedule.faults_at(k)
-        key = faults.key()
-        if key != self._faults_key:
-            self.plant.set_faults(faults)
-            self._faults_key, self._faults = key, faults
-        ctrl = self.controller.step(k, state.p, state.v, state.q, state.omega)
-        row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
-        self.telemetry.append(row)
-        try:
-            self._state = self.plant.step(ctrl.rotors)
-        except PlantError as exc:  # the data so far is kept; the run ends as failed
-            self.fail(f"plant step {k} failed: {exc}")
-            return row
-        if self.k >= self.n_steps:
-            self.status = RunStatus.finished
-        return row
-
-    def stop(self) -> None:
-        if not self.done:
-            self.status = RunStatus.stopped
-
-    def close(self) -> None:
-        close = getattr(self.plant, "close", None)
-        if close:
-            close()
-
-
-def fly(spec: ScenarioSpec, fmu_path=None, mapping=None, plant=None) -> RunResult:
-    """Fly `spec` to the end in-process and return telemetry and metrics."""
-    return InProcessRun(spec, plant=plant, fmu_path=fmu_path, mapping=mapping).run()

@@ -16,31 +16,31 @@ def _fmu_build(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from quadftc.sim.cli_run import main as run_main
+    from quadftc.cli.run import main as run_main
 
     return run_main(args)
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from quadftc.bench.cli_bench import main as bench_main
+    from quadftc.cli.bench import main as bench_main
 
     return bench_main(args)
 
 
 def _plant(args: argparse.Namespace) -> int:
-    from quadftc.bus.plant_node import main as plant_main
+    from quadftc.cli.plant import main as plant_main
 
     return plant_main(args)
 
 
 def _router(args: argparse.Namespace) -> int:
-    from quadftc.bus.router import main as router_main
+    from quadftc.cli.router import main as router_main
 
     return router_main(args)
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from quadftc.reproduce.cli import main as reproduce_main
+    from quadftc.cli.reproduce import main as reproduce_main
 
     return reproduce_main(args)
 

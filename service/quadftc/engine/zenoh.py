@@ -24,7 +24,7 @@ from quadftc.bus.affinity import pinned
 from quadftc.control.controller import compose
 from quadftc.control.mpc import MPCStats
 from quadftc.plant.interface import Faults, PlantState
-from quadftc.sim.driver import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
+from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
 from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 

@@ -1,0 +1,48 @@
+"""`quadftc plant`: host one FMU as a Zenoh plant node."""
+
+from __future__ import annotations
+
+import sys
+
+from quadftc.bus import keys
+from quadftc.bus.messages import RunRequest
+from quadftc.bus.plant_node import ChaosConfig, FmuFactory, PlantNode
+from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, BusConfig, block_termination_signals, open_session
+from quadftc.plant.interface import InitialState
+
+
+def main(args) -> int:
+    """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
+    [--chaos-drop P --chaos-delay-ms D --chaos-seed S]`.
+
+    Without endpoints it listens on DEFAULT_PLANT_ENDPOINT (loopback). Runs until SIGINT/SIGTERM.
+    The chaos options drop and delay the commands it receives (ChaosConfig).
+    """
+    listen = tuple(args.listen) or (() if args.connect else (DEFAULT_PLANT_ENDPOINT,))
+    cfg = BusConfig(listen=listen, connect=tuple(args.connect))
+    factory = FmuFactory(args.fmu, args.mapping)
+    try:
+        chaos = ChaosConfig(
+            drop=getattr(args, "chaos_drop", 0.0),
+            delay_ms=getattr(args, "chaos_delay_ms", 0.0),
+            seed=getattr(args, "chaos_seed", 0),
+        )
+    except ValueError as exc:
+        print(f"quadftc plant: {exc}", file=sys.stderr)
+        return 2
+    try:  # fail now, with the FMU's own message, rather than at the first run request
+        factory(RunRequest(run_id="probe", dt=0.02, n_steps=1, initial=InitialState()))
+    except Exception as exc:  # report any load failure and exit non-zero
+        print(f"quadftc plant: cannot load the FMU: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    wait_for_signal = block_termination_signals()
+    with open_session(cfg) as session:
+        node = PlantNode(session, args.name, factory, close_after_run=False, chaos=chaos).start()
+        where = ", ".join(listen + tuple(f"-> {ep}" for ep in args.connect))
+        print(f"quadftc plant {args.name!r} on {where}; run requests on {keys.plant_start(args.name)}", flush=True)
+        try:
+            wait_for_signal()
+        finally:
+            node.close()  # a run in flight ends as failed ("stopped"); its telemetry was already out
+            factory.close()
+    return 0
