@@ -1,8 +1,10 @@
-"""Physical parameters of the quadrotor: Table 1 of the paper, written once.
+"""The paper's fixed facts, written once: Table 1, the allocation matrix M of eq. (2) and the
+sampling set-up of Section 6 (Delta, N, the flight's length).
 
-This table is the single source of truth: the FMU's modelDescription.xml defaults are generated
-from it (see quadftc/plant/fmu_vars.py) and the controller's configuration takes its defaults
-from it, so the two can never disagree.
+This module is the single source of truth: the FMU's modelDescription.xml defaults and its C
+allocation header are generated from it (see quadftc/plant/fmu_vars.py and fmu_gen.py), and the
+controller's configuration, the plants and the buses take their defaults from it, so none of
+them can disagree. How each garbled equation is read: docs/paper-notes.md.
 """
 
 from __future__ import annotations
@@ -31,6 +33,29 @@ TABLE1: tuple[ParamSpec, ...] = (
 )
 _DEFAULTS = {p.name: p.default for p in TABLE1}
 
+# Sampling (Section 4.1, values of Section 6.2): the inner (rotation) loop runs every Delta, the
+# outer (translation, MPC) loop every N Delta; k Delta is the time of inner step k.
+INNER_PERIOD_S = 0.02  # Delta [s]
+OUTER_EVERY = 5  # N: inner steps per outer step (N Delta = 0.1 s, the MPC's solve budget)
+FLIGHT_S = 30.0  # length of the Section 6 flights [s]
+
+# Allocation (2), [T, tau_x, tau_y, tau_z] = M [T1..T4], with M affine in the arm length l:
+# M = ALLOCATION_CONST + l * ALLOCATION_PER_L (layout: docs/paper-notes.md, "Allocation"). The
+# yaw row uses l as printed: the paper gives no drag coefficient. The FMU's C header is
+# generated from these two tables, so the C model and the controller share one M.
+ALLOCATION_CONST: tuple[tuple[float, ...], ...] = (
+    (1.0, 1.0, 1.0, 1.0),
+    (0.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 0.0, 0.0),
+)
+ALLOCATION_PER_L: tuple[tuple[float, ...], ...] = (
+    (0.0, 0.0, 0.0, 0.0),
+    (0.0, -1.0, 0.0, 1.0),
+    (1.0, 0.0, -1.0, 0.0),
+    (-1.0, 1.0, -1.0, 1.0),
+)
+
 
 @dataclass(frozen=True)
 class QuadrotorParams:
@@ -55,13 +80,7 @@ class QuadrotorParams:
 
     @property
     def allocation(self) -> np.ndarray:
-        """M of eq. (2): [T, tau_x, tau_y, tau_z] = M [T1..T4]; layout as read in paper-notes."""
-        l = self.l
-        return np.array(
-            [
-                [1.0, 1.0, 1.0, 1.0],
-                [0.0, -l, 0.0, l],
-                [l, 0.0, -l, 0.0],
-                [-l, l, -l, l],  # yaw row uses l as printed (no drag coefficient given)
-            ]
-        )
+        """M of eq. (2): [T, tau_x, tau_y, tau_z] = M [T1..T4], shape (4, 4); see ALLOCATION_PER_L.
+
+        Every entry is c or +-l exactly (c + 0 l, 0 + +-1 l), the same numbers the C model forms."""
+        return np.array(ALLOCATION_CONST) + self.l * np.array(ALLOCATION_PER_L)

@@ -18,12 +18,12 @@ import time
 
 import numpy as np
 
-from quadftc.params import QuadrotorParams
+from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant.interface import InitialState
 from quadftc.plant.reference import ReferencePlant
 from quadftc.plant.runner import FmuPlant
 
-DT = 0.02  # the paper's inner-loop period [s]
+DT = INNER_PERIOD_S  # the paper's inner-loop period [s]
 
 
 def _stats(ns: list[int]) -> dict[str, float]:

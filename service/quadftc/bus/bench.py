@@ -26,12 +26,13 @@ from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
 from quadftc.bus.messages import OuterSample, RunRequest, SolveStats
 from quadftc.bus.session import BusConfig, loopback_endpoint, open_session
 from quadftc.bus.toy import N_DEFAULT, ToyController, serve_toy_plant
+from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 
 
 class NullController:
     """Constant hover command: measures the protocol, not a controller."""
 
-    def __init__(self, hover_n: float = 2.618 * 9.81 / 4):
+    def __init__(self, hover_n: float = QuadrotorParams().hover_thrust / 4):
         self._rotors = np.full(4, hover_n)
         self._stats = SolveStats(success=True)
 
@@ -71,7 +72,7 @@ def lockstep_bench(
             if not wait_for_plant(session, "bench", timeout, also=wake):
                 raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
             ctl = NullController() if controller == "null" else ToyController()
-            request = RunRequest(run_id=f"bench{os.getpid()}", dt=0.02, n_steps=n_steps)
+            request = RunRequest(run_id=f"bench{os.getpid()}", dt=INNER_PERIOD_S, n_steps=n_steps)
             run = ControllerRun(session, request, ctl.inner, N_DEFAULT, outer=ctl.outer, plant="bench")
             try:
                 run.start()

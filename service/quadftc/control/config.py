@@ -18,7 +18,7 @@ from typing import Literal
 
 import numpy as np
 
-from quadftc.params import QuadrotorParams
+from quadftc.params import INNER_PERIOD_S, OUTER_EVERY, QuadrotorParams
 
 
 def _check_positive(owner: str, **values: float) -> None:
@@ -173,8 +173,8 @@ class ControllerConfig:
     bounds: Bounds = field(default_factory=Bounds)
     mpc: MPCConfig = field(default_factory=MPCConfig)
     init: InitialEstimates = field(default_factory=InitialEstimates)
-    dt: float = 0.02  # inner sampling period Delta [s]
-    N: int = 5  # outer period = N Delta
+    dt: float = INNER_PERIOD_S  # inner sampling period Delta [s]
+    N: int = OUTER_EVERY  # outer period = N Delta
     adapt: bool = True  # False: all kappa = 0, the comparison controller of Section 6
     psi0: float = 0.0  # (21) CHOICE: desired yaw of the Lemma-1 solution [rad]
     # (27) CHOICE: the law read literally, sigma_q_dot = -eps kappa_q s_breve u / sigma with

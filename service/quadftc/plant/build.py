@@ -24,6 +24,7 @@ from pathlib import Path
 
 import fmpy
 
+from quadftc.params import FLIGHT_S, INNER_PERIOD_S
 from quadftc.plant.fmu_gen import model_description_xml, variables_header
 from quadftc.plant.fmu_vars import QUADROTOR_IDENTIFIER, QUADROTOR_VARIABLES, FmuVar
 from quadftc.plant.interface import PlantError
@@ -47,8 +48,8 @@ class ModelSpec:
     description: str
     variables: tuple[FmuVar, ...]
     model_dir: Path
-    step_size: float = 0.02  # DefaultExperiment: the paper's inner-loop period [s]
-    stop_time: float = 30.0  # DefaultExperiment: the paper's flight [s]
+    step_size: float = INNER_PERIOD_S  # DefaultExperiment: the paper's inner-loop period [s]
+    stop_time: float = FLIGHT_S  # DefaultExperiment: the paper's flight [s]
 
 
 def quadrotor_spec() -> ModelSpec:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
+from quadftc.params import FLIGHT_S, INNER_PERIOD_S
 from quadftc.plant.fmu_vars import UNIT_FACTORS, UNITS, FmuVar
 
 _C_TYPE = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN"}
@@ -45,8 +46,8 @@ def model_description_xml(
     description: str,
     source_files: list[str],
     generation_tool: str = "quadftc",
-    step_size: float = 0.02,
-    stop_time: float = 30.0,
+    step_size: float = INNER_PERIOD_S,
+    stop_time: float = FLIGHT_S,
 ) -> str:
     """FMI 2.0 Co-Simulation modelDescription.xml (index of a variable = vr + 1)."""
     used_units = sorted({v.unit for v in variables if v.type == "Real"})

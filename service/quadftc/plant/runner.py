@@ -51,7 +51,7 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from quadftc.params import QuadrotorParams
+from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant import mapping as sig
 from quadftc.plant.allocation import equivalent_faults, sigma0_vector, sigma_vector
 from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError, PlantState
@@ -102,15 +102,16 @@ class FmuPlant:
         fmu_path: str | Path | None = None,
         *,
         mapping: str | Path | Mapping | None = None,
-        dt: float = 0.02,
+        dt: float = INNER_PERIOD_S,
         params: QuadrotorParams | None = None,
-        initial: InitialState = InitialState(),
+        initial: InitialState | None = None,
         fmu_parameters: dict[str, float] | None = None,
         instance_name: str = "plant",
     ):
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.dt = float(dt)
+        initial = initial if initial is not None else InitialState()
         self.k = 0
         self.params = params if params is not None else QuadrotorParams()
         self._M = self.params.allocation

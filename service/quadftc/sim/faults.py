@@ -11,6 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from quadftc.params import INNER_PERIOD_S
 from quadftc.plant.interface import Faults
 from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
 
@@ -62,7 +63,7 @@ def gust_force(spec: Gust, elapsed_s: float) -> np.ndarray:
 class FaultSchedule:
     """Fault inputs as a function of the step index; new faults can be added while a run flies."""
 
-    def __init__(self, specs: list[FaultSpec] | tuple = (), dt: float = 0.02):
+    def __init__(self, specs: list[FaultSpec] | tuple = (), dt: float = INNER_PERIOD_S):
         self.dt = dt
         self._events: list[_Active] = []
         self._cache: tuple | None = None

@@ -12,6 +12,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from quadftc.params import FLIGHT_S
+
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
@@ -138,7 +140,7 @@ class ControllerOverrides(_Model):
 class ScenarioSpec(_Model):
     name: str = "custom"
     description: str = ""
-    duration_s: float = Field(30.0, gt=0.0, le=3600.0)
+    duration_s: float = Field(FLIGHT_S, gt=0.0, le=3600.0)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
     initial: InitialSpec = Field(default_factory=InitialSpec)
     faults: list[FaultSpec] = Field(default_factory=list)

@@ -22,7 +22,7 @@ from typing import Self
 import numpy as np
 import viser
 
-from quadftc.params import QuadrotorParams
+from quadftc.params import FLIGHT_S, INNER_PERIOD_S, QuadrotorParams
 from quadftc.sim.telemetry import INDEX, span
 from quadftc.viz import plots
 from quadftc.viz.actions import ViewerActions
@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 _P, _Q, _ROTOR = span("p"), span("q"), span("rotor", 4)
 _K, _T = INDEX["k"], INDEX["t"]
 NO_RUN = "(no run)"
-INNER_DT_S = 0.02  # Δ of the paper (Section 6): only to size buffers and guess n_steps from a duration
+INNER_DT_S = INNER_PERIOD_S  # Δ of the paper (Section 6): only to size buffers and guess n_steps from a duration
 FOLLOW_DISTANCE_M = 10.0
 STALL_S = 2.0  # rows stalled this long: ask the service whether the run ended
 LEGEND = (
@@ -355,7 +355,7 @@ class FlightView:
             self.gui_magnify = gui.add_slider("Body size ×", 1.0, 10.0, 0.5, float(magnify))
             self.gui_legend = gui.add_markdown(LEGEND)
         with gui.add_folder("Replay"):
-            self.gui_replay = gui.add_slider("Time [s]", 0.0, 30.0, 0.02, 0.0, disabled=True)
+            self.gui_replay = gui.add_slider("Time [s]", 0.0, FLIGHT_S, INNER_PERIOD_S, 0.0, disabled=True)
             self.gui_play = gui.add_checkbox("Play", False, disabled=True)
             self.gui_speed = gui.add_dropdown("Speed", ["0.5", "1", "2", "5"], initial_value="1")
             self.gui_live = gui.add_button("Back to live / end")
