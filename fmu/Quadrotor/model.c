@@ -1,12 +1,13 @@
 /* Quadrotor physics: eq. (1a)/(1b) of Xu, Suleman & Shi (2023), allocation (2), fault model (5).
  *
- * Reading of the garbled equations: /work/shared/docs/paper-notes.md, "Model". Application order
- * of faults: quadftc/plant/interface.py::Faults. All realism options default to off so that the
- * default FMU is exactly the paper's model.
+ * How the garbled equations are read: docs/paper-notes.md, "Model". Application order of faults:
+ * quadftc/plant/interface.py::Faults. M comes from the generated allocation.h (quadftc/params.py).
+ * All realism options default to off so that the default FMU is exactly the paper's model.
  */
 #include <math.h>
 #include <string.h>
 
+#include "allocation.h"
 #include "model.h"
 
 #define V(name) (comp->v[vr_##name])
@@ -16,12 +17,6 @@ static const int VR_EFF[4] = {vr_eff_1, vr_eff_2, vr_eff_3, vr_eff_4};
 static const int VR_BIAS[4] = {vr_bias_1, vr_bias_2, vr_bias_3, vr_bias_4};
 static const int VR_SIGMA[4] = {vr_sigma_T, vr_sigma_tau_x, vr_sigma_tau_y, vr_sigma_tau_z};
 static const int VR_SIGMA0[4] = {vr_sigma_T0, vr_sigma_tau0_x, vr_sigma_tau0_y, vr_sigma_tau0_z};
-
-/* eq. (2) as read in paper-notes: [T, tau_x, tau_y, tau_z] = M [T1..T4]; yaw row uses l as printed */
-static void allocation(double l, double M[4][4]) {
-    const double A[4][4] = {{1, 1, 1, 1}, {0, -l, 0, l}, {l, 0, -l, 0}, {-l, l, -l, l}};
-    memcpy(M, A, sizeof(A));
-}
 
 /* Gauss-Jordan with partial pivoting; returns 0 if singular. Generic on purpose: stays right if
  * the yaw row ever gets a drag coefficient instead of l. */
@@ -98,7 +93,7 @@ static void derivatives(const ModelInstance *comp, const double x[NX], const dou
     const double s = mass / V(m);
     const double I[3] = {V(Ixx) * s, V(Iyy) * s, V(Izz) * s};
     const double Iw[3] = {I[0] * om[0], I[1] * om[1], I[2] * om[2]};
-    /* r(q): third column of the ZYX rotation matrix, paper-notes */
+    /* r(q): third column of the ZYX rotation matrix, docs/paper-notes.md */
     const double r[3] = {sth * cpsi * cphi + spsi * sphi, sth * spsi * cphi - cpsi * sphi, cth * cphi};
     const double wind[3] = {V(wind_x), V(wind_y), V(wind_z)};
     int k;
@@ -159,7 +154,7 @@ fmi2Status model_initialize(ModelInstance *comp) {
     memcpy(d->x, x0, sizeof(x0));
     for (i = 0; i < 4; i++) d->motor[i] = comp->v[VR_CMD[i]]; /* the lag starts settled at the command */
     d->mass = V(m);
-    allocation(V(l), d->M);
+    allocation_matrix(V(l), d->M); /* eq. (2), generated from quadftc/params.py */
     REQUIRE(invert4((const double(*)[4])d->M, d->Minv), "The allocation matrix M (l = %g) is singular.", V(l));
     return fmi2OK;
 }

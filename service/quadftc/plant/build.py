@@ -24,8 +24,8 @@ from pathlib import Path
 
 import fmpy
 
-from quadftc.params import FLIGHT_S, INNER_PERIOD_S
-from quadftc.plant.fmu_gen import model_description_xml, variables_header
+from quadftc.params import ALLOCATION_CONST, ALLOCATION_PER_L, FLIGHT_S, INNER_PERIOD_S
+from quadftc.plant.fmu_gen import allocation_header, model_description_xml, variables_header
 from quadftc.plant.fmu_vars import QUADROTOR_IDENTIFIER, QUADROTOR_VARIABLES, FmuVar
 from quadftc.plant.interface import PlantError
 from quadftc.resources import cache_dir, fmu_source_dir
@@ -41,7 +41,8 @@ class ModelSpec:
     """One C model: its variable table and the folder with its config.h and model.c.
 
     The shared FMI glue (fmu/src/fmi2Functions.c, fmu/include/model.h) is added to every model;
-    all sources are flattened into the FMU's sources/ folder.
+    all sources are flattened into the FMU's sources/ folder, with the generated variables.h and
+    `headers` (file name, text: further generated headers the model includes).
     """
 
     identifier: str
@@ -50,6 +51,7 @@ class ModelSpec:
     model_dir: Path
     step_size: float = INNER_PERIOD_S  # DefaultExperiment: the paper's inner-loop period [s]
     stop_time: float = FLIGHT_S  # DefaultExperiment: the paper's flight [s]
+    headers: tuple[tuple[str, str], ...] = ()
 
 
 def quadrotor_spec() -> ModelSpec:
@@ -58,6 +60,7 @@ def quadrotor_spec() -> ModelSpec:
         description="Quadrotor of Xu, Suleman & Shi, Automatica 153 (2023): eq. (1), (2), faults (5)",
         variables=QUADROTOR_VARIABLES,
         model_dir=fmu_source_dir() / QUADROTOR_IDENTIFIER,
+        headers=(("allocation.h", allocation_header(ALLOCATION_CONST, ALLOCATION_PER_L)),),
     )
 
 
@@ -88,11 +91,14 @@ def _sources(spec: ModelSpec) -> dict[str, bytes]:
     root = fmu_source_dir()
     paths = [root / "src" / "fmi2Functions.c", root / "include" / "model.h"]
     paths += sorted(p for p in spec.model_dir.iterdir() if p.suffix in (".c", ".h"))
+    generated = {"variables.h", *(name for name, _ in spec.headers)}
     files: dict[str, bytes] = {}
     for p in paths:
-        if p.name in files or p.name == "variables.h":
+        if p.name in files or p.name in generated:
             raise PlantError(f"source file name {p.name!r} is used twice when flattening into sources/ ({p})")
         files[p.name] = p.read_bytes()
+    for name, text in spec.headers:  # hashed with the sources: a changed header is a new FMU
+        files[name] = text.encode()
     return files
 
 
