@@ -1,5 +1,5 @@
 """Closed loop on the simple numpy plant (tests/control/simple_plant.py): the figures that
-paper-notes says a correct implementation shows, constraints at every sample, determinism and
+docs/paper-notes.md says a correct implementation shows, constraints at every sample, determinism and
 the exact composition of the two loops. The integration tests repeat the figures on the FMU."""
 
 import dataclasses
@@ -51,7 +51,7 @@ def test_fault_free_tracking(free):
     assert len(stats) == 300  # one MPC solve per 0.1 s over 30 s
     assert sum(s.fallback_used for s in stats) == 0
     assert all(s.success for s in stats)
-    # paper-notes reports 2-3 mm; 5 mm leaves room for integrator and plant differences
+    # docs/paper-notes.md reports 2-3 mm; 5 mm leaves room for integrator and plant differences
     assert free.rmse() <= 5e-3
     _check_constraints(free)
 
@@ -64,7 +64,7 @@ def test_paper_fault_with_adaptation(faulty):
     after = err[t >= 15.0]
     assert before.max() < 0.02  # still the fault-free flight (start-up transient included)
     peak = after.max()
-    # paper-notes: about 0.1 m a few seconds after the fault; 0.15 m is the brief's bound
+    # docs/paper-notes.md: about 0.1 m a few seconds after the fault; 0.15 m leaves room for plant differences
     assert 0.03 < peak <= 0.15
     t_peak = t[t >= 15.0][np.argmax(after)]
     assert t_peak > 15.5  # the error builds up after the fault, it is not a jump
@@ -80,7 +80,7 @@ def test_paper_fault_with_adaptation(faulty):
 def test_paper_fault_without_adaptation_does_not_recover(faulty, faulty_no_adapt):
     err, t = faulty_no_adapt.error, faulty_no_adapt.t
     late = err[t >= 25.0]
-    # paper-notes: settles near 0.19 m and does not recover
+    # docs/paper-notes.md: settles near 0.19 m and does not recover
     assert late.min() > 0.15
     assert late[-1] >= 0.95 * late.max()
     assert late.min() > 2 * faulty.error[faulty.t >= 25.0].max()  # clearly worse than with adaptation

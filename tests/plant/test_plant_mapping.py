@@ -48,7 +48,8 @@ def test_renamed_wrench_fmu_flies_like_the_quadrotor(rigidbody_fmu, quadrotor_fl
         x, states = flight(plant)
     expected, native = quadrotor_flight
     # Same eq. (1) and RK4 in another C file, wrench and faults formed by the runner with M, outputs
-    # through mm/deg/datum conversions: agreement to rounding (1e-9 m over 2 s, observed ~1e-13)
+    # through mm/deg/datum conversions: agreement to rounding (1e-9 m over 2 s is a wide margin for
+    # 2000 substeps of last-bit differences in the conversion factors)
     np.testing.assert_allclose(x, expected, rtol=0, atol=1e-9)
     assert states[-1].thrust == pytest.approx(native[-1].thrust, abs=1e-12)  # the wrench the runner sent
     np.testing.assert_allclose(states[-1].torque, native[-1].torque, atol=1e-12)  # numpy vs C products: rounding
@@ -150,6 +151,6 @@ def test_failing_do_step_ends_the_run_cleanly(rigidbody_fmu):
     assert "fail_time = 0.5 s reached" in str(err)  # the FMU's own log message travels with the error
     assert len(kept) == 25 and kept[-1].t == 25 * 0.02  # the caller keeps its data (t = k dt, exact)
     assert plant.closed and plant.failure is err
-    with pytest.raises(PlantError, match="closed.*fmi2DoStep"):
+    with pytest.raises(PlantError, match=r"closed.*fmi2DoStep"):
         plant.step(HOVER)
     plant.close()  # still harmless

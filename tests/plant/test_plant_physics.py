@@ -53,7 +53,7 @@ def test_pure_yaw_torque_gives_the_analytic_rate(plant):
     t, tau = 1.0, 4 * L * d
     np.testing.assert_allclose(s.torque, [0.0, 0.0, tau], atol=1e-15)  # a few sums of O(1) numbers: 1 ulp level
     # omega_z = tau t / Izz and psi = tau t^2 / (2 Izz) are polynomials RK4 integrates exactly
-    assert s.omega[2] == pytest.approx(tau * t / P.Izz, rel=1e-12)  # rounding of 1000 substeps, ~1e-14 seen
+    assert s.omega[2] == pytest.approx(tau * t / P.Izz, rel=1e-12)  # rounding of 1000 substeps, ~1e-16 each
     assert s.q[2] == pytest.approx(tau * t**2 / (2 * P.Izz), rel=1e-12)
     np.testing.assert_allclose(s.p, [1.0, 2.0, 3.0], atol=1e-12)  # yaw alone does not move the body
 
@@ -72,7 +72,7 @@ def test_rotor_allocation_signs(plant, rotor):
     cmd = HOVER.copy()
     cmd[rotor] += 1.0
     s = plant.step(cmd)
-    # paper-notes: M = [[1,1,1,1],[0,-l,0,l],[l,0,-l,0],[-l,l,-l,l]], column = rotor; exact arithmetic
+    # docs/paper-notes.md: M = [[1,1,1,1],[0,-l,0,l],[l,0,-l,0],[-l,l,-l,l]], column = rotor; exact arithmetic
     columns = [[1, 0, L, -L], [1, -L, 0, L], [1, 0, -L, -L], [1, L, 0, L]]
     np.testing.assert_allclose([s.thrust - 4 * MG4, *s.torque], columns[rotor], atol=1e-14)
 
@@ -85,7 +85,7 @@ def test_paper_fault_wrench(plant):
     s = plant.step(cmd)
     assert before.thrust == pytest.approx(4 * MG4, abs=1e-12)  # sample at k not re-read: faults act from k+1
     u = P.allocation @ cmd
-    # T = 0.9 uT + 2 N, tau = 0.9 u_tau + [l, l, 0] (paper-notes); 1e-12 is rounding of a 4x4 product
+    # T = 0.9 uT + 2 N, tau = 0.9 u_tau + [l, l, 0] (docs/paper-notes.md); 1e-12 is rounding of a 4x4 product
     assert s.thrust == pytest.approx(0.9 * u[0] + 2.0, abs=1e-12)
     np.testing.assert_allclose(s.torque, 0.9 * u[1:] + [L, L, 0.0], atol=1e-12)
     # the equivalent parameters are 4x4 products and a Gauss-Jordan inverse in C: rounding only

@@ -94,7 +94,7 @@ def test_fmu_parameters_are_checked_by_name(quadrotor_fmu):
         FmuPlant(quadrotor_fmu, fmu_parameters={"nope": 1.0})
     with pytest.raises(MappingError, match="'p_x': is a output"):
         FmuPlant(quadrotor_fmu, fmu_parameters={"p_x": 1.0})
-    with pytest.raises(PlantError, match="fmi2ExitInitializationMode.*tau_motor = -1"):
+    with pytest.raises(PlantError, match=r"fmi2ExitInitializationMode.*tau_motor = -1"):
         FmuPlant(quadrotor_fmu, fmu_parameters={"tau_motor": -1.0})  # the FMU's own check, logged
 
 

@@ -109,7 +109,7 @@ def test_envelope_table_and_verdicts_come_from_the_stored_runs(quick):
 
 def test_hover_bound_of_paper_notes_is_stated(quick):
     _, doc, report, _, _ = quick
-    assert round(100 * doc["hover_loe_bound_T2"], 1) == 7.2  # paper-notes: L <= 7.2 % for T-bar = 2 N
+    assert round(100 * doc["hover_loe_bound_T2"], 1) == 7.2  # docs/paper-notes.md: L <= 7.2 % for T-bar = 2 N
     assert "L = 7.2 %" in report
     assert "cannot hold with T̄ = 2 N" in report
 

@@ -24,7 +24,7 @@ def runs(quadrotor_fmu):
 def test_fault_free_tracks_the_spiral_within_5_mm(runs):
     m = runs["paper-nominal"].metrics
     assert runs["paper-nominal"].status is RunStatus.finished
-    assert m["rmse_m"] <= 0.005  # issue 3: fault-free RMSE <= 5 mm (paper-notes: 2-3 mm)
+    assert m["rmse_m"] <= 0.005  # fault-free RMSE <= 5 mm (docs/paper-notes.md: 2-3 mm; room for plant differences)
     assert m["mpc_solves"] == 300  # 30 s / 0.1 s, scheduled by k % N
     assert m["mpc_fallbacks"] == 0
     assert m["constraints_violated"] == []
@@ -33,7 +33,7 @@ def test_fault_free_tracks_the_spiral_within_5_mm(runs):
 def test_paper_fault_with_adaptation_peaks_below_15_cm_and_decays(runs):
     m = runs["paper-fault"].metrics
     assert m["rmse_pre_fault_m"] <= 0.005  # same flight as fault-free until 15 s
-    assert m["max_err_post_fault_m"] <= 0.15  # issue 3 bound (paper-notes: about 0.1 m)
+    assert m["max_err_post_fault_m"] <= 0.15  # docs/paper-notes.md: about 0.1 m; 0.15 m: room for plant differences
     # decaying: the last 5 s average well under the peak (0.5: clearly decaying, not just wobbling)
     assert m["mean_err_last_5s_m"] <= 0.5 * m["max_err_post_fault_m"]
     assert m["mpc_fallbacks"] == 0
@@ -43,7 +43,7 @@ def test_paper_fault_with_adaptation_peaks_below_15_cm_and_decays(runs):
 def test_without_adaptation_the_error_does_not_recover(runs):
     adapt, plain = runs["paper-fault"].metrics, runs["paper-fault-noadapt"].metrics
     assert plain["recovery_time_s"] is None  # never back within 5 cm
-    assert plain["mean_err_last_5s_m"] >= 0.15  # paper-notes: settles near 0.19 m
+    assert plain["mean_err_last_5s_m"] >= 0.15  # docs/paper-notes.md: settles near 0.19 m
     assert plain["mean_err_last_5s_m"] >= 3 * adapt["mean_err_last_5s_m"]  # "clearly worse"
     assert plain["mpc_fallbacks"] == 0
     assert plain["constraints_violated"] == []

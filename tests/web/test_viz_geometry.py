@@ -58,7 +58,7 @@ def test_rotor_positions_reproduce_the_allocation_torques():
 
 
 def test_paper_fault_bias_maps_to_sigma_tau0_of_paper_notes():
-    # +1 N on rotors 1 and 4 -> sigma_tau0 = [l, l, 0] (paper-notes, eq. (5)): rotor 4 sits at +y, rotor 1 at -x
+    # +1 N on rotors 1 and 4 -> sigma_tau0 = [l, l, 0] (docs/paper-notes.md, eq. (5)): rotor 4 sits at +y, rotor 1 at -x
     p = QuadrotorParams()
     r = rotor_positions(p.allocation)
     tau = np.cross(r, np.outer([1.0, 0, 0, 1.0], [0, 0, 1.0])).sum(axis=0)

@@ -1,6 +1,6 @@
 """The controller of Xu, Suleman & Shi (2023) as pure math: no I/O, no transport, no plant.
 
-- `config`     one typed configuration (Table 1, Section 6 gains, the CHOICEs of paper-notes)
+- `config`     one typed configuration (Table 1, Section 6 gains, the CHOICEs of docs/paper-notes.md)
 - `reference`  desired trajectories with analytic derivatives
 - `mpc`        the Lyapunov-based MPC (18) with its Lemma-1 solution (21)
 - `outer`      the outer loop every N Delta: (10), (12), (17), (18)

@@ -31,7 +31,7 @@ def inner_rates(
     """(27) with the fast-time error s_breve_q = eps s_q (22, 28):
         sigma_qi_dot = -eps kappa_q s_breve_qi u_tau_i / sigma_qi,   (27a-c)
         sigma_q0_dot =  eps kappa_q0 s_breve_q,                      (27d)
-    i.e. an eps^2 kappa factor on s_q when read literally (CHOICE of paper-notes, the default);
+    i.e. an eps^2 kappa factor on s_q when read literally (CHOICE of docs/paper-notes.md, the default);
     literal=False uses a single eps. u_tau is the applied (saturated) command."""
     scale = eps * eps if literal else eps
     rate_q = -scale * kappa_q * s_q * u_tau / sigma_q  # (27a)-(27c)

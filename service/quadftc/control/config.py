@@ -2,7 +2,7 @@
 
 Everything the controller needs is here, written once: Table 1 (through `QuadrotorParams`), the
 Section 6 gains, the sampling periods, the MPC weights and bounds, the initial estimates and every
-CHOICE that `shared/docs/paper-notes.md` fixes where the paper is silent. All classes are frozen
+CHOICE that `docs/paper-notes.md` fixes where the paper is silent. All classes are frozen
 and hashable (tuples, not arrays); derive a variant with `dataclasses.replace` or `with_`:
 
     cfg = ControllerConfig.paper()
@@ -150,7 +150,7 @@ class InitialEstimates:
 
     sigma_p: float | None = None  # sigma_p = m / sigma_T; None -> m
     sigma_p0: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # sigma_q = I sigma_tau^-1; None -> (Ixx, Iyy, Izz). CHOICE (paper-notes): the paper's
+    # sigma_q = I sigma_tau^-1; None -> (Ixx, Iyy, Izz). CHOICE (docs/paper-notes.md): the paper's
     # sigma_hat_q(0) = "I" is the inertia, i.e. sigma_q with no fault.
     sigma_q: tuple[float, float, float] | None = None
     sigma_q0: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -166,7 +166,7 @@ class InitialEstimates:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """The whole controller. `ControllerConfig.paper()` is Section 6 with the CHOICEs of paper-notes."""
+    """The whole controller. `ControllerConfig.paper()` is Section 6 with the CHOICEs of docs/paper-notes.md."""
 
     params: QuadrotorParams = field(default_factory=QuadrotorParams)  # Table 1
     gains: Gains = field(default_factory=Gains)
@@ -198,7 +198,7 @@ class ControllerConfig:
 
     @classmethod
     def paper(cls) -> ControllerConfig:
-        """Section 6 of the paper with the CHOICEs of paper-notes."""
+        """Section 6 of the paper with the CHOICEs of docs/paper-notes.md."""
         return cls()
 
     def with_(self, **changes) -> ControllerConfig:

@@ -21,7 +21,7 @@ def lemma1_attitude(u_p: np.ndarray, psi0: float) -> tuple[np.ndarray, float]:
     """(21a)-(21b) at the sampling instant: the attitude q0 whose thrust direction is u_p/||u_p||
     and the thrust u0_T = u_p^T r(q0), so that r(q0) u0_T = u_p exactly.
 
-    CHOICE (paper-notes): phi0 uses the exact inverse asin; the paper prints arctan, equal to
+    CHOICE (docs/paper-notes.md): phi0 uses the exact inverse asin; the paper prints arctan, equal to
     third order. theta0 uses atan2 so that u_p3 <= 0 is handled too. u_p = 0 gives q0 = (0, 0, psi0)
     and u0_T = 0.
     """

@@ -139,7 +139,7 @@ class InnerLoop:
         saturated = n > tau_max
         u_tau = (
             u_raw * (tau_max / n) if saturated else u_raw
-        )  # (6b) CHOICE (paper-notes): radial saturation onto Omega_tau
+        )  # (6b) CHOICE (docs/paper-notes.md): radial saturation onto Omega_tau
 
         _, _, kq, kq0 = cfg.kappa
         if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated

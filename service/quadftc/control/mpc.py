@@ -16,7 +16,7 @@ and thrusts u_T,j of the Np outer intervals, z = [q_0, ..., q_{Np-1}, u_T,0, ...
       s_hat^T (lambda_p e_v - g + r(q_0) u_T,0 / sigma_p + sigma_p0 - p_ddot_d[ko]) <= rhs,
       rhs = -c_p ||s_p||.
   Where the Lemma-1 point breaks (18d) (large errors), it is projected onto the bounds and rhs is
-  relaxed to the value that the projected point achieves (paper-notes), so the problem is always
+  relaxed to the value that the projected point achieves (docs/paper-notes.md), so the problem is always
   feasible; `MPCStats.relaxed` counts it.
 
 Two solvers solve the same NLP:
@@ -202,7 +202,7 @@ def nlp_expressions(cfg: ControllerConfig, z, p):
     a0 = -gvec + _r(z[0:_NQ]) * z[_NQ * Np] / sigma_p + sigma_p0 - p[14:17]
     g.append(
         ca.dot(s_hat, cfg.gains.lambda_p * e_v + a0) - rhs
-    )  # (18e) CHOICE (paper-notes): at ko only; scaled by 1/||s_p||
+    )  # (18e) CHOICE (docs/paper-notes.md): at ko only; scaled by 1/||s_p||
     return cost, ca.vertcat(*g)
 
 
@@ -527,7 +527,7 @@ class LyapunovMPC:
         rhs = -gn.c_p * ns  # (18e), scaled by 1/||s_p||
         relaxed = (q_proj is not q0) or (u_proj != u0T)
         if relaxed:
-            # (18e) CHOICE (paper-notes): relax to what the projected Lemma-1 point achieves
+            # (18e) CHOICE (docs/paper-notes.md): relax to what the projected Lemma-1 point achieves
             a0 = -self._gvec + thrust_direction(q_proj) * (u_proj / sigma_p) + sigma_p0 - pdd[0]
             rhs = max(rhs, float(s_hat @ (gn.lambda_p * e_v + a0)))
         pvec = np.concatenate([e_p, e_v, [sigma_p], sigma_p0, s_hat, [rhs], pdd.reshape(-1)])

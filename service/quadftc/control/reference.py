@@ -44,7 +44,7 @@ class _Base:
 
 @dataclass(frozen=True)
 class PaperSpiral(_Base):
-    """Section 6 reference (CHOICE of paper-notes; the paper does not give it): a downward spiral
+    """Section 6 reference (CHOICE of docs/paper-notes.md; the paper does not give it): a downward spiral
 
         pd = [R cos(W t), R sin(W t), Z],  R = R0 (1 - s),  Z = Z0 (1 - s),
         s = 10 tau^3 - 15 tau^4 + 6 tau^5,  tau = t / T,

@@ -27,7 +27,7 @@ class InitialState:
 
 @dataclass(frozen=True)
 class Faults:
-    """Actuator faults and disturbances, applied as (per paper-notes, eq. (5) and (2)):
+    """Actuator faults and disturbances, applied as (per docs/paper-notes.md, eq. (5) and (2)):
 
         rotor_i   = effectiveness_i * T_i,cmd                          (rotor-level loss)
         [T, tau]  = diag(sigma_T, sigma_tau) M rotor + M bias + (sigma_T0, sigma_tau0)

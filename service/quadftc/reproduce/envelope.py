@@ -5,7 +5,7 @@ flies a grid of magnitudes, grows the tolerated interval from its anchor (no ext
 paper's own 10 % loss), then bisects each edge between the last tolerated and the first
 untolerated magnitude. Beside it stands the hover-feasibility interval: the magnitudes at which
 hovering is possible at all with the inputs inside their bounds (a necessary condition that no
-controller can beat; paper-notes: L <= 7.2 % for T-bar = 2 N).
+controller can beat; docs/paper-notes.md: L <= 7.2 % for T-bar = 2 N).
 """
 
 from __future__ import annotations
@@ -279,7 +279,7 @@ HOVER_SEARCH = {"loe": (0.0, 0.999), "thrust": (-20.0, 20.0), "torque": (-20.0, 
 
 
 def bounds_for(sweep: Sweep, cfg: ControllerConfig | None = None) -> dict:
-    """Hover-feasibility intervals at T-bar (the physical bound (3a), paper-notes' reading) and at
+    """Hover-feasibility intervals at T-bar (the physical bound (3a) as docs/paper-notes.md reads it) and at
     the tightened command set Omega_T = T-bar - sigma_T0_bar that the controller actually uses."""
     base = cfg or ControllerConfig.paper()
     b = base.bounds

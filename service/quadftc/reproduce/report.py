@@ -376,7 +376,7 @@ def report_md(
             + ". They count as not tolerated.\n"
         )
     L.append(
-        "Set-up: Section 6 gains, Table 1 parameters, the CHOICEs of paper-notes (spiral reference, "
+        "Set-up: Section 6 gains, Table 1 parameters, the CHOICEs of docs/paper-notes.md (spiral reference, "
         "q̄ = π/6, tightening σ̄_T0 = 0.5 N), Δ = 20 ms, N = 5. All numbers below are read from the "
         "runs (`metrics.json` holds every run's spec and metrics).\n"
     )
@@ -433,7 +433,7 @@ def report_md(
         "interval grows from no extra fault (or the paper's 10 %) over a grid, then bisects each edge "
         f"{doc['envelope_meta']['bisection_rounds']} time(s). *Hover-feasible*: the fault sizes at which a level hover is "
         "possible at all with the inputs in their bounds (necessary for any controller): under the "
-        "physical bound |T − m g| ≤ T̄ of (3a), as paper-notes reads it, and under the tightened command "
+        "physical bound |T − m g| ≤ T̄ of (3a), as docs/paper-notes.md reads it, and under the tightened command "
         "set Ω_T = T̄ − σ̄_T0 of (6a) that this controller actually enforces. The hover bound is necessary for holding a "
         "hover indefinitely; a 30 s flight that ends decelerating may stay within the limits slightly beyond it "
         "(the reference's own acceleration helps), and a tolerated edge well inside it is the margin that "
@@ -446,7 +446,7 @@ def report_md(
         f"The paper reports (Section 6.2.1) tolerating up to 17 % loss of effectiveness, a 3.2 N thrust change "
         f"and a 1.6 N·m torque change, with T̄ = 2 N. Hovering with a loss L needs m g/(1 − L) − m g ≤ T̄, so "
         f"at T̄ = 2 N no controller can tolerate more than L = {100 * doc['hover_loe_bound_T2']:.1f} % "
-        "(paper-notes), and no thrust change larger than T̄ itself: the 17 % and 3.2 N claims cannot hold "
+        "(docs/paper-notes.md), and no thrust change larger than T̄ itself: the 17 % and 3.2 N claims cannot hold "
         "with T̄ = 2 N; the 1.6 N·m claim is bounded by τ̄ = 2 N·m, not by T̄.\n"
     )
     L += [f"- {line}" for line in claims_text(doc["claims"], cfg)]

@@ -1,4 +1,4 @@
-"""The Section 6 scenarios of paper-notes as named presets."""
+"""The Section 6 scenarios of docs/paper-notes.md as named presets."""
 
 from __future__ import annotations
 

@@ -30,7 +30,7 @@ class _Model(BaseModel):
 
 
 class ReferenceSpec(_Model):
-    """The desired path. `paper-spiral` is the CHOICE of paper-notes (Section 6 gives none)."""
+    """The desired path. `paper-spiral` is the CHOICE of docs/paper-notes.md (Section 6 gives none)."""
 
     kind: Literal["paper-spiral", "hover", "step", "circle", "figure-eight", "waypoints"] = "paper-spiral"
     center: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0], description="hover point / circle centre [m]")
