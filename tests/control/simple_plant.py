@@ -1,10 +1,8 @@
-"""A small numpy model of eq. (1) with the fault model (5), for developing and testing the
-controller without the FMU (the integration tests repeat the figures on the real FMU).
+"""The controller's test plant: quadftc.plant.reference (the one numpy model of eq. (1), (2),
+(5)) with the paper's fault switched on at a time, for developing and testing the controller
+without the FMU (the integration tests repeat the figures on the real FMU).
 
-    p_dot = v,  m v_dot = -m [0, 0, g] + r(q) T + wind,  q_dot = omega,  I omega_dot = -omega x I omega + tau
-    [T, tau] = diag(sigma_T, sigma_tau) M rotors + M bias   (the paper's fault: bias on rotors 1, 4)
-
-RK4 with `substeps` steps per controller period, inputs held (zero-order hold).
+RK4 with `substeps` steps per controller period, rotor commands held (zero-order hold).
 """
 
 from __future__ import annotations
@@ -15,9 +13,10 @@ import numpy as np
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import ControlStep, DualRateController
-from quadftc.control.geometry import thrust_direction
 from quadftc.control.reference import PaperSpiral, Reference
-from quadftc.params import QuadrotorParams
+from quadftc.params import INNER_PERIOD_S, QuadrotorParams
+from quadftc.plant.interface import Faults
+from quadftc.plant.reference import ReferenceOptions, ReferencePlant
 
 
 @dataclass(frozen=True)
@@ -29,44 +28,46 @@ class Fault:
     sigma_tau: float = 0.9
     bias: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 1.0)  # [N] per rotor
 
+    def at(self, t: float) -> Faults:
+        """The plant's fault inputs at time t [s] (healthy before t_start)."""
+        if t < self.t_start - 1e-12:
+            return Faults()
+        return Faults(bias=np.array(self.bias, float), sigma_T=self.sigma_T, sigma_tau=np.full(3, self.sigma_tau))
+
 
 PAPER_FAULT = Fault()
 
 
-def _deriv(x: np.ndarray, T: float, tau: np.ndarray, prm: QuadrotorParams, inertia: np.ndarray) -> np.ndarray:
-    v, q, w = x[3:6], x[6:9], x[9:12]
-    acc = thrust_direction(q) * (T / prm.m) - np.array([0.0, 0.0, prm.g])
-    wdot = (tau - np.cross(w, inertia * w)) / inertia
-    return np.concatenate([v, acc, w, wdot])
-
-
 @dataclass
 class SimplePlant:
+    """ReferencePlant with x = [p, v, q, omega] settable; the paper's model, no realism options.
+    step() takes a dt that is a multiple of dt / substeps."""
+
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
-    x: np.ndarray = field(default_factory=lambda: np.zeros(12))  # p, v, q, omega
+    dt: float = INNER_PERIOD_S  # controller period [s]
     substeps: int = 4
 
+    def __post_init__(self) -> None:
+        self._plant = ReferencePlant(self.params, ReferenceOptions(h=self.dt / self.substeps))
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._plant.x
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._plant.x = np.asarray(value, float)
+
     def wrench(self, rotors: np.ndarray, t: float, fault: Fault | None) -> tuple[float, np.ndarray]:
-        M = self.params.allocation
-        w = M @ rotors
-        if fault is not None and t >= fault.t_start - 1e-12:
-            b = M @ np.array(fault.bias)
-            w = np.concatenate([[fault.sigma_T * w[0]], fault.sigma_tau * w[1:]]) + b
+        faults = Faults() if fault is None else fault.at(t)
+        w = self._plant.applied_wrench(rotors, faults)
         return float(w[0]), w[1:]
 
     def step(self, rotors: np.ndarray, t: float, dt: float, fault: Fault | None = None) -> tuple[float, np.ndarray]:
-        T, tau = self.wrench(rotors, t, fault)
-        h = dt / self.substeps
-        inertia = self.params.inertia
-        x = self.x
-        for _ in range(self.substeps):
-            k1 = _deriv(x, T, tau, self.params, inertia)
-            k2 = _deriv(x + 0.5 * h * k1, T, tau, self.params, inertia)
-            k3 = _deriv(x + 0.5 * h * k2, T, tau, self.params, inertia)
-            k4 = _deriv(x + h * k3, T, tau, self.params, inertia)
-            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.x = x
-        return T, tau
+        faults = Faults() if fault is None else fault.at(t)
+        w = self._plant.applied_wrench(rotors, faults)
+        self._plant.step(rotors, dt, faults)
+        return float(w[0]), w[1:]
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ def fly(
     cfg = cfg or ControllerConfig.paper()
     reference = reference or PaperSpiral()
     ctrl = DualRateController(cfg, reference)
-    plant = SimplePlant(cfg.params)
+    plant = SimplePlant(cfg.params, cfg.dt)
     plant.x = np.concatenate([p0, v0, np.zeros(6)]).astype(float)
     n = int(round(duration / cfg.dt))
     ts, ps, qs, pds, Ts, taus, steps = [], [], [], [], [], [], []

@@ -1,4 +1,4 @@
-"""Closed loop on the simple numpy plant (tests/control/simple_plant.py): the figures that
+"""Closed loop on the numpy reference model (tests/control/simple_plant.py): the figures that
 docs/paper-notes.md says a correct implementation shows, constraints at every sample, determinism and
 the exact composition of the two loops. The integration tests repeat the figures on the FMU."""
 
@@ -110,7 +110,7 @@ def test_composition_is_exactly_the_two_loops():
     ref = PaperSpiral()
     ctrl = DualRateController(CFG, ref)
     outer, inner = OuterLoop(CFG, ref), InnerLoop(CFG)
-    plant = SimplePlant(CFG.params)
+    plant = SimplePlant(CFG.params, CFG.dt)
     plant.x = np.array([11.0, 0, 20, 0, 2, 0, 0, 0, 0, 0, 0, 0])
     latest = None
     for k in range(60):

@@ -1,9 +1,15 @@
-"""A pure-numpy fixed-step RK4 of the same plant as the FMU: eq. (1a)/(1b), (2), (5).
+"""The one numpy model of the quadrotor: a fixed-step RK4 of eq. (1a)/(1b), (2), (5).
 
-Written separately from fmu/Quadrotor/model.c so the tests can check the FMU against it, and
-used as the in-process baseline of the plant benchmark. Same options as the FMU (motor lag,
-linear drag, full Euler kinematics, mass rate with proportional inertia), same conventions
-(inputs held over a step; lag solved exactly at the RK4 stage times; mass linear and clamped).
+Written separately from fmu/Quadrotor/model.c so the tests can check the FMU against it; the
+test doubles that fly a controller without the FMU use it too, and it is the in-process
+baseline of the plant benchmark. Same options as the FMU (motor lag, linear drag, full Euler
+kinematics, mass rate with proportional inertia), same conventions (inputs held over a step;
+lag solved exactly at the RK4 stage times; mass linear and clamped).
+
+- ReferencePlant: the integrator, x = [p, v, q, omega]; step(cmd, dt, faults).
+- ReferenceQuadrotor: the same behind FmuPlant's stepping surface (k, state(), step(rotor_cmd),
+  set_faults, reset), so anything that flies an FmuPlant (the bus's plant side, a test loop)
+  can fly the numpy model instead.
 """
 
 from __future__ import annotations
@@ -12,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadftc.params import QuadrotorParams
-from quadftc.plant.allocation import sigma0_vector, sigma_vector
-from quadftc.plant.interface import Faults, InitialState
+from quadftc.params import INNER_PERIOD_S, QuadrotorParams
+from quadftc.plant.allocation import equivalent_faults, sigma0_vector, sigma_vector
+from quadftc.plant.interface import Faults, InitialState, PlantState
 
 
 @dataclass(frozen=True)
@@ -108,6 +114,10 @@ class ReferencePlant:
         self.motor = self._motor_at(cmd, h)
         self.mass = self._mass_at(faults.mass_rate, h)
 
+    def applied_wrench(self, cmd: np.ndarray, faults: Faults) -> np.ndarray:
+        """[T, tau] [N, N m] applied now for the held command cmd: the lagged motors, after faults."""
+        return self.wrench(self._motor_at(np.asarray(cmd, float), 0.0), faults)
+
     def step(self, cmd: np.ndarray, dt: float, faults: Faults | None = None) -> np.ndarray:
         """Hold cmd over dt (a multiple of h) and return x at the end."""
         faults = Faults() if faults is None else faults
@@ -117,3 +127,84 @@ class ReferencePlant:
         for _ in range(n):
             self.substep(cmd, faults, self.options.h)
         return self.x
+
+
+class ReferenceQuadrotor:
+    """ReferencePlant stepped at a fixed dt [s] like FmuPlant: k steps done, t = k dt.
+
+    step() holds the rotor commands T_1..T_4 [N] over dt and returns the PlantState at k + 1,
+    with the wrench applied after faults and the equivalent fault parameters of eq. (5), as the
+    built-in FMU reports them. options.h must divide dt (use ReferenceOptions(h=dt) for one RK4
+    step per sample).
+    """
+
+    def __init__(
+        self,
+        dt: float = INNER_PERIOD_S,
+        *,
+        params: QuadrotorParams | None = None,
+        initial: InitialState | None = None,
+        options: ReferenceOptions | None = None,
+    ):
+        self.dt = float(dt)
+        self.params = params if params is not None else QuadrotorParams()
+        self.options = options if options is not None else ReferenceOptions()
+        self._M = self.params.allocation
+        self._initial = initial if initial is not None else InitialState()
+        self.reset()
+
+    @property
+    def k(self) -> int:
+        return self._k
+
+    @property
+    def t(self) -> float:
+        return self._k * self.dt
+
+    @property
+    def faults(self) -> Faults:
+        return self._faults
+
+    def set_faults(self, faults: Faults) -> None:
+        """Faults acting from the next step on (held over it, as the FMU's inputs are)."""
+        self._faults = faults
+
+    def reset(self, initial: InitialState | None = None) -> None:
+        """Back to k = 0 with healthy faults and `initial` (default: the last initial state).
+
+        Like FmuPlant, it starts with the commands at hover, so a motor lag starts settled."""
+        self._initial = self._initial if initial is None else initial
+        self._cmd = np.full(4, self.params.hover_thrust / 4)
+        self._plant = ReferencePlant(self.params, self.options, self._initial, motor0=self._cmd)
+        self._faults = Faults()
+        self._k = 0
+
+    def step(self, rotor_cmd: np.ndarray) -> PlantState:
+        cmd = np.asarray(rotor_cmd, dtype=float)
+        if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
+            raise ValueError(f"rotor_cmd must be 4 finite thrusts [N], got {rotor_cmd!r}")
+        self._plant.step(cmd, self.dt, self._faults)
+        self._cmd = cmd
+        self._k += 1
+        return self.state()
+
+    def state(self) -> PlantState:
+        """The sample at k: the state, and the wrench of the held command at the lagged motors."""
+        x, f = self._plant.x, self._faults
+        w = self._plant.applied_wrench(self._cmd, f)
+        eq = equivalent_faults(f, self._M)
+        return PlantState(
+            k=self._k,
+            t=self.t,
+            p=x[0:3].copy(),
+            v=x[3:6].copy(),
+            q=x[6:9].copy(),
+            omega=x[9:12].copy(),
+            thrust=float(w[0]),
+            torque=w[1:4].copy(),
+            sigma_T=float(eq.sigma[0]),
+            sigma_tau=eq.sigma[1:4].copy(),
+            sigma_T0=float(eq.sigma0[0]),
+            sigma_tau0=eq.sigma0[1:4].copy(),
+            mass=float(self._plant.mass),
+        )
