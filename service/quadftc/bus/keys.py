@@ -1,21 +1,6 @@
-"""Zenoh key expressions of quadftc, written in one place.
-
-Every run has its own namespace under a versioned prefix, so two runs (or two schema versions)
-never see each other's samples:
-
-    quadftc/@v1/<run_id>/plant/state   plant -> all        binary, every step          (codec.STATE)
-    quadftc/@v1/<run_id>/ctrl/outer    outer -> inner      binary, every N-th step     (codec.OUTER)
-    quadftc/@v1/<run_id>/ctrl/cmd      inner -> plant      binary, every step          (codec.COMMAND)
-    quadftc/@v1/<run_id>/est           controller -> all   binary, when estimates move (codec.ESTIMATES)
-    quadftc/@v1/<run_id>/fault         anyone -> plant     JSON fault command
-    quadftc/@v1/<run_id>/events        anyone -> all       JSON events (watchdog, fault applied, ...)
-    quadftc/@v1/<run_id>/status        plant -> all        JSON status with timing statistics
-
-    quadftc/@v1/plants/<name>          liveliness token of an available plant node
-    quadftc/@v1/plants/<name>/start    queryable: a JSON run request starts a run on that plant
-
-`@v1` is a verbatim chunk (it starts with `@`), so no wildcard such as `quadftc/*/...` can match
-it by accident; a later incompatible layout moves to `@v2`.
+"""Zenoh key expressions of quadftc, written in one place: every run has its own namespace under
+the versioned prefix quadftc/@v1/<run_id>/..., plant nodes live under quadftc/@v1/plants/<name>.
+The table of keys, who publishes on each and when: docs/wire.md.
 """
 
 from __future__ import annotations

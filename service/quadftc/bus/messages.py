@@ -1,8 +1,8 @@
 """The messages quadftc's participants exchange over Zenoh, as frozen dataclasses.
 
 These are the bus's own types: they do not import quadftc.control, so a plant node needs no
-controller code. The plant state is `service.plant.interface.PlantState` itself. The wire layouts
-are in `service.bus.codec`.
+controller code. The plant state is `quadftc.plant.interface.PlantState` itself. The wire
+layouts: docs/wire.md.
 """
 
 from __future__ import annotations
