@@ -14,7 +14,7 @@ import numpy as np
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import ControlStep, DualRateController
 from quadftc.control.reference import PaperSpiral, Reference
-from quadftc.params import INNER_PERIOD_S, QuadrotorParams
+from quadftc.params import FLIGHT_S, INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant.interface import Faults
 from quadftc.plant.reference import ReferenceOptions, ReferencePlant
 
@@ -95,7 +95,7 @@ class Flight:
 def fly(
     cfg: ControllerConfig | None = None,
     reference: Reference | None = None,
-    duration: float = 30.0,
+    duration: float = FLIGHT_S,
     fault: Fault | None = None,
     p0=(11.0, 0.0, 20.0),
     v0=(0.0, 2.0, 0.0),

@@ -26,7 +26,7 @@ BLOCK = zenoh.CongestionControl.BLOCK  # lock-step samples must never be dropped
 
 @runtime_checkable
 class SteppablePlant(Protocol):
-    """What the plant side needs of a plant (service.plant.runner.FmuPlant has it)."""
+    """What the plant side needs of a plant (plant.runner.FmuPlant and plant.reference.ReferenceQuadrotor have it)."""
 
     @property
     def k(self) -> int: ...

@@ -1,7 +1,7 @@
 """Build FMI 2.0 Co-Simulation FMUs from C sources with the system C compiler.
 
 `quadftc fmu build [--out PATH]` calls build_fmu(); the runner calls default_fmu() on first use.
-Builds land in the user cache (service.resources.cache_dir()), keyed by a hash of everything
+Builds land in the user cache (quadftc.resources.cache_dir()), keyed by a hash of everything
 that goes into them (sources, generated XML/header, compiler and flags), never in the source tree.
 Each build happens in a private temporary directory and the finished .fmu is moved into place
 with os.replace, which is atomic: several processes may build at once and readers only ever see
