@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc.params import INNER_PERIOD_S, QuadrotorParams
-from quadftc.plant.allocation import equivalent_faults, sigma0_vector, sigma_vector
+from quadftc.plant.allocation import equivalent_faults, faulty_wrench
 from quadftc.plant.interface import Faults, InitialState, PlantState
 
 
@@ -82,12 +82,8 @@ class ReferencePlant:
         return max(self.options.m_min, self.mass + rate * s)
 
     def wrench(self, motor: np.ndarray, faults: Faults) -> np.ndarray:
-        M = self._M
-        return (
-            sigma_vector(faults) * (M @ (np.asarray(faults.effectiveness) * motor))
-            + M @ np.asarray(faults.bias)
-            + sigma0_vector(faults)
-        )
+        """[T, tau] [N, N m] applied for healthy rotor thrusts `motor` [N] (eq. (2), (5))."""
+        return faulty_wrench(motor, faults, self._M)
 
     def _f(self, x: np.ndarray, w: np.ndarray, mass: float, faults: Faults) -> np.ndarray:
         P = self.params
