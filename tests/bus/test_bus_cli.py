@@ -12,23 +12,24 @@ from pathlib import Path
 
 import numpy as np
 from bus_helpers import assert_same_flight
-
-from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
-from quadftc.bus.messages import Phase, RunRequest
-from quadftc.bus.plant_node import FmuFactory, PlantNode
-from quadftc.bus.session import (
-    BusConfig,
-    loopback_endpoint,
-    loopback_peer,
-    open_session,
-)
-from quadftc.bus.toy import (
+from toy import (
     N_DEFAULT,
     ToyController,
     ToyQuadrotor,
     fly_inprocess,
     toy_factory,
 )
+
+from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
+from quadftc.bus.messages import Phase, RunRequest
+from quadftc.bus.plant_node import PlantNode
+from quadftc.bus.session import (
+    BusConfig,
+    loopback_endpoint,
+    loopback_peer,
+    open_session,
+)
+from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import InitialState
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,6 +10,14 @@ import time
 import numpy as np
 import pytest
 from bus_helpers import assert_same_flight
+from toy import (
+    N_DEFAULT,
+    ToyController,
+    ToyQuadrotor,
+    fly_inprocess,
+    paper_like_faults,
+    toy_factory,
+)
 
 from quadftc.bus import codec, keys
 from quadftc.bus.codec import Reject
@@ -24,14 +32,6 @@ from quadftc.bus.messages import (
 )
 from quadftc.bus.plant_node import PlantNode
 from quadftc.bus.session import BusConfig, loopback_endpoint, open_session, wait_matching
-from quadftc.bus.toy import (
-    N_DEFAULT,
-    ToyController,
-    ToyQuadrotor,
-    fly_inprocess,
-    paper_like_faults,
-    toy_factory,
-)
 from quadftc.plant.interface import Faults, InitialState
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))

@@ -12,14 +12,7 @@ import time
 import numpy as np
 import pytest
 from bus_helpers import assert_same_flight
-
-from quadftc.bus import codec, keys
-from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
-from quadftc.bus.embedded import fly_embedded
-from quadftc.bus.messages import Phase, RunRequest, SafetyPolicy
-from quadftc.bus.plant_node import PlantNode
-from quadftc.bus.session import BusConfig, loopback_peer, open_session
-from quadftc.bus.toy import (
+from toy import (
     N_DEFAULT,
     ToyController,
     ToyQuadrotor,
@@ -29,6 +22,13 @@ from quadftc.bus.toy import (
     serve_toy_plant,
     toy_factory,
 )
+
+from quadftc.bus import codec, keys
+from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
+from quadftc.bus.embedded import fly_embedded
+from quadftc.bus.messages import Phase, RunRequest, SafetyPolicy
+from quadftc.bus.plant_node import PlantNode
+from quadftc.bus.session import BusConfig, loopback_peer, open_session
 from quadftc.params import QuadrotorParams
 from quadftc.plant.interface import InitialState
 

@@ -9,12 +9,13 @@ import sys
 
 import numpy as np
 import pytest
+from tests.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
 from tests.service.helpers import REPO
 
+from quadftc.bus.chaos import ChaosConfig
 from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
 from quadftc.bus.messages import Phase, RunRequest, SafetyPolicy
-from quadftc.bus.plant_node import ChaosConfig, PlantNode
-from quadftc.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
+from quadftc.bus.plant_node import PlantNode
 from quadftc.plant.interface import InitialState
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))

@@ -1,4 +1,5 @@
-"""The Zenoh transport of quadftc (issue 4): the plant and the controller as separate participants.
+"""The Zenoh transport of quadftc: the plant and the controller as separate participants. Transport
+only: the plant and the controller loops are given to it (a PlantFactory, outer/inner callables).
 
 keys        key expressions, one place (PREFIX = "quadftc/@v1")
 messages    the bus's message types (frozen dataclasses)
@@ -6,10 +7,11 @@ codec       wire formats: the schema document, encode/decode, CodecError, Reject
 session     BusConfig -> zenoh.Config, open_session, free ports, RTT measurement
 inbox       FIFO receive with deadlines (low latency, no polling)
 lockstep    the protocol (run request, lock-step, real-time, watchdog) and shared pieces
-plant_node  PlantRun / PlantNode, FmuFactory, `quadftc plant`
+plant_node  PlantRun / PlantNode: a plant on the bus
+chaos       deliberate drops and delays of the commands into a plant node
 ctrl_node   ControllerRun / OuterNode, request_run, wait_for_plant
-router      `quadftc router`
+directory   the plant nodes currently on the bus
+router      the router session's configuration
 embedded    fly_embedded: plant node + controller on loopback, the embedded default
-toy         a toy plant and controller, the in-process reference loop, process entry points
-bench       the two-process lock-step benchmark
+affinity    CPU pinning for batch lock-step runs
 """

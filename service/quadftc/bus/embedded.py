@@ -5,8 +5,8 @@ loopback (explicit tcp endpoint on a free port, multicast scouting off, no route
 
 The plant node runs in a thread of this process, or with separate_process=True in a fresh
 interpreter (multiprocessing spawn; `factory` must then be picklable: a module-level function or
-an FmuFactory). This is what `quadftc run --transport zenoh` can call; with remote endpoints, use
-ControllerRun on a session of your own BusConfig instead.
+quadftc.plant.fmu_factory.FmuFactory). The Zenoh engine (quadftc.engine.zenoh) flies its runs
+through here; with remote endpoints, use ControllerRun on a session of your own BusConfig instead.
 """
 
 from __future__ import annotations

@@ -8,17 +8,15 @@ from __future__ import annotations
 
 import logging
 import math
-import random
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import zenoh
 
 from quadftc.bus import codec, keys
+from quadftc.bus.chaos import ChaosConfig, ChaosInbox
 from quadftc.bus.codec import CodecError, Reject, RejectCounter
 from quadftc.bus.inbox import Inbox, Waker
 from quadftc.bus.lockstep import (
@@ -44,74 +42,6 @@ from quadftc.params import QuadrotorParams
 from quadftc.plant.interface import PlantError, PlantState
 
 _log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class ChaosConfig:
-    """Deliberate faults of the link into the plant, to test that the rest tolerates them: each
-    rotor command received is dropped with probability `drop`, and the others are delivered
-    `delay_ms` late, from a seeded RNG (the same seed drops the same commands). What follows is the
-    protocol's own behaviour: in real time a command missing at its deadline is replaced by the
-    last one (sample-and-hold, counted in held_steps); in lock-step a delay only slows the flight
-    (the samples stay bit for bit the same), and a dropped command stalls it until the watchdog."""
-
-    drop: float = 0.0
-    delay_ms: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self):
-        if not (0.0 <= self.drop <= 1.0):
-            raise ValueError(f"chaos drop must be a probability in [0, 1], got {self.drop!r}")
-        if not (math.isfinite(self.delay_ms) and self.delay_ms >= 0.0):
-            raise ValueError(f"chaos delay_ms must be >= 0, got {self.delay_ms!r}")
-
-    @property
-    def active(self) -> bool:
-        return self.drop > 0.0 or self.delay_ms > 0.0
-
-
-class _ChaosInbox:
-    """The command inbox as seen through a ChaosConfig: recv(deadline) and poll() like Inbox."""
-
-    def __init__(self, inbox: Inbox, chaos: ChaosConfig, stats: PlantRunStats):
-        self.inbox, self.chaos, self.stats = inbox, chaos, stats
-        self._rng = random.Random(chaos.seed)
-        self._delayed: deque = deque()  # (release time, sample), in arrival order
-
-    def _admit(self, sample) -> None:
-        if self._rng.random() < self.chaos.drop:
-            self.stats.chaos_dropped += 1
-            return
-        self.stats.chaos_delayed += self.chaos.delay_ms > 0.0
-        self._delayed.append((time.monotonic() + self.chaos.delay_ms / 1e3, sample))
-
-    def _ready(self):
-        if self._delayed and self._delayed[0][0] <= time.monotonic():
-            return self._delayed.popleft()[1]
-        return None
-
-    def poll(self):
-        while (sample := self.inbox.poll()) is not None:
-            self._admit(sample)
-        return self._ready()
-
-    def recv(self, deadline: float):
-        while True:
-            ready = self.poll()
-            if ready is not None:
-                return ready
-            wake = deadline if not self._delayed else min(deadline, self._delayed[0][0])
-            sample = self.inbox.recv(wake)
-            if sample is not None:
-                self._admit(sample)
-            elif self.inbox.interrupted or time.monotonic() >= deadline:
-                return self._ready()
-
-    def interrupt(self) -> None:
-        self.inbox.interrupt()
-
-    def close(self) -> None:
-        self.inbox.close()
 
 
 @dataclass
@@ -177,7 +107,7 @@ class PlantRun:
         rid = request.run_id
         self._cmd_in = Inbox(session, keys.cmd(rid), waker)
         if chaos is not None and chaos.active:
-            self._cmd_in = _ChaosInbox(self._cmd_in, chaos, self.stats)
+            self._cmd_in = ChaosInbox(self._cmd_in, chaos, self.stats)
         self._fault_in = Inbox(session, keys.fault(rid), waker)
         self._state_pub = session.declare_publisher(
             keys.state(rid), encoding=enc(codec.Schema.STATE), congestion_control=BLOCK, express=True
@@ -424,7 +354,8 @@ class PlantNode:
     `factory(request)` gives the plant for each accepted run, at k = 0 with healthy faults; it is
     called on the node's thread, which also steps the plant (one thread touches the FMU). With
     close_after_run the plant's close() (if any) is called after each run; a factory that reuses
-    its plant (FmuFactory) passes False. serve() blocks (start() runs it in a thread); stop() ends it.
+    its plant (quadftc.plant.fmu_factory.FmuFactory) passes False. serve() blocks (start() runs it
+    in a thread); stop() ends it.
     """
 
     def __init__(
@@ -557,7 +488,7 @@ def serve_plant(
 ) -> int:
     """Host `factory`'s plant as `name` on a session of `cfg` until `runs` runs have finished (or
     timeout); returns the number finished. A process entry point (multiprocessing spawn): the
-    factory must be picklable, e.g. a module-level function or an FmuFactory."""
+    factory must be picklable, e.g. a module-level function or quadftc.plant.fmu_factory.FmuFactory."""
     with open_session(cfg) as session:
         node = PlantNode(session, name, factory, close_after_run=close_after_run, chaos=chaos).start()
         try:
@@ -568,28 +499,3 @@ def serve_plant(
             close = getattr(factory, "close", None)
             if close is not None:
                 close()
-
-
-class FmuFactory:
-    """PlantFactory over service.plant.runner.FmuPlant that keeps one FMU instance and resets it
-    for each run (a new instance only when dt changes)."""
-
-    def __init__(self, fmu_path: str | Path | None = None, mapping: str | Path | None = None):
-        self.fmu_path, self.mapping = fmu_path, mapping
-        self._plant = None
-
-    def __call__(self, request: RunRequest):
-        from quadftc.plant.runner import FmuPlant  # lazy: fmpy only where an FMU is flown
-
-        plant = self._plant
-        if plant is not None and not plant.closed and plant.dt == request.dt:
-            plant.reset(request.initial)
-            return plant
-        self.close()
-        self._plant = FmuPlant(self.fmu_path, mapping=self.mapping, dt=request.dt, initial=request.initial)
-        return self._plant
-
-    def close(self) -> None:
-        if self._plant is not None:
-            self._plant.close()
-            self._plant = None

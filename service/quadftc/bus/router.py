@@ -6,19 +6,8 @@ zenohd on the same endpoint does the same job. Participants connect to it in cli
 
 from __future__ import annotations
 
-import zenoh
-
-from quadftc.bus.session import (
-    DEFAULT_ROUTER_ENDPOINT,
-    BusConfig,
-    open_session,
-)
+from quadftc.bus.session import DEFAULT_ROUTER_ENDPOINT, BusConfig
 
 
 def router_config(listen: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,), low_latency: bool = True) -> BusConfig:
     return BusConfig(mode="router", listen=tuple(listen) or (DEFAULT_ROUTER_ENDPOINT,), low_latency=low_latency)
-
-
-def open_router(listen: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,)) -> zenoh.Session:
-    """A router session (for tests and embedding); close it to stop routing."""
-    return open_session(router_config(listen))

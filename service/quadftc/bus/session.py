@@ -98,12 +98,6 @@ def loopback_peer(connect: str) -> BusConfig:
     return BusConfig(listen=(LOOPBACK_ANY_PORT,), connect=(connect,))
 
 
-def loopback_pair(endpoint: str | None = None) -> tuple[BusConfig, BusConfig]:
-    """Configs of two peers on loopback: the first listens on `endpoint`, the second connects to it."""
-    ep = endpoint or loopback_endpoint()
-    return BusConfig(listen=(ep,)), loopback_peer(ep)
-
-
 def wait_matching(publisher: zenoh.Publisher, timeout: float) -> bool:
     """Block until `publisher` has a matching subscriber (event-driven, no polling); False on timeout."""
     event = threading.Event()

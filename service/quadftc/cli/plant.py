@@ -5,10 +5,11 @@ from __future__ import annotations
 import sys
 
 from quadftc.bus import keys
-from quadftc.bus.messages import RunRequest
-from quadftc.bus.plant_node import ChaosConfig, FmuFactory, PlantNode
+from quadftc.bus.chaos import ChaosConfig
+from quadftc.bus.plant_node import PlantNode
 from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, BusConfig, block_termination_signals, open_session
 from quadftc.params import INNER_PERIOD_S
+from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import InitialState
 
 
@@ -32,7 +33,7 @@ def main(args) -> int:
         print(f"quadftc plant: {exc}", file=sys.stderr)
         return 2
     try:  # fail now, with the FMU's own message, rather than at the first run request
-        factory(RunRequest(run_id="probe", dt=INNER_PERIOD_S, n_steps=1, initial=InitialState()))
+        factory.open(dt=INNER_PERIOD_S, initial=InitialState())
     except Exception as exc:  # report any load failure and exit non-zero
         print(f"quadftc plant: cannot load the FMU: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2

@@ -5,11 +5,9 @@ The run manager drives a `RunEngine` from one worker thread per run: `step()` un
 serialises it with `step()` under the run's lock, so an engine needs no locking of its own.
 
 An `EngineFactory` builds one engine for a scenario and a plant; it is called in the run's worker
-thread (building a controller or loading an FMU may take seconds). Today's factory flies the
-in-process driver in that thread. The process-per-run engine of the Zenoh transport (the plant in
-its own process, so a crashing FMU cannot take the service down) plugs in as another factory:
-
-    create_app(settings, engine_factory=zenoh_engine)   # zenoh_engine(spec, plant) -> RunEngine
+thread (building a controller or loading an FMU may take seconds). `ENGINES` names the two the
+service offers: the process engine (the plant node in a process of its own, over Zenoh) and the
+in-process engine (controller and FMU in that thread). Both fly over quadftc.sim.core.RunCore.
 """
 
 from __future__ import annotations
@@ -21,6 +19,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from quadftc.engine.inprocess import InProcessRun
+from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 
 
@@ -47,7 +47,7 @@ class RunEngine(Protocol):
         """Schedule a fault (at its at_s, or now); its event. ValueError for a fault in the past."""
 
     def metrics(self) -> dict:
-        """Metrics over the steps flown so far (the keys of service.sim.metrics)."""
+        """Metrics over the steps flown so far (the keys of quadftc.sim.metrics)."""
 
     def stop(self) -> None: ...
 
@@ -57,7 +57,7 @@ class RunEngine(Protocol):
 @dataclass(frozen=True)
 class PlantRef:
     """The plant a run flies: the built-in FMU (fmu_path None) or an uploaded one with its mapping
-    file (service.plant.mapping format; None: the FMU uses the standard signal names)."""
+    file (quadftc.plant.mapping format; None: the FMU uses the standard signal names)."""
 
     id: str
     fmu_path: Path | None = None
@@ -71,8 +71,6 @@ EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]
 
 def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     """The in-process driver (controller and FMU in the calling thread)."""
-    from quadftc.engine.inprocess import InProcessRun
-
     if plant.remote is not None:
         raise ValueError("a remote plant node flies only with the process engine (QUADFTC_ENGINE=process)")
     return InProcessRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping)
@@ -81,8 +79,6 @@ def in_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
 def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     """The default: the plant node in a process of its own, the loops in this one, over Zenoh on
     loopback (an FMU is native code: its crash fails the run, not the service)."""
-    from quadftc.engine.zenoh import ZenohOptions, ZenohRun
-
     if plant.remote is not None:
         options = ZenohOptions(plant=plant.remote, session=plant.session)
     else:

@@ -21,8 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadftc.bus.affinity import pinned
+from quadftc.bus.ctrl_node import wait_for_plant
+from quadftc.bus.embedded import fly_embedded, fly_on_session
+from quadftc.bus.lockstep import PlantUnavailable
+from quadftc.bus.messages import RunRequest
+from quadftc.bus.session import BusConfig, open_session
 from quadftc.control.controller import compose
 from quadftc.control.mpc import MPCStats
+from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults, PlantState
 from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
 from quadftc.sim.rows import telemetry_row
@@ -180,8 +186,6 @@ class ZenohRun(RunCore):
         self._thread.start()
 
     def _fly(self) -> None:
-        from quadftc.bus.messages import RunRequest
-
         opt = self.options
         try:  # a request that fails its own checks must end the run, not the thread
             request = RunRequest(
@@ -203,9 +207,6 @@ class ZenohRun(RunCore):
                 self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
 
     def _launch(self, request):
-        from quadftc.bus.embedded import fly_embedded
-        from quadftc.bus.plant_node import FmuFactory
-
         split = self.options.outer_participant
         loops = dict(
             inner=self._inner,
@@ -228,17 +229,11 @@ class ZenohRun(RunCore):
         return self._fly_remote(request, loops)
 
     def _fly_remote(self, request, loops):
-        from quadftc.bus.session import BusConfig, open_session
-
         cfg = BusConfig(connect=tuple(self.options.connect), listen=tuple(self.options.listen))
         with open_session(cfg) as session:
             return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
 
     def _fly_on(self, session, request, loops, where: str = "the service's Zenoh session"):
-        from quadftc.bus.ctrl_node import wait_for_plant
-        from quadftc.bus.embedded import fly_on_session
-        from quadftc.bus.lockstep import PlantUnavailable
-
         name = self.options.plant
         if not wait_for_plant(session, name, self.options.start_timeout_s):
             raise PlantUnavailable(

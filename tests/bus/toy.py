@@ -1,7 +1,7 @@
-"""A toy plant and a toy dual-rate controller for exercising the bus without the FMU or the MPC.
+"""A toy plant and a toy dual-rate controller, for testing the bus without the FMU or the MPC.
 
 ToyQuadrotor: the quadrotor linearised about hover (small angles), semi-implicit Euler with the
-inner step dt, with the fault inputs of service.plant.interface.Faults:
+inner step dt, with the fault inputs of quadftc.plant.interface.Faults:
 
     rotors  = effectiveness * T_cmd
     [T,tau] = diag(sigma_T, sigma_tau) M rotors + M bias + (sigma_T0, sigma_tau0)
@@ -15,8 +15,8 @@ flight; the numbers mean nothing beyond that.
 fly_inprocess() is the reference: the same plant and controller in one loop, in the order the
 lock-step protocol uses (faults due at k, outer if k % N == 0, inner, step).
 
-serve_toy_plant / fly_toy_controller are process entry points (multiprocessing spawn) for the
-tests and the bench.
+serve_toy_plant / fly_toy_controller are process entry points (multiprocessing spawn): a spawned
+child imports this module by name, through the sys.path the test process hands it.
 """
 
 from __future__ import annotations
