@@ -18,9 +18,6 @@ def test_bench_mpc_quick_writes_the_promised_keys(tmp_path, capsys):
     assert "fast SQP" in capsys.readouterr().out
 
 
-def test_bench_reports_unavailable_benchmarks(capsys, monkeypatch):
-    import quadftc.cli.bench as cb
-
-    monkeypatch.setattr(cb, "_available", lambda name: False)
-    assert main(argparse.Namespace(what="cosim", json=None, quick=True)) == 2
-    assert "not available" in capsys.readouterr().err
+def test_bench_refuses_an_unknown_benchmark(capsys):
+    assert main(argparse.Namespace(what="nope", json=None, quick=True)) == 2
+    assert "unknown benchmark 'nope'" in capsys.readouterr().err

@@ -3,12 +3,12 @@ job; here: they exist, are consistent, and nothing failed)."""
 
 from __future__ import annotations
 
-from quadftc.cli import bench as cli_bench
 from quadftc.bench import http as bench
+from quadftc.cli import bench as cli_bench
 
 
 def test_http_bench_parts_measure_a_real_service():
-    assert "http" in cli_bench.BENCHES and cli_bench._available("http")
+    assert cli_bench.BENCHES["http"] == bench.__name__
     with bench.serving() as url:
         lat = bench.latency(url, n=30, lockstep=1, realtime=1)
         cap = bench.capacity(url, seconds=1.0, largest=2)

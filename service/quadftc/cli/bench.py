@@ -1,21 +1,31 @@
-"""`quadftc bench [all|mpc|plant|cosim|http] [--json FILE] [--quick]`: run the benchmarks that exist,
-print a readable summary and write all results as one JSON document."""
+"""`quadftc bench [all|mpc|plant|cosim|http|bus] [--json FILE] [--quick]`: run the benchmarks,
+print a readable summary and write all results as one JSON document.
+
+Each benchmark is a module with `run(quick) -> dict`, and optionally `summary_lines(result)` for
+the printed summary (otherwise every number of the result is printed)."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import json
 import math
 import sys
 import traceback
 
-BENCHES = ("mpc", "plant", "cosim", "http")
+BENCHES = {  # name: module, in the order `quadftc bench all` runs them
+    "mpc": "quadftc.bench.mpc",
+    "plant": "quadftc.bench.plant",
+    "cosim": "quadftc.bench.cosim",
+    "http": "quadftc.bench.http",
+    "bus": "quadftc.bench.bus",
+}
 
 
-def _available(name: str) -> bool:
-    return importlib.util.find_spec(f"quadftc.bench.{name}") is not None
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("what", nargs="?", default="all", choices=["all", *BENCHES])
+    parser.add_argument("--json", default=None, help="write the results JSON to this file")
+    parser.add_argument("--quick", action="store_true", help="fewer samples (smoke test)")
 
 
 def _generic_lines(name: str, res: dict) -> list[str]:
@@ -34,14 +44,11 @@ def _generic_lines(name: str, res: dict) -> list[str]:
     return lines
 
 
-def _summary(name: str, res: dict) -> list[str]:
+def _summary(name: str, module, res: dict) -> list[str]:
     if "error" in res:
         return [f"{name}: FAILED: {res['error']}"]
-    if name == "mpc":
-        from quadftc.bench.mpc import summary_lines
-
-        return summary_lines(res)
-    return _generic_lines(name, res)
+    summary_lines = getattr(module, "summary_lines", None)
+    return summary_lines(res) if summary_lines is not None else _generic_lines(name, res)
 
 
 def _clean(obj):
@@ -56,35 +63,27 @@ def _clean(obj):
 
 
 def main(args: argparse.Namespace) -> int:
-    what = getattr(args, "what", "all") or "all"
-    quick = bool(getattr(args, "quick", False))
-    if what == "all":
-        names = [n for n in BENCHES if _available(n)]
-    elif what in BENCHES:
-        if not _available(what):
-            print(f"quadftc bench: the {what!r} benchmark is not available (no service.bench.{what})", file=sys.stderr)
-            return 2
-        names = [what]
-    else:
+    what = args.what or "all"
+    if what != "all" and what not in BENCHES:
         print(f"quadftc bench: unknown benchmark {what!r} (choose from all, {', '.join(BENCHES)})", file=sys.stderr)
         return 2
+    names = list(BENCHES) if what == "all" else [what]
 
     results: dict[str, dict] = {}
     status = 0
     for name in names:
+        module = None
         try:
-            results[name] = importlib.import_module(f"quadftc.bench.{name}").run(quick)
+            module = importlib.import_module(BENCHES[name])
+            results[name] = module.run(bool(args.quick))
         except Exception as exc:  # one broken benchmark must not hide the others' results: reported, exit 1
             results[name] = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
             status = 1
-        for line in _summary(name, results[name]):
+        for line in _summary(name, module, results[name]):
             print(line)
-    skipped = [n for n in BENCHES if n not in names] if what == "all" else []
-    if skipped:
-        print(f"(not available: {', '.join(skipped)})")
 
-    doc = results[names[0]] if len(names) == 1 and what != "all" else results
-    if getattr(args, "json", None):
+    doc = results[names[0]] if what != "all" else results
+    if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(_clean(doc), fh, indent=2)
             fh.write("\n")

@@ -2,33 +2,41 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
-from quadftc.bus import keys
-from quadftc.bus.chaos import ChaosConfig
-from quadftc.bus.plant_node import PlantNode
-from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, BusConfig, block_termination_signals, open_session
-from quadftc.params import INNER_PERIOD_S
-from quadftc.plant.fmu_factory import FmuFactory
-from quadftc.plant.interface import InitialState
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fmu", default=None, help="FMU path (default: the built-in quadrotor)")
+    parser.add_argument("--mapping", default=None)
+    parser.add_argument("--name", default="quadrotor")
+    parser.add_argument("--connect", action="append", default=[])
+    parser.add_argument("--listen", action="append", default=[])
+    parser.add_argument("--chaos-drop", type=float, default=0.0, help="drop each command with this probability")
+    parser.add_argument("--chaos-delay-ms", type=float, default=0.0, help="deliver the other commands this late")
+    parser.add_argument("--chaos-seed", type=int, default=0, help="seed of the chaos RNG")
 
 
-def main(args) -> int:
+def main(args: argparse.Namespace) -> int:
     """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
     [--chaos-drop P --chaos-delay-ms D --chaos-seed S]`.
 
     Without endpoints it listens on DEFAULT_PLANT_ENDPOINT (loopback). Runs until SIGINT/SIGTERM.
     The chaos options drop and delay the commands it receives (ChaosConfig).
     """
+    from quadftc.bus import keys
+    from quadftc.bus.chaos import ChaosConfig
+    from quadftc.bus.plant_node import PlantNode
+    from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, BusConfig, block_termination_signals, open_session
+    from quadftc.params import INNER_PERIOD_S
+    from quadftc.plant.fmu_factory import FmuFactory
+    from quadftc.plant.interface import InitialState
+
     listen = tuple(args.listen) or (() if args.connect else (DEFAULT_PLANT_ENDPOINT,))
     cfg = BusConfig(listen=listen, connect=tuple(args.connect))
     factory = FmuFactory(args.fmu, args.mapping)
     try:
-        chaos = ChaosConfig(
-            drop=getattr(args, "chaos_drop", 0.0),
-            delay_ms=getattr(args, "chaos_delay_ms", 0.0),
-            seed=getattr(args, "chaos_seed", 0),
-        )
+        chaos = ChaosConfig(drop=args.chaos_drop, delay_ms=args.chaos_delay_ms, seed=args.chaos_seed)
     except ValueError as exc:
         print(f"quadftc plant: {exc}", file=sys.stderr)
         return 2

@@ -8,6 +8,26 @@ import sys
 import time
 
 
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
+    parser.add_argument("--quick", action="store_true", help="a small version: coarse sweep, fewer initial positions")
+    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: the usable cores)")
+    parser.add_argument(
+        "--transport",
+        choices=["inproc", "zenoh"],
+        default="zenoh",
+        help="zenoh lock-step (default; falls back to inproc, with a note, when unavailable)",
+    )
+    parser.add_argument("--fmu", default=None, help="the quadrotor FMU to fly (default: the built-in one)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument(
+        "--publish",
+        default=None,
+        metavar="REPO",
+        help="also write the README figures (REPO/web/figures) and README section",
+    )
+
+
 def main(args: argparse.Namespace) -> int:
     from quadftc.reproduce.pipeline import reproduce
 

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
-from quadftc.bus.router import router_config
-from quadftc.bus.session import block_termination_signals, open_session
+import argparse
 
 
-def main(args) -> int:
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--listen", action="append", default=[])
+
+
+def main(args: argparse.Namespace) -> int:
     """Route until SIGINT or SIGTERM; exit status 0."""
+    from quadftc.bus.router import router_config
+    from quadftc.bus.session import block_termination_signals, open_session
+
     wait_for_signal = block_termination_signals()
     cfg = router_config(tuple(args.listen))
     with open_session(cfg) as session:

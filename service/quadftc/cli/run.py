@@ -6,12 +6,33 @@ import argparse
 import json
 import sys
 
-from quadftc.sim.presets import PRESETS, preset
-from quadftc.sim.scenario import ScenarioSpec
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper-fault", help="preset name (see --list)")
+    parser.add_argument("--list", action="store_true", help="list the scenario presets and exit")
+    parser.add_argument("--no-adapt", action="store_true", help="adaptation off (the paper's comparison)")
+    parser.add_argument("--json", default=None, help="write the metrics JSON to this file")
+    parser.add_argument("--telemetry", default=None, help="write every inner-step sample to this CSV")
+    parser.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    parser.add_argument("--solver", choices=["fast", "ipopt"], default=None, help="MPC solver")
+    parser.add_argument("--duration", type=float, default=None, help="override the scenario's duration [s]")
+    parser.add_argument("--fmu", default=None, help="fly another FMU instead of the built-in one")
+    parser.add_argument("--mapping", default=None, help="variable mapping (TOML/JSON) for --fmu")
+    parser.add_argument("--connect", action="append", default=[], help="zenoh endpoint(s) to connect to")
+    parser.add_argument("--listen", action="append", default=[], help="zenoh endpoint(s) to listen on")
+    parser.add_argument("--plant", default="quadrotor", help="name of the remote plant node (with --connect)")
+    parser.add_argument(
+        "--no-pin",
+        action="store_true",
+        help="zenoh: do not pin the lock-step run to one CPU (pinning saves cross-CPU wake-ups)",
+    )
 
 
-def resolve_spec(args: argparse.Namespace) -> ScenarioSpec:
+def resolve_spec(args: argparse.Namespace):
     """The preset with the command-line overrides, re-validated (a shorter duration may cut a fault)."""
+    from quadftc.sim.presets import preset
+    from quadftc.sim.scenario import ScenarioSpec
+
     data = preset(args.scenario).model_dump()
     if args.no_adapt:
         data["controller"]["adapt"] = False
@@ -23,6 +44,8 @@ def resolve_spec(args: argparse.Namespace) -> ScenarioSpec:
 
 
 def main(args: argparse.Namespace) -> int:
+    from quadftc.sim.presets import PRESETS
+
     if args.list:
         for name, spec in PRESETS.items():
             print(f"{name:22s} {spec.description}")

@@ -1,0 +1,162 @@
+"""Lock-step transport benchmark: the FMU plant node in a child process, the controller's loops in
+this one, over Zenoh on TCP loopback.
+
+    quadftc bench bus [--json FILE] [--quick]
+
+Per step: the plant's "delay" (state out -> command in: the Zenoh round trip plus the controller's
+compute), the controller's "period" (state to state: the whole lock-step cycle), the controller's
+compute times, and the speed factor sim time / wall time. Two controllers: a constant hover
+command, which measures the protocol alone, and the paper's dual-rate controller, which is what a
+run pays. Pinned: both processes on one CPU (quadftc.bus.affinity says why that matters).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import multiprocessing.connection as mp_connection
+import os
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from quadftc.bus.affinity import default_cpu, pinned
+from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
+from quadftc.bus.messages import RunRequest
+from quadftc.bus.plant_node import serve_plant
+from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
+from quadftc.params import QuadrotorParams
+from quadftc.plant.build import default_fmu
+from quadftc.plant.fmu_factory import FmuFactory
+from quadftc.sim.binding import build_controller, controller_config, make_reference
+from quadftc.sim.core import initial_state
+from quadftc.sim.presets import preset
+
+PLANT = "bench"
+SCENARIO = "paper-nominal"
+
+
+class HoverLoops:
+    """Constant hover thrust on every rotor (m g / 4 of QuadrotorParams): the loops cost nothing, so
+    what is measured is the protocol. The outer samples on the wire are the real controller's first
+    one, restamped for each outer step."""
+
+    def __init__(self, outer_sample):
+        self._sample = outer_sample
+        self._rotors = np.full(4, QuadrotorParams().hover_thrust / 4.0)
+
+    def outer(self, k, t, p, v):
+        return replace(self._sample, k=k, t=t)
+
+    def inner(self, k, q, omega, outer):
+        return self._rotors
+
+
+class ControllerLoops:
+    """The paper's dual-rate controller, called as the Zenoh engine calls it."""
+
+    def __init__(self, controller):
+        self._controller = controller
+
+    def outer(self, k, t, p, v):
+        return self._controller.outer.step(k, p, v)
+
+    def inner(self, k, q, omega, outer):
+        return self._controller.inner.step(k, q, omega, outer)
+
+
+def _loops(kind: str, spec):
+    cfg = controller_config(spec)
+    controller = build_controller(cfg, make_reference(spec.reference))
+    if kind == "controller":
+        return ControllerLoops(controller), cfg
+    i = spec.initial
+    sample = controller.outer.step(0, np.array(i.p, float), np.array(i.v, float))
+    return HoverLoops(sample), cfg
+
+
+def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: float = 60.0) -> dict:
+    """One run of `n_steps` steps of the paper scenario's set-up with `loops` ("hover" or
+    "controller") against the built-in FMU served by a plant node in a spawned process."""
+    spec = preset(SCENARIO)
+    ctl, cfg = _loops(loops, spec)
+    fmu = default_fmu()
+    endpoint = loopback_endpoint()
+    request = RunRequest(
+        run_id=f"bench{os.getpid()}", dt=cfg.dt, n_steps=n_steps, initial=initial_state(spec), start_timeout_s=timeout
+    )
+    child = mp.get_context("spawn").Process(
+        target=serve_plant, args=(loopback_peer(endpoint), PLANT, FmuFactory(fmu), 1, timeout), daemon=True
+    )
+    came_up = threading.Event()
+    with pinned(default_cpu() if pin else None):  # the child inherits the affinity it is started with
+        try:
+            with open_session(BusConfig(listen=(endpoint,))) as session:
+                child.start()
+                threading.Thread(
+                    target=lambda: mp_connection.wait([child.sentinel], timeout) and came_up.set(), daemon=True
+                ).start()
+                if not wait_for_plant(session, PLANT, timeout, also=came_up):
+                    raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
+                run = ControllerRun(session, request, ctl.inner, cfg.N, outer=ctl.outer, plant=PLANT)
+                try:
+                    run.start(timeout)
+                    t0 = time.perf_counter()
+                    outcome = run.run()
+                    wall = time.perf_counter() - t0
+                    final = run.wait_plant_final(5.0)
+                finally:
+                    run.close()
+            child.join(timeout)
+        finally:
+            if child.is_alive():
+                child.kill()
+                child.join()
+    if outcome.reason:
+        raise RuntimeError(f"bench run failed: {outcome.reason}")
+    plant = dict(final.stats) if final is not None else {}
+    return {
+        "n_steps": n_steps,
+        "loops": loops,
+        "pinned": pin,
+        "wall_s": wall,
+        "per_step_us": wall / n_steps * 1e6,
+        "speed_factor": n_steps * request.dt / wall,
+        "delay": plant.get("delay"),
+        "plant_step": plant.get("step"),
+        "period": outcome.stats["period"],
+        "inner": outcome.stats["inner"],
+        "outer": outcome.stats["outer"],
+    }
+
+
+VARIANTS = {  # name: (loops, pinned)
+    "hover_pinned": ("hover", True),
+    "hover_unpinned": ("hover", False),
+    "controller_pinned": ("controller", True),
+}
+
+
+def run(quick: bool = False) -> dict:
+    """Every variant; 5 s of flight with --quick, the scenario's 30 s otherwise."""
+    spec = preset(SCENARIO)
+    dt = controller_config(spec).dt
+    seconds = 5.0 if quick else spec.duration_s
+    n_steps = int(round(seconds / dt))
+    out = {"what": "lock-step over Zenoh, FMU plant node in its own process", "scenario": spec.name}
+    for name, (loops, pin) in VARIANTS.items():
+        out[name] = lockstep(n_steps, loops, pin)
+    return out
+
+
+def summary_lines(res: dict) -> list[str]:
+    lines = [f"bus: {res['what']} ({res['scenario']})"]
+    for name in VARIANTS:
+        r = res[name]
+        delay, period = r["delay"] or {}, r["period"]
+        lines.append(
+            f"  {name:18s} {r['speed_factor']:7.1f}x real time, period median {period['median_us']:.0f} us "
+            f"p99 {period['p99_us']:.0f} us, delay median {delay.get('median_us', float('nan')):.0f} us"
+        )
+    return lines
