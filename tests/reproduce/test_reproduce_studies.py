@@ -132,12 +132,8 @@ def test_axes_claims_are_the_papers():
     assert {a.key: a.claim for a in AXES} == {"loe": 0.17, "thrust": 3.2, "torque": 1.6}
 
 
-def test_transport_falls_back_to_inproc_with_a_note(monkeypatch):
-    monkeypatch.setattr(runner, "ZENOH_MODULE", "quadftc.bus.no_such_module_for_this_test")
-    t = runner.resolve_transport("zenoh")
-    assert (t.name, t.requested) == ("inproc", "zenoh")
-    assert "unavailable" in t.note and "in-process" in t.note
-    assert runner.resolve_transport("inproc").name == "inproc"
+def test_transports_are_zenoh_and_inproc():
+    assert [runner.resolve_transport(name).name for name in ("zenoh", "inproc")] == ["zenoh", "inproc"]
     with pytest.raises(ValueError):
         runner.resolve_transport("carrier-pigeon")
 
@@ -162,7 +158,6 @@ def test_readme_section_is_replaced_between_the_markers_only(tmp_path):
 
 
 def test_zenoh_transport_flies_the_same_numbers_as_inproc(quadrotor_fmu):
-    pytest.importorskip(runner.ZENOH_MODULE)
     from quadftc.reproduce.studies import Run, variant
 
     spec = variant(preset("paper-fault"), "short-fault", faults=paper_fault_events(at_s=1.0))

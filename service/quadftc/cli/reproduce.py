@@ -16,7 +16,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--transport",
         choices=["inproc", "zenoh"],
         default="zenoh",
-        help="zenoh lock-step (default; falls back to inproc, with a note, when unavailable)",
+        help="zenoh lock-step (default) or the in-process driver: the same numbers, another wall time",
     )
     parser.add_argument("--fmu", default=None, help="the quadrotor FMU to fly (default: the built-in one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

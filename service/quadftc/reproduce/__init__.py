@@ -7,5 +7,5 @@ as PNG figures, a report.md and a metrics.json.
     stability_plots.py (C1), (C2) of Theorem 1 for the Section 6 parameters, Fig. 3/4 analogues
     figures.py         Fig. 5-11 analogues and the envelope figure (matplotlib, Agg)
     report.py          report.md, metrics.json and the README section
-    cli.py             the command-line entry point
+    pipeline.py        reproduce(): every study, then the figures and the report
 """

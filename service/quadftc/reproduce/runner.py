@@ -1,17 +1,13 @@
 """Flying the studies: the transport (Zenoh lock-step, or the in-process driver) and a pool of
 worker processes (spawn context) with a progress bar on stderr.
 
-The lock-step Zenoh co-simulation (`service.bus.cosim.fly_zenoh`) reproduces the in-process
-driver sample for sample, so the transport changes the wall time, never a number. It is used
-when it can be imported; otherwise the report says that the in-process driver flew the runs.
+The lock-step Zenoh co-simulation (`quadftc.engine.zenoh.fly_zenoh`) reproduces the in-process
+driver sample for sample, so the transport changes the wall time, never a number.
 """
 
 from __future__ import annotations
 
 import functools
-import importlib
-import importlib.util
-import inspect
 import os
 import sys
 import traceback
@@ -25,61 +21,35 @@ import numpy as np
 from quadftc.reproduce.studies import Run
 
 TRANSPORTS = ("inproc", "zenoh")
-ZENOH_MODULE = "quadftc.engine.zenoh"
+NOTES = {
+    "inproc": "in-process driver (quadftc.engine.inprocess.fly), as requested",
+    "zenoh": "Zenoh lock-step co-simulation (quadftc.engine.zenoh.fly_zenoh): the loops "
+    "and the plant node as Zenoh peers on loopback, the plant node in a thread of each worker "
+    "process (the worker already is a process of its own)",
+}
 
 
 @dataclass(frozen=True)
 class Transport:
-    """What flew the runs: `name` is used, `requested` was asked for, `note` says why."""
+    """What flies the runs: `name` (one of TRANSPORTS) and a sentence for the report."""
 
     name: str
-    requested: str
     note: str
 
 
-def resolve_transport(requested: str) -> Transport:
-    """`zenoh` when service.bus.cosim.fly_zenoh can be imported, else `inproc` with the reason."""
-    if requested not in TRANSPORTS:
-        raise ValueError(f"unknown transport {requested!r}; choose one of {', '.join(TRANSPORTS)}")
-    if requested == "inproc":
-        return Transport("inproc", requested, "in-process driver (service.sim.driver.fly), as requested")
-    try:
-        found = importlib.util.find_spec(ZENOH_MODULE) is not None
-    except (ImportError, ValueError) as exc:
-        found, why = False, f"{type(exc).__name__}: {exc}"
-    else:
-        why = f"{ZENOH_MODULE} does not exist in this installation"
-    if found:
-        try:
-            fn = getattr(importlib.import_module(ZENOH_MODULE), "fly_zenoh", None)
-        except ImportError as exc:
-            found, why = False, f"importing {ZENOH_MODULE} failed ({type(exc).__name__}: {exc})"
-        else:
-            found, why = callable(fn), f"{ZENOH_MODULE} has no callable fly_zenoh"
-    if not found:
-        return Transport(
-            "inproc",
-            requested,
-            f"Zenoh lock-step transport unavailable: {why}; the runs were flown by the in-process "
-            "driver (service.sim.driver.fly), which the lock-step path reproduces bit for bit",
-        )
-    return Transport(
-        "zenoh",
-        requested,
-        f"Zenoh lock-step co-simulation ({ZENOH_MODULE}.fly_zenoh): the loops "
-        "and the plant node as Zenoh peers on loopback, the plant node in a thread of each worker "
-        "process (the worker already is a process of its own)",
-    )
+def resolve_transport(name: str) -> Transport:
+    if name not in TRANSPORTS:
+        raise ValueError(f"unknown transport {name!r}; choose one of {', '.join(TRANSPORTS)}")
+    return Transport(name, NOTES[name])
 
 
 def _fly_function(transport: str):
     if transport == "zenoh":
-        fly_zenoh = importlib.import_module(ZENOH_MODULE).fly_zenoh
-        if "separate_process" in inspect.signature(fly_zenoh).parameters:
-            # CHOICE: no extra plant process per flight (it doubles a flight's wall time); the
-            # messages still take the lock-step path, and the worker isolates the FMU already.
-            return functools.partial(fly_zenoh, separate_process=False)
-        return fly_zenoh
+        from quadftc.engine.zenoh import fly_zenoh
+
+        # CHOICE: no extra plant process per flight (it doubles a flight's wall time); the
+        # messages still take the lock-step path, and the worker isolates the FMU already.
+        return functools.partial(fly_zenoh, separate_process=False)
     from quadftc.engine.inprocess import fly
 
     return fly
