@@ -18,7 +18,8 @@ from quadftc.sim.telemetry import COLUMNS
 
 RunMode = Literal["lockstep", "realtime"]
 BUILTIN_PLANT = "builtin"
-# Overrides a create request may lay over its scenario, each replacing the scenario's field whole.
+# Overrides a create request may lay over its scenario (ScenarioSpec.with_overrides: a field whole,
+# the controller setting by setting).
 SPEC_OVERRIDES = ("duration_s", "reference", "initial", "faults", "controller")
 
 
@@ -62,17 +63,7 @@ class RunCreate(_Body):
         overrides = {name: getattr(self, name) for name in SPEC_OVERRIDES if getattr(self, name) is not None}
         if not overrides:
             return base
-        data = base.model_dump()
-        data.update({name: _dump(value) for name, value in overrides.items()})
-        return ScenarioSpec.model_validate(data)
-
-
-def _dump(value):
-    if isinstance(value, BaseModel):
-        return value.model_dump()
-    if isinstance(value, list):
-        return [_dump(v) for v in value]
-    return value
+        return base.with_overrides(**overrides)
 
 
 class RunPublic(BaseModel):

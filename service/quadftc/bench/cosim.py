@@ -79,11 +79,8 @@ def lockstep(repeats: int = 3) -> dict:
 def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
     from quadftc.engine.zenoh import ZenohOptions, ZenohRun
     from quadftc.plant.build import default_fmu
-    from quadftc.sim.scenario import ScenarioSpec
-
-    data = preset("paper-nominal").model_dump()
-    data["duration_s"] = duration_s  # the spiral ends at rest at 30 s; longer flights hover there
-    spec = ScenarioSpec.model_validate(data)
+    # the spiral ends at rest at 30 s; longer flights hover there
+    spec = preset("paper-nominal").with_overrides(duration_s=duration_s)
     run = ZenohRun(spec, fmu_path=default_fmu(), options=ZenohOptions(realtime=True, speed=speed))
     t0 = time.perf_counter()
     result = run.run()

@@ -31,16 +31,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def resolve_spec(args: argparse.Namespace):
     """The preset with the command-line overrides, re-validated (a shorter duration may cut a fault)."""
     from quadftc.sim.presets import preset
-    from quadftc.sim.scenario import ScenarioSpec
 
-    data = preset(args.scenario).model_dump()
-    if args.no_adapt:
-        data["controller"]["adapt"] = False
+    controller = {"adapt": False} if args.no_adapt else {}
     if args.solver:
-        data["controller"]["solver"] = args.solver
-    if args.duration is not None:
-        data["duration_s"] = args.duration
-    return ScenarioSpec.model_validate(data)
+        controller["solver"] = args.solver
+    return preset(args.scenario).with_overrides(controller=controller, duration_s=args.duration)
 
 
 def main(args: argparse.Namespace) -> int:

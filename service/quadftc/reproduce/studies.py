@@ -35,22 +35,12 @@ def variant(
     description: str | None = None,
     anti_windup: bool | None = None,
 ) -> ScenarioSpec:
-    """`spec` with some fields replaced, re-validated through the scenario model."""
-    data = spec.model_dump()
-    data["name"] = name
-    if description is not None:
-        data["description"] = description
-    if adapt is not None:
-        data["controller"]["adapt"] = adapt
-    if T_bar is not None:
-        data["controller"]["T_bar"] = T_bar
-    if anti_windup is not None:
-        data["controller"]["anti_windup"] = anti_windup
-    if faults is not None:
-        data["faults"] = [f.model_dump() for f in faults]
-    if initial is not None:
-        data["initial"] = initial.model_dump()
-    return ScenarioSpec.model_validate(data)
+    """`spec` renamed, with the fields given replaced (None: kept), re-validated through the scenario model."""
+    knobs = {"adapt": adapt, "T_bar": T_bar, "anti_windup": anti_windup}
+    controller = {key: value for key, value in knobs.items() if value is not None}
+    return spec.with_overrides(
+        name=name, description=description, controller=controller, faults=faults, initial=initial
+    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -137,6 +137,23 @@ class ControllerOverrides(_Model):
     )
 
 
+def _plain(value, only_set: bool = False):
+    """Models as plain data (with only_set: only the fields that were set); other values as given."""
+    if isinstance(value, BaseModel):
+        return value.model_dump(exclude_unset=only_set)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _refuse_unknown(what: str, given, known) -> None:
+    if not isinstance(given, dict):
+        raise ValueError(f"{what} overrides must be a mapping of field names to values, got {type(given).__name__}")
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ValueError(f"unknown {what} field(s) {', '.join(unknown)}; known: {', '.join(known)}")
+
+
 class ScenarioSpec(_Model):
     name: str = "custom"
     description: str = ""
@@ -152,6 +169,25 @@ class ScenarioSpec(_Model):
             if f.at_s is not None and f.at_s > self.duration_s:
                 raise ValueError(f"fault {f.kind} at {f.at_s} s lies after the run's end ({self.duration_s} s)")
         return self
+
+    def with_overrides(self, **overrides) -> ScenarioSpec:
+        """This spec with the given fields laid over it, re-validated (a shorter duration may cut a
+        fault). A field given as None stays as it is; any other replaces the field whole, except
+        `controller`: its settings are independent knobs, so only the ones given change (of a
+        ControllerOverrides model, the ones that were set on it). Values are models or plain data.
+        An unknown field, at the top or in `controller`, is a ValueError."""
+        _refuse_unknown("scenario", overrides, type(self).model_fields)
+        data = self.model_dump()
+        for name, value in overrides.items():
+            if value is None:
+                continue
+            if name == "controller":
+                given = _plain(value, only_set=True)
+                _refuse_unknown("controller", given, ControllerOverrides.model_fields)
+                data["controller"].update(given)
+            else:
+                data[name] = _plain(value)
+        return ScenarioSpec.model_validate(data)
 
     @property
     def first_fault_s(self) -> float | None:
