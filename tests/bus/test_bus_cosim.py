@@ -1,4 +1,4 @@
-"""The real controller and the real FMU as separate Zenoh participants (issue 4): the plant node in
+"""The real controller and the real FMU as separate Zenoh participants: the plant node in
 its own process reproduces the in-process driver exactly; a killed plant fails the run quickly
 with its telemetry kept; the plant may live in another network namespace."""
 
@@ -103,7 +103,7 @@ def test_killing_the_plant_fails_the_run_within_a_second_with_telemetry_kept(qua
         run.close()
         assert run.status is RunStatus.failed
         assert "plant" in run.error  # e.g. plant_lost
-        assert run.outcome.detected_at - killed < 1.0  # issue 4: reported within 1 s
+        assert run.outcome.detected_at - killed < 1.0  # a lost plant is reported within 1 s
         assert run.telemetry.n >= 100  # what flew is kept
         assert run.events[-1]["kind"] == "run_failed"
     finally:

@@ -122,5 +122,5 @@ def test_stability_numbers_in_the_report(quick):
 
 
 def test_quick_is_quick(quick):
-    # The budget is < 60 s on 2 cores; allow for cores shared with other suites.
+    # --quick is meant to take under a minute on two cores; allow for cores shared with other suites.
     assert quick[3] < 120, f"quick reproduce took {quick[3]:.0f} s"

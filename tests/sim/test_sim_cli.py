@@ -46,7 +46,7 @@ def test_run_writes_metrics_json_and_telemetry_csv(tmp_path, quadrotor_fmu):
         "mpc_solve_ms_p99",
         "constraints_violated",
     ):
-        assert key in metrics, key  # the contract other issues reuse
+        assert key in metrics, key  # the metrics contract of the JSON output
     assert metrics["mpc_solves"] == 160
     rows = list(csv.DictReader(tel.open()))
     assert len(rows) == 800 and rows[750]["k"] == "750.0"

@@ -1,4 +1,4 @@
-"""The paper's closed-loop figures (issue 3) on the real FMU through fmpy, in-process driver."""
+"""The paper's closed-loop figures on the real FMU through fmpy, in-process driver."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Co-simulation benchmark (issue 4): lock-step speed over Zenoh with the plant node in its own
+"""Co-simulation benchmark: lock-step speed over Zenoh with the plant node in its own
 process, real-time jitter and missed deadlines, and the Zenoh round trip.
 
     quadftc bench cosim [--json FILE] [--quick]
@@ -79,6 +79,7 @@ def lockstep(repeats: int = 3) -> dict:
 def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
     from quadftc.engine.zenoh import ZenohOptions, ZenohRun
     from quadftc.plant.build import default_fmu
+
     # the spiral ends at rest at 30 s; longer flights hover there
     spec = preset("paper-nominal").with_overrides(duration_s=duration_s)
     run = ZenohRun(spec, fmu_path=default_fmu(), options=ZenohOptions(realtime=True, speed=speed))
@@ -106,8 +107,8 @@ def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
 
 def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
     """The machine's own baseline for real-time figures: a bare 1 ms sleep loop in this process,
-    nothing else running. Every gap above `threshold_ms` is a stall no controller could avoid
-    (on this project's VM: 70-130 ms, a few times every 20 s)."""
+    nothing else running. Every gap above `threshold_ms` is a stall no controller could avoid, so a
+    real-time figure is read against it."""
     gaps = []
     last = time.perf_counter()
     end = last + seconds

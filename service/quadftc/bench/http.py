@@ -1,4 +1,4 @@
-"""HTTP benchmark (issue 8): API latency while runs fly, how many real-time runs one service holds
+"""HTTP benchmark: API latency while runs fly, how many real-time runs one service holds
 without a missed deadline, and a bounded load test.
 
     quadftc bench http [--json FILE] [--quick]

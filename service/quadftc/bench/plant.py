@@ -6,7 +6,7 @@ Measured in one process, per step, with time.perf_counter_ns:
   * numpy_rk4 (baseline): the same model and RK4 (20 x 1 ms substeps) in pure numpy
     (quadftc/plant/reference.py).
 Reports median and p99 in microseconds and the ratio numpy / plant_step.
-Run: python -m service.bench.plant [--quick]
+Run: quadftc bench plant [--quick]
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def run(quick: bool = False) -> dict:
 
     fmu_path = default_fmu()
     n = 300 if quick else 3000  # 3000 steps = two 30 s flights
-    n_np = 30 if quick else 300  # the numpy baseline is ~100x slower; fewer samples keep the run short
+    n_np = 30 if quick else 300  # the numpy baseline is much slower per step; fewer samples keep the run short
     cmds = _commands(n)
     plant = _stats(_time_plant(fmu_path, cmds))
     raw = _stats(_time_raw_fmi(fmu_path, cmds))

@@ -1,11 +1,11 @@
 """CPU affinity for lock-step co-simulation.
 
 In lock-step only one participant computes at a time: the plant steps while the controller waits,
-then the other way round. On small VMs a wake-up across CPUs costs tens of microseconds (measured
-here: a raw TCP round trip is ~6 us on one CPU, ~80 us across two), and a lock-step step has two
-of them. Pinning the controller's process, and with it the plant process it spawns, to one CPU
-removes them: the 30 s paper scenario flew about 1.4-1.7x faster that way on this project's
-2-core machine. Only for batch runs; a long-lived service keeps all its CPUs.
+then the other way round. A wake-up across CPUs can cost more than the work of a step (notably on
+small virtual machines), and a lock-step step has two of them. Pinning the controller's process,
+and with it the plant process it spawns, to one CPU removes them (`quadftc bench cosim` and
+`quadftc bench bus` fly pinned and unpinned). Only for batch runs; a long-lived service keeps all
+its CPUs.
 """
 
 from __future__ import annotations

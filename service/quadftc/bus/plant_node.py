@@ -1,4 +1,4 @@
-"""The plant side of the lock-step protocol (see service.bus.lockstep), and `quadftc plant`.
+"""The plant side of the lock-step protocol (see quadftc.bus.lockstep), and `quadftc plant`.
 
 PlantNode hosts one plant on the bus: it holds the liveliness token quadftc/@v1/plants/<name>,
 answers run requests on quadftc/@v1/plants/<name>/start and flies one PlantRun at a time.
@@ -75,8 +75,8 @@ class PlantRunStats:
         }
 
 
-# Paced runs sleep until this long before a step is due, then spin: a timed sleep here wakes up
-# to ~2 ms late at p99 (measured: 2.2 ms), a short spin keeps the publish time within microseconds.
+# Paced runs sleep until this long before a step is due, then spin: a timed sleep can wake up
+# milliseconds late, a short spin keeps the publish time within microseconds of the due time.
 SPIN_S = 0.002
 
 

@@ -9,9 +9,10 @@ and Zenoh's gossip (over the links that exist, no multicast) completes the mesh.
 endpoint lists, or a router (`quadftc router`, or a stock zenohd) that every participant connects
 to in client or peer mode.
 
-Low-latency transport (`transport/unicast/lowlatency`, which needs QoS off) is on by default: on
-this project's 2-core loopback it cuts the lock-step round trip by ~35 % (see lockstep bench). A
-peer that does not enable it still connects: the link falls back to the common setting.
+Low-latency transport (`transport/unicast/lowlatency`, which needs QoS off) is on by default: a
+lock-step exchanges one small sample at a time, so the per-message overhead it removes is most of
+the round trip (`quadftc bench bus` measures it). A peer that does not enable it still connects:
+the link falls back to the common setting.
 """
 
 from __future__ import annotations
@@ -131,7 +132,7 @@ def measure_rtt_us(
     """Ping/pong round trips [us] between two peer sessions of this process over TCP loopback.
 
     The echo side runs in a thread blocked on a FIFO channel; the pinger waits on its own FIFO.
-    This is the transport alone (no codec, no plant, no controller); `service.bus.bench` measures
+    This is the transport alone (no codec, no plant, no controller); `quadftc bench bus` measures
     the whole two-process lock-step.
     """
     ep = loopback_endpoint()

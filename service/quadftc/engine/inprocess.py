@@ -16,7 +16,7 @@ from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 
 
 def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
-    from quadftc.plant.runner import FmuPlant  # I/O at the edge: only the driver touches the FMU
+    from quadftc.plant.runner import FmuPlant  # I/O at the edge: fmpy loads only where an FMU is flown
 
     return FmuPlant(fmu_path, mapping=mapping, dt=dt, initial=initial_state(spec))
 

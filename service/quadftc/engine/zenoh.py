@@ -1,8 +1,8 @@
 """The controller's loops and the plant as separate Zenoh participants: a run engine with the same
-surface as service.sim.driver.InProcessRun, so the CLI, the service and the reproduction can fly
-either and get the same telemetry, sample for sample.
+surface as quadftc.engine.inprocess.InProcessRun, so the CLI, the service and the reproduction can
+fly either and get the same telemetry, sample for sample.
 
-The lock-step protocol (service.bus.lockstep) runs in a background thread; each inner step's
+The lock-step protocol (quadftc.bus.lockstep) runs in a background thread; each inner step's
 telemetry row is built there (from the plant state as it came over the wire and the control step)
 and handed to `step()` through a small bounded queue. The bound is what paces the loops: a
 consumer that paces itself (the service's real-time runs) paces the flight, and a fault injected
@@ -91,12 +91,11 @@ class ZenohOptions:
     # True: the outer loop as a participant of its own (Fig. 2): it follows the plant state every
     # N-th sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
     # False (default): the outer loop runs in the controller's loop and still publishes its sample
-    # on ctrl/outer. Same flight bit for bit; inline saves a hop per outer step (65x against 57x
-    # real time, bench cosim). The ~130 ms stalls first blamed on the split form turned out to be
-    # the VM's own (a bare sleep loop shows them too: bench cosim's machine_sleep_loop).
+    # on ctrl/outer. Same flight bit for bit; inline saves a Zenoh hop per outer step, which is
+    # why it is the default (`quadftc bench cosim` flies both forms).
     outer_participant: bool = False
     # Batch runs (run()) only: pin this process and the plant process it spawns to one CPU
-    # (service.bus.affinity says why). None: leave the affinity alone.
+    # (quadftc.bus.affinity says why). None: leave the affinity alone.
     pin_cpu: int | None = None
 
 

@@ -43,7 +43,7 @@ class Tolerance:
     - MPC fallbacks to the Lemma-1 solution after the fault <= fallback_frac of the solves
       after it (no fallback storm);
     - no constraint violated: the command sets Omega_T, Omega_tau of (6) and the attitude set (4)
-      ||q|| <= q_bar (service.sim.metrics.constraint_violations).
+      ||q|| <= q_bar (quadftc.sim.metrics.constraint_violations).
     """
 
     peak_m: float = 0.5
@@ -134,7 +134,10 @@ def hover_interval(
     an interval: linear in the thrust, convex in the torque). None if the anchor cannot hover."""
     cfg = cfg or ControllerConfig.paper()
     a = anchor(axis, combined)
-    ok = lambda m: hover_feasible(axis, m, combined, thrust_halfwidth, torque_max, cfg)
+
+    def ok(m: float) -> bool:
+        return hover_feasible(axis, m, combined, thrust_halfwidth, torque_max, cfg)
+
     if not ok(a):
         return None
 

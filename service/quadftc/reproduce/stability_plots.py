@@ -1,7 +1,7 @@
 """The sufficient stability conditions (C1), (C2) of Theorem 1 for the Section 6 parameters, and
 the graphical method of Section 6.1 (Fig. 3: both sides of (C2) against Delta for several c_p;
 Fig. 4: the (C1) region in (eps, c_p)) as matplotlib Figures. The numbers come from
-service.control.stability."""
+quadftc.control.stability."""
 
 from __future__ import annotations
 
@@ -122,7 +122,9 @@ def plot_c1(cfg: ControllerConfig | None = None):
     r = check_config(cfg)
     ax.plot([g.eps], [g.c_p], "o", color="tab:red", ms=6)
     ax.annotate(
-        f"Section 6: ε = {g.eps:g}, c_p = c_q = {g.c_p:g}\nε_max(c_p = {g.c_p:g}) = {r.eps_max:.3f} (×)\nc_p,min(ε = {g.eps:g}) = {r.c_p_min:.2f}",
+        f"Section 6: ε = {g.eps:g}, c_p = c_q = {g.c_p:g}\n"
+        f"ε_max(c_p = {g.c_p:g}) = {r.eps_max:.3f} (×)\n"
+        f"c_p,min(ε = {g.eps:g}) = {r.c_p_min:.2f}",
         (g.eps, g.c_p),
         xytext=(0.40, 11.0),
         fontsize=8.5,

@@ -1,7 +1,7 @@
 """Scenario specifications: what to fly, from where, for how long, with which faults.
 
 One typed spec (pydantic, so the REST API validates it with the same model) flows from the API
-or the command line to the driver, which turns it into the controller's frozen config.
+or the command line to the run engines, which turn it into the controller's frozen config.
 Units are SI throughout: positions [m], velocities [m/s], angles [rad], forces [N], times [s].
 """
 
