@@ -2,9 +2,8 @@
 
 Why not a callback and a condition variable: a Python callback runs on a helper thread that must
 take the GIL and then wake the waiting thread, two thread hand-offs per sample. A thread blocked
-in `FifoChannel.recv()` (GIL released) is woken directly by Zenoh's receive task: on our 2-core
-loopback this measured ~120 us per lock-step round trip against ~190-220 us with callbacks (and
-~32 vs ~44-61 us with both processes on one core), see service.bus.bench.
+in `FifoChannel.recv()` (GIL released) is woken directly by Zenoh's receive task, which takes a
+large share off every lock-step round trip (`quadftc bench bus` measures the round trip).
 
 `recv()` has no timeout, and undeclaring a subscriber while another thread sits in `recv()` is
 refused ("Already borrowed"). So a deadline is served by a timer thread (`Waker`) that puts a
