@@ -5,15 +5,10 @@ once per session into a temporary cache (never the source tree, never the user's
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import httpx
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # `tests.service.helpers` importable however pytest is started
-    sys.path.insert(0, str(ROOT))
 
 from quadftc.plant.build import ModelSpec, build_model
 from quadftc.plant.fmu_vars import make_table

@@ -11,8 +11,8 @@ import threading
 from pathlib import Path
 
 import numpy as np
-from bus_helpers import assert_same_flight
-from toy import (
+from tests.bus.bus_helpers import assert_same_flight
+from tests.bus.toy import (
     N_DEFAULT,
     ToyController,
     ToyQuadrotor,

@@ -1,6 +1,6 @@
 """HTTP latency of GET /api/runs/{id} while a lock-step run flies, measured from another process.
 
-    python tests/service/bench_latency.py [--requests 1000] [--duration 300]
+    python -m tests.service.bench_latency [--requests 1000] [--duration 300]    (from the repository root)
 
 Starts `quadftc serve --port 0` (a fresh data directory), measures an idle baseline, then starts the
 paper's fault scenario in lock-step mode with a longer duration (so it flies during the whole
@@ -20,8 +20,6 @@ import time
 from pathlib import Path
 
 import httpx
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from tests.service.helpers import end_process, start_cli_server
 
 

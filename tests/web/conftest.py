@@ -8,19 +8,13 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:  # make `tests.web.helpers` importable however pytest is started
-    sys.path.insert(0, str(ROOT))
-
-from tests.web.helpers import INJECT_AT_K  # noqa: E402
+from tests.web.helpers import INJECT_AT_K
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -33,7 +27,7 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-ARTIFACTS = ROOT / "artifacts" / "web"
+ARTIFACTS = Path(__file__).resolve().parents[2] / "artifacts" / "web"
 
 
 @pytest.fixture(scope="session")
