@@ -92,6 +92,7 @@ def test_two_threads_reproduce_the_inprocess_loop_bit_for_bit(pair):
     assert outcome.states[-1].k == 1500 and outcome.states[700].sigma_T == 1.0 and outcome.states[1300].sigma_T == 0.9
 
 
+@pytest.mark.realtime
 def test_pacing_does_not_change_the_flight(pair):
     a, b = pair
     flights, walls = {}, {}
@@ -130,6 +131,7 @@ def test_a_separate_outer_node_gives_the_same_flight(pair):
     assert_same_flight(outcome.states, reference(request).states)
 
 
+@pytest.mark.realtime
 def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endpoint):
     a, b = pair
     request = RunRequest(run_id="evil", dt=0.02, n_steps=30, initial=INITIAL, speed=1.0)  # 20 ms a step: room to inject
@@ -192,6 +194,7 @@ def test_malformed_samples_from_a_third_session_are_counted_not_fatal(pair, endp
     assert final is not None
 
 
+@pytest.mark.realtime
 def test_realtime_mode_holds_the_last_command_when_one_is_late(pair):
     a, b = pair
     request = RunRequest(run_id="rt", dt=0.02, n_steps=30, initial=INITIAL, speed=1.0, realtime=True, status_every=10)
@@ -253,6 +256,7 @@ def test_watchdog_stop_policy_ends_the_run_and_the_controller_hears_it(pair):
     assert len(outcome.states) == 11  # telemetry up to the loss is kept
 
 
+@pytest.mark.realtime
 def test_watchdog_hover_then_the_controller_takes_control_back(pair):
     a, b = pair
     request = RunRequest(run_id="hover", dt=0.02, n_steps=40, speed=1.0, watchdog_s=0.1, safety=SafetyPolicy.hover)

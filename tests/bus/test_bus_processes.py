@@ -94,6 +94,7 @@ def test_killing_the_plant_process_is_detected_within_a_second(endpoint, spawn):
     assert len(outcome.states) == 101 and outcome.states[-1].k == 100  # the telemetry up to the loss is kept
 
 
+@pytest.mark.realtime
 def test_killing_the_controller_process_makes_the_plant_watchdog_act(endpoint, spawn):
     request = RunRequest(run_id="orphan", dt=0.02, n_steps=150, speed=5.0, watchdog_s=0.3, safety=SafetyPolicy.hover)
     reached = threading.Event()

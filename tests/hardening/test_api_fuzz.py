@@ -123,6 +123,8 @@ def test_post_faults_never_answers_a_server_error(guarded, body):
 # -- last: it may stop or delete the runs it finds ------------------------------------------------
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_schemathesis_finds_no_server_error_and_no_schema_violation(guarded, tmp_path):
     url, _ = guarded
     # Two checks are left out. positive_data_acceptance: some constraints cannot be said in OpenAPI

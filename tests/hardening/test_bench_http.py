@@ -3,8 +3,12 @@ job; here: they exist, are consistent, and nothing failed)."""
 
 from __future__ import annotations
 
+import pytest
+
 from quadftc.bench import http as bench
 from quadftc.cli import bench as cli_bench
+
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 
 def test_http_bench_parts_measure_a_real_service():

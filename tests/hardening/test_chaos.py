@@ -44,6 +44,7 @@ def states_bytes(states) -> bytes:
     return b"".join(np.concatenate(([s.k, s.t], s.p, s.v, s.q, s.omega)).tobytes() for s in states)
 
 
+@pytest.mark.realtime
 def test_realtime_drops_are_held_commands_and_the_run_flies_on(pair):
     request = RunRequest(run_id="chaos-rt", dt=0.02, n_steps=100, initial=INITIAL, speed=1.0, realtime=True)
     outcome, final, plant_run = fly(pair, request, ChaosConfig(drop=0.2, delay_ms=2.0, seed=7))
@@ -56,6 +57,7 @@ def test_realtime_drops_are_held_commands_and_the_run_flies_on(pair):
     assert final.stats["chaos_dropped"] == stats.chaos_dropped and final.stats["held_steps"] == stats.held_steps
 
 
+@pytest.mark.realtime
 def test_the_same_seed_drops_the_same_commands(pair):
     request = RunRequest(run_id="chaos-seed", dt=0.02, n_steps=60, initial=INITIAL, speed=2.0, realtime=True)
     counts = [fly(pair, request, ChaosConfig(drop=0.3, seed=11))[2].stats.chaos_dropped for _ in range(2)]

@@ -15,7 +15,10 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
+import pytest
 from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
+
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 RUNS = 3

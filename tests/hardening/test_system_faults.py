@@ -47,6 +47,7 @@ def rows(c: httpx.Client, run_id: str) -> list[dict]:
     return c.get(f"/api/runs/{run_id}/telemetry", params={"limit": 10_000}).json()["rows"]
 
 
+@pytest.mark.realtime
 def test_killing_the_plant_process_fails_the_run_and_keeps_every_row_served(tmp_path):
     with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
         before = plant_children()

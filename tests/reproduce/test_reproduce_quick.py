@@ -17,6 +17,8 @@ from quadftc.reproduce.pipeline import FIGURES
 from quadftc.reproduce.report import fmt_tolerated
 from quadftc.sim.scenario import ScenarioSpec
 
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]  # its fixture runs the whole quick reproduction
+
 # Wall-clock timings differ between any two flights; every other metric is deterministic.
 TIMING_KEYS = {"mpc_solve_ms_median", "mpc_solve_ms_p99"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -12,6 +12,8 @@ import httpx
 import pytest
 from tests.service.helpers import REPO, end_process, ended, running_server, short_spec, start_cli_server, wait_for
 
+pytestmark = pytest.mark.slow  # each test starts and stops `quadftc serve` processes
+
 
 def snapshot(c: httpx.Client, run_id: str) -> tuple:
     run = c.get(f"/api/runs/{run_id}").json()
@@ -65,6 +67,7 @@ def test_sigterm_stops_runs_flushes_and_frees_the_port(tmp_path):
         assert c.get(f"/api/runs/{run_id}/telemetry").json()["total"] == run["k"]
 
 
+@pytest.mark.realtime
 def test_a_killed_service_loses_at_most_the_last_second(tmp_path):
     proc, url = start_cli_server(tmp_path)
     with httpx.Client(base_url=url, timeout=60) as c:
@@ -82,6 +85,7 @@ def test_a_killed_service_loses_at_most_the_last_second(tmp_path):
         assert last["kind"] == "run_failed" and last["params"] == {"reason": "service restarted"}
 
 
+@pytest.mark.realtime
 def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_path):
     cmd = [sys.executable, "-m", "quadftc.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)]
     demo = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

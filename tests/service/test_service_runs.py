@@ -84,6 +84,7 @@ def test_paper_fault_lockstep_equals_the_in_process_driver(client):
     assert statistics.median(ms) < 50.0
 
 
+@pytest.mark.realtime
 def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     r = client.post("/api/runs", json={"spec": short_spec(4.0), "mode": "realtime", "speed": 2.0})
     assert r.status_code == 201, r.text
@@ -196,6 +197,7 @@ def test_paging_json_and_csv(client):
     assert mpc["summary"]["mpc_solves"] == 10
 
 
+@pytest.mark.realtime
 def test_live_stream_websocket_and_sse(client, service):
     run_id = client.post("/api/runs", json={"spec": short_spec(2.0), "mode": "realtime", "speed": 4.0}).json()["id"]
     ws_url = "ws" + service[len("http") :] + f"/api/runs/{run_id}/stream"

@@ -18,6 +18,8 @@ from tests.web.helpers import wait_for
 from quadftc.sim.telemetry import COLUMNS, span
 from quadftc.viz.geometry import rotor_colour
 
+pytestmark = [pytest.mark.browser, pytest.mark.realtime, pytest.mark.slow]
+
 expect = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extra)").expect
 
 SPEED = 3.0  # realtime x3: the 30 s paper run takes 10 s of wall time, time enough to inject a fault
