@@ -15,8 +15,8 @@ from tests.bus.bus_helpers import assert_same_flight
 from tests.bus.toy import (
     N_DEFAULT,
     ToyController,
-    ToyQuadrotor,
     fly_inprocess,
+    reference_quadrotor,
     toy_factory,
 )
 
@@ -91,7 +91,7 @@ def test_router_subcommand_routes_a_run_between_two_clients():
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10.0) == 0
     ctl = ToyController()
-    ref = fly_inprocess(ToyQuadrotor(), ctl.outer, ctl.inner, N_DEFAULT, 200)
+    ref = fly_inprocess(reference_quadrotor(), ctl.outer, ctl.inner, N_DEFAULT, 200)
     assert outcome.phase is Phase.done
     assert_same_flight(outcome.states, ref.states)
 

@@ -13,9 +13,9 @@ from tests.bus.bus_helpers import assert_same_flight
 from tests.bus.toy import (
     N_DEFAULT,
     ToyController,
-    ToyQuadrotor,
     fly_inprocess,
     paper_like_faults,
+    reference_quadrotor,
     toy_factory,
 )
 
@@ -32,6 +32,8 @@ from quadftc.bus.messages import (
 )
 from quadftc.bus.plant_node import PlantNode
 from quadftc.bus.session import BusConfig, loopback_endpoint, open_session, wait_matching
+from quadftc.params import QuadrotorParams
+from quadftc.plant.allocation import equivalent_faults
 from quadftc.plant.interface import Faults, InitialState
 
 INITIAL = InitialState(p=np.array([0.2, -0.1, 0.0]), q=np.array([0.01, 0.0, 0.0]))
@@ -68,7 +70,7 @@ def fly(session, request, plant="toy", controller=None, **kw):
 
 def reference(request, faults_at=None):
     ctl = ToyController(dt=request.dt)
-    plant = ToyQuadrotor(dt=request.dt, initial=request.initial)
+    plant = reference_quadrotor(request.dt, request.initial)
     return fly_inprocess(
         plant, ctl.outer, ctl.inner, N_DEFAULT, request.n_steps, faults_at=faults_at, schedule=request.faults
     )
@@ -89,7 +91,11 @@ def test_two_threads_reproduce_the_inprocess_loop_bit_for_bit(pair):
     assert [o.u_T for o in outcome.outers] == [o.u_T for o in ref.outers] and len(outcome.outers) == 300
     run = node.finished[0]
     assert run.phase is Phase.done and run.stats.faults_applied >= 6 and run.rejects.total == 0
-    assert outcome.states[-1].k == 1500 and outcome.states[700].sigma_T == 1.0 and outcome.states[1300].sigma_T == 0.9
+    # The plant reports the equivalent sigma of eq. (5), as the FMU does: at k = 1300 the rotor-2 loss
+    # scales sigma_T = 0.9 by the mean rotor effectiveness, so the expected value is computed, not 0.9.
+    in_force = equivalent_faults(ROTOR2_LOSS.faults, QuadrotorParams().allocation)
+    assert outcome.states[-1].k == 1500 and outcome.states[700].sigma_T == 1.0
+    assert outcome.states[1300].sigma_T == in_force.sigma[0]
 
 
 @pytest.mark.realtime

@@ -15,10 +15,10 @@ from tests.bus.bus_helpers import assert_same_flight
 from tests.bus.toy import (
     N_DEFAULT,
     ToyController,
-    ToyQuadrotor,
     fly_inprocess,
     fly_toy_controller,
     paper_like_faults,
+    reference_quadrotor,
     serve_toy_plant,
     toy_factory,
 )
@@ -60,7 +60,7 @@ def test_plant_in_another_process_reproduces_the_inprocess_loop_bit_for_bit(endp
     assert outcome.phase is Phase.done and outcome.rejects == {}
     ref_ctl = ToyController()
     ref = fly_inprocess(
-        ToyQuadrotor(initial=request.initial), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 1500, faults_at=faults_at
+        reference_quadrotor(initial=request.initial), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 1500, faults_at=faults_at
     )
     assert_same_flight(outcome.states, ref.states)
     assert final is not None and final.phase is Phase.done and final.stats["steps"] == 1500
@@ -129,7 +129,7 @@ def test_fly_embedded_is_the_inprocess_flight(separate_process):
         request, toy_factory, ctl.inner, N_DEFAULT, outer=ctl.outer, separate_process=separate_process
     )
     ref_ctl = ToyController()
-    ref = fly_inprocess(ToyQuadrotor(), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 300)
+    ref = fly_inprocess(reference_quadrotor(), ref_ctl.outer, ref_ctl.inner, N_DEFAULT, 300)
     assert outcome.phase is Phase.done
     assert_same_flight(outcome.states, ref.states)
     assert outcome.plant_status is not None and outcome.plant_status.phase is Phase.done

@@ -1,12 +1,7 @@
-"""A toy plant and a toy dual-rate controller, for testing the bus without the FMU or the MPC.
+"""The numpy plant and a toy dual-rate controller, for testing the bus without the FMU or the MPC.
 
-ToyQuadrotor: the quadrotor linearised about hover (small angles), semi-implicit Euler with the
-inner step dt, with the fault inputs of quadftc.plant.interface.Faults:
-
-    rotors  = effectiveness * T_cmd
-    [T,tau] = diag(sigma_T, sigma_tau) M rotors + M bias + (sigma_T0, sigma_tau0)
-    m a     = [m g theta, -m g phi, T - m g] + wind         (p, v inertial, z up)
-    I domega/dt = tau,   dq/dt = omega,   dm/dt = mass_rate
+reference_quadrotor / toy_factory: the project's one numpy quadrotor, quadftc.plant.reference,
+with one RK4 step per sample.
 
 toy_outer / toy_inner: a PD position loop giving (q_r, u_T) every N steps and a PD attitude loop
 mixed to rotor thrusts every step. Plain numpy, deterministic, stable on the default set-point
@@ -32,77 +27,22 @@ from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, split_inner
 from quadftc.bus.messages import Estimates, FaultCommand, OuterSample, RotorCommand, RunRequest, SolveStats
 from quadftc.bus.plant_node import serve_plant
 from quadftc.bus.session import BusConfig, open_session
+from quadftc.params import INNER_PERIOD_S as DT_DEFAULT
+from quadftc.params import OUTER_EVERY as N_DEFAULT
 from quadftc.params import QuadrotorParams
 from quadftc.plant.interface import Faults, InitialState, PlantState
-
-N_DEFAULT = 5
-DT_DEFAULT = 0.02
+from quadftc.plant.reference import ReferenceOptions, ReferenceQuadrotor
 
 
-class ToyQuadrotor:
-    """Implements lockstep.SteppablePlant."""
-
-    def __init__(
-        self, dt: float = DT_DEFAULT, initial: InitialState | None = None, params: QuadrotorParams | None = None
-    ):
-        self.dt = dt
-        self.params = params or QuadrotorParams()
-        init = initial or InitialState()
-        self._p, self._v = np.array(init.p, float), np.array(init.v, float)
-        self._q, self._w = np.array(init.q, float), np.array(init.omega, float)
-        self._m = self.params.m
-        self._faults = Faults()
-        self._M = self.params.allocation
-        self._k = 0
-        self._wrench = np.full(4, np.nan)
-
-    @property
-    def k(self) -> int:
-        return self._k
-
-    def set_faults(self, faults: Faults) -> None:
-        self._faults = faults
-
-    def state(self) -> PlantState:
-        f = self._faults
-        return PlantState(
-            k=self._k,
-            t=self._k * self.dt,
-            p=self._p.copy(),
-            v=self._v.copy(),
-            q=self._q.copy(),
-            omega=self._w.copy(),
-            thrust=float(self._wrench[0]),
-            torque=self._wrench[1:].copy(),
-            sigma_T=float(f.sigma_T),
-            sigma_tau=np.array(f.sigma_tau, float),
-            sigma_T0=float(f.sigma_T0),
-            sigma_tau0=np.array(f.sigma_tau0, float),
-            mass=self._m,
-        )
-
-    def step(self, rotor_cmd: np.ndarray) -> PlantState:
-        f, g, dt = self._faults, self.params.g, self.dt
-        rotors = np.asarray(f.effectiveness, float) * np.asarray(rotor_cmd, float)
-        w = self._M @ rotors
-        bias = self._M @ np.asarray(f.bias, float)
-        T = f.sigma_T * w[0] + bias[0] + f.sigma_T0
-        tau = np.asarray(f.sigma_tau, float) * w[1:] + bias[1:] + np.asarray(f.sigma_tau0, float)
-        self._wrench = np.concatenate(((T,), tau))
-        m = self._m
-        acc = np.array([g * self._q[1], -g * self._q[0], T / m - g]) + np.asarray(f.wind, float) / m
-        self._v = self._v + dt * acc
-        self._p = self._p + dt * self._v
-        self._w = self._w + dt * tau / self.params.inertia
-        self._q = self._q + dt * self._w
-        self._m = max(0.1 * self.params.m, m + dt * f.mass_rate)
-        self._k += 1
-        return self.state()
+def reference_quadrotor(dt: float = DT_DEFAULT, initial: InitialState | None = None) -> ReferenceQuadrotor:
+    """The project's numpy quadrotor with one RK4 step per sample (h = dt): coarse, but every
+    flight here compares a bus run with the in-process loop on the same model, and it stays fast."""
+    return ReferenceQuadrotor(dt, initial=initial, options=ReferenceOptions(h=dt))
 
 
-def toy_factory(request: RunRequest) -> ToyQuadrotor:
-    """lockstep.PlantFactory for the toy plant."""
-    return ToyQuadrotor(dt=request.dt, initial=request.initial)
+def toy_factory(request: RunRequest) -> ReferenceQuadrotor:
+    """lockstep.PlantFactory for the reference plant."""
+    return reference_quadrotor(request.dt, request.initial)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from tests.bus.toy import N_DEFAULT, ToyController, ToyQuadrotor, fly_inprocess, toy_factory
+from tests.bus.toy import N_DEFAULT, ToyController, fly_inprocess, reference_quadrotor, toy_factory
 from tests.service.helpers import REPO
 
 from quadftc.bus.chaos import ChaosConfig
@@ -68,7 +68,7 @@ def test_lockstep_delays_slow_the_flight_but_do_not_change_it(pair):
     request = RunRequest(run_id="chaos-ls", dt=0.02, n_steps=200, initial=INITIAL)
     outcome, _, plant_run = fly(pair, request, ChaosConfig(delay_ms=3.0, seed=1))
     ctl = ToyController(dt=request.dt)
-    ref = fly_inprocess(ToyQuadrotor(dt=request.dt, initial=INITIAL), ctl.outer, ctl.inner, N_DEFAULT, request.n_steps)
+    ref = fly_inprocess(reference_quadrotor(request.dt, INITIAL), ctl.outer, ctl.inner, N_DEFAULT, request.n_steps)
     assert outcome.phase is Phase.done and plant_run.stats.chaos_delayed == 200
     assert states_bytes(outcome.states) == states_bytes(ref.states)  # bit for bit
     assert plant_run.stats.delay.all and min(plant_run.stats.delay.all) >= 3000  # each command >= 3 ms late [us]
