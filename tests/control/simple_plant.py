@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadftc.codegen import SOLVERS
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import ControlStep, DualRateController
 from quadftc.control.reference import PaperSpiral, Reference
@@ -103,7 +104,7 @@ def fly(
     """Closed loop: the controller and the simple plant, step k = 0, 1, ... at t = k Delta."""
     cfg = cfg or ControllerConfig.paper()
     reference = reference or PaperSpiral()
-    ctrl = DualRateController(cfg, reference)
+    ctrl = DualRateController(cfg, reference, solvers=SOLVERS)
     plant = SimplePlant(cfg.params, cfg.dt)
     plant.x = np.concatenate([p0, v0, np.zeros(6)]).astype(float)
     n = int(round(duration / cfg.dt))

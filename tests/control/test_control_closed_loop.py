@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from tests.control.simple_plant import PAPER_FAULT, Fault, SimplePlant, fly
 
+from quadftc.codegen import SOLVERS
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import DualRateController, compose
 from quadftc.control.inner import InnerLoop
@@ -108,8 +109,8 @@ def test_composition_is_exactly_the_two_loops():
     """The outer and inner loops run apart (as two bus participants would) give bitwise the
     composed controller's numbers."""
     ref = PaperSpiral()
-    ctrl = DualRateController(CFG, ref)
-    outer, inner = OuterLoop(CFG, ref), InnerLoop(CFG)
+    ctrl = DualRateController(CFG, ref, solvers=SOLVERS)
+    outer, inner = OuterLoop(CFG, ref, SOLVERS), InnerLoop(CFG)
     plant = SimplePlant(CFG.params, CFG.dt)
     plant.x = np.array([11.0, 0, 20, 0, 2, 0, 0, 0, 0, 0, 0, 0])
     latest = None

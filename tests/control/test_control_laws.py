@@ -93,10 +93,8 @@ def test_outer_law_signs_decrease_Vp_on_a_frozen_instance():
         s_dot = lp * e_v - G + thrust_direction(q_r) * u_T / sig_p + sig_p0 - pdd  # (11), true parameters
         rp, rp0 = outer_rates(s_p, u_T, q_r, s_hat_p, kp, kp0)
 
-        def V(h, sign=1.0):
-            return lyapunov_p(
-                s_p + h * s_dot, s_hat_p + sign * h * rp, s_hat_p0 + sign * h * rp0, sig_p, sig_p0, kp, kp0
-            )
+        def V(h, sign=1.0, s=s_p, ds=s_dot, a=s_hat_p, ra=rp, b=s_hat_p0, rb=rp0):
+            return lyapunov_p(s + h * ds, a + sign * h * ra, b + sign * h * rb, sig_p, sig_p0, kp, kp0)
 
         h = 1e-6
         Vdot = (V(h) - V(-h)) / (2 * h)  # central difference: O(h^2) error, far below the 1e-6 tolerance
@@ -139,10 +137,8 @@ def test_inner_law_and_its_adaptation_decrease_Vq_on_a_frozen_instance():
         assert np.allclose(rate_q, -(eps**2) * kq * s_q * out.u_tau / I, rtol=1e-6, atol=1e-15)  # dt division rounding
         s_dot = lq / eps * e_w + f_q + out.u_tau / sig_q + sig_q0  # (23) in standard time, q_r_ddot = 0
 
-        def V(h):
-            return lyapunov_q(
-                eps * (s_q + h * s_dot), out.sigma_q + h * rate_q, out.sigma_q0 + h * rate_q0, sig_q, sig_q0, kq, kq0
-            )
+        def V(h, s=s_q, ds=s_dot, o=out, ra=rate_q, rb=rate_q0):
+            return lyapunov_q(eps * (s + h * ds), o.sigma_q + h * ra, o.sigma_q0 + h * rb, sig_q, sig_q0, kq, kq0)
 
         h = 1e-7
         Vdot = (V(h) - V(-h)) / (2 * h)

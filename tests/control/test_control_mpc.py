@@ -1,15 +1,17 @@
 """The MPC (18): feasibility, optimality against the Lemma-1 point, agreement of the fast
-solver with IPOPT, and the fallback path."""
+solver with IPOPT, the fallback path, and one built solver for every value of the bounds."""
 
+import logging
 from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from quadftc.control import mpc as mpc_mod
+from quadftc import codegen
+from quadftc.codegen import SOLVERS
 from quadftc.control.config import ControllerConfig
-from quadftc.control.mpc import LyapunovMPC, MPCProblem
+from quadftc.control.mpc import Interpreted, LyapunovMPC, MPCProblem
 
 CFG = ControllerConfig.paper()
 M = CFG.params.m
@@ -35,12 +37,12 @@ def _instances(n=12, scale=1.0, seed=5):
 
 @pytest.fixture(scope="module")
 def fast():
-    return LyapunovMPC(CFG)
+    return LyapunovMPC(CFG, SOLVERS)
 
 
 @pytest.fixture(scope="module")
 def ipopt():
-    return LyapunovMPC(CFG.with_solver("ipopt"))
+    return LyapunovMPC(CFG.with_solver("ipopt"), SOLVERS)
 
 
 def _z(sol):
@@ -88,7 +90,7 @@ def test_fast_and_ipopt_agree(fast, ipopt):
 
 def test_warm_start_from_shifted_solution(fast):
     probs = _instances(2)
-    s0, warm = fast.solve(probs[0])
+    _, warm = fast.solve(probs[0])
     s1, _ = fast.solve(probs[1], warm)
     s1_cold, _ = fast.solve(probs[1])
     assert s1.stats.success
@@ -128,7 +130,7 @@ def test_fallback_is_used_and_counted(mpc_cfg):
 
 
 def test_interpreted_solver_matches_compiled(fast):
-    interp = LyapunovMPC(CFG.with_(mpc=replace(CFG.mpc, codegen=False)))
+    interp = LyapunovMPC(CFG.with_(mpc=replace(CFG.mpc, codegen=False)), SOLVERS)
     assert interp.build_info is not None and not interp.build_info.compiled
     assert fast.build_info is not None and fast.build_info.compiled, fast.build_info
     for prob in _instances(3):
@@ -137,13 +139,14 @@ def test_interpreted_solver_matches_compiled(fast):
         assert np.allclose(_z(a), _z(b), atol=1e-12, rtol=0)  # same arithmetic, up to compiler reordering
 
 
-def test_compile_failure_falls_back_to_the_interpreted_function(monkeypatch, tmp_path):
+def test_compile_failure_falls_back_to_the_interpreted_function(monkeypatch, tmp_path, caplog):
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     monkeypatch.setenv("QUADFTC_CACHE", str(tmp_path))
     x = ca.SX.sym("x")
     fn = ca.Function("quadftc_test_square", [x], [x * x])
-    with pytest.warns(UserWarning, match="C compilation failed"):
-        out, info = mpc_mod._compile(fn)
+    with caplog.at_level(logging.WARNING, logger="quadftc.codegen"):
+        out, info = codegen.compile_function(fn)
+    assert "C compilation failed" in caplog.text
     assert not info.compiled and info.note and out is fn
     assert float(out(3.0)) == 9.0
 
@@ -154,3 +157,34 @@ def test_solve_time_is_reported_but_not_used(fast):
     b, _ = fast.solve(prob)
     assert a.stats.solve_ms > 0
     assert np.array_equal(_z(a), _z(b)) and a.stats.cost == b.stats.cost  # deterministic
+
+
+def test_one_built_solver_serves_every_bound():
+    """The bounds are parameters of the generated solver: configurations that differ only in them
+    share one build (one compiled library, one function, one nlpsol) and each solve keeps its own
+    bounds, in agreement with IPOPT."""
+    tight = CFG.with_(bounds=replace(CFG.bounds, T_bar=1.2, q_bar=0.3))
+    a, b = LyapunovMPC(CFG, SOLVERS), LyapunovMPC(tight, SOLVERS)
+    assert a.build_info.compiled and a.build_info.library == b.build_info.library
+    assert a.built.sqp is b.built.sqp
+    ia, ib = LyapunovMPC(CFG.with_solver("ipopt"), SOLVERS), LyapunovMPC(tight.with_solver("ipopt"), SOLVERS)
+    assert ia.built.ipopt is ib.built.ipopt
+    binds = []
+    for prob in _instances(6, scale=10.0, seed=3):
+        for mpc, ref, cfg in ((a, ia, CFG), (b, ib, tight)):
+            sol, ipopt_sol = mpc.solve(prob)[0], ref.solve(prob)[0]
+            assert sol.stats.success and ipopt_sol.stats.success, sol.stats.reason
+            assert sol.stats.cost == pytest.approx(ipopt_sol.stats.cost, rel=1e-6, abs=1e-10)
+            thrust = np.max(np.abs(sol.u_T - cfg.params.hover_thrust))
+            assert thrust <= cfg.bounds.uT_halfwidth + 1e-12
+            assert np.max(np.sum(sol.q**2, axis=1)) <= cfg.bounds.q_bar**2 + 1e-9
+            if cfg is tight:
+                binds.append(thrust > cfg.bounds.uT_halfwidth - 1e-6)
+    assert any(binds)  # the tight box is active somewhere, so its values did reach the solver
+
+
+def test_the_pure_default_builds_its_own_interpreted_solver():
+    a, b = LyapunovMPC(CFG), LyapunovMPC(CFG, Interpreted())
+    assert not a.build_info.compiled and a.built.sqp is not b.built.sqp
+    prob = _instances(1)[0]
+    assert np.array_equal(_z(a.solve(prob)[0]), _z(b.solve(prob)[0]))

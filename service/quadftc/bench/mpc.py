@@ -27,10 +27,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from quadftc.codegen import SOLVERS
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import DualRateController
 from quadftc.control.geometry import thrust_direction
-from quadftc.control.mpc import LyapunovMPC, MPCProblem, _bounds, _Layout, nlp_expressions
+from quadftc.control.mpc import Layout, LyapunovMPC, MPCProblem, bound_vectors, nlp_expressions
 from quadftc.control.reference import PaperSpiral
 
 TARGETS = {"median_ms": 0.2, "p99_ms": 1.0, "speedup": 20.0}
@@ -63,7 +64,7 @@ def record_flight(cfg: ControllerConfig, duration: float, fault_at: float = 15.0
     p(0) = [11, 0, 20], v(0) = [0, 2, 0]; from `fault_at` on +1 N on rotors 1 and 4 and a 10 %
     loss on forces and torques (T = 0.9 u_T + 2 N)."""
     ref = PaperSpiral()
-    ctrl = DualRateController(cfg, ref)
+    ctrl = DualRateController(cfg, ref, solvers=SOLVERS)
     M = cfg.params.allocation
     bias = M @ np.array([1.0, 0.0, 0.0, 1.0])
     x = np.array([11.0, 0.0, 20.0, 0.0, 2.0, 0.0, 0, 0, 0, 0, 0, 0])
@@ -87,7 +88,7 @@ def perturbed(problems: list[MPCProblem], n: int, seed: int = 0) -> list[MPCProb
     """Copies of recorded instances with larger errors (x1..x20) and other estimates (+-3 %)."""
     rng = np.random.default_rng(seed)
     out = []
-    for i in range(n):
+    for _ in range(n):
         base = problems[int(rng.integers(len(problems)))]
         scale = float(np.exp(rng.uniform(0.0, np.log(20.0))))
         out.append(
@@ -112,16 +113,16 @@ class OptiBaseline:
     cfg: ControllerConfig
 
     def __post_init__(self) -> None:
-        lay = _Layout(self.cfg.mpc.Np)
+        lay = Layout(self.cfg.mpc.Np)
         opti = ca.Opti()
         self.z = opti.variable(lay.nz)
-        self.p = opti.parameter(lay.np_)
+        self.p = opti.parameter(lay.n_p)
         f, g = nlp_expressions(self.cfg, self.z, self.p)
-        lbx, ubx, _, ubg = _bounds(self.cfg)
+        lbx, ubx, _, ubg = bound_vectors(self.cfg)
         opti.minimize(f)
         opti.subject_to(g <= ubg)
-        nq = 3 * self.cfg.mpc.Np
-        opti.subject_to(opti.bounded(lbx[nq:], self.z[nq:], ubx[nq:]))
+        u_T = lay.thrusts
+        opti.subject_to(opti.bounded(lbx[u_T], self.z[u_T], ubx[u_T]))
         opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": self.cfg.mpc.tol})
         self.opti = opti
 
@@ -168,9 +169,9 @@ def run(quick: bool = False) -> dict:
     """Fast SQP vs Opti + IPOPT on recorded and perturbed instances of (18)."""
     cfg = ControllerConfig.paper()
     t0 = time.perf_counter()
-    fast = LyapunovMPC(cfg)  # builds (and compiles, once per machine) the fast solver
+    fast = LyapunovMPC(cfg, SOLVERS)  # builds (and compiles, once per machine) the fast solver
     build_s = time.perf_counter() - t0
-    ipopt = LyapunovMPC(cfg.with_solver("ipopt"))
+    ipopt = LyapunovMPC(cfg.with_solver("ipopt"), SOLVERS)
     opti = OptiBaseline(cfg)
 
     flight = record_flight(cfg, duration=6.0 if quick else 30.0, fault_at=3.0 if quick else 15.0)

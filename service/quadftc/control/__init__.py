@@ -2,7 +2,8 @@
 
 - `config`     one typed configuration (Table 1, Section 6 gains, the CHOICEs of docs/paper-notes.md)
 - `reference`  desired trajectories with analytic derivatives
-- `mpc`        the Lyapunov-based MPC (18) with its Lemma-1 solution (21)
+- `mpc`        the Lyapunov-based MPC (18) with its Lemma-1 solution (21); what it needs from
+               outside pure math (a compiler, caches, a lock) is handed in (`mpc.Solvers`)
 - `outer`      the outer loop every N Delta: (10), (12), (17), (18)
 - `inner`      the inner loop every Delta: (28), (29), (27) and the mixer
 - `controller` the dual-rate composition, scheduled by the integer step k

@@ -109,7 +109,7 @@ class MPCConfig:
     max_iter: int = 20  # SQP iterations of the fast solver; 0 makes every fast solve fail
     # CHOICE (numerics): "exact" Hessian of the Lagrangian where it is positive definite, else
     # shifted by the least of `hessian_shifts` (times I) that makes it so, else the Gauss-Newton
-    # one (positive definite, see mpc._gauss_newton_hessian); "gauss-newton" always uses the latter.
+    # one (positive definite, see mpc.sqp.gauss_newton_hessian); "gauss-newton" always uses the latter.
     hessian: Literal["gauss-newton", "exact"] = "exact"
     hessian_shifts: tuple[float, ...] = (1e-3, 1e-2, 1e-1, 1.0)  # tried in turn where H is indefinite
     line_search_steps: int = 6  # backtracking candidates 1, 1/2, ..., 1/32 of the SQP step

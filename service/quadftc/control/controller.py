@@ -15,7 +15,7 @@ import numpy as np
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.inner import InnerLoop, InnerSample
-from quadftc.control.mpc import MPCStats
+from quadftc.control.mpc import MPCStats, Solvers
 from quadftc.control.outer import OuterLoop, OuterSample
 from quadftc.control.reference import PaperSpiral, Reference
 
@@ -74,10 +74,14 @@ class DualRateController:
     """`step(k, p, v, q, omega)` at every inner step k = 0, 1, 2, ...: runs the outer loop when
     k % N == 0 and the inner loop always."""
 
-    def __init__(self, cfg: ControllerConfig | None = None, reference: Reference | None = None):
+    def __init__(
+        self, cfg: ControllerConfig | None = None, reference: Reference | None = None, solvers: Solvers | None = None
+    ):
         self.cfg = cfg if cfg is not None else ControllerConfig.paper()
         self.reference = reference if reference is not None else PaperSpiral()
-        self.outer = OuterLoop(self.cfg, self.reference)
+        # solvers: how the MPC's solver is built and run (quadftc.control.mpc.Solvers); None is
+        # the pure default (built for this controller, interpreted)
+        self.outer = OuterLoop(self.cfg, self.reference, solvers)
         self.inner = InnerLoop(self.cfg)
         self._latest: OuterSample | None = None
 

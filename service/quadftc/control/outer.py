@@ -14,7 +14,7 @@ import numpy as np
 
 from quadftc.control.adaptive import outer_rates
 from quadftc.control.config import ControllerConfig
-from quadftc.control.mpc import LyapunovMPC, MPCProblem, MPCStats, WarmStart
+from quadftc.control.mpc import LyapunovMPC, MPCProblem, MPCStats, Solvers, WarmStart
 from quadftc.control.reference import Reference
 
 
@@ -56,10 +56,10 @@ class OuterState:
 class OuterLoop:
     """Errors (10), MPC (18) and adaptation (17) at every outer sampling instant."""
 
-    def __init__(self, cfg: ControllerConfig, reference: Reference):
+    def __init__(self, cfg: ControllerConfig, reference: Reference, solvers: Solvers | None = None):
         self.cfg = cfg
         self.reference = reference
-        self.mpc = LyapunovMPC(cfg)
+        self.mpc = LyapunovMPC(cfg, solvers)
         h = cfg.outer_period
         # times of the Np interval starts relative to ko, for p_ddot_d over the horizon (18b)
         self._horizon = np.arange(cfg.mpc.Np) * h
@@ -83,7 +83,7 @@ class OuterLoop:
             raise ValueError(f"OuterLoop.step: k={k} does not follow the last step k={st.k_last}; call reset()")
         p, v = _vec(p, "p"), _vec(v, "v")
         t = k * cfg.dt
-        # CHOICE: p_ddot_d over the horizon sampled at the start of each interval (see mpc.py)
+        # CHOICE: p_ddot_d over the horizon sampled at the start of each interval (see quadftc.control.mpc)
         pds, pds_dot, pds_ddot = self.reference.eval_many(t + self._horizon)
         pd, pd_dot, pd_ddot = pds[0], pds_dot[0], pds_ddot[0]
         e_p = p - pd

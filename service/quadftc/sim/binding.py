@@ -42,9 +42,11 @@ def make_reference(spec: ReferenceSpec) -> ref.Reference:
 
 
 def build_controller(cfg: ControllerConfig, reference: ref.Reference):
+    """The dual-rate controller with the process's compiled, shared MPC solvers."""
+    from quadftc.codegen import SOLVERS
     from quadftc.control.controller import DualRateController
 
-    return DualRateController(cfg, reference)
+    return DualRateController(cfg, reference, solvers=SOLVERS)
 
 
 def metrics_bounds(cfg: ControllerConfig) -> Bounds:

@@ -1,0 +1,88 @@
+"""Where each quantity sits in the NLP's decision vector z and parameter vector p: the one place
+that knows the offsets (the symbolic NLP, the solver's packing and the benchmark all read them
+here).
+
+    z = [q_0, ..., q_{Np-1}, u_T,0, ..., u_T,Np-1]                  (3 Np + Np)
+    p = [e_p, e_v, sigma_p, sigma_p0, s_hat, rhs, p_ddot_d,0..Np-1, u_T_min, u_T_max, q_bar^2]
+         3    3    1        3         3      1    3 Np               1        1        1
+
+The last three are the bounds (18d): run-time parameters, so one generated solver serves every
+T_bar, sigma_T0_bar and q_bar.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+NQ = 3  # attitude variables per interval (yaw included)
+
+
+@dataclass(frozen=True)
+class Layout:
+    Np: int
+
+    # -- decision vector ---------------------------------------------------------------------
+    @property
+    def nq(self) -> int:
+        """Attitude variables over the horizon; the thrusts follow them."""
+        return NQ * self.Np
+
+    @property
+    def nz(self) -> int:
+        return (NQ + 1) * self.Np
+
+    def q(self, j: int) -> slice:
+        """q_j, the attitude of interval j."""
+        return slice(NQ * j, NQ * j + NQ)
+
+    def u_T(self, j: int) -> int:
+        """u_T,j, the thrust of interval j."""
+        return self.nq + j
+
+    @property
+    def thrusts(self) -> slice:
+        return slice(self.nq, self.nz)
+
+    # -- constraints g(z, p): ||q_j||^2 for each interval, then the scaled (18e) -----------
+    @property
+    def ng(self) -> int:
+        return self.Np + 1
+
+    # -- parameter vector --------------------------------------------------------------------
+    e_p: ClassVar[slice] = slice(0, 3)  # (18c) position error [m]
+    e_v: ClassVar[slice] = slice(3, 6)  # (18c) velocity error [m/s]
+    sigma_p: ClassVar[int] = 6  # estimate [kg]
+    sigma_p0: ClassVar[slice] = slice(7, 10)  # estimate [m/s^2]
+    s_hat: ClassVar[slice] = slice(10, 13)  # s_p / ||s_p||, the direction of (18e)
+    rhs: ClassVar[int] = 13  # right-hand side of the scaled (18e)
+    _PDD: ClassVar[int] = 14
+
+    def pdd(self, j: int) -> slice:
+        """p_ddot_d at the start of interval j [m/s^2]."""
+        return slice(self._PDD + 3 * j, self._PDD + 3 * j + 3)
+
+    @property
+    def u_T_min(self) -> int:
+        """m g - (T_bar - sigma_T0_bar), the lower thrust bound (6a) [N]."""
+        return self._PDD + 3 * self.Np
+
+    @property
+    def u_T_max(self) -> int:
+        """m g + (T_bar - sigma_T0_bar) [N]."""
+        return self.u_T_min + 1
+
+    @property
+    def q_bar_sq(self) -> int:
+        """q_bar^2, the bound on ||q_j||^2 (4)."""
+        return self.u_T_min + 2
+
+    @property
+    def n_p(self) -> int:
+        return self.q_bar_sq + 1
+
+    def pack(self, e_p, e_v, sigma_p: float, sigma_p0, s_hat, rhs: float, pdd, bounds) -> np.ndarray:
+        """The parameter vector; `bounds` is (u_T_min, u_T_max, q_bar^2)."""
+        return np.concatenate([e_p, e_v, [sigma_p], sigma_p0, s_hat, [rhs], np.reshape(pdd, -1), bounds])
