@@ -17,13 +17,13 @@ from quadftc.bus.messages import (
     Estimates,
     Event,
     FaultCommand,
+    MPCStats,
     OuterSample,
     Phase,
     RotorCommand,
     RunReply,
     RunRequest,
     SafetyPolicy,
-    SolveStats,
     Status,
 )
 from quadftc.plant.interface import Faults, InitialState, PlantState
@@ -58,7 +58,7 @@ def an_outer(k=5) -> OuterSample:
         sigma_p=2.6,
         sigma_p0=[0.0, 0.1, -0.1],
         s_p=[0.3, 0.2, 0.1],
-        stats=SolveStats(True, 12, 1.25, False, True, 3.5, retried=True),
+        stats=MPCStats(True, 12, 1.25, False, True, 3.5, retried=True),
     )
 
 
@@ -309,25 +309,18 @@ def test_reject_counter_and_sequence_guard_count_by_reason():
     assert counter.total == 6 and counter[Reject.size] == 2
 
 
-def test_encode_outer_takes_the_controllers_own_sample_shape():
+def test_the_controllers_own_sample_goes_on_the_wire_as_it_is():
     from types import SimpleNamespace
 
     from quadftc.bus.lockstep import split_inner
 
-    stats = SimpleNamespace(success=True, iterations=4, solve_ms=2.0, fallback_used=True, relaxed=False, cost=1.5)
-    theirs = SimpleNamespace(
-        k=10,
-        t=0.2,
-        q_r=np.array([0.1, 0.0, 0.0]),
-        u_T=25.0,
-        sigma_p=2.6,
-        sigma_p0=np.zeros(3),
-        s_p=np.ones(3),
-        stats=stats,
-        pd=np.zeros(3),
-    )
+    stats = MPCStats(True, 4, 2.0, True, False, 1.5, solver="fast", reason="x", contraction_active=True)
+    theirs = OuterSample(10, 0.2, [0.1, 0.0, 0.0], 25.0, 2.6, np.zeros(3), np.ones(3), stats, pd=np.zeros(3))
     d = codec.decode_outer(codec.encode_outer(theirs))
     assert d.stats.fallback and not d.stats.retried and d.stats.iterations == 4 and d.u_T == 25.0
+    # what the wire does not carry comes back as the documented defaults
+    assert d.stats.solver == "" and d.stats.reason == "" and not d.stats.contraction_active
+    assert np.isnan(d.pd).all() and np.isnan(d.e_p).all() and np.isnan(d.u_p).all()
     inner_sample = SimpleNamespace(rotors=np.array([6.0, 6.1, 6.2, 6.3]), u_T=25.0)
     cmd, est = split_inner(inner_sample, 11, 0.22)
     assert (cmd.k, cmd.t, cmd.rotors.tolist(), est) == (11, 0.22, [6.0, 6.1, 6.2, 6.3], None)

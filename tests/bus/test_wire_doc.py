@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from quadftc.bus import codec, keys
-from quadftc.bus.messages import Estimates, OuterSample, RotorCommand, SolveStats
+from quadftc.bus.messages import Estimates, MPCStats, OuterSample, RotorCommand
 from quadftc.plant.interface import PlantState
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "wire.md"
@@ -113,7 +113,7 @@ STATE = PlantState(
     sigma_tau0=_distinct(3, 8),
     mass=2.625,
 )
-STATS = SolveStats(success=True, iterations=17, solve_ms=3.5, fallback=False, relaxed=True, cost=12.25, retried=True)
+STATS = MPCStats(success=True, iterations=17, solve_ms=3.5, fallback=False, relaxed=True, cost=12.25, retried=True)
 SAMPLES = {
     codec.Schema.STATE: (STATE, codec.encode_state),
     codec.Schema.COMMAND: (RotorCommand(k=7, t=0.14, rotors=_distinct(4, 5)), codec.encode_command),
@@ -174,7 +174,7 @@ def test_the_solve_flag_bits_are_the_codecs():
     outer = SAMPLES[codec.Schema.OUTER][0]
     for bit, name in bits:
         flags = {"success": False, "fallback": False, "relaxed": False, "retried": False, name: True}
-        stats = SolveStats(iterations=1, solve_ms=1.0, cost=1.0, **flags)
+        stats = MPCStats(iterations=1, solve_ms=1.0, cost=1.0, **flags)
         assert codec.encode_outer(replace(outer, stats=stats))[flags_at] == 1 << int(bit), name
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from quadftc.bus import codec
 from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, split_inner
-from quadftc.bus.messages import Estimates, FaultCommand, OuterSample, RotorCommand, RunRequest, SolveStats
+from quadftc.bus.messages import Estimates, FaultCommand, MPCStats, OuterSample, RotorCommand, RunRequest
 from quadftc.bus.plant_node import serve_plant
 from quadftc.bus.session import BusConfig, open_session
 from quadftc.params import INNER_PERIOD_S as DT_DEFAULT
@@ -77,7 +77,7 @@ class ToyController:
         u_T = m * (g + a[2])
         s_p = v - 0.5 * e
         self._sigma_p = self._sigma_p + 1e-3 * float(s_p[2])  # a made-up "adaptation", deterministic
-        stats = SolveStats(success=True, iterations=k % 7, solve_ms=0.0, cost=float(e @ e))
+        stats = MPCStats(success=True, iterations=k % 7, solve_ms=0.0, cost=float(e @ e))
         return OuterSample(
             k=k,
             t=t,

@@ -50,7 +50,7 @@ def _check_constraints(flight, faulty_after=None):
 def test_fault_free_tracking(free):
     stats = free.mpc_stats()
     assert len(stats) == 300  # one MPC solve per 0.1 s over 30 s
-    assert sum(s.fallback_used for s in stats) == 0
+    assert sum(s.fallback for s in stats) == 0
     assert all(s.success for s in stats)
     # docs/paper-notes.md reports 2-3 mm; 5 mm leaves room for integrator and plant differences
     assert free.rmse() <= 5e-3
@@ -59,7 +59,7 @@ def test_fault_free_tracking(free):
 
 def test_paper_fault_with_adaptation(faulty):
     stats = faulty.mpc_stats()
-    assert sum(s.fallback_used for s in stats) == 0
+    assert sum(s.fallback for s in stats) == 0
     err, t = faulty.error, faulty.t
     before = err[t < 15.0]
     after = err[t >= 15.0]
@@ -87,7 +87,7 @@ def test_paper_fault_without_adaptation_does_not_recover(faulty, faulty_no_adapt
     assert late.min() > 2 * faulty.error[faulty.t >= 25.0].max()  # clearly worse than with adaptation
     last = faulty_no_adapt.steps[-1]
     assert last.sigma_p == CFG.params.m and np.all(last.sigma_q0 == 0)  # all kappa = 0
-    assert sum(s.fallback_used for s in faulty_no_adapt.mpc_stats()) == 0
+    assert sum(s.fallback for s in faulty_no_adapt.mpc_stats()) == 0
 
 
 def _comparable(step):
@@ -153,7 +153,7 @@ def test_fallbacks_are_counted_in_flight():
     cfg = CFG.with_(mpc=dataclasses.replace(CFG.mpc, force_fail=True))
     flight = fly(cfg, duration=1.0)
     stats = flight.mpc_stats()
-    assert len(stats) == 10 and all(s.fallback_used and not s.success for s in stats)
+    assert len(stats) == 10 and all(s.fallback and not s.success for s in stats)
     # the Lemma-1 fallback alone still tracks over 1 s (it is what Lemma 1 guarantees feasible)
     assert flight.error.max() < 0.05
 
@@ -168,4 +168,4 @@ def test_anti_windup_option_for_large_initial_offsets():
     assert max(abs(s.sigma_p - CFG.params.m) for s in held.steps) < 0.05 * CFG.params.m
     assert held.error[held.t >= 25.0].max() < 0.01  # measured ~2 mm at 30 s
     assert literal.error[literal.t >= 25.0].max() > 0.1  # measured ~0.5 m at 30 s
-    assert sum(s.fallback_used for s in held.mpc_stats()) == 0
+    assert sum(s.fallback for s in held.mpc_stats()) == 0

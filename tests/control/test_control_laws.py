@@ -21,7 +21,7 @@ G = np.array([0.0, 0.0, P.g])
 
 def _outer_sample(q_r, u_T=P.hover_thrust, k=0) -> OuterSample:
     z = np.zeros(3)
-    return OuterSample(k, k * CFG.dt, np.asarray(q_r, float), u_T, z, z, z, z, z, z, z, P.m, z, MPCStats.empty())
+    return OuterSample(k, k * CFG.dt, np.asarray(q_r, float), u_T, P.m, z, z, MPCStats.empty())
 
 
 def test_thrust_direction_hand_values():

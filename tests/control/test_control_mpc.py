@@ -63,7 +63,7 @@ def test_optimum_is_feasible_and_never_worse_than_lemma1(fast):
     for prob in _instances() + _instances(6, scale=20.0, seed=9):
         sol, warm = fast.solve(prob)
         st = sol.stats
-        assert st.success and not st.fallback_used and warm is not None, st.reason
+        assert st.success and not st.fallback and warm is not None, st.reason
         z = _z(sol)
         prep = fast.prepare(prob)
         assert fast.violation(z, prep.pvec) <= CFG.mpc.feas_tol
@@ -122,7 +122,7 @@ def test_fallback_is_used_and_counted(mpc_cfg):
     prob = _instances(1)[0]
     sol, warm = bad.solve(prob)
     st = sol.stats
-    assert st.fallback_used and not st.success and warm is None and st.reason
+    assert st.fallback and not st.success and warm is None and st.reason
     prep = bad.prepare(prob)
     assert np.array_equal(sol.q[0], prep.q_proj) and sol.u_T[0] == prep.u_proj
     assert np.all(sol.q[1:] == 0) and np.all(sol.u_T[1:] == CFG.params.hover_thrust)

@@ -161,7 +161,7 @@ def _time_fast(mpc: LyapunovMPC, chains: list[list[MPCProblem]], repeats: int):
                     its.append(sol.stats.iterations)
                     costs.append(sol.stats.cost if sol.stats.success else np.nan)
                     fails += not sol.stats.success
-                    fallbacks += sol.stats.fallback_used
+                    fallbacks += sol.stats.fallback
     return ms, its, costs, fails, fallbacks
 
 

@@ -21,15 +21,15 @@ from quadftc.bus.messages import (
     Estimates,
     Event,
     FaultCommand,
-    OuterSample,
     Phase,
     RotorCommand,
     RunReply,
     RunRequest,
     SafetyPolicy,
-    SolveStats,
     Status,
 )
+from quadftc.control.mpc import MPCStats
+from quadftc.control.outer import OuterSample
 from quadftc.plant.interface import Faults, InitialState, PlantState
 
 MAGIC = b"QFTC"
@@ -247,19 +247,14 @@ def decode_command(buf) -> RotorCommand:
     return RotorCommand(k=k, t=t, rotors=b)
 
 
-def encode_outer(o) -> bytes:
-    """Any object with k, t, q_r, u_T, sigma_p, sigma_p0, s_p and stats (success, iterations,
-    solve_ms, relaxed, cost, fallback or fallback_used, optionally retried): messages.OuterSample,
-    or service.control's own outer sample as it is."""
+def encode_outer(o: OuterSample) -> bytes:
+    """The wire part of the controller's outer sample (schema 3 in docs/wire.md)."""
     st = o.stats
-    fallback = getattr(st, "fallback", None)
-    if fallback is None:
-        fallback = getattr(st, "fallback_used", False)
     flags = (
         (_F_SUCCESS * bool(st.success))
-        | (_F_FALLBACK * bool(fallback))
+        | (_F_FALLBACK * bool(st.fallback))
         | (_F_RELAXED * bool(st.relaxed))
-        | (_F_RETRIED * bool(getattr(st, "retried", False)))
+        | (_F_RETRIED * bool(st.retried))
     )
     iterations = int(st.iterations)
     if not 0 <= iterations < 2**32:
@@ -273,6 +268,8 @@ def encode_outer(o) -> bytes:
 
 
 def decode_outer(buf) -> OuterSample:
+    """The outer sample of a schema-3 record; the fields the wire does not carry get their
+    documented defaults (OuterSample, MPCStats)."""
     k, t = _header(buf, Schema.OUTER)
     *f, flags, iterations, solve_ms, cost = _OUTER_F.unpack_from(buf, HEADER.size)
     _require_finite(f, "q_r, u_T, sigma_p, sigma_p0, s_p")
@@ -281,7 +278,7 @@ def decode_outer(buf) -> OuterSample:
         raise CodecError(Reject.non_finite, f"solve_ms = {solve_ms}, cost = {cost}")
     if flags & ~_F_KNOWN:
         raise CodecError(Reject.value, f"unknown solve flags 0x{flags:02x}")
-    stats = SolveStats(
+    stats = MPCStats(
         success=bool(flags & _F_SUCCESS),
         iterations=iterations,
         solve_ms=solve_ms,

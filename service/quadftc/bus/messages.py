@@ -1,7 +1,8 @@
 """The messages quadftc's participants exchange over Zenoh, as frozen dataclasses.
 
-These are the bus's own types: they do not import quadftc.control, so a plant node needs no
-controller code. The plant state is `quadftc.plant.interface.PlantState` itself. The wire
+The plant state is `quadftc.plant.interface.PlantState` itself, and the outer sample with its
+solve statistics is the controller's own `quadftc.control.outer.OuterSample` (stats
+`quadftc.control.mpc.MPCStats`): the codec encodes and decodes those types directly. The wire
 layouts: docs/wire.md.
 """
 
@@ -16,6 +17,9 @@ from typing import Any
 
 import numpy as np
 
+# re-exported: the outer sample is one of the messages, defined once by the controller
+from quadftc.control.mpc import MPCStats as MPCStats
+from quadftc.control.outer import OuterSample as OuterSample
 from quadftc.plant.interface import Faults, InitialState
 
 
@@ -41,38 +45,6 @@ class RotorCommand:
 
     def __post_init__(self):
         object.__setattr__(self, "rotors", _frozen_vec(self.rotors, 4, "rotors"))
-
-
-@dataclass(frozen=True)
-class SolveStats:
-    """What the outer loop's MPC solve did (mirrors service.control.mpc.MPCStats' wire part)."""
-
-    success: bool = False
-    iterations: int = 0
-    solve_ms: float = 0.0  # wall time, reporting only [ms]
-    fallback: bool = False  # the Lemma-1 auxiliary point was applied
-    relaxed: bool = False  # (18e) was relaxed
-    cost: float = float("nan")  # (18a) at the applied point; NaN if there is none
-    retried: bool = False
-
-
-@dataclass(frozen=True)
-class OuterSample:
-    """What the outer loop publishes at an outer instant k (k % N == 0); the inner loop holds it."""
-
-    k: int
-    t: float  # k dt [s]
-    q_r: np.ndarray  # (3,) attitude reference [rad]
-    u_T: float  # thrust command [N]
-    sigma_p: float  # estimate in use [kg]
-    sigma_p0: np.ndarray  # (3,) [m/s^2]
-    s_p: np.ndarray  # (3,) sliding error (10) [m/s]
-    stats: SolveStats = field(default_factory=SolveStats)
-
-    def __post_init__(self):
-        object.__setattr__(self, "q_r", _frozen_vec(self.q_r, 3, "q_r"))
-        object.__setattr__(self, "sigma_p0", _frozen_vec(self.sigma_p0, 3, "sigma_p0"))
-        object.__setattr__(self, "s_p", _frozen_vec(self.s_p, 3, "s_p"))
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ measured position and inertial velocity at the integer step k (a multiple of N) 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,24 +25,45 @@ def _vec(x, name: str, n: int = 3) -> np.ndarray:
     return arr
 
 
+def _nan3() -> np.ndarray:
+    return np.full(3, np.nan)
+
+
+def _frozen(x, name: str) -> np.ndarray:
+    arr = np.array(x, dtype=float).reshape(-1)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have 3 elements, got shape {np.shape(x)}")
+    arr.flags.writeable = False
+    return arr
+
+
 @dataclass(frozen=True)
 class OuterSample:
-    """What the outer loop publishes at step k = ko (held by the inner loop until the next one)."""
+    """What the outer loop publishes at step k = ko (held by the inner loop until the next one).
+
+    The same type travels on the bus (schema 3 of docs/wire.md). The fields up to `stats` are
+    on the wire; the rest are not, and a decoded sample has NaN there (unknown to the receiver).
+    The vectors are read-only copies."""
 
     k: int
     t: float  # k Delta [s]
     q_r: np.ndarray  # (3,) attitude reference (19) [rad]
     u_T: float  # thrust command (19) [N]
-    pd: np.ndarray  # (3,) reference position [m]
-    pd_dot: np.ndarray  # (3,) [m/s]
-    pd_ddot: np.ndarray  # (3,) [m/s^2]
-    e_p: np.ndarray  # (3,) p - pd [m]
-    e_v: np.ndarray  # (3,) v - pd_dot [m/s]
-    s_p: np.ndarray  # (3,) sliding error (10) [m/s]
-    u_p: np.ndarray  # (3,) virtual control (12) [N]
     sigma_p: float  # estimate used at k [kg]
     sigma_p0: np.ndarray  # (3,) estimate used at k [m/s^2]
-    stats: MPCStats
+    s_p: np.ndarray  # (3,) sliding error (10) [m/s]
+    stats: MPCStats = field(default_factory=MPCStats)
+    # not on the wire
+    pd: np.ndarray = field(default_factory=_nan3)  # (3,) reference position [m]
+    pd_dot: np.ndarray = field(default_factory=_nan3)  # (3,) [m/s]
+    pd_ddot: np.ndarray = field(default_factory=_nan3)  # (3,) [m/s^2]
+    e_p: np.ndarray = field(default_factory=_nan3)  # (3,) p - pd [m]
+    e_v: np.ndarray = field(default_factory=_nan3)  # (3,) v - pd_dot [m/s]
+    u_p: np.ndarray = field(default_factory=_nan3)  # (3,) virtual control (12) [N]
+
+    def __post_init__(self):
+        for name in ("q_r", "sigma_p0", "s_p", "pd", "pd_dot", "pd_ddot", "e_p", "e_v", "u_p"):
+            object.__setattr__(self, name, _frozen(getattr(self, name), name))
 
 
 @dataclass(frozen=True)
@@ -91,7 +112,7 @@ class OuterLoop:
         s_p = gn.lambda_p * e_p + e_v  # (10)
 
         sol, warm = self.mpc.solve(MPCProblem(e_p, e_v, st.sigma_p, st.sigma_p0, pds_ddot), st.warm)
-        q_r, u_T = sol.q[0].copy(), float(sol.u_T[0])  # (19) receding horizon
+        q_r, u_T = sol.q[0], float(sol.u_T[0])  # (19) receding horizon
 
         # (17): rates at ko held over [ko, ko + N), explicit update with the values at ko
         kp, kp0, _, _ = cfg.kappa
@@ -115,6 +136,6 @@ class OuterLoop:
             s_p=s_p,
             u_p=sol.u_p,
             sigma_p=st.sigma_p,
-            sigma_p0=st.sigma_p0.copy(),
+            sigma_p0=st.sigma_p0,
             stats=sol.stats,
         )

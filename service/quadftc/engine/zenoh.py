@@ -27,7 +27,6 @@ from quadftc.bus.lockstep import PlantUnavailable
 from quadftc.bus.messages import RunRequest
 from quadftc.bus.session import BusConfig, open_session
 from quadftc.control.controller import compose
-from quadftc.control.mpc import MPCStats
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults, PlantState
 from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
@@ -35,33 +34,6 @@ from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 
 _DONE = object()
-
-
-@dataclass(frozen=True)
-class _WireOuter:
-    """A bus OuterSample seen as the control loop's own outer sample, for compose() and the row."""
-
-    pd: np.ndarray
-    e_p: np.ndarray
-    s_p: np.ndarray
-    sigma_p: float
-    sigma_p0: np.ndarray
-    stats: MPCStats
-
-
-def _wire_outer(o, reference) -> _WireOuter:
-    st = o.stats
-    stats = MPCStats(
-        success=st.success,
-        iterations=st.iterations,
-        solve_ms=st.solve_ms,
-        fallback_used=st.fallback,
-        relaxed=st.relaxed,
-        cost=st.cost,
-        retried=st.retried,
-    )
-    pd = reference.eval(o.t)[0]
-    return _WireOuter(pd=pd, e_p=np.full(3, np.nan), s_p=o.s_p, sigma_p=o.sigma_p, sigma_p0=o.sigma_p0, stats=stats)
 
 
 class _Stopped(Exception):
@@ -256,8 +228,6 @@ class ZenohRun(RunCore):
 
     def _inner(self, k, q, omega, outer):
         inner = self.controller.inner.step(k, q, omega, outer)
-        if not hasattr(outer, "pd"):  # the outer sample came over the wire: what telemetry needs of it
-            outer = _wire_outer(outer, self.reference)
         ctrl = compose(outer, inner, k % self.cfg.N == 0)
         row = telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg)
         if self._direct:

@@ -67,7 +67,7 @@ def telemetry_row(k: int, dt: float, state: PlantState, ctrl, reference, faults:
     row[INDEX["mpc_success"]] = float(mpc.success)
     row[INDEX["mpc_iterations"]] = mpc.iterations
     row[INDEX["mpc_solve_ms"]] = mpc.solve_ms
-    row[INDEX["mpc_fallback"]] = float(mpc.fallback_used)
+    row[INDEX["mpc_fallback"]] = float(mpc.fallback)
     row[INDEX["mpc_relaxed"]] = float(mpc.relaxed)
     row[INDEX["mpc_cost"]] = mpc.cost
     return row

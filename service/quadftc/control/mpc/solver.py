@@ -149,7 +149,7 @@ class LyapunovMPC:
             success=not fallback,
             iterations=iterations,
             solve_ms=(time.perf_counter() - t_start) * 1e3,
-            fallback_used=fallback,
+            fallback=fallback,
             relaxed=prep.relaxed,
             cost=f,
             solver=self.cfg.mpc.solver,

@@ -11,14 +11,14 @@ import numpy as np
 class MPCStats:
     """What one MPC solve did. solve_ms is measured for reporting only, never used for control.
 
-    The same type travels on the bus (schema 3, service.bus.codec): the wire carries success,
-    iterations, solve_ms, fallback_used, relaxed, cost and retried; a decoded sample has the
+    The same type travels on the bus (schema 3 of docs/wire.md): the wire carries success,
+    iterations, solve_ms, fallback, relaxed, cost and retried; a decoded sample has the
     defaults below for the rest (solver "" = not known to the receiver)."""
 
     success: bool = False  # the solver converged to a feasible KKT point (after a retry, if any)
     iterations: int = 0  # SQP (or IPOPT) iterations, all attempts together
     solve_ms: float = 0.0  # wall time of the whole solve, including set-up and checks [ms]
-    fallback_used: bool = False  # the projected Lemma-1 point was applied
+    fallback: bool = False  # the projected Lemma-1 point was applied
     relaxed: bool = False  # (18e) was relaxed because the Lemma-1 point broke the input bounds
     cost: float = float("nan")  # (18a) at the applied point; NaN if there is none
     solver: str = ""  # "fast", "ipopt", "none" (no solve yet) or "" (not known)
