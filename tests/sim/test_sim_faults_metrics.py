@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from quadftc.sim.faults import FaultSchedule, gust_force
-from quadftc.sim.metrics import Bounds, constraint_violations, recovery_time
+from quadftc.sim.metrics import ConstraintLimits, constraint_violations, recovery_time
 from quadftc.sim.presets import PRESETS, preset
 from quadftc.sim.scenario import ClearFaults, Gust, RotorLoE, ScenarioSpec
 
@@ -70,7 +70,7 @@ def test_recovery_time_counts_until_the_error_stays_inside_the_band():
 
 
 def test_constraint_check_names_what_was_violated():
-    b = Bounds(hover_thrust=25.0, thrust=1.5, torque=2.0, attitude=0.5)
+    b = ConstraintLimits(hover_thrust=25.0, thrust=1.5, torque=2.0, attitude=0.5)
     ok = constraint_violations(np.array([25.0, 26.5]), np.zeros((2, 3)), np.zeros((2, 3)), b)
     bad = constraint_violations(np.array([26.6]), np.array([[2.1, 0, 0]]), np.array([[0.6, 0, 0]]), b)
     assert ok == [] and bad == ["thrust_command", "torque_command", "attitude"]

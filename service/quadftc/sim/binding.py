@@ -8,7 +8,7 @@ import numpy as np
 
 from quadftc.control import reference as ref
 from quadftc.control.config import ControllerConfig
-from quadftc.sim.metrics import Bounds
+from quadftc.sim.metrics import ConstraintLimits
 from quadftc.sim.scenario import ReferenceSpec, ScenarioSpec
 
 
@@ -49,8 +49,9 @@ def build_controller(cfg: ControllerConfig, reference: ref.Reference):
     return DualRateController(cfg, reference, solvers=SOLVERS)
 
 
-def metrics_bounds(cfg: ControllerConfig) -> Bounds:
-    return Bounds(
+def constraint_limits(cfg: ControllerConfig) -> ConstraintLimits:
+    """What a run is checked against: the controller's tightened command sets and its state set."""
+    return ConstraintLimits(
         hover_thrust=cfg.params.hover_thrust,
         thrust=cfg.bounds.uT_halfwidth,
         torque=cfg.bounds.tau_max,

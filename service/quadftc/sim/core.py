@@ -13,7 +13,7 @@ from enum import Enum
 import numpy as np
 
 from quadftc.plant.interface import InitialState
-from quadftc.sim.binding import build_controller, controller_config, make_reference, metrics_bounds
+from quadftc.sim.binding import build_controller, constraint_limits, controller_config, make_reference
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import compute_metrics
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
@@ -64,7 +64,7 @@ def telemetry_metrics(tel: Telemetry, cfg, t_fault: float | None) -> dict:
         solve_ms=tel.col("mpc_solve_ms")[outer],
         fallbacks=tel.col("mpc_fallback")[outer],
         relaxed=tel.col("mpc_relaxed")[outer],
-        bounds=metrics_bounds(cfg),
+        limits=constraint_limits(cfg),
         t_fault=t_fault,
     )
 

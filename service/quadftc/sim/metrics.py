@@ -17,7 +17,7 @@ CONSTRAINT_TOL = 1e-6
 
 
 @dataclass(frozen=True)
-class Bounds:
+class ConstraintLimits:
     """Limits the run is checked against: |uT - mg| <= thrust [N], ||u_tau|| <= torque [N m],
     ||q|| <= attitude [rad] (the tightened command sets (6) and the state set (4))."""
 
@@ -46,13 +46,13 @@ def recovery_time(t: np.ndarray, err: np.ndarray, t_fault: float, band: float = 
     return float(t[last + 1] - t_fault)
 
 
-def constraint_violations(uT, u_tau, q, bounds: Bounds) -> list[str]:
+def constraint_violations(uT, u_tau, q, limits: ConstraintLimits) -> list[str]:
     violated = []
-    if np.any(np.abs(uT - bounds.hover_thrust) > bounds.thrust + CONSTRAINT_TOL):
+    if np.any(np.abs(uT - limits.hover_thrust) > limits.thrust + CONSTRAINT_TOL):
         violated.append("thrust_command")
-    if np.any(np.linalg.norm(u_tau, axis=1) > bounds.torque + CONSTRAINT_TOL):
+    if np.any(np.linalg.norm(u_tau, axis=1) > limits.torque + CONSTRAINT_TOL):
         violated.append("torque_command")
-    if np.any(np.linalg.norm(q, axis=1) > bounds.attitude + CONSTRAINT_TOL):
+    if np.any(np.linalg.norm(q, axis=1) > limits.attitude + CONSTRAINT_TOL):
         violated.append("attitude")
     return violated
 
@@ -67,7 +67,7 @@ def compute_metrics(
     solve_ms: np.ndarray,
     fallbacks: np.ndarray,
     relaxed: np.ndarray,
-    bounds: Bounds,
+    limits: ConstraintLimits,
     t_fault: float | None,
 ) -> dict:
     """t [s] (n,), p/pd [m] (n,3), uT [N] (n,), u_tau [N m] (n,3), q [rad] (n,3); solve_ms,
@@ -90,7 +90,7 @@ def compute_metrics(
         "mpc_relaxed": int(np.sum(relaxed)),
         "mpc_solve_ms_median": float(np.median(solve_ms)) if solve_ms.size else None,
         "mpc_solve_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms.size else None,
-        "constraints_violated": constraint_violations(uT, u_tau, q, bounds),
+        "constraints_violated": constraint_violations(uT, u_tau, q, limits),
         "fault_time_s": t_fault,
         "sim_time_s": float(t[-1]) if t.size else 0.0,
     }
