@@ -25,8 +25,8 @@ from quadftc.control.outer import _vec
 
 
 class OuterCommand(Protocol):
-    """What the inner loop needs of the latest outer sample: `OuterSample` has it, and so may a
-    transport's own message type."""
+    """What the inner loop needs of the latest outer sample: `OuterSample` has it (also as decoded
+    from the bus), and so may another controller's outer command."""
 
     k: int  # the outer step it was computed at
     q_r: np.ndarray  # (3,) [rad]

@@ -12,7 +12,7 @@ T_bar, sigma_T0_bar and q_bar.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
@@ -23,66 +23,45 @@ NQ = 3  # attitude variables per interval (yaw included)
 @dataclass(frozen=True)
 class Layout:
     Np: int
+    # derived from Np once (the solver reads them on every solve)
+    nq: int = field(init=False, compare=False)  # attitude variables over the horizon; the thrusts follow them
+    nz: int = field(init=False, compare=False)
+    ng: int = field(init=False, compare=False)  # g(z, p): ||q_j||^2 for each interval, then the scaled (18e)
+    thrusts: slice = field(init=False, compare=False)  # u_T,0 .. u_T,Np-1 in z
+    u_T_min: int = field(init=False, compare=False)  # m g - (T_bar - sigma_T0_bar), the lower thrust bound (6a) [N]
+    u_T_max: int = field(init=False, compare=False)  # m g + (T_bar - sigma_T0_bar) [N]
+    q_bar_sq: int = field(init=False, compare=False)  # q_bar^2, the bound on ||q_j||^2 (4)
+    n_p: int = field(init=False, compare=False)
 
-    # -- decision vector ---------------------------------------------------------------------
-    @property
-    def nq(self) -> int:
-        """Attitude variables over the horizon; the thrusts follow them."""
-        return NQ * self.Np
-
-    @property
-    def nz(self) -> int:
-        return (NQ + 1) * self.Np
-
-    def q(self, j: int) -> slice:
-        """q_j, the attitude of interval j."""
-        return slice(NQ * j, NQ * j + NQ)
-
-    def u_T(self, j: int) -> int:
-        """u_T,j, the thrust of interval j."""
-        return self.nq + j
-
-    @property
-    def thrusts(self) -> slice:
-        return slice(self.nq, self.nz)
-
-    # -- constraints g(z, p): ||q_j||^2 for each interval, then the scaled (18e) -----------
-    @property
-    def ng(self) -> int:
-        return self.Np + 1
-
-    # -- parameter vector --------------------------------------------------------------------
+    # parameter vector, fixed offsets
     e_p: ClassVar[slice] = slice(0, 3)  # (18c) position error [m]
     e_v: ClassVar[slice] = slice(3, 6)  # (18c) velocity error [m/s]
     sigma_p: ClassVar[int] = 6  # estimate [kg]
     sigma_p0: ClassVar[slice] = slice(7, 10)  # estimate [m/s^2]
     s_hat: ClassVar[slice] = slice(10, 13)  # s_p / ||s_p||, the direction of (18e)
     rhs: ClassVar[int] = 13  # right-hand side of the scaled (18e)
-    _PDD: ClassVar[int] = 14
+    _PDD: ClassVar[int] = 14  # p_ddot_d of interval 0, then the others
+
+    def __post_init__(self) -> None:
+        Np = self.Np
+        derived = {"nq": NQ * Np, "nz": (NQ + 1) * Np, "ng": Np + 1, "thrusts": slice(NQ * Np, (NQ + 1) * Np)}
+        bounds = self._PDD + 3 * Np
+        derived |= {"u_T_min": bounds, "u_T_max": bounds + 1, "q_bar_sq": bounds + 2, "n_p": bounds + 3}
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
+
+    def q(self, j: int) -> slice:
+        """q_j, the attitude of interval j, in z."""
+        return slice(NQ * j, NQ * j + NQ)
+
+    def u_T(self, j: int) -> int:
+        """u_T,j, the thrust of interval j, in z."""
+        return self.nq + j
 
     def pdd(self, j: int) -> slice:
-        """p_ddot_d at the start of interval j [m/s^2]."""
+        """p_ddot_d at the start of interval j [m/s^2], in p."""
         return slice(self._PDD + 3 * j, self._PDD + 3 * j + 3)
 
-    @property
-    def u_T_min(self) -> int:
-        """m g - (T_bar - sigma_T0_bar), the lower thrust bound (6a) [N]."""
-        return self._PDD + 3 * self.Np
-
-    @property
-    def u_T_max(self) -> int:
-        """m g + (T_bar - sigma_T0_bar) [N]."""
-        return self.u_T_min + 1
-
-    @property
-    def q_bar_sq(self) -> int:
-        """q_bar^2, the bound on ||q_j||^2 (4)."""
-        return self.u_T_min + 2
-
-    @property
-    def n_p(self) -> int:
-        return self.q_bar_sq + 1
-
-    def pack(self, e_p, e_v, sigma_p: float, sigma_p0, s_hat, rhs: float, pdd, bounds) -> np.ndarray:
+    def pack(self, e_p, e_v, sigma_p: float, sigma_p0, s_hat, rhs: float, pdd: np.ndarray, bounds) -> np.ndarray:
         """The parameter vector; `bounds` is (u_T_min, u_T_max, q_bar^2)."""
-        return np.concatenate([e_p, e_v, [sigma_p], sigma_p0, s_hat, [rhs], np.reshape(pdd, -1), bounds])
+        return np.concatenate([e_p, e_v, [sigma_p], sigma_p0, s_hat, [rhs], pdd.ravel(), bounds])

@@ -38,6 +38,7 @@ class LyapunovMPC:
         self._shift_z = np.array([NQ * qi[j] + i for j in range(Np) for i in range(NQ)] + [lay.u_T(j) for j in qi])
         self._shift_g = np.array(qi + [Np])
         self._gvec = np.array([0.0, 0.0, cfg.params.g])
+        self._q0, self._uT0, self._pdd0 = lay.q(0), lay.u_T(0), lay.pdd(0)  # what (18e) reads
         if self._built.sqp is not None:
             self._bind_buffers(self._built.sqp)
 
@@ -106,9 +107,9 @@ class LyapunovMPC:
             rhs = max(rhs, float(s_hat @ (gn.lambda_p * e_v + a0)))
         pvec = lay.pack(e_p, e_v, sigma_p, sigma_p0, s_hat, rhs, pdd, self._bounds)
         z_lemma = np.zeros(lay.nz)  # (21): the Lemma-1 point first, then q = 0, u_T = m g
-        z_lemma[lay.q(0)] = q_proj
+        z_lemma[self._q0] = q_proj
         z_lemma[lay.thrusts] = cfg.params.hover_thrust
-        z_lemma[lay.u_T(0)] = u_proj
+        z_lemma[self._uT0] = u_proj
         return Prepared(pvec, relaxed, u_p, q_proj, u_proj, z_lemma)
 
     # -- one solve -------------------------------------------------------------------------
@@ -206,9 +207,9 @@ class LyapunovMPC:
         lay = self._lay
         a0 = (
             -self._gvec
-            + thrust_direction(z[lay.q(0)]) * (z[lay.u_T(0)] / pvec[lay.sigma_p])
+            + thrust_direction(z[self._q0]) * (z[self._uT0] / pvec[lay.sigma_p])
             + pvec[lay.sigma_p0]
-            - pvec[lay.pdd(0)]
+            - pvec[self._pdd0]
         )
         return float(pvec[lay.s_hat] @ (self.cfg.gains.lambda_p * pvec[lay.e_v] + a0)) - pvec[lay.rhs]
 
