@@ -122,22 +122,7 @@ class LyapunovMPC:
         t_start = time.perf_counter()
         lay = self._lay
         prep = self.prepare(prob)
-        attempts = []
-        if warm is not None:
-            lam_x = warm.lam_x[self._shift_z]
-            lam_x[: lay.nq] = 0.0
-            attempts.append((warm.z[self._shift_z], warm.lam_g[self._shift_g], lam_x))
-        attempts.append((prep.z_lemma, np.zeros(lay.ng), np.zeros(lay.nz)))
-
-        iterations, reasons, result = 0, [], None
-        for z0, lg0, lx0 in attempts:
-            out, its, reason = self._attempt(z0, prep.pvec, lg0, lx0)
-            iterations += its
-            if out is not None:
-                result = out
-                break
-            reasons.append(reason)
-
+        result, iterations, reasons = self._first_success(self._starts(prep, warm), prep.pvec)
         if result is not None:
             zn, lam_g, lam_x, f = result
             new_warm = WarmStart(zn, lam_g, lam_x)
@@ -161,6 +146,30 @@ class LyapunovMPC:
         q = zn[: lay.nq].reshape(lay.Np, NQ).copy()
         u_T = zn[lay.thrusts].copy()
         return MPCSolution(q, u_T, prep.u_p, prep.q_proj, prep.u_proj, stats), new_warm
+
+    def _starts(self, prep: Prepared, warm: WarmStart | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(z0, lam_g0, lam_x0) to try in turn: the shifted warm start if any, then the Lemma-1
+        point with zero multipliers."""
+        lay = self._lay
+        starts = []
+        if warm is not None:
+            lam_x = warm.lam_x[self._shift_z]
+            lam_x[: lay.nq] = 0.0
+            starts.append((warm.z[self._shift_z], warm.lam_g[self._shift_g], lam_x))
+        starts.append((prep.z_lemma, np.zeros(lay.ng), np.zeros(lay.nz)))
+        return starts
+
+    def _first_success(self, starts, pvec: np.ndarray):
+        """(the first successful attempt's (z, lam_g, lam_x, f) or None, iterations of all
+        attempts, reasons of the failed ones)."""
+        iterations, reasons = 0, []
+        for z0, lg0, lx0 in starts:
+            out, its, reason = self._attempt(z0, pvec, lg0, lx0)
+            iterations += its
+            if out is not None:
+                return out, iterations, reasons
+            reasons.append(reason)
+        return None, iterations, reasons
 
     def _attempt(self, z0: np.ndarray, pvec: np.ndarray, lg0: np.ndarray, lx0: np.ndarray):
         """One solver run: ((z, lam_g, lam_x, f) or None, iterations, reason of failure)."""
