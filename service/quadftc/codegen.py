@@ -54,7 +54,8 @@ def _compiled_library(fn: ca.Function) -> Path:
         gen.generate(tmp + os.sep)
         src_path = Path(tmp) / (fn.name() + ".c")
         src = src_path.read_bytes()
-        digest = hashlib.sha256(src + " ".join([cc, *_FLAGS, ca.__version__]).encode()).hexdigest()[:16]
+        version = ca.__version__  # type: ignore[attr-defined]  # set at import, absent from the stubs
+        digest = hashlib.sha256(src + " ".join([cc, *_FLAGS, version]).encode()).hexdigest()[:16]
         lib = folder / f"{fn.name()}_{digest}.so"
         if not lib.exists():
             tmp_lib = Path(tmp) / "out.so"

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -33,7 +33,7 @@ def _check_nonnegative(owner: str, **values: float) -> None:
             raise ValueError(f"{owner}.{name} must be a finite non-negative number, got {value!r}")
 
 
-def _check_vec(owner: str, name: str, value: tuple, n: int, positive: bool = False) -> None:
+def _check_vec(owner: str, name: str, value: tuple[float, ...], n: int, positive: bool = False) -> None:
     if len(value) != n:
         raise ValueError(f"{owner}.{name} must have {n} entries, got {len(value)}")
     if not all(math.isfinite(float(v)) for v in value):
@@ -201,7 +201,7 @@ class ControllerConfig:
         """Section 6 of the paper with the CHOICEs of docs/paper-notes.md."""
         return cls()
 
-    def with_(self, **changes) -> ControllerConfig:
+    def with_(self, **changes: Any) -> ControllerConfig:
         """A variant: `cfg.with_(adapt=False)`; nested parts through dataclasses.replace."""
         return replace(self, **changes)
 

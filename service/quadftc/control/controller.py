@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.inner import InnerLoop, InnerSample
@@ -94,7 +95,9 @@ class DualRateController:
     def latest_outer(self) -> OuterSample | None:
         return self._latest
 
-    def step(self, k: int, p, v, q, omega, t: float | None = None) -> ControlStep:
+    def step(
+        self, k: int, p: ArrayLike, v: ArrayLike, q: ArrayLike, omega: ArrayLike, t: float | None = None
+    ) -> ControlStep:
         """One inner step. `t`, if given, must equal k Delta (a check, never used to schedule)."""
         if not isinstance(k, (int, np.integer)) or k < 0:
             raise ValueError(f"DualRateController.step: k must be a non-negative integer, got {k!r}")

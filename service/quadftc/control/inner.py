@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from quadftc.control.adaptive import inner_rates
 from quadftc.control.config import ControllerConfig
@@ -28,9 +29,17 @@ class OuterCommand(Protocol):
     """What the inner loop needs of the latest outer sample: `OuterSample` has it (also as decoded
     from the bus), and so may another controller's outer command."""
 
-    k: int  # the outer step it was computed at
-    q_r: np.ndarray  # (3,) [rad]
-    u_T: float  # [N]
+    @property
+    def k(self) -> int:
+        """The outer step it was computed at."""
+
+    @property
+    def q_r(self) -> np.ndarray:
+        """(3,) [rad]"""
+
+    @property
+    def u_T(self) -> float:
+        """[N]"""
 
 
 @dataclass(frozen=True)
@@ -107,9 +116,10 @@ class InnerLoop:
         """f_q(omega) = -I^-1 (omega x I omega) of (23), with the nominal inertia of Table 1."""
         w, h = omega, self._inertia * omega  # omega x (I omega), written out: np.cross costs ~40 us here
         cross = np.array([w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0]])
-        return -cross / self._inertia
+        f_q: np.ndarray = -cross / self._inertia
+        return f_q
 
-    def step(self, k: int, q, omega, outer: OuterCommand) -> InnerSample:
+    def step(self, k: int, q: ArrayLike, omega: ArrayLike, outer: OuterCommand) -> InnerSample:
         cfg, gn = self.cfg, self.cfg.gains
         if not isinstance(k, (int, np.integer)) or k < 0:
             raise ValueError(f"InnerLoop.step: k must be a non-negative integer, got {k!r}")

@@ -14,6 +14,7 @@ class Mixer:
     """[T1, T2, T3, T4] = M^-1 [u_T, u_tau_x, u_tau_y, u_tau_z], M of eq. (2)."""
 
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
+    _M_inv: np.ndarray = field(init=False, repr=False, compare=False)  # M^-1, from params
 
     def __post_init__(self) -> None:
         M = self.params.allocation
@@ -30,7 +31,8 @@ class Mixer:
         u_tau = np.asarray(u_tau, dtype=float)
         if u_tau.shape != (3,):
             raise ValueError(f"Mixer.rotors: u_tau must have shape (3,), got {u_tau.shape}")
-        return self._M_inv @ np.array([float(u_T), u_tau[0], u_tau[1], u_tau[2]])
+        rotors: np.ndarray = self._M_inv @ np.array([float(u_T), u_tau[0], u_tau[1], u_tau[2]])
+        return rotors
 
     def wrench(self, rotors: np.ndarray) -> tuple[float, np.ndarray]:
         """The forward map (2): rotor thrusts -> (T, tau)."""

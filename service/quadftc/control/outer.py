@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from quadftc.control.adaptive import outer_rates
 from quadftc.control.config import ControllerConfig
@@ -18,7 +19,7 @@ from quadftc.control.mpc import LyapunovMPC, MPCProblem, MPCStats, Solvers, Warm
 from quadftc.control.reference import Reference
 
 
-def _vec(x, name: str, n: int = 3) -> np.ndarray:
+def _vec(x: ArrayLike, name: str, n: int = 3) -> np.ndarray:
     arr = np.asarray(x, dtype=float).reshape(-1)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {np.shape(x)}")
@@ -29,7 +30,7 @@ def _nan3() -> np.ndarray:
     return np.full(3, np.nan)
 
 
-def _frozen(x, name: str) -> np.ndarray:
+def _frozen(x: ArrayLike, name: str) -> np.ndarray:
     arr = np.array(x, dtype=float).reshape(-1)
     if arr.shape != (3,):
         raise ValueError(f"{name} must have 3 elements, got shape {np.shape(x)}")
@@ -61,7 +62,7 @@ class OuterSample:
     e_v: np.ndarray = field(default_factory=_nan3)  # (3,) v - pd_dot [m/s]
     u_p: np.ndarray = field(default_factory=_nan3)  # (3,) virtual control (12) [N]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("q_r", "sigma_p0", "s_p", "pd", "pd_dot", "pd_ddot", "e_p", "e_v", "u_p"):
             object.__setattr__(self, name, _frozen(getattr(self, name), name))
 
@@ -94,7 +95,7 @@ class OuterLoop:
     def state(self) -> OuterState:
         return self._state
 
-    def step(self, k: int, p, v) -> OuterSample:
+    def step(self, k: int, p: ArrayLike, v: ArrayLike) -> OuterSample:
         cfg, gn = self.cfg, self.cfg.gains
         if not isinstance(k, (int, np.integer)) or k < 0 or k % cfg.N:
             raise ValueError(f"OuterLoop.step: k must be a non-negative multiple of N={cfg.N}, got {k!r}")

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -26,7 +27,7 @@ class Reference(Protocol):
     def eval_many(self, ts: np.ndarray) -> Triple: ...
 
 
-def _vec3(value, name: str) -> tuple[float, float, float]:
+def _vec3(value: ArrayLike, name: str) -> tuple[float, float, float]:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
@@ -38,7 +39,7 @@ class _Base:
         p, v, a = self.eval_many(np.array([float(t)]))
         return p[0], v[0], a[0]
 
-    def eval_many(self, ts) -> Triple:  # pragma: no cover - abstract
+    def eval_many(self, ts: np.ndarray) -> Triple:  # pragma: no cover - abstract
         raise NotImplementedError
 
 
@@ -77,7 +78,7 @@ class PaperSpiral(_Base):
         )
         return p, v, a
 
-    def eval_many(self, ts) -> Triple:
+    def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         tau = np.clip(t / self.T, 0.0, 1.0)
         inside = (t > 0.0) & (t < self.T)
@@ -108,7 +109,7 @@ class Hover(_Base):
     def __post_init__(self) -> None:
         object.__setattr__(self, "p", _vec3(self.p, "Hover.p"))
 
-    def eval_many(self, ts) -> Triple:
+    def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         p = np.tile(np.array(self.p), (t.size, 1))
         return p, np.zeros_like(p), np.zeros_like(p)
@@ -127,7 +128,7 @@ class Step(_Base):
         object.__setattr__(self, "p0", _vec3(self.p0, "Step.p0"))
         object.__setattr__(self, "p1", _vec3(self.p1, "Step.p1"))
 
-    def eval_many(self, ts) -> Triple:
+    def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         after = (t >= self.t_step)[:, None]
         p = np.where(after, np.array(self.p1), np.array(self.p0))
@@ -146,7 +147,7 @@ class Circle(_Base):
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec3(self.center, "Circle.center"))
 
-    def eval_many(self, ts) -> Triple:
+    def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         th = self.omega * t + self.phase
         c, s, r, w = np.cos(th), np.sin(th), self.radius, self.omega
@@ -170,7 +171,7 @@ class FigureEight(_Base):
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec3(self.center, "FigureEight.center"))
 
-    def eval_many(self, ts) -> Triple:
+    def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         w = self.omega
         s1, c1 = np.sin(w * t), np.cos(w * t)
@@ -203,7 +204,7 @@ class Waypoints(_Base):
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "times", times)
 
-    def eval_many(self, ts) -> Triple:
+    def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         P = np.array(self.points)
         T = np.array(self.times)

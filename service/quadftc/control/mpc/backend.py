@@ -28,7 +28,7 @@ class Solvers(Protocol):
         """`fn` or an equivalent compiled function (same inputs and outputs), and how it was made."""
         ...
 
-    def call_ipopt(self, solver: ca.Function, **args: Any) -> tuple[dict, dict]:
+    def call_ipopt(self, solver: ca.Function, **args: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         """One call of an IPOPT nlpsol: (its result, its stats() of exactly that call)."""
         ...
 
@@ -46,6 +46,6 @@ class Interpreted:
     def compile(self, fn: ca.Function) -> tuple[ca.Function, BuildInfo]:
         return fn, BuildInfo(False, "", "interpreted: no code generator handed in", 0.0)
 
-    def call_ipopt(self, solver: ca.Function, **args: Any) -> tuple[dict, dict]:
+    def call_ipopt(self, solver: ca.Function, **args: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         sol = solver(**args)
         return sol, solver.stats()

@@ -4,6 +4,7 @@ them. The bounds are parameters of every function here, so they are not part of 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -24,7 +25,7 @@ class Built:
     cons: ca.Function  # (z, p) -> g
 
 
-def build_key(cfg: ControllerConfig) -> tuple:
+def build_key(cfg: ControllerConfig) -> tuple[Any, ...]:
     """Everything the built functions depend on (hashable)."""
     m = cfg.mpc
     nlp = (cfg.params, cfg.gains.lambda_p, cfg.outer_period, m.Np, m.Q, m.Rq, m.RT, m.quad_points)
@@ -52,7 +53,7 @@ def _build(cfg: ControllerConfig, solvers: Solvers) -> Built:
         else:
             info = BuildInfo(False, "", "codegen disabled", 0.0)
         return Built(fn, info, None, cost, cons)
-    opts = {
+    opts: dict[str, Any] = {
         "print_time": False,
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",

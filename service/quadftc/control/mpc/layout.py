@@ -62,6 +62,16 @@ class Layout:
         """p_ddot_d at the start of interval j [m/s^2], in p."""
         return slice(self._PDD + 3 * j, self._PDD + 3 * j + 3)
 
-    def pack(self, e_p, e_v, sigma_p: float, sigma_p0, s_hat, rhs: float, pdd: np.ndarray, bounds) -> np.ndarray:
+    def pack(
+        self,
+        e_p: np.ndarray,
+        e_v: np.ndarray,
+        sigma_p: float,
+        sigma_p0: np.ndarray,
+        s_hat: np.ndarray,
+        rhs: float,
+        pdd: np.ndarray,
+        bounds: np.ndarray,
+    ) -> np.ndarray:
         """The parameter vector; `bounds` is (u_T_min, u_T_max, q_bar^2)."""
         return np.concatenate([e_p, e_v, [sigma_p], sigma_p0, s_hat, [rhs], pdd.ravel(), bounds])

@@ -6,6 +6,7 @@ variables."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -13,8 +14,10 @@ import numpy as np
 from quadftc.control.config import ControllerConfig
 from quadftc.control.mpc.layout import Layout
 
+Expr = Any  # a CasADi SX or MX expression, or an Opti variable: the NLP is written once for all
 
-def thrust_direction_sym(q):
+
+def thrust_direction_sym(q: Expr) -> Expr:
     """r(q) of (1), the body z axis in the inertial frame, for a symbolic attitude q."""
     phi, th, psi = q[0], q[1], q[2]
     return ca.vertcat(
@@ -24,13 +27,13 @@ def thrust_direction_sym(q):
     )
 
 
-def _acceleration(cfg: ControllerConfig, lay: Layout, z, p, j: int):
+def _acceleration(cfg: ControllerConfig, lay: Layout, z: Expr, p: Expr, j: int) -> Expr:
     """The predicted error acceleration over interval j (18b), constant within it."""
     gvec = ca.DM([0.0, 0.0, cfg.params.g])
     return -gvec + thrust_direction_sym(z[lay.q(j)]) * z[lay.u_T(j)] / p[lay.sigma_p] + p[lay.sigma_p0] - p[lay.pdd(j)]
 
 
-def residuals(cfg: ControllerConfig, z, p):
+def residuals(cfg: ControllerConfig, z: Expr, p: Expr) -> Expr:
     """The cost (18a) as a sum of squares: the weighted s_p at the quadrature points of each
     interval, then sqrt(N Delta) Rq^(1/2) q_j and sqrt(N Delta RT) (u_T,j - m g), along the
     prediction (18b) integrated exactly per interval from (18c)."""
@@ -57,7 +60,7 @@ def residuals(cfg: ControllerConfig, z, p):
     return ca.vertcat(*res)
 
 
-def nlp_expressions(cfg: ControllerConfig, z, p):
+def nlp_expressions(cfg: ControllerConfig, z: Expr, p: Expr) -> tuple[Expr, Expr]:
     """Cost (18a) and constraints g(z, p) <= ub (18d, 18e) for symbols z (nz) and p (n_p)."""
     lay = Layout(cfg.mpc.Np)
     cost = ca.sumsqr(residuals(cfg, z, p))  # (18a)
@@ -86,12 +89,12 @@ def bound_vectors(cfg: ControllerConfig) -> tuple[np.ndarray, np.ndarray, np.nda
     return lbx, ubx, lbg, ubg
 
 
-def thrust_bounds(lay: Layout, p):
+def thrust_bounds(lay: Layout, p: Expr) -> tuple[Expr, Expr]:
     """The thrust box (lower, upper) as expressions in p (Np entries each)."""
     return ca.repmat(p[lay.u_T_min], lay.Np, 1), ca.repmat(p[lay.u_T_max], lay.Np, 1)
 
 
-def bound_expressions(lay: Layout, p):
+def bound_expressions(lay: Layout, p: Expr) -> tuple[Expr, Expr, Expr, Expr]:
     """(lbx, ubx, lbg, ubg) of bound_vectors as expressions in p (SX or MX): the infinite and
     zero entries stay constants, so the generated code folds them exactly as before they were
     parameters, and the finite ones are read from p."""

@@ -8,6 +8,7 @@ import time
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.geometry import lemma1_attitude, thrust_direction
@@ -16,6 +17,10 @@ from quadftc.control.mpc.build import Built, build
 from quadftc.control.mpc.layout import NQ, Layout
 from quadftc.control.mpc.nlp import bound_values, bound_vectors
 from quadftc.control.mpc.types import BuildInfo, MPCProblem, MPCSolution, MPCStats, Prepared, WarmStart
+
+Start = tuple[np.ndarray, np.ndarray, np.ndarray]  # (z0, lam_g0, lam_x0)
+Point = tuple[np.ndarray, np.ndarray, np.ndarray, float]  # a solver's (z, lam_g, lam_x, f)
+Outcome = tuple[Point | None, int, str]  # (the point or None, iterations, reason of failure)
 
 
 class LyapunovMPC:
@@ -48,10 +53,11 @@ class LyapunovMPC:
         self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
         self._buf, self._trigger = fn.buffer()
+        # the binding reads the size from the buffer (its stubs ask for it as an argument)
         for i, arr in enumerate(self._args):
-            self._buf.set_arg(i, memoryview(arr))
+            self._buf.set_arg(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
         for i, arr in enumerate(self._res):
-            self._buf.set_res(i, memoryview(arr))
+            self._buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
 
     @property
     def build_info(self) -> BuildInfo | None:
@@ -69,11 +75,14 @@ class LyapunovMPC:
         return self._lay
 
     # -- the auxiliary solution ------------------------------------------------------------
-    def virtual_control(self, e_p, e_v, sigma_p: float, sigma_p0, pdd0) -> np.ndarray:
+    def virtual_control(
+        self, e_p: ArrayLike, e_v: ArrayLike, sigma_p: float, sigma_p0: ArrayLike, pdd0: ArrayLike
+    ) -> np.ndarray:
         """u_p of (12), with s_p of (10)."""
         gn = self.cfg.gains
         s_p = gn.lambda_p * np.asarray(e_p) + np.asarray(e_v)
-        return sigma_p * (-gn.c_p * s_p - gn.lambda_p * np.asarray(e_v) + self._gvec - sigma_p0 + pdd0)
+        u_p: np.ndarray = sigma_p * (-gn.c_p * s_p - gn.lambda_p * np.asarray(e_v) + self._gvec - sigma_p0 + pdd0)
+        return u_p
 
     def lemma1(self, u_p: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, float]:
         """(21): the raw Lemma-1 point (q0, u0_T) and its projection onto Omega_q x Omega_T."""
@@ -147,7 +156,7 @@ class LyapunovMPC:
         u_T = zn[lay.thrusts].copy()
         return MPCSolution(q, u_T, prep.u_p, prep.q_proj, prep.u_proj, stats), new_warm
 
-    def _starts(self, prep: Prepared, warm: WarmStart | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def _starts(self, prep: Prepared, warm: WarmStart | None) -> list[Start]:
         """(z0, lam_g0, lam_x0) to try in turn: the shifted warm start if any, then the Lemma-1
         point with zero multipliers."""
         lay = self._lay
@@ -159,10 +168,11 @@ class LyapunovMPC:
         starts.append((prep.z_lemma, np.zeros(lay.ng), np.zeros(lay.nz)))
         return starts
 
-    def _first_success(self, starts, pvec: np.ndarray):
+    def _first_success(self, starts: list[Start], pvec: np.ndarray) -> tuple[Point | None, int, list[str]]:
         """(the first successful attempt's (z, lam_g, lam_x, f) or None, iterations of all
         attempts, reasons of the failed ones)."""
-        iterations, reasons = 0, []
+        iterations = 0
+        reasons: list[str] = []
         for z0, lg0, lx0 in starts:
             out, its, reason = self._attempt(z0, pvec, lg0, lx0)
             iterations += its
@@ -171,7 +181,7 @@ class LyapunovMPC:
             reasons.append(reason)
         return None, iterations, reasons
 
-    def _attempt(self, z0: np.ndarray, pvec: np.ndarray, lg0: np.ndarray, lx0: np.ndarray):
+    def _attempt(self, z0: np.ndarray, pvec: np.ndarray, lg0: np.ndarray, lx0: np.ndarray) -> Outcome:
         """One solver run: ((z, lam_g, lam_x, f) or None, iterations, reason of failure)."""
         m = self.cfg.mpc
         if m.force_fail:
@@ -185,7 +195,7 @@ class LyapunovMPC:
             return None, its, f"infeasible point returned (violation {violation:.1e})"
         return out, its, ""
 
-    def _run_fast(self, z0, pvec, lg0, lx0):
+    def _run_fast(self, z0: np.ndarray, pvec: np.ndarray, lg0: np.ndarray, lx0: np.ndarray) -> Outcome:
         m = self.cfg.mpc
         a = self._args
         a[0][:], a[1][:], a[2][:], a[3][:] = z0, pvec, lg0, lx0
@@ -198,11 +208,11 @@ class LyapunovMPC:
             return None, its, f"not converged in {its} iterations (pr={pr:.1e}, du={du:.1e})"
         return (r[0].copy(), r[1].copy(), r[2].copy(), f), its, ""
 
-    def _run_ipopt(self, z0, pvec, lg0, lx0):
+    def _run_ipopt(self, z0: np.ndarray, pvec: np.ndarray, lg0: np.ndarray, lx0: np.ndarray) -> Outcome:
         lbx, ubx, lbg, ubg = self._dm_bounds
-        sol, st = self._solvers.call_ipopt(
-            self._built.ipopt, x0=ca.DM(z0), p=ca.DM(pvec), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-        )
+        ipopt = self._built.ipopt
+        assert ipopt is not None  # built for solver="ipopt"
+        sol, st = self._solvers.call_ipopt(ipopt, x0=ca.DM(z0), p=ca.DM(pvec), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         its = int(st.get("iter_count", 0))
         if not st.get("success", False):
             return None, its, f"IPOPT: {st.get('return_status', '?')}"
@@ -220,7 +230,7 @@ class LyapunovMPC:
             + pvec[lay.sigma_p0]
             - pvec[self._pdd0]
         )
-        return float(pvec[lay.s_hat] @ (self.cfg.gains.lambda_p * pvec[lay.e_v] + a0)) - pvec[lay.rhs]
+        return float(float(pvec[lay.s_hat] @ (self.cfg.gains.lambda_p * pvec[lay.e_v] + a0)) - pvec[lay.rhs])
 
     def violation(self, z: np.ndarray, pvec: np.ndarray) -> float:
         """Largest violation of (18d), (18e) at z: our own check, independent of the solver."""

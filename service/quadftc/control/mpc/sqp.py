@@ -18,10 +18,10 @@ import casadi as ca
 
 from quadftc.control.config import ControllerConfig, MPCConfig
 from quadftc.control.mpc.layout import NQ, Layout
-from quadftc.control.mpc.nlp import bound_expressions, nlp_expressions, residuals, thrust_bounds
+from quadftc.control.mpc.nlp import Expr, bound_expressions, nlp_expressions, residuals, thrust_bounds
 
 
-def gauss_newton_hessian(cfg: ControllerConfig, z, p, lam_g):
+def gauss_newton_hessian(cfg: ControllerConfig, z: Expr, p: Expr, lam_g: Expr) -> Expr:
     """CHOICE (numerics, not the paper): the Gauss-Newton Hessian 2 J_r^T J_r of the
     least-squares cost (18a) plus the exact curvature 2 lam_j I of the convex bounds
     ||q_j||^2 <= q_bar^2, i.e. the Hessian of the Lagrangian without the residuals' curvature and
@@ -33,13 +33,13 @@ def gauss_newton_hessian(cfg: ControllerConfig, z, p, lam_g):
     return 2 * ca.mtimes(jr.T, jr) + 2 * ca.diag(curv)
 
 
-def positive_definite(H, margin: float):
+def positive_definite(H: Expr, margin: float) -> Expr:
     """1 if the symmetric matrix H (SX) is positive definite with pivots >= margin, else 0:
     an LDL^T factorisation without pivoting, unrolled (n^3/6 operations)."""
     n = H.shape[0]
-    L = [[None] * n for _ in range(n)]
-    d = [None] * n
-    ok = 1
+    L: list[list[Expr]] = [[None] * n for _ in range(n)]
+    d: list[Expr] = [None] * n
+    ok: Expr = 1
     for j in range(n):
         dj = H[j, j] - sum(L[j][k] ** 2 * d[k] for k in range(j)) if j else H[j, j]
         d[j] = dj
@@ -51,7 +51,7 @@ def positive_definite(H, margin: float):
     return ok
 
 
-def _hessian(cfg: ControllerConfig, z, p, lam_g, f, g):
+def _hessian(cfg: ControllerConfig, z: Expr, p: Expr, lam_g: Expr, f: Expr, g: Expr) -> Expr:
     """The Hessian each QP uses: exact if positive definite, else the least shift delta I from
     the ladder that makes it so (Levenberg-Marquardt-like), else Gauss-Newton."""
     m = cfg.mpc
@@ -66,7 +66,9 @@ def _hessian(cfg: ControllerConfig, z, p, lam_g, f, g):
     return hess
 
 
-def _kkt_function(lay: Layout, z, p, lam_g, lam_x, f, g, grad_f, jac_g) -> ca.Function:
+def _kkt_function(
+    lay: Layout, z: Expr, p: Expr, lam_g: Expr, lam_x: Expr, f: Expr, g: Expr, grad_f: Expr, jac_g: Expr
+) -> ca.Function:
     """(z, p, lam_g, lam_x) -> (primal infeasibility, dual residual, f). The dual residual is the
     largest of stationarity (relative to the gradient), complementarity and the sign of the
     multipliers (g has upper bounds only)."""
@@ -88,7 +90,7 @@ def _kkt_function(lay: Layout, z, p, lam_g, lam_x, f, g, grad_f, jac_g) -> ca.Fu
     return ca.Function("mpc_kkt", [z, p, lam_g, lam_x], [pr, ca.fmax(du, ca.fmax(comp, bad_sign)), f])
 
 
-def _symbolic_parts(cfg: ControllerConfig, lay: Layout):
+def _symbolic_parts(cfg: ControllerConfig, lay: Layout) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The SX functions an iteration calls: QP data, l1 merit and KKT residuals."""
     z = ca.SX.sym("z", lay.nz)
     p = ca.SX.sym("p", lay.n_p)
@@ -121,7 +123,7 @@ def _qp_solver(m: MPCConfig, qp_data: ca.Function) -> ca.Function:
     )
 
 
-def _mx_symbols(lay: Layout):
+def _mx_symbols(lay: Layout) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
     """(z, p, lam_g, lam_x, iteration count, merit penalty nu) as MX symbols."""
     return (
         ca.MX.sym("z", lay.nz),
@@ -133,7 +135,7 @@ def _mx_symbols(lay: Layout):
     )
 
 
-def _iteration(m: MPCConfig, lay: Layout, qp_data, merit, kkt) -> ca.Function:
+def _iteration(m: MPCConfig, lay: Layout, qp_data: ca.Function, merit: ca.Function, kkt: ca.Function) -> ca.Function:
     """One SQP iteration as a Switch on `done`: index 0 steps (QP, line search), 1 holds."""
     Z, P, LG, LX, IT, NU = _mx_symbols(lay)
     lbx, ubx, lbg, ubg = bound_expressions(lay, P)
@@ -153,7 +155,7 @@ def _iteration(m: MPCConfig, lay: Layout, qp_data, merit, kkt) -> ca.Function:
     return ca.Function.conditional("mpc_sqp_iter", [step], hold)
 
 
-def _line_search(m: MPCConfig, merit, Z, P, F, gf, dz, nu):
+def _line_search(m: MPCConfig, merit: ca.Function, Z: Expr, P: Expr, F: Expr, gf: Expr, dz: Expr, nu: Expr) -> Expr:
     """The step length: the first of 1, 1/2, ... with Armijo decrease of the l1 merit, else the
     last candidate."""
     _, L1 = merit(Z, P)
