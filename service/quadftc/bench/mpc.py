@@ -75,6 +75,7 @@ def record_flight(cfg: ControllerConfig, duration: float, fault_at: float = 15.0
         step = ctrl.step(k, x[0:3], x[3:6], x[6:9], x[9:12])
         if step.outer_updated:  # the instance the outer loop just solved
             s = ctrl.latest_outer
+            assert s is not None  # set by every outer step
             _, _, pdd = ref.eval_many(t + horizon)
             problems.append(MPCProblem(s.e_p, s.e_v, s.sigma_p, s.sigma_p0, pdd))
         w = M @ step.rotors
@@ -232,7 +233,11 @@ def run(quick: bool = False) -> dict:
     speedup = opti_res["median_ms"] / fast_res["median_ms"]
     result = {
         "what": "MPC (18) solve: fast SQP vs CasADi Opti + IPOPT, same instances",
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "casadi": ca.__version__},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "casadi": ca.__version__,  # type: ignore[attr-defined]  # set at import, absent from the stubs
+        },
         "instances": {"flight": len(flight), "perturbed": len(sweep), "repeats_fast": repeats},
         "fast": fast_res,
         "ipopt": opti_res,

@@ -16,6 +16,7 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 # re-exported: the outer sample is one of the messages, defined once by the controller
 from quadftc.control.mpc import MPCStats as MPCStats
@@ -23,7 +24,7 @@ from quadftc.control.outer import OuterSample as OuterSample
 from quadftc.plant.interface import Faults, InitialState
 
 
-def _frozen_vec(value, n: int, name: str) -> np.ndarray:
+def _frozen_vec(value: ArrayLike, n: int, name: str) -> np.ndarray:
     arr = np.array(value, dtype=float).reshape(-1)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have {n} elements, got shape {np.shape(value)}")
@@ -43,7 +44,7 @@ class RotorCommand:
     t: float  # k dt [s]
     rotors: np.ndarray  # (4,) [N]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "rotors", _frozen_vec(self.rotors, 4, "rotors"))
 
 
@@ -58,7 +59,7 @@ class Estimates:
     sigma_q: np.ndarray  # (3,)
     sigma_q0: np.ndarray  # (3,)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("sigma_p0", "sigma_q", "sigma_q0"):
             object.__setattr__(self, name, _frozen_vec(getattr(self, name), 3, name))
 
@@ -90,7 +91,7 @@ class Event:
     kind: str
     detail: Mapping[str, Any] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "detail", _frozen_map(self.detail))
 
 
@@ -105,7 +106,7 @@ class Status:
     stats: Mapping[str, Any] = field(default_factory=dict)
     rejects: Mapping[str, int] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "phase", Phase(self.phase))
         object.__setattr__(self, "stats", _frozen_map(self.stats))
         object.__setattr__(self, "rejects", _frozen_map(self.rejects))
@@ -142,7 +143,7 @@ class RunRequest:
     status_every: int = 50  # steps between status samples
     start_timeout_s: float = 5.0  # how long the plant waits for a subscriber of its state
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         from quadftc.bus.keys import check_chunk
 
         check_chunk(self.run_id, "run_id")

@@ -6,8 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from quadftc.codegen import SOLVERS
 from quadftc.control import reference as ref
 from quadftc.control.config import ControllerConfig
+from quadftc.control.controller import DualRateController
 from quadftc.sim.metrics import ConstraintLimits
 from quadftc.sim.scenario import ReferenceSpec, ScenarioSpec
 
@@ -22,7 +24,8 @@ def controller_config(spec: ScenarioSpec, base: ControllerConfig | None = None) 
 
 
 def make_reference(spec: ReferenceSpec) -> ref.Reference:
-    c = tuple(spec.center)
+    cx, cy, cz = spec.center
+    c = (cx, cy, cz)
     if spec.kind == "paper-spiral":
         return ref.PaperSpiral()
     if spec.kind == "hover":
@@ -41,11 +44,8 @@ def make_reference(spec: ReferenceSpec) -> ref.Reference:
     raise ValueError(f"unknown reference kind {spec.kind!r}")
 
 
-def build_controller(cfg: ControllerConfig, reference: ref.Reference):
+def build_controller(cfg: ControllerConfig, reference: ref.Reference) -> DualRateController:
     """The dual-rate controller with the process's compiled, shared MPC solvers."""
-    from quadftc.codegen import SOLVERS
-    from quadftc.control.controller import DualRateController
-
     return DualRateController(cfg, reference, solvers=SOLVERS)
 
 

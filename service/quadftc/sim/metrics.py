@@ -8,6 +8,7 @@ constraints_violated (a list of names, empty when none), plus a few extras.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ def recovery_time(t: np.ndarray, err: np.ndarray, t_fault: float, band: float = 
     return float(t[last + 1] - t_fault)
 
 
-def constraint_violations(uT, u_tau, q, limits: ConstraintLimits) -> list[str]:
+def constraint_violations(uT: np.ndarray, u_tau: np.ndarray, q: np.ndarray, limits: ConstraintLimits) -> list[str]:
     violated = []
     if np.any(np.abs(uT - limits.hover_thrust) > limits.thrust + CONSTRAINT_TOL):
         violated.append("thrust_command")
@@ -69,7 +70,7 @@ def compute_metrics(
     relaxed: np.ndarray,
     limits: ConstraintLimits,
     t_fault: float | None,
-) -> dict:
+) -> dict[str, Any]:
     """t [s] (n,), p/pd [m] (n,3), uT [N] (n,), u_tau [N m] (n,3), q [rad] (n,3); solve_ms,
     fallbacks, relaxed: one entry per MPC solve."""
     err = np.linalg.norm(p - pd, axis=1)

@@ -12,7 +12,10 @@ import math
 
 import numpy as np
 
+from quadftc.control.config import ControllerConfig
+from quadftc.control.controller import ControlStep
 from quadftc.control.geometry import thrust_direction
+from quadftc.control.reference import Reference
 from quadftc.plant.interface import Faults, PlantState
 from quadftc.sim.telemetry import COLUMNS, INDEX, span
 
@@ -40,8 +43,16 @@ _S = {
 _ROTOR = span("rotor", 4)
 
 
-def telemetry_row(k: int, dt: float, state: PlantState, ctrl, reference, faults: Faults, cfg) -> np.ndarray:
-    """`ctrl` is a service.control.controller.ControlStep; `cfg` its ControllerConfig."""
+def telemetry_row(
+    k: int,
+    dt: float,
+    state: PlantState,
+    ctrl: ControlStep,
+    reference: Reference,
+    faults: Faults,
+    cfg: ControllerConfig,
+) -> np.ndarray:
+    """The row of step k: the plant's state, the controller's step `ctrl` and its configuration."""
     t = k * dt
     pd, vd, _ = reference.eval(t)
     row = np.empty(_N)
