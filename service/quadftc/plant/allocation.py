@@ -17,22 +17,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadftc.plant.interface import Faults
+from quadftc.types import FloatArray
 
 
-def sigma_vector(faults: Faults) -> np.ndarray:
+def sigma_vector(faults: Faults) -> FloatArray:
     """(sigma_T, sigma_tau_x, sigma_tau_y, sigma_tau_z), shape (4,)."""
-    return np.concatenate(([faults.sigma_T], np.asarray(faults.sigma_tau, float)))
+    return np.concatenate(([faults.sigma_T], np.asarray(faults.sigma_tau, np.float64)))
 
 
-def sigma0_vector(faults: Faults) -> np.ndarray:
+def sigma0_vector(faults: Faults) -> FloatArray:
     """(sigma_T0 [N], sigma_tau0 [N m]), shape (4,)."""
-    return np.concatenate(([faults.sigma_T0], np.asarray(faults.sigma_tau0, float)))
+    return np.concatenate(([faults.sigma_T0], np.asarray(faults.sigma_tau0, np.float64)))
 
 
-def faulty_wrench(rotor_cmd: np.ndarray, faults: Faults, M: np.ndarray) -> np.ndarray:
+def faulty_wrench(rotor_cmd: FloatArray, faults: Faults, M: FloatArray) -> FloatArray:
     """[T, tau_x, tau_y, tau_z] actually applied for rotor commands T_1..T_4 [N] (eq. (2), (5))."""
-    rotor = np.asarray(faults.effectiveness, float) * np.asarray(rotor_cmd, float)
-    return sigma_vector(faults) * (M @ rotor) + M @ np.asarray(faults.bias, float) + sigma0_vector(faults)
+    rotor = np.asarray(faults.effectiveness, np.float64) * np.asarray(rotor_cmd, np.float64)
+    return sigma_vector(faults) * (M @ rotor) + M @ np.asarray(faults.bias, np.float64) + sigma0_vector(faults)
 
 
 @dataclass(frozen=True)
@@ -44,10 +45,12 @@ class EquivalentFaults:
     only the diagonal is reported); sigma0 = a = M bias + sigma0. Both shape (4,): [T, tau_x..z].
     """
 
-    sigma: np.ndarray
-    sigma0: np.ndarray
+    sigma: FloatArray
+    sigma0: FloatArray
 
 
-def equivalent_faults(faults: Faults, M: np.ndarray) -> EquivalentFaults:
-    A = np.diag(sigma_vector(faults)) @ M @ np.diag(np.asarray(faults.effectiveness, float)) @ np.linalg.inv(M)
-    return EquivalentFaults(sigma=np.diag(A).copy(), sigma0=M @ np.asarray(faults.bias, float) + sigma0_vector(faults))
+def equivalent_faults(faults: Faults, M: FloatArray) -> EquivalentFaults:
+    A = np.diag(sigma_vector(faults)) @ M @ np.diag(np.asarray(faults.effectiveness, np.float64)) @ np.linalg.inv(M)
+    return EquivalentFaults(
+        sigma=np.diag(A).copy(), sigma0=M @ np.asarray(faults.bias, np.float64) + sigma0_vector(faults)
+    )

@@ -3,12 +3,22 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from quadftc.plant.interface import InitialState
 
 if TYPE_CHECKING:
     from quadftc.plant.runner import FmuPlant
+
+
+class PlantRequest(Protocol):
+    """What the factory reads of a run request (quadftc.bus.messages.RunRequest, a layer above)."""
+
+    @property
+    def dt(self) -> float: ...
+
+    @property
+    def initial(self) -> InitialState: ...
 
 
 class FmuFactory:
@@ -22,7 +32,7 @@ class FmuFactory:
         self.fmu_path, self.mapping = fmu_path, mapping
         self._plant: FmuPlant | None = None
 
-    def __call__(self, request) -> FmuPlant:
+    def __call__(self, request: PlantRequest) -> FmuPlant:
         return self.open(request.dt, request.initial)
 
     def open(self, dt: float, initial: InitialState) -> FmuPlant:

@@ -96,7 +96,7 @@ def check_table(table: tuple[FmuVar, ...]) -> None:
             raise ValueError(f"{v.name}: only Reals may be continuous")
 
 
-def _vec3(prefix: str, causality: Causality, start, unit: str, what: str, suffix: str = "") -> list[Row]:
+def _vec3(prefix: str, causality: Causality, start: float | None, unit: str, what: str, suffix: str = "") -> list[Row]:
     variability: Variability = "fixed" if causality == "parameter" else "continuous"
     return [(f"{prefix}{a}{suffix}", causality, variability, start, unit, f"{what}, {a} component") for a in "xyz"]
 

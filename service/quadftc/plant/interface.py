@@ -6,12 +6,15 @@ buses can depend on it without importing fmpy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
+
+from quadftc.types import FloatArray
 
 
-def _vec(n: int, value: float) -> np.ndarray:
+def _vec(n: int, value: float) -> FloatArray:
     return np.full(n, float(value))
 
 
@@ -19,10 +22,10 @@ def _vec(n: int, value: float) -> np.ndarray:
 class InitialState:
     """Initial condition of eq. (1). p [m], v [m/s] inertial, q = (phi, theta, psi) [rad], omega [rad/s]."""
 
-    p: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
-    v: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
-    q: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
-    omega: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    p: FloatArray = field(default_factory=lambda: _vec(3, 0.0))
+    v: FloatArray = field(default_factory=lambda: _vec(3, 0.0))
+    q: FloatArray = field(default_factory=lambda: _vec(3, 0.0))
+    omega: FloatArray = field(default_factory=lambda: _vec(3, 0.0))
 
 
 @dataclass(frozen=True)
@@ -37,21 +40,21 @@ class Faults:
     Units: bias [N], sigma_T0 [N], sigma_tau0 [N m], wind [N] (inertial force), mass_rate [kg/s].
     """
 
-    effectiveness: np.ndarray = field(default_factory=lambda: _vec(4, 1.0))
-    bias: np.ndarray = field(default_factory=lambda: _vec(4, 0.0))
+    effectiveness: FloatArray = field(default_factory=lambda: _vec(4, 1.0))
+    bias: FloatArray = field(default_factory=lambda: _vec(4, 0.0))
     sigma_T: float = 1.0
-    sigma_tau: np.ndarray = field(default_factory=lambda: _vec(3, 1.0))
+    sigma_tau: FloatArray = field(default_factory=lambda: _vec(3, 1.0))
     sigma_T0: float = 0.0
-    sigma_tau0: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
-    wind: np.ndarray = field(default_factory=lambda: _vec(3, 0.0))
+    sigma_tau0: FloatArray = field(default_factory=lambda: _vec(3, 0.0))
+    wind: FloatArray = field(default_factory=lambda: _vec(3, 0.0))
     mass_rate: float = 0.0
 
-    def with_(self, **changes) -> Faults:
-        return replace(self, **changes)
-
-    def key(self) -> tuple:
+    def key(self) -> tuple[bytes, bytes, float, bytes, float, bytes, bytes, float]:
         """A hashable, exact identity of the fault inputs (to act only when they change)."""
-        arr = lambda x: np.asarray(x, float).tobytes()  # noqa: E731
+
+        def arr(x: npt.ArrayLike) -> bytes:
+            return np.asarray(x, float).tobytes()
+
         return (
             arr(self.effectiveness),
             arr(self.bias),
@@ -88,16 +91,16 @@ class PlantState:
 
     k: int
     t: float
-    p: np.ndarray
-    v: np.ndarray
-    q: np.ndarray
-    omega: np.ndarray
+    p: FloatArray
+    v: FloatArray
+    q: FloatArray
+    omega: FloatArray
     thrust: float = float("nan")
-    torque: np.ndarray = field(default_factory=lambda: _vec(3, float("nan")))
+    torque: FloatArray = field(default_factory=lambda: _vec(3, float("nan")))
     sigma_T: float = float("nan")
-    sigma_tau: np.ndarray = field(default_factory=lambda: _vec(3, float("nan")))
+    sigma_tau: FloatArray = field(default_factory=lambda: _vec(3, float("nan")))
     sigma_T0: float = float("nan")
-    sigma_tau0: np.ndarray = field(default_factory=lambda: _vec(3, float("nan")))
+    sigma_tau0: FloatArray = field(default_factory=lambda: _vec(3, float("nan")))
     mass: float = float("nan")
 
 

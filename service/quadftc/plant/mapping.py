@@ -29,10 +29,13 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from quadftc.params import TABLE1
 from quadftc.plant.interface import MappingError
+
+if TYPE_CHECKING:  # fmpy loads only where an FMU is flown
+    from fmpy.model_description import ModelDescription, ModelVariable
 
 
 def _xyz(prefix: str, suffix: str = "") -> tuple[str, ...]:
@@ -174,7 +177,7 @@ class Binding:
     parameters: tuple[Bound | None, ...]  # PARAMETERS (Table 1) order, each optional
 
 
-def bind(model_description, mapping: Mapping) -> Binding:
+def bind(model_description: ModelDescription, mapping: Mapping) -> Binding:
     """Resolve `mapping` against an fmpy ModelDescription; MappingError lists every problem."""
     name = getattr(model_description, "modelName", "?")
     where = f"FMU {name!r} (mapping: {mapping.source})"
@@ -182,7 +185,7 @@ def bind(model_description, mapping: Mapping) -> Binding:
     problems: list[str] = []
     resolved: dict[str, Bound] = {}
 
-    def fits(signal: str, var) -> bool:
+    def fits(signal: str, var: ModelVariable) -> bool:
         return var.type == "Real" and var.causality in _ALLOWED_CAUSALITY[signal]
 
     if mapping.identity:

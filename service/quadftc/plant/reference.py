@@ -21,6 +21,7 @@ import numpy as np
 from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant.allocation import equivalent_faults, faulty_wrench
 from quadftc.plant.interface import Faults, InitialState, PlantState
+from quadftc.types import FloatArray
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class ReferenceOptions:
     m_min: float = 0.1
 
 
-def r_of_q(q: np.ndarray) -> np.ndarray:
+def r_of_q(q: FloatArray) -> FloatArray:
     """r(q) of eq. (1a): body z axis in the inertial frame (ZYX Euler angles phi, theta, psi)."""
     phi, th, psi = q
     return np.array(
@@ -47,7 +48,7 @@ def r_of_q(q: np.ndarray) -> np.ndarray:
     )
 
 
-def euler_rates(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
+def euler_rates(q: FloatArray, omega: FloatArray) -> FloatArray:
     """q' = W(q) omega for ZYX Euler angles (singular at theta = +-pi/2)."""
     phi, th, _ = q
     sp, cp, tt, ct = np.sin(phi), np.cos(phi), np.tan(th), np.cos(th)
@@ -62,9 +63,9 @@ class ReferencePlant:
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
     options: ReferenceOptions = field(default_factory=ReferenceOptions)
     initial: InitialState = field(default_factory=InitialState)
-    motor0: np.ndarray | None = None  # initial lagged rotor thrusts [N]; default: settled at 0
-    x: np.ndarray = field(init=False)
-    motor: np.ndarray = field(init=False)
+    motor0: FloatArray | None = None  # initial lagged rotor thrusts [N]; default: settled at 0
+    x: FloatArray = field(init=False)
+    motor: FloatArray = field(init=False)
     mass: float = field(init=False)
 
     def __post_init__(self) -> None:
@@ -74,18 +75,18 @@ class ReferencePlant:
         self.mass = self.params.m
         self._M = self.params.allocation
 
-    def _motor_at(self, cmd: np.ndarray, s: float) -> np.ndarray:
+    def _motor_at(self, cmd: FloatArray, s: float) -> FloatArray:
         tm = self.options.tau_motor
         return cmd if tm <= 0 else cmd + (self.motor - cmd) * np.exp(-s / tm)
 
     def _mass_at(self, rate: float, s: float) -> float:
         return max(self.options.m_min, self.mass + rate * s)
 
-    def wrench(self, motor: np.ndarray, faults: Faults) -> np.ndarray:
+    def wrench(self, motor: FloatArray, faults: Faults) -> FloatArray:
         """[T, tau] [N, N m] applied for healthy rotor thrusts `motor` [N] (eq. (2), (5))."""
         return faulty_wrench(motor, faults, self._M)
 
-    def _f(self, x: np.ndarray, w: np.ndarray, mass: float, faults: Faults) -> np.ndarray:
+    def _f(self, x: FloatArray, w: FloatArray, mass: float, faults: Faults) -> FloatArray:
         P = self.params
         v, q, om = x[3:6], x[6:9], x[9:12]
         I = P.inertia * (mass / P.m)
@@ -95,10 +96,10 @@ class ReferencePlant:
         omdot = (-np.cross(om, I * om) + w[1:]) / I
         return np.concatenate([v, vdot, qdot, omdot])
 
-    def substep(self, cmd: np.ndarray, faults: Faults, h: float) -> None:
+    def substep(self, cmd: FloatArray, faults: Faults, h: float) -> None:
         cmd = np.asarray(cmd, float)
 
-        def k(x, s):
+        def k(x: FloatArray, s: float) -> FloatArray:
             return self._f(x, self.wrench(self._motor_at(cmd, s), faults), self._mass_at(faults.mass_rate, s), faults)
 
         x = self.x
@@ -110,11 +111,11 @@ class ReferencePlant:
         self.motor = self._motor_at(cmd, h)
         self.mass = self._mass_at(faults.mass_rate, h)
 
-    def applied_wrench(self, cmd: np.ndarray, faults: Faults) -> np.ndarray:
+    def applied_wrench(self, cmd: FloatArray, faults: Faults) -> FloatArray:
         """[T, tau] [N, N m] applied now for the held command cmd: the lagged motors, after faults."""
         return self.wrench(self._motor_at(np.asarray(cmd, float), 0.0), faults)
 
-    def step(self, cmd: np.ndarray, dt: float, faults: Faults | None = None) -> np.ndarray:
+    def step(self, cmd: FloatArray, dt: float, faults: Faults | None = None) -> FloatArray:
         """Hold cmd over dt (a multiple of h) and return x at the end."""
         faults = Faults() if faults is None else faults
         n = int(round(dt / self.options.h))
@@ -175,7 +176,7 @@ class ReferenceQuadrotor:
         self._faults = Faults()
         self._k = 0
 
-    def step(self, rotor_cmd: np.ndarray) -> PlantState:
+    def step(self, rotor_cmd: FloatArray) -> PlantState:
         cmd = np.asarray(rotor_cmd, dtype=float)
         if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
             raise ValueError(f"rotor_cmd must be 4 finite thrusts [N], got {rotor_cmd!r}")

@@ -34,8 +34,10 @@ from collections import deque
 from collections.abc import Callable
 from itertools import count
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
+import numpy.typing as npt
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -56,6 +58,7 @@ from quadftc.plant import mapping as sig
 from quadftc.plant.allocation import equivalent_faults, sigma0_vector, sigma_vector
 from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError, PlantState
 from quadftc.plant.mapping import Binding, Bound, Mapping, bind
+from quadftc.types import FloatArray
 
 _log = logging.getLogger(__name__)
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -68,7 +71,9 @@ _LOG_BUFFERS: dict[int, deque[str]] = {}
 _ids = count(1)
 
 
-def _on_fmu_log(env, instance_name, status, category, message) -> None:
+def _on_fmu_log(
+    env: int | None, instance_name: bytes | None, status: int, category: bytes | None, message: bytes | None
+) -> None:
     label = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
     text = (message or b"").decode("utf-8", "replace")
     name = (instance_name or b"").decode("utf-8", "replace")
@@ -90,7 +95,7 @@ def _add_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     addLoggerProxy(ctypes.byref(callbacks))
 
 
-def _to_fmu(values: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> np.ndarray:
+def _to_fmu(values: FloatArray, scale: FloatArray, offset: FloatArray) -> FloatArray:
     return (values - offset) / scale
 
 
@@ -203,9 +208,10 @@ class FmuPlant:
                 f"parameters {', '.join(missing)}; pass params=None to keep the FMU's own values"
             )
 
-    def _resolve_fmu_parameters(self, values: dict[str, float]) -> list[tuple[str, int, object]]:
+    def _resolve_fmu_parameters(self, values: dict[str, float]) -> list[tuple[str, int, float]]:
         by_name = {v.name: v for v in self.model_description.modelVariables}
-        out, problems = [], []
+        out: list[tuple[str, int, float]] = []
+        problems: list[str] = []
         for name, value in values.items():
             var = by_name.get(name)
             if var is None:
@@ -232,7 +238,7 @@ class FmuPlant:
     def _prepare_buffers(self) -> None:
         b = self.binding
 
-        def arrays(group: tuple[Bound, ...]):
+        def arrays(group: tuple[Bound, ...]) -> tuple[ctypes.Array[ctypes.c_uint], FloatArray, FloatArray]:
             vr = (fmi2ValueReference * len(group))(*[x.vr for x in group])
             return vr, np.array([x.scale for x in group]), np.array([x.offset for x in group])
 
@@ -258,7 +264,7 @@ class FmuPlant:
         self._runner_wrench = b.mode == "wrench" and b.wrench_faults is None
         self._last_wrench = np.full(4, np.nan)
 
-    def _call(self, name: str, fn: Callable[..., int], *args) -> None:
+    def _call(self, name: str, fn: Callable[..., int], *args: object) -> None:
         try:
             status = fn(*args)
         except FMICallException as e:  # fmpy raises for statuses above fmi2Warning
@@ -270,15 +276,15 @@ class FmuPlant:
     def _log_detail(self, prefix: str = "") -> str:
         return (prefix + " | ".join(self._log_buffer)) if self._log_buffer else ""
 
-    def _set(self, group: tuple[Bound, ...], values) -> None:
+    def _set(self, group: tuple[Bound, ...], values: npt.ArrayLike) -> None:
         raw = _to_fmu(
             np.asarray(values, float), np.array([x.scale for x in group]), np.array([x.offset for x in group])
         )
         vr = (fmi2ValueReference * len(group))(*[x.vr for x in group])
-        self._call("fmi2SetReal", self._fmu.fmi2SetReal, self._c, vr, len(group), (fmi2Real * len(group))(*raw))
+        self._call("fmi2SetReal", self._loaded().fmi2SetReal, self._c, vr, len(group), (fmi2Real * len(group))(*raw))
 
     def _start(self, initial: InitialState) -> None:
-        fmu, c, b = self._fmu, self._c, self.binding
+        fmu, c, b = self._loaded(), self._c, self.binding
         self._call("fmi2SetupExperiment", fmu.fmi2SetupExperiment, c, fmi2False, 0.0, 0.0, fmi2False, 0.0)
         if self._set_params:
             P = self.params
@@ -376,7 +382,7 @@ class FmuPlant:
     # ------------------------------------------------------------------ stepping
 
     def _read_state(self) -> PlantState:
-        self._call("fmi2GetReal", self._fmu.fmi2GetReal, self._c, self._out_vr, self._n_out, self._out_buf)
+        self._call("fmi2GetReal", self._loaded().fmi2GetReal, self._c, self._out_vr, self._n_out, self._out_buf)
         y = self._out_np * self._out_scale + self._out_offset
         if self._i_wrench >= 0:
             w = y[self._i_wrench : self._i_wrench + 4]
@@ -399,7 +405,7 @@ class FmuPlant:
             mass=float(y[self._i_mass]) if self._i_mass >= 0 else float("nan"),
         )
 
-    def step(self, rotor_cmd: np.ndarray) -> PlantState:
+    def step(self, rotor_cmd: FloatArray) -> PlantState:
         """Hold rotor_cmd (T_1..T_4 [N], shape (4,)) over dt with one doStep; return the state at k+1."""
         self._require_open()
         cmd = np.asarray(rotor_cmd, dtype=float)
@@ -412,7 +418,7 @@ class FmuPlant:
             if self._runner_wrench:
                 self._last_wrench = u
         self._cmd_np[:] = (u - self._cmd_offset) / self._cmd_scale
-        fmu, c = self._fmu, self._c
+        fmu, c = self._loaded(), self._c
         try:
             self._call("fmi2SetReal", fmu.fmi2SetReal, c, self._cmd_vr, 4, self._cmd_buf)
             # communication point from the integer step count, never accumulated
@@ -438,7 +444,7 @@ class FmuPlant:
         initial = self._initial if initial is None else initial
         self._check_initial(initial)
         try:
-            self._call("fmi2Reset", self._fmu.fmi2Reset, self._c)
+            self._call("fmi2Reset", self._loaded().fmi2Reset, self._c)
             self._start(initial)
         except FMICallError as e:
             self._fail(e)
@@ -460,7 +466,13 @@ class FmuPlant:
             why = f": {self.failure}" if self.failure is not None else ""
             raise PlantError(f"plant {self.fmu_path.name} is closed{why}")
 
-    def _fail(self, error: FMICallError):
+    def _loaded(self) -> FMU2Slave:
+        """The FMU instance, there from its loading in __init__ until _release closes the plant."""
+        if self._fmu is None:
+            raise PlantError(f"plant {self.fmu_path.name} is closed")
+        return self._fmu
+
+    def _fail(self, error: FMICallError) -> NoReturn:
         """End the run cleanly: free the instance (no further FMI calls on a failed one), then raise."""
         self.failure = error
         self._release()
@@ -496,9 +508,9 @@ class FmuPlant:
     def __enter__(self) -> FmuPlant:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def __del__(self):
+    def __del__(self) -> None:
         if not getattr(self, "_closed", True):
             self.close()
