@@ -7,6 +7,7 @@ i.e. it acts over [k dt, (k+1) dt) and is first visible in the state at k + 1.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 from quadftc.params import INNER_PERIOD_S
 from quadftc.plant.interface import Faults
 from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
+from quadftc.types import FloatArray
 
 
 def step_of(t: float, dt: float) -> int:
@@ -21,7 +23,7 @@ def step_of(t: float, dt: float) -> int:
     return int(round(t / dt))
 
 
-def apply(faults: Faults, spec) -> Faults:
+def apply(faults: Faults, spec: FaultSpec) -> Faults:
     """The fault inputs after `spec` (not a gust: gusts are time-varying, see FaultSchedule)."""
     if isinstance(spec, RotorLoE):
         eff = faults.effectiveness.copy()
@@ -49,10 +51,10 @@ def apply(faults: Faults, spec) -> Faults:
 @dataclass(frozen=True)
 class _Active:
     k: int
-    spec: object
+    spec: FaultSpec
 
 
-def gust_force(spec: Gust, elapsed_s: float) -> np.ndarray:
+def gust_force(spec: Gust, elapsed_s: float) -> FloatArray:
     """Wind force [N] of a gust `elapsed_s` after its start (zero outside the pulse)."""
     if elapsed_s < 0.0 or elapsed_s > spec.duration_s:
         return np.zeros(3)
@@ -63,10 +65,11 @@ def gust_force(spec: Gust, elapsed_s: float) -> np.ndarray:
 class FaultSchedule:
     """Fault inputs as a function of the step index; new faults can be added while a run flies."""
 
-    def __init__(self, specs: list[FaultSpec] | tuple = (), dt: float = INNER_PERIOD_S):
+    def __init__(self, specs: Iterable[FaultSpec] = (), dt: float = INNER_PERIOD_S):
         self.dt = dt
         self._events: list[_Active] = []
-        self._cache: tuple | None = None
+        # (events started, events scheduled, a gust among the started, the faults then)
+        self._cache: tuple[int, int, bool, Faults] | None = None
         for spec in specs:
             self.add(spec, now_k=0)
 

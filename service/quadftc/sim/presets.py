@@ -5,6 +5,7 @@ from __future__ import annotations
 from quadftc.params import QuadrotorParams
 from quadftc.sim.scenario import (
     ControllerOverrides,
+    FaultSpec,
     Gust,
     InitialSpec,
     MassRate,
@@ -17,7 +18,7 @@ from quadftc.sim.scenario import (
 PAPER_FAULT_S = 15.0
 
 
-def paper_fault_events(at_s: float = PAPER_FAULT_S) -> list:
+def paper_fault_events(at_s: float = PAPER_FAULT_S) -> list[FaultSpec]:
     """Section 6.2.1: +1 N on rotors 1 and 4 and a 10 % loss on all forces and torques."""
     return [
         RotorBias(rotor=1, bias_n=1.0, at_s=at_s),

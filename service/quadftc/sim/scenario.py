@@ -8,7 +8,8 @@ Units are SI throughout: positions [m], velocities [m/s], angles [rad], forces [
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from collections.abc import Iterable
+from typing import Annotated, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -17,7 +18,10 @@ from quadftc.params import FLIGHT_S
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
-def _finite(values):
+_T = TypeVar("_T")
+
+
+def _finite(values: _T) -> _T:
     seq = values if isinstance(values, (list, tuple)) else [values]
     for x in seq:
         if isinstance(x, (int, float)) and not math.isfinite(x):
@@ -34,17 +38,17 @@ class ReferenceSpec(_Model):
 
     kind: Literal["paper-spiral", "hover", "step", "circle", "figure-eight", "waypoints"] = "paper-spiral"
     center: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0], description="hover point / circle centre [m]")
-    radius: float = Field(1.0, gt=0, description="circle / figure-eight size [m]")
-    period: float = Field(10.0, gt=0, description="circle / figure-eight period [s]")
+    radius: float = Field(default=1.0, gt=0, description="circle / figure-eight size [m]")
+    period: float = Field(default=10.0, gt=0, description="circle / figure-eight period [s]")
     step: Vec3 = Field(default_factory=lambda: [1.0, 0.0, 0.0], description="step size [m]")
-    step_time: float = Field(1.0, ge=0, description="time of the step [s]")
+    step_time: float = Field(default=1.0, ge=0, description="time of the step [s]")
     waypoints: list[Vec3] = Field(default_factory=list, description="waypoints [m], flown at constant speed")
-    speed: float = Field(1.0, gt=0, description="waypoint speed [m/s]")
+    speed: float = Field(default=1.0, gt=0, description="waypoint speed [m/s]")
 
     _check = field_validator("center", "step", "radius", "period", "speed")(lambda cls, v: _finite(v))
 
     @model_validator(mode="after")
-    def _waypoints_needed(self):
+    def _waypoints_needed(self) -> Self:
         if self.kind == "waypoints" and len(self.waypoints) < 2:
             raise ValueError("a waypoints reference needs at least two waypoints")
         return self
@@ -60,7 +64,7 @@ class InitialSpec(_Model):
 
 
 class _FaultBase(_Model):
-    at_s: float | None = Field(None, ge=0, description="sim time the fault takes effect [s]; null = now")
+    at_s: float | None = Field(default=None, ge=0, description="sim time the fault takes effect [s]; null = now")
 
     _check_at = field_validator("at_s")(lambda cls, v: v if v is None else _finite(v))
 
@@ -85,14 +89,14 @@ class WrenchFault(_FaultBase):
     """Wrench-level fault of eq. (5): T = sigma_T u_T + sigma_T0, tau = sigma_tau u_tau + sigma_tau0."""
 
     kind: Literal["wrench"] = "wrench"
-    sigma_T: float = Field(1.0, ge=0.0, le=1.0)
+    sigma_T: float = Field(default=1.0, ge=0.0, le=1.0)
     sigma_tau: Vec3 = Field(default_factory=lambda: [1.0, 1.0, 1.0])
-    sigma_T0: float = Field(0.0, ge=-20.0, le=20.0)
+    sigma_T0: float = Field(default=0.0, ge=-20.0, le=20.0)
     sigma_tau0: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     @field_validator("sigma_tau")
     @classmethod
-    def _unit_interval(cls, v):
+    def _unit_interval(cls, v: list[float]) -> list[float]:
         _finite(v)
         if any(not 0.0 <= x <= 1.0 for x in v):
             raise ValueError("each sigma_tau must lie in [0, 1]")
@@ -106,7 +110,7 @@ class Gust(_FaultBase):
 
     kind: Literal["gust"] = "gust"
     peak_n: Vec3 = Field(default_factory=lambda: [2.0, 0.0, 0.0])
-    duration_s: float = Field(5.0, gt=0.0, le=600.0)
+    duration_s: float = Field(default=5.0, gt=0.0, le=600.0)
     profile: Literal["one-minus-cos", "step"] = "one-minus-cos"
 
     _check = field_validator("peak_n")(lambda cls, v: _finite(v))
@@ -131,13 +135,13 @@ FaultSpec = Annotated[RotorLoE | RotorBias | WrenchFault | Gust | MassRate | Cle
 class ControllerOverrides(_Model):
     adapt: bool = True
     solver: Literal["fast", "ipopt"] = "fast"
-    T_bar: float | None = Field(None, gt=0, description="thrust bound T-bar of (3a) [N]; paper: 2")
+    T_bar: float | None = Field(default=None, gt=0, description="thrust bound T-bar of (3a) [N]; paper: 2")
     anti_windup: bool = Field(
-        False, description="hold the estimates while the inputs saturate (not in the paper; helps far starts)"
+        default=False, description="hold the estimates while the inputs saturate (not in the paper; helps far starts)"
     )
 
 
-def _plain(value, only_set: bool = False):
+def _plain(value: object, only_set: bool = False) -> object:
     """Models as plain data (with only_set: only the fields that were set); other values as given."""
     if isinstance(value, BaseModel):
         return value.model_dump(exclude_unset=only_set)
@@ -146,7 +150,7 @@ def _plain(value, only_set: bool = False):
     return value
 
 
-def _refuse_unknown(what: str, given, known) -> None:
+def _refuse_unknown(what: str, given: object, known: Iterable[str]) -> None:
     if not isinstance(given, dict):
         raise ValueError(f"{what} overrides must be a mapping of field names to values, got {type(given).__name__}")
     unknown = sorted(set(given) - set(known))
@@ -157,20 +161,20 @@ def _refuse_unknown(what: str, given, known) -> None:
 class ScenarioSpec(_Model):
     name: str = "custom"
     description: str = ""
-    duration_s: float = Field(FLIGHT_S, gt=0.0, le=3600.0)
+    duration_s: float = Field(default=FLIGHT_S, gt=0.0, le=3600.0)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
     initial: InitialSpec = Field(default_factory=InitialSpec)
     faults: list[FaultSpec] = Field(default_factory=list)
     controller: ControllerOverrides = Field(default_factory=ControllerOverrides)
 
     @model_validator(mode="after")
-    def _faults_inside_run(self):
+    def _faults_inside_run(self) -> Self:
         for f in self.faults:
             if f.at_s is not None and f.at_s > self.duration_s:
                 raise ValueError(f"fault {f.kind} at {f.at_s} s lies after the run's end ({self.duration_s} s)")
         return self
 
-    def with_overrides(self, **overrides) -> ScenarioSpec:
+    def with_overrides(self, **overrides: object) -> ScenarioSpec:
         """This spec with the given fields laid over it, re-validated (a shorter duration may cut a
         fault). A field given as None stays as it is; any other replaces the field whole, except
         `controller`: its settings are independent knobs, so only the ones given change (of a
