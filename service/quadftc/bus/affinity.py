@@ -11,6 +11,7 @@ its CPUs.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 
@@ -30,7 +31,7 @@ def _set(cpus: set[int]) -> None:
 
 
 @contextmanager
-def pinned(cpu: int | None):
+def pinned(cpu: int | None) -> Iterator[None]:
     """Pin every thread of this process (and what it starts meanwhile) to `cpu`; None: no-op."""
     if cpu is None or not hasattr(os, "sched_setaffinity"):
         yield

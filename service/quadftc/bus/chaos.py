@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 from quadftc.bus.inbox import Inbox
 
 if TYPE_CHECKING:
+    import zenoh
+
     from quadftc.bus.plant_node import PlantRunStats
 
 
@@ -29,7 +31,7 @@ class ChaosConfig:
     delay_ms: float = 0.0
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (0.0 <= self.drop <= 1.0):
             raise ValueError(f"chaos drop must be a probability in [0, 1], got {self.drop!r}")
         if not (math.isfinite(self.delay_ms) and self.delay_ms >= 0.0):
@@ -46,26 +48,26 @@ class ChaosInbox:
     def __init__(self, inbox: Inbox, chaos: ChaosConfig, stats: PlantRunStats):
         self.inbox, self.chaos, self.stats = inbox, chaos, stats
         self._rng = random.Random(chaos.seed)
-        self._delayed: deque = deque()  # (release time, sample), in arrival order
+        self._delayed: deque[tuple[float, zenoh.Sample]] = deque()  # (release time, sample), in arrival order
 
-    def _admit(self, sample) -> None:
+    def _admit(self, sample: zenoh.Sample) -> None:
         if self._rng.random() < self.chaos.drop:
             self.stats.chaos_dropped += 1
             return
         self.stats.chaos_delayed += self.chaos.delay_ms > 0.0
         self._delayed.append((time.monotonic() + self.chaos.delay_ms / 1e3, sample))
 
-    def _ready(self):
+    def _ready(self) -> zenoh.Sample | None:
         if self._delayed and self._delayed[0][0] <= time.monotonic():
             return self._delayed.popleft()[1]
         return None
 
-    def poll(self):
+    def poll(self) -> zenoh.Sample | None:
         while (sample := self.inbox.poll()) is not None:
             self._admit(sample)
         return self._ready()
 
-    def recv(self, deadline: float):
+    def recv(self, deadline: float) -> zenoh.Sample | None:
         while True:
             ready = self.poll()
             if ready is not None:

@@ -32,7 +32,7 @@ class PlantDirectory:
         self.session: zenoh.Session | None = None
         self._names: set[str] = set()
         self._lock = threading.Lock()
-        self._sub = None
+        self._sub: zenoh.Subscriber[None] | None = None
 
     def start(self) -> None:
         try:
@@ -55,7 +55,7 @@ class PlantDirectory:
             else:
                 self._names.discard(name)
 
-    def plants(self) -> list[dict]:
+    def plants(self) -> list[dict[str, object]]:
         with self._lock:
             names = sorted(self._names)
         return [

@@ -17,6 +17,8 @@ import threading
 from collections.abc import Callable
 from dataclasses import replace
 
+import zenoh
+
 from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
 from quadftc.bus.messages import RunRequest
@@ -52,9 +54,13 @@ def fly_embedded(
                     target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True
                 )
                 child.start()
-                threading.Thread(
-                    target=lambda: mp_connection.wait([child.sentinel], start_timeout_s) and ready.set(), daemon=True
-                ).start()
+                sentinel = child.sentinel
+
+                def ready_on_exit() -> None:  # a child that dies early ends the wait for its plant
+                    if mp_connection.wait([sentinel], start_timeout_s):
+                        ready.set()
+
+                threading.Thread(target=ready_on_exit, daemon=True).start()
             else:
                 plant_session = open_session(loopback_peer(endpoint))
                 node = PlantNode(plant_session, name, factory).start()
@@ -78,6 +84,7 @@ def fly_embedded(
         finally:
             if node is not None:
                 node.close()
+            if plant_session is not None:
                 plant_session.close()
             if child is not None:
                 child.join(5.0)
@@ -87,7 +94,7 @@ def fly_embedded(
 
 
 def fly_on_session(
-    session,
+    session: zenoh.Session,
     request: RunRequest,
     inner: InnerFn,
     N: int,
@@ -100,23 +107,24 @@ def fly_on_session(
 ) -> RunOutcome:
     """Fly one run on an open session against the plant node `plant` (already seen): the
     controller (and, with `outer_participant`, an outer-loop participant beside it)."""
-    node = thread = None
+    participant: tuple[OuterNode, threading.Thread] | None = None
     if outer_participant is not None:
         if outer is not None:
             raise ValueError("give the outer loop inline (outer) or as a participant (outer_participant), not both")
         node = OuterNode(session, request.run_id, request.n_steps, outer_participant, N, plant=plant)
-        thread = threading.Thread(target=node.run, name=f"quadftc-outer-{request.run_id}", daemon=True)
+        participant = node, threading.Thread(target=node.run, name=f"quadftc-outer-{request.run_id}", daemon=True)
     run = ControllerRun(session, request, inner, N, outer=outer, plant=plant, faults_at=faults_at, on_state=on_state)
     try:
-        if thread is not None:
-            thread.start()
+        if participant is not None:
+            participant[1].start()
         run.start(start_timeout_s)
         outcome = run.run()
         final = run.wait_plant_final(2.0)
         return replace(outcome, plant_status=final) if final is not None else outcome
     finally:
         run.close()
-        if node is not None:
+        if participant is not None:
+            node, thread = participant
             node.stop()
             thread.join(5.0)
             node.close()

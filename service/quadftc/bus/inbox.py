@@ -155,6 +155,7 @@ class Inbox:
             self._closed = True
             for entity in (self._sub, self._local):
                 try:
-                    entity.undeclare()
+                    # zenoh stubs undeclare() unannotated; on the union of the two, the config's exclude misses it
+                    entity.undeclare()  # type: ignore[no-untyped-call]
                 except zenoh.ZError:
                     pass

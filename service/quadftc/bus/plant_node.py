@@ -37,9 +37,10 @@ from quadftc.bus.messages import (
     SafetyPolicy,
     Status,
 )
-from quadftc.bus.session import BusConfig, open_session
+from quadftc.bus.session import BusConfig, has_subscriber, open_session
 from quadftc.params import QuadrotorParams
 from quadftc.plant.interface import PlantError, PlantState
+from quadftc.types import FloatArray
 
 _log = logging.getLogger(__name__)
 
@@ -59,7 +60,7 @@ class PlantRunStats:
     jitter: Window = field(default_factory=Window)  # paced: actual - due publish time [us]
     step: Window = field(default_factory=Window)  # plant.step wall time [us]
 
-    def report(self, whole: bool = False) -> dict:
+    def report(self, whole: bool = False) -> dict[str, object]:
         return {
             "steps": self.steps,
             "held_steps": self.held_steps,
@@ -105,7 +106,7 @@ class PlantRun:
         self._params = QuadrotorParams()
         self._hover = hover_thrust_n
         rid = request.run_id
-        self._cmd_in = Inbox(session, keys.cmd(rid), waker)
+        self._cmd_in: Inbox | ChaosInbox = Inbox(session, keys.cmd(rid), waker)
         if chaos is not None and chaos.active:
             self._cmd_in = ChaosInbox(self._cmd_in, chaos, self.stats)
         self._fault_in = Inbox(session, keys.fault(rid), waker)
@@ -126,7 +127,7 @@ class PlantRun:
         self._t = 0.0
 
     # -- outputs --------------------------------------------------------------------------------
-    def _event(self, kind: str, **detail) -> None:
+    def _event(self, kind: str, **detail: object) -> None:
         ev = Event(k=self._k, t=self._t, source="plant", kind=kind, detail=detail)
         self.events.append(ev)
         self._event_pub.put(codec.encode_event(ev))
@@ -145,14 +146,14 @@ class PlantRun:
         return time.monotonic()
 
     # -- inputs ---------------------------------------------------------------------------------
-    def _hover_cmd(self) -> np.ndarray:
+    def _hover_cmd(self) -> FloatArray:
         if self._hover is not None:
             return np.full(4, self._hover)
         mass = self._state.mass if self._state is not None else float("nan")
         m = mass if math.isfinite(mass) else self._params.m
         return np.full(4, m * self._params.g / 4.0)
 
-    def _safety_cmd(self) -> np.ndarray | None:
+    def _safety_cmd(self) -> FloatArray | None:
         policy = self.request.safety
         if policy is SafetyPolicy.stop:
             return None
@@ -162,7 +163,7 @@ class PlantRun:
 
     def _take(self, sample: zenoh.Sample, k: int) -> RotorCommand | None:
         """A decoded command for step k, or None (counted when bad)."""
-        cmd = decode_sample(sample, codec.decode_command, self.rejects)
+        cmd: RotorCommand | None = decode_sample(sample, codec.decode_command, self.rejects)
         if cmd is None:
             return None
         if cmd.k == k:
@@ -180,7 +181,7 @@ class PlantRun:
             self.rejects.add(Reject.out_of_order)
         return None
 
-    def _trip(self) -> np.ndarray | None:
+    def _trip(self) -> FloatArray | None:
         self._tripped = True
         self._event(
             "watchdog",
@@ -190,7 +191,7 @@ class PlantRun:
         )
         return self._safety_cmd()
 
-    def _await_command(self, k: int, t_sent: float, due_next: float | None) -> tuple[np.ndarray | None, str]:
+    def _await_command(self, k: int, t_sent: float, due_next: float | None) -> tuple[FloatArray | None, str]:
         """The rotor command to fly step k with, and where it came from: "cmd" (the controller's),
         "held" (realtime: the last one, this one is late), "safety" (watchdog tripped), "stop"."""
         watchdog = self.request.watchdog_s
@@ -223,16 +224,16 @@ class PlantRun:
                         self.stats.held_steps += 1
                         return (self._last.rotors if self._last is not None else self._hover_cmd()), "held"
                     continue  # a stray wake-up
-            cmd = self._take(sample, k)
-            if cmd is None:
+            command = self._take(sample, k)
+            if command is None:
                 continue
             self.stats.delay.add((time.monotonic() - t_sent) * 1e6)
-            self._last = cmd
+            self._last = command
             self._last_cmd_wall = time.monotonic()
             if self._tripped:
                 self._tripped = False
                 self._event("watchdog_recovered", cmd_k=k)
-            return cmd.rotors, "cmd"
+            return command.rotors, "cmd"
 
     def _apply_faults(self, k: int) -> None:
         while True:
@@ -261,9 +262,13 @@ class PlantRun:
         self._cmd_in.interrupt()
 
     def _wait_for_subscriber(self, timeout: float) -> bool:
-        listener = self._state_pub.declare_matching_listener(lambda status: status.matching and self._go.set())
+        def on_status(status: zenoh.MatchingStatus) -> None:
+            if status.matching:
+                self._go.set()
+
+        listener = self._state_pub.declare_matching_listener(on_status)
         try:
-            if self._state_pub.matching_status.matching:
+            if has_subscriber(self._state_pub):
                 return True
             return self._go.wait(timeout) and not self._stop.is_set()
         finally:

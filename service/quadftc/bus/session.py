@@ -23,8 +23,9 @@ import socket
 import statistics
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import zenoh
 
@@ -42,7 +43,7 @@ class BusConfig:
     multicast_scouting: bool = False
     low_latency: bool = True
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.mode not in ("peer", "client", "router"):
             raise ValueError(f"mode must be peer, client or router, got {self.mode!r}")
         object.__setattr__(self, "listen", tuple(self.listen))
@@ -65,7 +66,7 @@ class BusConfig:
         return conf
 
 
-def block_termination_signals():
+def block_termination_signals() -> Callable[[], int]:
     """Block SIGINT and SIGTERM in this thread and in every thread started afterwards (call it
     before opening sessions, whose runtime threads inherit the mask); returns a function that
     waits for one of them and returns its number. No Python signal handler runs, so nothing can
@@ -84,7 +85,8 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
     """A TCP port that was free a moment ago (the OS picks it; a tiny race remains, as always)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port
 
 
 def loopback_endpoint(port: int | None = None) -> str:
@@ -102,13 +104,25 @@ def loopback_peer(connect: str) -> BusConfig:
 def wait_matching(publisher: zenoh.Publisher, timeout: float) -> bool:
     """Block until `publisher` has a matching subscriber (event-driven, no polling); False on timeout."""
     event = threading.Event()
-    listener = publisher.declare_matching_listener(lambda status: status.matching and event.set())
+
+    def on_status(status: zenoh.MatchingStatus) -> None:
+        if status.matching:
+            event.set()
+
+    listener = publisher.declare_matching_listener(on_status)
     try:
-        if publisher.matching_status.matching:
+        if has_subscriber(publisher):
             return True
         return event.wait(timeout)
     finally:
         listener.undeclare()
+
+
+def has_subscriber(publisher: zenoh.Publisher) -> bool:
+    """Whether `publisher` has a matching subscriber now."""
+    # zenoh's stub types matching_status as a bool; it is a MatchingStatus, whose .matching is
+    status = cast(zenoh.MatchingStatus, publisher.matching_status)
+    return status.matching
 
 
 def summarize_us(samples: list[float]) -> dict[str, float]:
@@ -148,13 +162,13 @@ def measure_rtt_us(
             raise TimeoutError(f"RTT sessions did not match within {timeout} s on {ep}")
         total = n + warmup
 
-        def echo():
+        def echo() -> None:
             for _ in range(total):
                 pong_pub.put(ping_sub.recv().payload)
 
         thread = threading.Thread(target=echo, name="quadftc-rtt-echo", daemon=True)
         thread.start()
-        samples = []
+        samples: list[float] = []
         for _ in range(total):
             t0 = time.perf_counter_ns()
             ping_pub.put(payload)
