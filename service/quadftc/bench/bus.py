@@ -94,9 +94,12 @@ def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: flo
         try:
             with open_session(BusConfig(listen=(endpoint,))) as session:
                 child.start()
-                threading.Thread(
-                    target=lambda: mp_connection.wait([child.sentinel], timeout) and came_up.set(), daemon=True
-                ).start()
+
+                def came_up_on_exit() -> None:  # a child that dies early ends the wait for its plant
+                    if mp_connection.wait([child.sentinel], timeout):
+                        came_up.set()
+
+                threading.Thread(target=came_up_on_exit, daemon=True).start()
                 if not wait_for_plant(session, PLANT, timeout, also=came_up):
                     raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
                 run = ControllerRun(session, request, ctl.inner, cfg.N, outer=ctl.outer, plant=PLANT)
@@ -144,7 +147,7 @@ def run(quick: bool = False) -> dict:
     dt = controller_config(spec).dt
     seconds = 5.0 if quick else spec.duration_s
     n_steps = int(round(seconds / dt))
-    out = {"what": "lock-step over Zenoh, FMU plant node in its own process", "scenario": spec.name}
+    out: dict[str, object] = {"what": "lock-step over Zenoh, FMU plant node in its own process", "scenario": spec.name}
     for name, (loops, pin) in VARIANTS.items():
         out[name] = lockstep(n_steps, loops, pin)
     return out

@@ -11,8 +11,13 @@ from __future__ import annotations
 
 import statistics
 import time
+from typing import TYPE_CHECKING
 
 from quadftc.sim.presets import preset
+
+if TYPE_CHECKING:
+    from quadftc.bus.ctrl_node import RunOutcome
+    from quadftc.engine.zenoh import ZenohRun
 
 
 def _wall(fn, repeats: int) -> list[float]:
@@ -26,6 +31,16 @@ def _wall(fn, repeats: int) -> list[float]:
     return out
 
 
+def _outcome(run: ZenohRun) -> RunOutcome:
+    """The controller's outcome of a finished run (which always has one)."""
+    from quadftc.bus.ctrl_node import RunOutcome
+
+    outcome = run.outcome
+    if not isinstance(outcome, RunOutcome):
+        raise RuntimeError(f"the run ended without an outcome: {outcome!r}")
+    return outcome
+
+
 def _zenoh_flight(spec, fmu, options) -> tuple[float, float]:
     """(wall time of the whole run [s], of the flight alone: the controller's mean step period
     times the steps, i.e. without spawning the plant process and loading the FMU [s])."""
@@ -37,7 +52,7 @@ def _zenoh_flight(spec, fmu, options) -> tuple[float, float]:
     wall = time.perf_counter() - t0
     if result.status.value != "finished":
         raise RuntimeError(f"benchmark run did not finish: {result.status.value} {result.error}")
-    return wall, run.outcome.stats["period"]["mean_us"] * run.n_steps / 1e6
+    return wall, _outcome(run).stats["period"]["mean_us"] * run.n_steps / 1e6
 
 
 def lockstep(repeats: int = 3) -> dict:
@@ -57,18 +72,25 @@ def lockstep(repeats: int = 3) -> dict:
         "inline_unpinned": ZenohOptions(),
         "split_pinned": ZenohOptions(pin_cpu=default_cpu(), outer_participant=True),
     }
-    out = {"scenario": spec.name, "sim_s": sim_s, "inproc_wall_s_median": inproc, "inproc_speed_factor": sim_s / inproc}
+    out: dict[str, object] = {
+        "scenario": spec.name,
+        "sim_s": sim_s,
+        "inproc_wall_s_median": inproc,
+        "inproc_speed_factor": sim_s / inproc,
+    }
+    flight_speed: dict[str, float] = {}
     for name, options in variants.items():
         runs = [_zenoh_flight(spec, fmu, options) for _ in range(repeats)]
         wall, flight = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
+        flight_speed[name] = sim_s / flight
         out[name] = {
             "wall_s_median": wall,
             "flight_s_median": flight,
             "speed_factor_total": sim_s / wall,
-            "speed_factor_flight": sim_s / flight,
+            "speed_factor_flight": flight_speed[name],
             "flight_over_inproc_ratio": flight / inproc,
         }
-    out["lockstep_speed_factor"] = out["inline_pinned"]["speed_factor_flight"]
+    out["lockstep_speed_factor"] = flight_speed["inline_pinned"]
     out["note"] = (
         "speed_factor_flight: sim time over the flight's wall time (the controller's mean step period x "
         "steps); speed_factor_total also counts spawning the plant process and loading the FMU"
@@ -88,9 +110,10 @@ def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
     wall = time.perf_counter() - t0
     if result.status.value != "finished":
         raise RuntimeError(f"real-time run did not finish: {result.error}")
-    plant = dict(run.outcome.plant_status.stats) if run.outcome.plant_status else {}
+    outcome = _outcome(run)
+    plant = dict(outcome.plant_status.stats) if outcome.plant_status else {}
     jitter = dict(plant.get("jitter", {}))
-    period = dict(run.outcome.stats.get("period", {}))
+    period = dict(outcome.stats.get("period", {}))
     return {
         "sim_s": duration_s,
         "speed": speed,

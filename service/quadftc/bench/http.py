@@ -50,15 +50,18 @@ def serving(max_live_runs: int = 64):
         env.update(QUADFTC_CONFIG=str(Path(data) / "none.toml"), QUADFTC_MAX_LIVE_RUNS=str(max_live_runs))
         cmd = [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--no-view", "--data", data]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        stdout = proc.stdout
         url = None
         try:
-            for line in proc.stdout:
+            if stdout is None:  # stdout=PIPE always opens one
+                raise RuntimeError("quadftc serve has no output pipe")
+            for line in stdout:
                 if line.startswith("quadftc: serving on "):
                     url = line.split()[-1]
                     break
             if url is None:
                 raise RuntimeError("quadftc serve ended without reporting its address")
-            threading.Thread(target=proc.stdout.read, daemon=True).start()  # keep the pipe from filling
+            threading.Thread(target=stdout.read, daemon=True).start()  # keep the pipe from filling
             yield url
         finally:
             proc.send_signal(signal.SIGTERM)
@@ -191,6 +194,8 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
             while time.monotonic() < until and sent < max_requests // clients:
                 run_id, roll = rng.choice(ids), rng.random()
                 t0 = time.perf_counter()
+                ok: tuple[int, ...]  # the status codes that answer this request rightly
+                status: int | str
                 try:
                     if roll < 0.4:
                         r, ok = c.get(f"/api/runs/{run_id}"), (200,)
