@@ -6,6 +6,7 @@ import datetime as _dt
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 from quadftc.control.config import ControllerConfig
 from quadftc.reproduce import envelope as env
@@ -68,9 +69,12 @@ def draw(
     from quadftc.reproduce import figures as F
     from quadftc.reproduce.stability_plots import plot_c1, plot_c2
     from quadftc.sim.presets import preset
+    from quadftc.sim.scenario import Gust
 
     tels = {n: o.telemetry for n, o in outcomes.items() if o.telemetry is not None}
     gust = preset("gust").faults[0]
+    if not isinstance(gust, Gust) or gust.at_s is None:
+        raise ValueError(f"the gust preset must start with a timed gust, not {gust!r}")
     makers = {
         "fig5": lambda: F.fig5_translation(tels),
         "fig6": lambda: F.fig6_rotation(tels),
@@ -137,7 +141,11 @@ def reproduce(
         targets.append((Path(publish) / "web" / "figures", README_DPI, README_FIGURES, True))
     draw(outcomes, sweeps, bounds, tolerance, far_starts, targets, cfg)
 
-    doc = {
+    # the fault-free anchor hovers, so the interval exists
+    hover_loe = env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, (0.0, 1.0), cfg)
+    if hover_loe is None:
+        raise RuntimeError("the fault-free quadrotor cannot hover at T-bar = 2 N")
+    doc: dict[str, Any] = {  # metrics.json
         "meta": {
             "command": command or f"quadftc reproduce{' --quick' if quick else ''}",
             "quick": quick,
@@ -157,7 +165,7 @@ def reproduce(
             "text": tolerance.describe(),
         },
         "stability": stability_numbers(cfg),
-        "hover_loe_bound_T2": env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, (0.0, 1.0), cfg)[1],
+        "hover_loe_bound_T2": hover_loe[1],
         "envelope_meta": {"bisection_rounds": rounds, "fault_time_s": 15.0},
         "envelope": {s.key: R.sweep_doc(s, bounds[s.key]) for s in sweeps},
         "claims": R.claims(sweeps, bounds, cfg),

@@ -137,11 +137,11 @@ def claims(sweeps: list[Sweep], bounds: dict, cfg) -> list[dict]:
         for sgn in (1,) if key == "loe" else (1, -1):
             c = sgn * axis.claim
             if key == "torque":
-                need = min_torque_bound(key, c, False, cfg)
-                need = {"bound": "tau_bar", "physical": need, "command_set": need + cfg.bounds.sigma_tau0_bar}
+                physical = min_torque_bound(key, c, False, cfg)
+                need = {"bound": "tau_bar", "physical": physical, "command_set": physical + cfg.bounds.sigma_tau0_bar}
             else:
-                need = min_thrust_bound(key, c, False, cfg)
-                need = {"bound": "T_bar", "physical": need, "command_set": need + cfg.bounds.sigma_T0_bar}
+                physical = min_thrust_bound(key, c, False, cfg)
+                need = {"bound": "T_bar", "physical": physical, "command_set": physical + cfg.bounds.sigma_T0_bar}
             per = []
             for s in (s for s in sweeps if s.axis == key and not s.combined):
                 side = 1 if sgn > 0 else 0
@@ -227,7 +227,8 @@ def envelope_table(sweeps: list[Sweep], bounds: dict) -> list[str]:
         )
         rows.append(
             f"| {s.T_bar:g} N | {'with the paper fault' if s.combined else 'alone'} | {a.label} | {fmt_tolerated(s)} | "
-            f"{'none' if hp is None else fmt_interval(s.axis, *hp)} | {'none' if hc is None else fmt_interval(s.axis, *hc)} "
+            f"{'none' if hp is None else fmt_interval(s.axis, *hp)} | "
+            f"{'none' if hc is None else fmt_interval(s.axis, *hc)} "
             f"| {claim if not s.combined else '–'} |"
         )
     return rows
@@ -240,13 +241,16 @@ def convergence_summary(outcomes: dict, far_starts, band_m: float = 0.05, anti_w
     p_paper = np.array(preset("paper-nominal").initial.p)
     dist = [float(np.linalg.norm(np.array(p) - p_paper)) for p in far_starts]
     names = [far_start_name(p, anti_windup) for p in far_starts]
-    last5 = {n: outcomes[n].metrics.get("mean_err_last_5s_m") if outcomes[n].ok else None for n in names}
-    ok = [n for n in names if last5[n] is not None and last5[n] <= band_m]
+    last5: dict[str, float | None] = {
+        n: outcomes[n].metrics.get("mean_err_last_5s_m") if outcomes[n].ok else None for n in names
+    }
+    ok = [n for n in names if (e := last5[n]) is not None and e <= band_m]
     viol = [n for n in names if outcomes[n].ok and outcomes[n].metrics.get("constraints_violated")]
-    worst = max(names, key=lambda n: math.inf if last5[n] is None else last5[n])
+    worst = max(names, key=lambda n: math.inf if (e := last5[n]) is None else e)
     who = "With the anti-windup CHOICE" if anti_windup else "With the paper's laws"
     text = (
-        f"{who}: of {len(names)} starts {min(dist):.1f}–{max(dist):.1f} m from the path's start, from rest, {len(ok)} end "
+        f"{who}: of {len(names)} starts {min(dist):.1f}–{max(dist):.1f} m from the path's start, from rest, "
+        f"{len(ok)} end "
         f"within {100 * band_m:g} cm (mean error over the last 5 s); {len(viol)} violate a constraint on the way "
         f"(the attitude set (4), ‖q‖ ≤ q̄); the worst, `{worst}`, ends at {_cm(last5[worst])}."
     )
@@ -314,7 +318,8 @@ def case_table(outcomes: dict, names: list[str]) -> list[str]:
         rec = m.get("recovery_time_s")
         rec_s = "–" if m.get("fault_time_s") is None else ("not recovered" if rec is None else f"{rec:.2f} s")
         rows.append(
-            f"| {name} | {o.status} | {_cm(m['rmse_m'])} | {_cm(m['rmse_pre_fault_m'])} / {_cm(m['rmse_post_fault_m'])} | "
+            f"| {name} | {o.status} | {_cm(m['rmse_m'])} | "
+            f"{_cm(m['rmse_pre_fault_m'])} / {_cm(m['rmse_post_fault_m'])} | "
             f"{_cm(m['max_err_post_fault_m'])} | {_cm(m['mean_err_last_5s_m'])} | {rec_s} | "
             f"{m['mpc_solves']} / {m['mpc_fallbacks']} / {m['mpc_relaxed']} | {_viol(m)} | "
             f"{_num(e.get('max_tilt_deg'), '°')} |"
@@ -431,7 +436,8 @@ def report_md(
         "10 % loss) with its loss replaced by the swept L, or with the swept additive term added on top. "
         "The additive torque acts along (1, 1, 0)/√2, the direction of the paper's own (CHOICE). The tolerated "
         "interval grows from no extra fault (or the paper's 10 %) over a grid, then bisects each edge "
-        f"{doc['envelope_meta']['bisection_rounds']} time(s). *Hover-feasible*: the fault sizes at which a level hover is "
+        f"{doc['envelope_meta']['bisection_rounds']} time(s). "
+        "*Hover-feasible*: the fault sizes at which a level hover is "
         "possible at all with the inputs in their bounds (necessary for any controller): under the "
         "physical bound |T − m g| ≤ T̄ of (3a), as docs/paper-notes.md reads it, and under the tightened command "
         "set Ω_T = T̄ − σ̄_T0 of (6a) that this controller actually enforces. The hover bound is necessary for holding a "

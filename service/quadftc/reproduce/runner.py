@@ -132,24 +132,34 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+@dataclass
+class _TextBar:
+    """The plain text bar's counts, for where tqdm is missing."""
+
+    done: int = 0
+    total: int = 0
+    what: str = "reproduce"
+
+
 class _Bar:
     """A progress bar on stderr when asked for (tqdm, or a plain text bar where tqdm is missing);
     its total grows with each batch."""
 
     def __init__(self, enabled: bool):
         self._bar = None
-        self._plain = None  # [done, total, what] of the text bar
+        self._plain: _TextBar | None = None
         if not enabled:
             return
         try:
             from tqdm import tqdm
         except ImportError:
-            self._plain = [0, 0, "reproduce"]
+            self._plain = _TextBar()
         else:
             self._bar = tqdm(total=0, desc="reproduce", unit="run", file=sys.stderr, dynamic_ncols=True)
 
-    def _draw(self) -> None:
-        done, total, what = self._plain
+    @staticmethod
+    def _draw(plain: _TextBar) -> None:
+        done, total, what = plain.done, plain.total, plain.what
         filled = int(30 * done / total) if total else 0
         sys.stderr.write(f"\r{what}: [{'#' * filled}{'.' * (30 - filled)}] {done}/{total} runs")
         sys.stderr.flush()
@@ -160,16 +170,16 @@ class _Bar:
             self._bar.set_description(what)
             self._bar.refresh()
         elif self._plain is not None:
-            self._plain[1] += n
-            self._plain[2] = what
-            self._draw()
+            self._plain.total += n
+            self._plain.what = what
+            self._draw(self._plain)
 
     def tick(self) -> None:
         if self._bar is not None:
             self._bar.update(1)
         elif self._plain is not None:
-            self._plain[0] += 1
-            self._draw()
+            self._plain.done += 1
+            self._draw(self._plain)
 
     def close(self) -> None:
         if self._bar is not None:

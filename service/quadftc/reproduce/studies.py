@@ -185,13 +185,13 @@ def envelope_faults(axis: str, magnitude: float, combined: bool, at_s: float = P
     if axis == "loe":
         if not 0.0 <= m <= 1.0:
             raise ValueError(f"loss of effectiveness must lie in [0, 1], got {m}")
-        update = {"sigma_T": 1.0 - m, "sigma_tau": [1.0 - m] * 3}
+        update: dict[str, float | list[float]] = {"sigma_T": 1.0 - m, "sigma_tau": [1.0 - m] * 3}
     elif axis == "thrust":
         update = {"sigma_T0": m}
     else:
         update = {"sigma_tau0": [m * c for c in TORQUE_DIRECTION]}
     if not combined:
-        return [WrenchFault(at_s=at_s, **update)]
+        return [WrenchFault.model_validate({"at_s": at_s, **update})]
     events = paper_fault_events(at_s)
     return [f.model_copy(update=update) if isinstance(f, WrenchFault) else f for f in events]
 
