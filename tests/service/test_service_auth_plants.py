@@ -92,19 +92,19 @@ def test_upload_without_a_mapping_uses_the_standard_names(admin):
     assert r.json()["mapping"] is None
 
 
-def zipped(members: dict[str, bytes], symlinks: dict[str, str] = {}) -> bytes:
+def zipped(members: dict[str, bytes], symlinks: dict[str, str] | None = None) -> bytes:
     out = io.BytesIO()
     with zipfile.ZipFile(out, "w") as z:
         for name, data in members.items():
             z.writestr(name, data)
-        for name, target in symlinks.items():
+        for name, target in (symlinks or {}).items():
             info = zipfile.ZipInfo(name)
             info.external_attr = (stat.S_IFLNK | 0o777) << 16
             z.writestr(info, target)
     return out.getvalue()
 
 
-def fmu_with(*extra: tuple[str, bytes], symlinks: dict[str, str] = {}) -> bytes:
+def fmu_with(*extra: tuple[str, bytes], symlinks: dict[str, str] | None = None) -> bytes:
     """The built-in FMU's members plus `extra` ones."""
     with zipfile.ZipFile(default_fmu()) as z:
         members = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}

@@ -127,7 +127,7 @@ def fig5_translation(tels: dict[str, np.ndarray]) -> Figure:
             ax.legend(fontsize=8)
     ax3 = fig.add_subplot(gs[1, 0], projection="3d")
     ax3.plot(*ref.vec("pd").T, "k--", lw=1.0)
-    for _, label, color, tel in cases:
+    for _, _label, color, tel in cases:
         ax3.plot(*tel.vec("p").T, color=color, lw=1.0)
     _label3d(ax3)
     ax3.set_title("3D path", fontsize=9)
@@ -213,9 +213,9 @@ def fig7_estimates(tels: dict[str, np.ndarray]) -> Figure:
     for c, (key, title) in enumerate(groups, start=1):
         for i in range(3):
             ax = fig.add_subplot(gs[i, c])
-            for _, label, color, tel in cases:
+            for _, _label, color, tel in cases:
                 ax.plot(tel.t, tel.vec(f"{key}_hat")[:, i], color=color, lw=1.1)
-            for _, label, color, tel in cases[:2]:
+            for _, _label, color, tel in cases[:2]:
                 ax.plot(tel.t, tel.vec(f"{key}_true")[:, i], color=color, ls="--", lw=0.9, alpha=0.8)
             _fault_line(ax)
             ax.set_ylabel(XYZ[i])
