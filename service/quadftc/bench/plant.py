@@ -22,6 +22,7 @@ from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant.interface import InitialState
 from quadftc.plant.reference import ReferencePlant
 from quadftc.plant.runner import FmuPlant
+from quadftc.types import FloatArray
 
 DT = INNER_PERIOD_S  # the paper's inner-loop period [s]
 
@@ -31,7 +32,7 @@ def _stats(ns: list[int]) -> dict[str, float]:
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "n": len(ns)}
 
 
-def _commands(n: int) -> np.ndarray:
+def _commands(n: int) -> FloatArray:
     P = QuadrotorParams()
     return P.m * P.g / 4 + 0.05 * np.random.default_rng(0).standard_normal((n, 4))
 

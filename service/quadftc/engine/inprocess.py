@@ -7,12 +7,11 @@ flies and stop it; `fly(spec)` runs it to the end.
 
 from __future__ import annotations
 
-import numpy as np
-
 from quadftc.plant.interface import Faults, PlantError, PlantState
 from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state
 from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.types import FloatArray
 
 
 def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
@@ -42,7 +41,7 @@ class InProcessRun(RunCore):
         self.events.append(event)
         return event
 
-    def step(self) -> np.ndarray | None:
+    def step(self) -> FloatArray | None:
         """Advance one inner step; returns the telemetry row of step k (None once done)."""
         if self.done:
             return None

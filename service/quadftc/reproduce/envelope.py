@@ -26,6 +26,7 @@ from quadftc.reproduce.studies import (
     envelope_run,
 )
 from quadftc.sim.faults import FaultSchedule
+from quadftc.types import FloatArray
 
 # --------------------------------------------------------------------------------------------
 # "Tolerated"
@@ -89,7 +90,7 @@ def _m(x) -> str:
 
 def hover_inputs(
     axis: str, magnitude: float, combined: bool, cfg: ControllerConfig | None = None
-) -> tuple[float, np.ndarray]:
+) -> tuple[float, FloatArray]:
     """The commands (u_T [N], u_tau [N m]) that hold a level hover under the sweep point's fault,
     from the plant's fault model (quadftc/plant/interface.py Faults):
     T = sigma_T u_T + (M bias)_T + sigma_T0 = m g and tau = sigma_tau u_tau + (M bias)_tau +

@@ -19,6 +19,7 @@ from quadftc.reproduce.envelope import Sweep
 from quadftc.reproduce.studies import AXIS, PAPER_CASES, far_start_name
 from quadftc.sim.presets import PAPER_FAULT_S
 from quadftc.sim.telemetry import INDEX, span
+from quadftc.types import FloatArray
 
 CASE_STYLE = {
     "paper-nominal": ("fault-free", "tab:blue"),
@@ -34,21 +35,21 @@ DEG = 180.0 / np.pi
 class Tel:
     """Named columns of a telemetry table (quadftc/sim/telemetry.py COLUMNS)."""
 
-    def __init__(self, data: np.ndarray):
+    def __init__(self, data: FloatArray):
         self.data = data
 
     @property
-    def t(self) -> np.ndarray:
+    def t(self) -> FloatArray:
         return self.data[:, INDEX["t"]]
 
-    def col(self, name: str) -> np.ndarray:
+    def col(self, name: str) -> FloatArray:
         return self.data[:, INDEX[name]]
 
-    def vec(self, name: str, n: int = 3) -> np.ndarray:
+    def vec(self, name: str, n: int = 3) -> FloatArray:
         return self.data[:, span(name, n)]
 
     @property
-    def err(self) -> np.ndarray:
+    def err(self) -> FloatArray:
         return self.col("err")
 
 
@@ -81,7 +82,7 @@ def _fault_line(ax, t_fault: float | None = PAPER_FAULT_S, label: bool = False) 
         ax.axvline(t_fault, color="0.45", ls=":", lw=1.0, label="fault" if label else None)
 
 
-def _paper_tels(tels: dict[str, np.ndarray]) -> list[tuple[str, str, str, Tel]]:
+def _paper_tels(tels: dict[str, FloatArray]) -> list[tuple[str, str, str, Tel]]:
     return [(name, *CASE_STYLE[name], Tel(tels[name])) for name in PAPER_CASES if name in tels]
 
 
@@ -108,7 +109,7 @@ def _label3d(ax) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def fig5_translation(tels: dict[str, np.ndarray]) -> Figure:
+def fig5_translation(tels: dict[str, FloatArray]) -> Figure:
     """Fig. 5: positions against the reference, the 3D path, the tracking error."""
     cases = _paper_tels(tels)
     fig = plt.figure(figsize=(12, 7.2))
@@ -159,7 +160,7 @@ def fig5_translation(tels: dict[str, np.ndarray]) -> Figure:
     return fig
 
 
-def fig6_rotation(tels: dict[str, np.ndarray]) -> Figure:
+def fig6_rotation(tels: dict[str, FloatArray]) -> Figure:
     """Fig. 6: Euler angles, their tracking error against q^r from the outer loop, body rates."""
     cases = _paper_tels(tels)
     fig, axes = plt.subplots(3, 3, figsize=(12, 8.4), sharex=True)
@@ -190,7 +191,7 @@ def fig6_rotation(tels: dict[str, np.ndarray]) -> Figure:
     return fig
 
 
-def fig7_estimates(tels: dict[str, np.ndarray]) -> Figure:
+def fig7_estimates(tels: dict[str, FloatArray]) -> Figure:
     """Fig. 7: the online estimates (17), (27) against the true values (11), (23)."""
     cases = _paper_tels(tels)
     fig = plt.figure(figsize=(13, 7.6))
@@ -234,7 +235,7 @@ def fig7_estimates(tels: dict[str, np.ndarray]) -> Figure:
     return fig
 
 
-def fig8_inputs(tels: dict[str, np.ndarray], cfg: ControllerConfig | None = None) -> Figure:
+def fig8_inputs(tels: dict[str, FloatArray], cfg: ControllerConfig | None = None) -> Figure:
     """Fig. 8: commanded (u_T, u_tau) and applied (T, tau) wrench with their bounds."""
     cfg = cfg or ControllerConfig.paper()
     b, mg = cfg.bounds, cfg.params.hover_thrust
@@ -289,7 +290,7 @@ def fig8_inputs(tels: dict[str, np.ndarray], cfg: ControllerConfig | None = None
 # --------------------------------------------------------------------------------------------
 
 
-def fig9_convergence(tels: dict[str, np.ndarray], far_starts) -> Figure:
+def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     """Fig. 9: several initial positions (left), smooth against waypoint references (right)."""
     fig = plt.figure(figsize=(12, 8.4))
     gs = fig.add_gridspec(2, 2)
@@ -366,7 +367,7 @@ def _error_panel(ax, a: Tel, n: Tel):
     return ax
 
 
-def fig10_gust(tels: dict[str, np.ndarray], t_gust: float, gust_s: float) -> Figure:
+def fig10_gust(tels: dict[str, FloatArray], t_gust: float, gust_s: float) -> Figure:
     """Fig. 10: a wind gust with and without adaptation; the gust enters sigma_p0."""
     a, n = _adapt_pair(tels, "gust")
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
@@ -394,7 +395,7 @@ def fig10_gust(tels: dict[str, np.ndarray], t_gust: float, gust_s: float) -> Fig
     return fig
 
 
-def fig11_mass(tels: dict[str, np.ndarray]) -> Figure:
+def fig11_mass(tels: dict[str, FloatArray]) -> Figure:
     """Fig. 11: mass decreasing during flight, with and without adaptation."""
     a, n = _adapt_pair(tels, "mass-drop")
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)

@@ -19,6 +19,7 @@ from typing import Self
 import numpy as np
 
 from quadftc.reproduce.studies import Run
+from quadftc.types import FloatArray
 
 TRANSPORTS = ("inproc", "zenoh")
 NOTES = {
@@ -67,14 +68,14 @@ class Outcome:
     metrics: dict
     extra: dict
     wall_s: float
-    telemetry: np.ndarray | None = field(default=None, repr=False)
+    telemetry: FloatArray | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> bool:
         return self.status == "finished"
 
 
-def post_fault_extras(data: np.ndarray, t_fault: float | None, hover_thrust: float, uT_halfwidth: float) -> dict:
+def post_fault_extras(data: FloatArray, t_fault: float | None, hover_thrust: float, uT_halfwidth: float) -> dict:
     """Counts the driver's metrics do not split at the fault: MPC solves, fallbacks and (18e)
     relaxations after it, the fraction of inner steps with u_T on the bound of Omega_T, and the
     largest tilt. `data` is a telemetry table (quadftc/sim/telemetry.py COLUMNS)."""
