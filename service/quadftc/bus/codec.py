@@ -13,7 +13,7 @@ import struct
 import threading
 from collections.abc import Mapping
 from enum import Enum
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from quadftc.bus.messages import (
 from quadftc.control.mpc import MPCStats
 from quadftc.control.outer import OuterSample
 from quadftc.plant.interface import Faults, InitialState, PlantState
+from quadftc.types import FloatArray
 
 MAGIC = b"QFTC"
 VERSION = 1
@@ -73,6 +74,11 @@ SIZE = {
 }
 assert SIZE == {Schema.STATE: 224, Schema.COMMAND: 56, Schema.OUTER: 136, Schema.ESTIMATES: 104}
 
+# What a decoder reads: a sample's payload as bytes, or a (mutable) buffer over them.
+Wire = bytes | bytearray | memoryview
+# A decoded JSON object: its values are whatever the sender put there until a reader checks them.
+JsonObject = dict[str, Any]
+
 _F_SUCCESS, _F_FALLBACK, _F_RELAXED, _F_RETRIED = 1, 2, 4, 8
 _F_KNOWN = _F_SUCCESS | _F_FALLBACK | _F_RELAXED | _F_RETRIED
 
@@ -105,7 +111,7 @@ class CodecError(ValueError):
 class RejectCounter:
     """Thread-safe counts of dropped samples by reason (Zenoh callbacks count from their threads)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._lock = threading.Lock()
         self._counts: dict[Reject, int] = {}
         self.last: CodecError | None = None
@@ -150,7 +156,7 @@ class SequenceGuard:
 # ---------------------------------------------------------------------------------- binary ----
 
 
-def _header(buf, schema: Schema) -> tuple[int, float]:
+def _header(buf: Wire, schema: Schema) -> tuple[int, float]:
     n = len(buf)
     if n < HEADER.size:
         raise CodecError(Reject.size, f"{n} bytes, shorter than the {HEADER.size}-byte header")
@@ -174,7 +180,7 @@ def _pack_header(schema: Schema, k: int, t: float) -> bytes:
     return HEADER.pack(MAGIC, schema, VERSION, 0, k, t)
 
 
-def _body(buf, n: int) -> np.ndarray:
+def _body(buf: Wire, n: int) -> FloatArray:
     return np.frombuffer(buf, dtype="<f8", count=n, offset=HEADER.size)
 
 
@@ -212,7 +218,7 @@ def encode_state(s: PlantState) -> bytes:
     return _pack_header(Schema.STATE, int(s.k), float(s.t)) + body.tobytes()
 
 
-def decode_state(buf) -> PlantState:
+def decode_state(buf: Wire) -> PlantState:
     """PlantState from a schema-1 record. Its arrays are read-only views of `buf`."""
     k, t = _header(buf, Schema.STATE)
     b = _body(buf, _STATE_N)
@@ -240,7 +246,7 @@ def encode_command(c: RotorCommand) -> bytes:
     return _pack_header(Schema.COMMAND, int(c.k), float(c.t)) + np.ascontiguousarray(c.rotors, dtype="<f8").tobytes()
 
 
-def decode_command(buf) -> RotorCommand:
+def decode_command(buf: Wire) -> RotorCommand:
     k, t = _header(buf, Schema.COMMAND)
     b = _body(buf, _CMD_N)
     _require_finite(b.tolist(), "T1..T4")
@@ -267,7 +273,7 @@ def encode_outer(o: OuterSample) -> bytes:
     )
 
 
-def decode_outer(buf) -> OuterSample:
+def decode_outer(buf: Wire) -> OuterSample:
     """The outer sample of a schema-3 record; the fields the wire does not carry get their
     documented defaults (OuterSample, MPCStats)."""
     k, t = _header(buf, Schema.OUTER)
@@ -304,7 +310,7 @@ def encode_estimates(e: Estimates) -> bytes:
     return _pack_header(Schema.ESTIMATES, int(e.k), float(e.t)) + body.tobytes()
 
 
-def decode_estimates(buf) -> Estimates:
+def decode_estimates(buf: Wire) -> Estimates:
     k, t = _header(buf, Schema.ESTIMATES)
     b = _body(buf, _EST_N)
     f = b.tolist()
@@ -322,11 +328,11 @@ def _dumps(obj: Mapping[str, Any]) -> bytes:
         raise ValueError(f"JSON messages carry finite numbers only: {exc}") from None
 
 
-def _reject_constant(name: str):
+def _reject_constant(name: str) -> NoReturn:
     raise CodecError(Reject.non_finite, f"JSON constant {name}")
 
 
-def _loads(buf, schema: str) -> dict:
+def _loads(buf: Wire, schema: str) -> JsonObject:
     try:
         obj = json.loads(bytes(buf).decode("utf-8"), parse_constant=_reject_constant)
     except CodecError:
@@ -346,14 +352,14 @@ def _loads(buf, schema: str) -> dict:
     return obj
 
 
-def _int(obj: Mapping, name: str, minimum: int = 0) -> int:
+def _int(obj: Mapping[str, Any], name: str, minimum: int = 0) -> int:
     v = obj.get(name)
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
         raise CodecError(Reject.value, f"{name} must be an integer >= {minimum}, got {_short(v)}")
     return v
 
 
-def _float(v) -> float | None:
+def _float(v: object) -> float | None:
     """v as a finite float, or None (bools, non-numbers, NaN/inf, integers past the float range)."""
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         return None
@@ -364,7 +370,7 @@ def _float(v) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _num(obj: Mapping, name: str, default: float | None = None) -> float:
+def _num(obj: Mapping[str, Any], name: str, default: float | None = None) -> float:
     v = obj.get(name, default)
     x = _float(v)
     if x is None:
@@ -372,7 +378,7 @@ def _num(obj: Mapping, name: str, default: float | None = None) -> float:
     return x
 
 
-def _vec(obj: Mapping, name: str, n: int, default=None) -> np.ndarray:
+def _vec(obj: Mapping[str, Any], name: str, n: int, default: list[float] | None = None) -> FloatArray:
     v = obj.get(name, default)
     if (
         not isinstance(v, (list, tuple))
@@ -386,27 +392,27 @@ def _vec(obj: Mapping, name: str, n: int, default=None) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
-def _short(v) -> str:
+def _short(v: object) -> str:
     """repr(v), cut: a reject's detail must stay small whatever a sender put in the field."""
     text = repr(v)
     return text if len(text) <= 200 else text[:200] + "..."
 
 
-def _str(obj: Mapping, name: str) -> str:
+def _str(obj: Mapping[str, Any], name: str) -> str:
     v = obj.get(name)
     if not isinstance(v, str) or not v:
         raise CodecError(Reject.value, f"{name} must be a non-empty string, got {_short(v)}")
     return v
 
 
-def _map(obj: Mapping, name: str) -> dict:
+def _map(obj: Mapping[str, Any], name: str) -> JsonObject:
     v = obj.get(name, {})
     if not isinstance(v, dict):
         raise CodecError(Reject.value, f"{name} must be a JSON object, got {_short(v)}")
     return v
 
 
-def faults_to_json(f: Faults) -> dict:
+def faults_to_json(f: Faults) -> JsonObject:
     return {
         "effectiveness": np.asarray(f.effectiveness, float).tolist(),
         "bias": np.asarray(f.bias, float).tolist(),
@@ -422,7 +428,7 @@ def faults_to_json(f: Faults) -> dict:
 _FAULT_FIELDS = {"effectiveness", "bias", "sigma_T", "sigma_tau", "sigma_T0", "sigma_tau0", "wind", "mass_rate"}
 
 
-def faults_from_json(obj: Mapping) -> Faults:
+def faults_from_json(obj: object) -> Faults:
     if not isinstance(obj, dict):
         raise CodecError(Reject.value, f"faults must be a JSON object, got {_short(obj)}")
     unknown = set(obj) - _FAULT_FIELDS
@@ -441,11 +447,11 @@ def faults_from_json(obj: Mapping) -> Faults:
     )
 
 
-def _fault_obj(c: FaultCommand) -> dict:
+def _fault_obj(c: FaultCommand) -> JsonObject:
     return {"at_k": int(c.at_k), "faults": faults_to_json(c.faults)}
 
 
-def _fault_from(obj: Mapping) -> FaultCommand:
+def _fault_from(obj: object) -> FaultCommand:
     if not isinstance(obj, dict):
         raise CodecError(Reject.value, f"a fault command must be a JSON object, got {_short(obj)}")
     return FaultCommand(at_k=_int(obj, "at_k"), faults=faults_from_json(obj.get("faults", {})))
@@ -455,7 +461,7 @@ def encode_fault(c: FaultCommand) -> bytes:
     return _dumps({"schema": "quadftc.fault", "version": VERSION, **_fault_obj(c)})
 
 
-def decode_fault(buf) -> FaultCommand:
+def decode_fault(buf: Wire) -> FaultCommand:
     return _fault_from(_loads(buf, "quadftc.fault"))
 
 
@@ -473,7 +479,7 @@ def encode_event(e: Event) -> bytes:
     )
 
 
-def decode_event(buf) -> Event:
+def decode_event(buf: Wire) -> Event:
     obj = _loads(buf, "quadftc.event")
     return Event(
         k=_int(obj, "k"),
@@ -499,7 +505,7 @@ def encode_status(s: Status) -> bytes:
     )
 
 
-def decode_status(buf) -> Status:
+def decode_status(buf: Wire) -> Status:
     obj = _loads(buf, "quadftc.status")
     try:
         phase = Phase(obj.get("phase"))
@@ -536,7 +542,7 @@ def encode_run_request(r: RunRequest) -> bytes:
     )
 
 
-def decode_run_request(buf) -> RunRequest:
+def decode_run_request(buf: Wire) -> RunRequest:
     obj = _loads(buf, "quadftc.run-request")
     init = _map(obj, "initial")
     faults = obj.get("faults", [])
@@ -580,7 +586,7 @@ def encode_run_reply(r: RunReply) -> bytes:
     )
 
 
-def decode_run_reply(buf) -> RunReply:
+def decode_run_reply(buf: Wire) -> RunReply:
     obj = _loads(buf, "quadftc.run-reply")
     accepted = obj.get("accepted")
     if not isinstance(accepted, bool):
