@@ -46,10 +46,14 @@ def wait_for_plant(session: zenoh.Session, name: str, timeout: float, also: thre
     `also`, if given, is an event the caller sets to end the wait early (e.g. its child died); it
     is set here too when the plant shows up."""
     seen = also if also is not None else threading.Event()
-    found = []
-    sub = session.liveliness().declare_subscriber(
-        keys.plant_token(name), lambda s: s.kind == zenoh.SampleKind.PUT and (found.append(1), seen.set()), history=True
-    )
+    found: list[int] = []
+
+    def on_token(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            found.append(1)
+            seen.set()
+
+    sub = session.liveliness().declare_subscriber(keys.plant_token(name), on_token, history=True)
     try:
         seen.wait(timeout)
         return bool(found)
@@ -63,8 +67,7 @@ def request_run(session: zenoh.Session, plant: str, request: RunRequest, timeout
         keys.plant_start(plant), payload=codec.encode_run_request(request), encoding=enc("run-request"), timeout=timeout
     )
     for reply in replies:
-        sample = reply.ok
-        payload = sample.payload if sample is not None else reply.err.payload
+        payload = reply.result.payload  # the sample's, or the error reply's
         try:
             answer = codec.decode_run_reply(payload.to_bytes())
         except CodecError:  # e.g. Zenoh's own "Timeout" error reply
@@ -86,12 +89,12 @@ class RunOutcome:
     commands: tuple[RotorCommand, ...]
     outers: tuple[OuterSample, ...]  # what the outer loop returned (inline) or sent (OuterNode)
     estimates: tuple[Estimates, ...]
-    rejects: dict
-    stats: dict
+    rejects: dict[str, int]
+    stats: dict[str, dict[str, float]]  # inner, outer, period: summarize_us of their microseconds
     plant_events: tuple[Event, ...] = ()
     plant_status: Status | None = None  # the plant's last status
     detected_at: float | None = None  # time.monotonic() when a failure was detected
-    inner_samples: tuple = ()  # what the inner loop returned at each step, as it returned it
+    inner_samples: tuple[object, ...] = ()  # what the inner loop returned at each step, as it returned it
 
 
 class _PlantWatch:
@@ -272,8 +275,10 @@ class ControllerRun:
 
     def _await_outer(self, k: int) -> OuterSample | None:
         deadline = time.monotonic() + self.outer_timeout_s
+        inbox = self._outer_in
+        assert inbox is not None, "declared in __init__ when the outer loop is not inline"
         while True:
-            sample = self._outer_in.recv(deadline)
+            sample = inbox.recv(deadline)
             if sample is None:
                 return None
             o = decode_sample(sample, codec.decode_outer, self.rejects)
@@ -319,6 +324,7 @@ class ControllerRun:
                     latest = self.outer(k, state.t, state.p, state.v)
                     if latest.k != k:
                         raise ValueError(f"outer loop returned a sample for k={latest.k} at step {k}")
+                    assert self._outer_pub is not None, "declared in __init__ with the inline outer loop"
                     self._outer_pub.put(codec.encode_outer(latest))
                 else:
                     latest = self._await_outer(k)

@@ -10,7 +10,7 @@ reference model) and any controller can be plugged in.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
+from typing import Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 import zenoh
@@ -20,6 +20,7 @@ from quadftc.bus.codec import CodecError, Reject, RejectCounter
 from quadftc.bus.messages import Estimates, OuterSample, RotorCommand, RunRequest
 from quadftc.bus.session import summarize_us
 from quadftc.plant.interface import Faults, PlantState
+from quadftc.types import FloatArray
 
 BLOCK = zenoh.CongestionControl.BLOCK  # lock-step samples must never be dropped
 
@@ -33,16 +34,18 @@ class SteppablePlant(Protocol):
 
     def state(self) -> PlantState: ...
 
-    def step(self, rotor_cmd: np.ndarray) -> PlantState: ...
+    def step(self, rotor_cmd: FloatArray) -> PlantState: ...
 
     def set_faults(self, faults: Faults) -> None: ...
 
 
 PlantFactory = Callable[[RunRequest], SteppablePlant]
-OuterFn = Callable[[int, float, np.ndarray, np.ndarray], OuterSample]  # (k, t, p, v) -> outer sample
+OuterFn = Callable[[int, float, FloatArray, FloatArray], OuterSample]  # (k, t, p, v) -> outer sample
 # (k, q, omega, outer sample) -> RotorCommand | rotors (4,) | (RotorCommand | rotors, Estimates | None)
-InnerFn = Callable[[int, np.ndarray, np.ndarray, OuterSample], object]
+InnerFn = Callable[[int, FloatArray, FloatArray, OuterSample], object]
 FaultsAt = Callable[[int], Faults]
+
+Message = TypeVar("Message")
 
 
 def enc(what: codec.Schema | str) -> zenoh.Encoding:
@@ -54,22 +57,24 @@ class PlantUnavailable(RuntimeError):
     """No plant node answered, or it refused the run request."""
 
 
-def split_inner(result, k: int, t: float) -> tuple[RotorCommand, Estimates | None]:
+def split_inner(result: object, k: int, t: float) -> tuple[RotorCommand, Estimates | None]:
     """The command (and estimates) in what an inner loop returned: a RotorCommand, rotor thrusts
     (4,), any object with a `rotors` attribute (e.g. service.control's inner sample), or a tuple
     (one of those, Estimates | None)."""
-    est = None
+    est: Estimates | None = None
     if isinstance(result, tuple):
         result, est = result
     if isinstance(result, RotorCommand):
         if result.k != k:
             raise ValueError(f"inner loop returned a command for k={result.k} at step {k}")
         return result, est
-    rotors = getattr(result, "rotors", result)
+    # the array RotorCommand holds, from whatever the inner loop gave (it copies it read-only anyway)
+    rotors = np.asarray(getattr(result, "rotors", result), dtype=float)
     return RotorCommand(k=k, t=t, rotors=rotors), est
 
 
-def decode_sample(sample: zenoh.Sample, decode, rejects: RejectCounter):
+def decode_sample(sample: zenoh.Sample, decode: Callable[[bytes], Message], rejects: RejectCounter) -> Message | None:
+    """`decode` of a PUT sample's payload; None (counted in `rejects`) for a DELETE or a bad payload."""
     if sample.kind != zenoh.SampleKind.PUT:
         rejects.add(Reject.kind)
         return None
@@ -83,7 +88,7 @@ def decode_sample(sample: zenoh.Sample, decode, rejects: RejectCounter):
 class Window:
     """Microsecond samples of the current status window and of the whole run."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.window: list[float] = []
         self.all: list[float] = []
 
@@ -91,7 +96,7 @@ class Window:
         self.window.append(us)
         self.all.append(us)
 
-    def report(self, whole: bool) -> dict:
+    def report(self, whole: bool) -> dict[str, float]:
         out = summarize_us(self.all if whole else self.window)
         self.window = []
         return out
