@@ -7,17 +7,21 @@ quadftc.engine.
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 import numpy as np
 
+from quadftc.control.config import ControllerConfig
 from quadftc.plant.interface import InitialState
 from quadftc.sim.binding import build_controller, constraint_limits, controller_config, make_reference
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import compute_metrics
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import Telemetry
+from quadftc.types import FloatArray
 
 
 class RunStatus(str, Enum):
@@ -32,10 +36,10 @@ class RunStatus(str, Enum):
 class RunResult:
     spec: ScenarioSpec
     telemetry: Telemetry
-    metrics: dict
+    metrics: dict[str, Any]
     status: RunStatus
     error: str | None = None
-    events: list[dict] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
     wall_s: float = 0.0
 
 
@@ -46,12 +50,12 @@ def initial_state(spec: ScenarioSpec) -> InitialState:
     )
 
 
-def fault_event(spec: FaultSpec, k: int, dt: float) -> dict:
+def fault_event(spec: FaultSpec, k: int, dt: float) -> dict[str, Any]:
     """The event record of a fault taking effect at step k."""
     return {"kind": spec.kind, "k": k, "t": k * dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
 
 
-def telemetry_metrics(tel: Telemetry, cfg, t_fault: float | None) -> dict:
+def telemetry_metrics(tel: Telemetry, cfg: ControllerConfig, t_fault: float | None) -> dict[str, Any]:
     """The run metrics over the rows flown so far; MPC statistics from the outer-step rows."""
     outer = tel.col("outer") == 1.0
     return compute_metrics(
@@ -69,7 +73,7 @@ def telemetry_metrics(tel: Telemetry, cfg, t_fault: float | None) -> dict:
     )
 
 
-def run_to_end(engine) -> RunResult:
+def run_to_end(engine: RunCore) -> RunResult:
     """Step any run engine (in-process or Zenoh) to its end, then close it."""
     start = time.perf_counter()
     try:
@@ -88,9 +92,10 @@ def run_to_end(engine) -> RunResult:
     )
 
 
-class RunCore:
+class RunCore(ABC):
     """What every run engine (in-process, Zenoh) holds alike: the controller built from the spec,
-    the fault schedule, the telemetry, the events, the status; and how it fails and scores."""
+    the fault schedule, the telemetry, the events, the status; and how it fails and scores. Each
+    engine flies its steps its own way (`k`, `step`, `close`)."""
 
     def __init__(self, spec: ScenarioSpec):
         self.spec = spec
@@ -101,15 +106,29 @@ class RunCore:
         self.controller = build_controller(self.cfg, self.reference)
         self.schedule = FaultSchedule(spec.faults, self.dt)
         self.telemetry = Telemetry(self.n_steps + 1)
-        self.events: list[dict] = [fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())]
+        self.events: list[dict[str, Any]] = [
+            fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())
+        ]
         self.status = RunStatus.created
         self.error: str | None = None
+
+    @property
+    @abstractmethod
+    def k(self) -> int:
+        """The next step to fly."""
+
+    @abstractmethod
+    def step(self) -> FloatArray | None:
+        """Fly step k; its telemetry row (COLUMNS order), or None once done."""
+
+    @abstractmethod
+    def close(self) -> None: ...
 
     @property
     def done(self) -> bool:
         return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
 
-    def metrics(self) -> dict:
+    def metrics(self) -> dict[str, Any]:
         return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
 
     def fail(self, reason: str) -> None:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadftc.types import FloatArray
+
 _XYZ = ("x", "y", "z")
 
 
@@ -60,7 +62,7 @@ class Telemetry:
         self._data = np.full((max(capacity, 1), len(COLUMNS)), np.nan)
         self.n = 0
 
-    def append(self, row: np.ndarray) -> None:
+    def append(self, row: FloatArray) -> None:
         if self.n == self._data.shape[0]:
             grown = np.full((2 * self.n, len(COLUMNS)), np.nan)
             grown[: self.n] = self._data
@@ -69,17 +71,17 @@ class Telemetry:
         self.n += 1
 
     @property
-    def data(self) -> np.ndarray:
+    def data(self) -> FloatArray:
         """The filled rows (a view), shape (n, len(COLUMNS))."""
         return self._data[: self.n]
 
-    def col(self, name: str) -> np.ndarray:
+    def col(self, name: str) -> FloatArray:
         return self.data[:, INDEX[name]]
 
-    def vec(self, name: str, n: int = 3) -> np.ndarray:
+    def vec(self, name: str, n: int = 3) -> FloatArray:
         return self.data[:, span(name, n)]
 
-    def rows(self, start: int = 0, stop: int | None = None) -> list[dict]:
+    def rows(self, start: int = 0, stop: int | None = None) -> list[dict[str, float | None]]:
         return [dict(zip(COLUMNS, map(_json_float, r))) for r in self.data[start:stop]]
 
     def to_csv(self, target: str | Path | io.TextIOBase) -> None:
@@ -97,6 +99,6 @@ def _json_float(x: float) -> float | None:
     return None if np.isnan(x) else float(x)
 
 
-def _csv_cells(row: np.ndarray) -> list[str]:
+def _csv_cells(row: FloatArray) -> list[str]:
     # repr round-trips float64 exactly, so a CSV reproduces the run bit for bit
     return ["" if np.isnan(x) else repr(float(x)) for x in row]
