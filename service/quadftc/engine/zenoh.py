@@ -16,24 +16,38 @@ import queue
 import threading
 import time
 import uuid
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any, Final, TypedDict
 
-import numpy as np
+import zenoh
 
 from quadftc.bus.affinity import pinned
-from quadftc.bus.ctrl_node import wait_for_plant
+from quadftc.bus.ctrl_node import RunOutcome, wait_for_plant
 from quadftc.bus.embedded import fly_embedded, fly_on_session
-from quadftc.bus.lockstep import PlantUnavailable
+from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantUnavailable
 from quadftc.bus.messages import RunRequest
 from quadftc.bus.session import BusConfig, open_session
 from quadftc.control.controller import compose
+from quadftc.control.inner import InnerSample
+from quadftc.control.outer import OuterSample
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults, PlantState
 from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
 from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.types import FloatArray
 
-_DONE = object()
+
+class _End(Enum):
+    """The last item the loops' thread puts on the row queue; an enum, so its type tells it from a row."""
+
+    DONE = "done"
+
+
+_DONE: Final = _End.DONE
 
 
 class _Stopped(Exception):
@@ -59,7 +73,7 @@ class ZenohOptions:
     # late (sample-and-hold). Off: lock-step, the flight cannot depend on timing.
     realtime: bool = False
     speed: float | None = None
-    session: object = None  # an open zenoh.Session to fly a remote plant through (not closed here)
+    session: zenoh.Session | None = None  # an open session to fly a remote plant through (not closed here)
     # True: the outer loop as a participant of its own (Fig. 2): it follows the plant state every
     # N-th sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
     # False (default): the outer loop runs in the controller's loop and still publishes its sample
@@ -71,15 +85,35 @@ class ZenohOptions:
     pin_cpu: int | None = None
 
 
+class _Loops(TypedDict):
+    """The controller's side of a run, as fly_embedded and fly_on_session take it."""
+
+    inner: InnerFn
+    N: int
+    outer: OuterFn | None
+    outer_participant: OuterFn | None
+    faults_at: FaultsAt | None
+    on_state: Callable[[PlantState], None] | None
+    start_timeout_s: float
+
+
 class ZenohRun(RunCore):
     """One run over Zenoh. Same surface as InProcessRun: step(), add_fault(), metrics(), stop()."""
 
-    def __init__(self, spec: ScenarioSpec, fmu_path=None, mapping=None, options: ZenohOptions | None = None):
+    def __init__(
+        self,
+        spec: ScenarioSpec,
+        fmu_path: str | Path | None = None,
+        mapping: str | Path | None = None,
+        options: ZenohOptions | None = None,
+    ):
         super().__init__(spec)
         self.options = options or ZenohOptions()
         self.fmu_path, self.mapping = fmu_path, mapping
-        self.outcome = None
-        self._rows: queue.Queue = queue.Queue(maxsize=self.options.queue_rows)
+        # how the loops' thread ended: the controller's outcome, what it raised, or nothing yet
+        self.outcome: RunOutcome | Exception | None = None
+        # telemetry rows, then _DONE
+        self._rows: queue.Queue[FloatArray | _End] = queue.Queue(maxsize=self.options.queue_rows)
         self._lock = threading.Lock()  # the schedule is read by the loops, extended by add_fault
         self._stop = threading.Event()
         self._state: PlantState | None = None
@@ -94,7 +128,7 @@ class ZenohRun(RunCore):
     def k(self) -> int:
         return self._k
 
-    def step(self) -> np.ndarray | None:
+    def step(self) -> FloatArray | None:
         """The telemetry row of the next step, as soon as the loops produced it (None once done)."""
         if self.done:
             return None
@@ -111,7 +145,7 @@ class ZenohRun(RunCore):
             self._conclude()
         return item
 
-    def add_fault(self, spec: FaultSpec) -> dict:
+    def add_fault(self, spec: FaultSpec) -> dict[str, Any]:
         with self._lock:
             k = self.schedule.add(spec, now_k=self._next_fault_k)
         event = fault_event(spec, k, self.dt)
@@ -177,9 +211,9 @@ class ZenohRun(RunCore):
             if not self._direct:
                 self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
 
-    def _launch(self, request):
+    def _launch(self, request: RunRequest) -> RunOutcome:
         split = self.options.outer_participant
-        loops = dict(
+        loops = _Loops(
             inner=self._inner,
             N=self.cfg.N,
             outer=None if split else self._outer,
@@ -199,12 +233,14 @@ class ZenohRun(RunCore):
             )
         return self._fly_remote(request, loops)
 
-    def _fly_remote(self, request, loops):
+    def _fly_remote(self, request: RunRequest, loops: _Loops) -> RunOutcome:
         cfg = BusConfig(connect=tuple(self.options.connect), listen=tuple(self.options.listen))
         with open_session(cfg) as session:
             return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
 
-    def _fly_on(self, session, request, loops, where: str = "the service's Zenoh session"):
+    def _fly_on(
+        self, session: zenoh.Session, request: RunRequest, loops: _Loops, where: str = "the service's Zenoh session"
+    ) -> RunOutcome:
         name = self.options.plant
         if not wait_for_plant(session, name, self.options.start_timeout_s):
             raise PlantUnavailable(
@@ -223,13 +259,15 @@ class ZenohRun(RunCore):
             self._next_fault_k = k + 1
         return self._faults
 
-    def _outer(self, k, t, p, v):
+    def _outer(self, k: int, t: float, p: FloatArray, v: FloatArray) -> OuterSample:
         return self.controller.outer.step(k, p, v)
 
-    def _inner(self, k, q, omega, outer):
+    def _inner(self, k: int, q: FloatArray, omega: FloatArray, outer: OuterSample) -> InnerSample:
         inner = self.controller.inner.step(k, q, omega, outer)
         ctrl = compose(outer, inner, k % self.cfg.N == 0)
-        row = telemetry_row(k, self.dt, self._state, ctrl, self.reference, self._faults, self.cfg)
+        state = self._state
+        assert state is not None, "on_state has given the state of step k before its inner step"
+        row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
         if self._direct:
             self.telemetry.append(row)
             self._k = k + 1
@@ -263,10 +301,10 @@ class ZenohRun(RunCore):
 
 def fly_zenoh(
     spec: ScenarioSpec,
-    fmu_path=None,
-    mapping=None,
-    connect=(),
-    listen=(),
+    fmu_path: str | Path | None = None,
+    mapping: str | Path | None = None,
+    connect: Iterable[str] = (),
+    listen: Iterable[str] = (),
     plant: str = "quadrotor",
     separate_process: bool = True,
     pin_cpu: int | None = None,
