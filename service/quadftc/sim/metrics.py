@@ -1,4 +1,5 @@
-"""Run metrics from a telemetry table. Pure numpy; the JSON keys are a contract other issues reuse.
+"""Run metrics from a telemetry table. Pure numpy; the JSON keys are a contract:
+`quadftc run`, the API, the reproduction and scripts read them by name.
 
 Keys: rmse_m, rmse_pre_fault_m, rmse_post_fault_m, max_err_post_fault_m, recovery_time_s,
 final_err_m, mpc_solves, mpc_fallbacks, mpc_solve_ms_median, mpc_solve_ms_p99,
@@ -12,7 +13,9 @@ from typing import Any
 
 import numpy as np
 
-RECOVERY_BAND_M = 0.05  # "recovered" = the error stays within 5 cm (issue 3)
+# "Recovered" = the error stays within 5 cm: the scale of the paper's fault-free tracking error
+# (mm) is far below it and the paper-fault peak (about 0.1 m) far above, so the band separates them.
+RECOVERY_BAND_M = 0.05
 # Constraint checks allow for round-off of the solvers' own feasibility tolerance.
 CONSTRAINT_TOL = 1e-6
 
