@@ -98,7 +98,7 @@ def service(tmp_path_factory):
     default_fmu()  # the built-in plant's build (cached): compiling it is no part of a run's start-up
     view = FlightView(host="127.0.0.1", port=0, start=False)  # the lifespan starts and stops it
     settings = Settings(data_dir=tmp_path_factory.mktemp("data"), host="127.0.0.1", port=0, viser_port=None)
-    server = make_server(settings, viewer=view)
+    server = make_server(settings, viewer=view, viewer_actions=RunManagerActions)
     thread = threading.Thread(target=server.run, name="test-uvicorn", daemon=True)
     thread.start()
     deadline = time.monotonic() + 30

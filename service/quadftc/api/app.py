@@ -1,8 +1,8 @@
 """The FastAPI application: routers under /api, OpenAPI at /docs, the dashboard at /.
 
 Long-lived parts are built and ended in the lifespan, each with one owner, ended in reverse order:
-the store (database writer), the Zenoh peer and the viewer (seams, service.api.parts), the stream
-hub, and the run manager, whose shutdown stops every live run (they end as `stopped`) and waits
+the store (database writer), the Zenoh peer and the viewer (quadftc.api.parts; the caller plugs the
+viewer in), the stream hub, and the run manager, whose shutdown stops every live run (they end as `stopped`) and waits
 for their last rows to reach the database before the store closes.
 """
 
@@ -22,7 +22,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from quadftc.api.errors import Conflict, Invalid, NotFound
-from quadftc.api.parts import Viewer, make_bus, make_viewer, viewer_actions
+from quadftc.api.parts import Viewer, ViewerActionsFactory, ViewerFactory, make_bus
 from quadftc.api.plants import PlantRegistry
 from quadftc.api.routes import faults, plants, runs, scenarios, system, telemetry
 from quadftc.api.runs import RunManager
@@ -55,14 +55,14 @@ async def lifespan(app: FastAPI):
         stack.callback(store.close)
         bus = make_bus(s)
         _started(stack, bus)
-        viewer = app.state.viewer if app.state.viewer is not None else make_viewer(s)
+        viewer = _viewer(app, s)
         _started(stack, viewer)
         hub = StreamHub(asyncio.get_running_loop())
         stack.callback(hub.close)
         plant_registry = PlantRegistry(s, store, bus)
         manager = RunManager(s, store, hub, app.state.engine_factory, plant_registry.ref, viewer)
-        if viewer is not None and hasattr(viewer, "actions"):
-            viewer.actions = viewer_actions(manager)
+        if viewer is not None and app.state.viewer_actions is not None:
+            viewer.actions = app.state.viewer_actions(manager)
         stack.push_async_callback(asyncio.to_thread, manager.shutdown)
         app.state.store, app.state.hub, app.state.viewer = store, hub, viewer
         app.state.plants, app.state.manager = plant_registry, manager
@@ -70,12 +70,23 @@ async def lifespan(app: FastAPI):
         yield
 
 
+def _viewer(app: FastAPI, settings: Settings) -> Viewer | None:
+    if app.state.viewer is not None:
+        return app.state.viewer
+    factory = app.state.viewer_factory
+    return None if factory is None else factory(settings)
+
+
 def create_app(
     settings: Settings | None = None,
     engine_factory: EngineFactory | None = None,
     viewer: Viewer | None = None,
     startup_runs: list[RunCreate] = (),
+    viewer_factory: ViewerFactory | None = None,
+    viewer_actions: ViewerActionsFactory | None = None,
 ) -> FastAPI:
+    """The app. A view is plugged in either built (`viewer`) or built in the lifespan from the
+    settings (`viewer_factory`); `viewer_actions(manager)` gives it what its GUI calls back into."""
     settings = settings or Settings()
     app = FastAPI(
         title="quadftc",
@@ -86,6 +97,8 @@ def create_app(
     app.state.settings = settings
     app.state.engine_factory = engine_factory or ENGINES[settings.engine]
     app.state.viewer = viewer
+    app.state.viewer_factory = viewer_factory
+    app.state.viewer_actions = viewer_actions
     app.state.startup_runs = list(startup_runs)
     for router in (runs.router, faults.router, telemetry.router, scenarios.router, system.router):
         app.include_router(router, prefix="/api")

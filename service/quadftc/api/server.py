@@ -85,7 +85,9 @@ def _print_urls(server: Server) -> None:
     print(f"  data       {s.data_dir}" + ("  (token required for changes)" if s.auth_enabled else ""), flush=True)
 
 
-def serve(settings: Settings, demo: bool = False) -> int:
+def serve(settings: Settings, demo: bool = False, **app_options) -> int:
+    """Serve until SIGINT/SIGTERM; app_options go to create_app (e.g. the view: viewer_factory,
+    viewer_actions). The exit status."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if settings.host not in ("127.0.0.1", "localhost", "::1") and not settings.auth_enabled:
         log.warning(
@@ -93,7 +95,7 @@ def serve(settings: Settings, demo: bool = False) -> int:
             settings.host,
         )
     runs = [RunCreate(scenario=DEMO_SCENARIO, mode="realtime")] if demo else []
-    server = make_server(settings, startup_runs=runs, on_started=_print_urls)
+    server = make_server(settings, startup_runs=runs, on_started=_print_urls, **app_options)
     try:
         server.run()
     except KeyboardInterrupt:  # uvicorn re-raises the SIGINT it handled, after the clean shutdown

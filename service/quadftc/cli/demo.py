@@ -12,6 +12,4 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from quadftc.api.server import serve as serve_service
-
-    return serve_service(serve.settings(args), demo=True)
+    return serve.main(args, demo=True)

@@ -35,7 +35,10 @@ def settings(args: argparse.Namespace):
     return result.model_copy(update={"viser_port": None}) if args.no_view else result
 
 
-def main(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace, demo: bool = False) -> int:
+    """Serve with the 3D view plugged in (quadftc.viz.wiring); `demo` also flies the paper's fault."""
     from quadftc.api.server import serve
+    from quadftc.viz.wiring import view_options
 
-    return serve(settings(args))
+    given = settings(args)
+    return serve(given, demo=demo, **view_options(given))

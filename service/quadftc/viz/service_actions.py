@@ -1,8 +1,7 @@
-"""ViewerActions over the API's run manager (service.api.runs.RunManager), so the service plugs the
-view in with one line: `view.actions = RunManagerActions(manager)`.
+"""ViewerActions over the API's run manager (quadftc.api.runs.RunManager): the lifespan plugs the
+view in with `view.actions = RunManagerActions(manager)` (quadftc.viz.wiring).
 
-Duck-typed on the manager's methods (create, add_fault, list, telemetry, events); the API's
-schemas are imported only when a run is started from the view.
+Duck-typed on the manager's methods (create, add_fault, list, telemetry, events).
 """
 
 from __future__ import annotations
@@ -10,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import TypeAdapter
 
+from quadftc.api.schemas import RunCreate
 from quadftc.sim.scenario import FaultSpec
 
 _FAULT = TypeAdapter(FaultSpec)
@@ -30,8 +30,6 @@ class RunManagerActions:
 
     def start_run(self, preset_name: str, mode: str = "realtime", speed: float = 1.0) -> str:
         self._writable()
-        from quadftc.api.schemas import RunCreate
-
         record = self.manager.create(RunCreate(scenario=preset_name, mode=mode, speed=speed))
         return str(record["id"])
 

@@ -1,0 +1,24 @@
+"""How the service plugs the 3D view in: the create_app / serve options that build a FlightView on
+settings.viser_port in the app's lifespan and give its GUI the run manager's actions."""
+
+from __future__ import annotations
+
+from quadftc.api.settings import Settings
+
+
+def make_view(settings: Settings):
+    """The viser view on settings.viser_port (the lifespan starts and stops it); None when it is off."""
+    if settings.viser_port is None:
+        return None
+    from quadftc.viz.view import FlightView
+
+    return FlightView(host=settings.host, port=settings.viser_port, start=False)
+
+
+def view_options(settings: Settings) -> dict:
+    """The app options of the view: none when it is off (settings.viser_port None)."""
+    if settings.viser_port is None:
+        return {}
+    from quadftc.viz.service_actions import RunManagerActions
+
+    return {"viewer_factory": make_view, "viewer_actions": RunManagerActions}
