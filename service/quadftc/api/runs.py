@@ -1,10 +1,11 @@
 """The run manager: every run flies in its own worker thread, driving a RunEngine (service.api.engine).
 
 A worker builds its engine, then steps it (as fast as it can in lock-step mode, paced to wall clock
-x speed in real-time mode), keeps the rows in memory while it flies, hands them to the store in
-batches (every `flush_rows` rows or `flush_interval_s` of wall time), publishes rows and events to
-the live streams and the viewer, and recomputes the live metrics every `metrics_interval_s`.
-Once a run has ended and its last batch is on disk, the database is its only record.
+x speed in real-time mode), hands the rows to the store in batches (every `flush_rows` rows or
+`flush_interval_s` of wall time), publishes rows and events to the live streams and the viewer, and
+recomputes the live metrics every `metrics_interval_s`. While a run flies, its engine's telemetry
+is the one table of its rows in memory (live reads come from it: the last batch may not be on disk
+yet); once it has ended and its last batch is on disk, the database is its only record.
 
 Faults injected through the API reach the engine under the run's lock, between two steps: a fault
 "now" takes effect at the step the worker flies next, and its event says which.
@@ -26,15 +27,15 @@ from quadftc.api.parts import Viewer
 from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
-from quadftc.engine import EngineFactory, PlantRef, RunEngine, status_value
+from quadftc.engine import EngineFactory, PlantRef, RunEngine
+from quadftc.sim.core import RunStatus
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
-from quadftc.sim.telemetry import COLUMNS, Telemetry
+from quadftc.sim.telemetry import COLUMNS
 from quadftc.store import Store
-from quadftc.store.sqlite import finite_json
+from quadftc.store.sqlite import LIVE_STATUSES, finite_json
 
 log = logging.getLogger(__name__)
 
-LIVE = ("created", "running")
 SHUTDOWN_REASON = "service shutting down"
 
 
@@ -100,13 +101,12 @@ class Run:
         self.ended_at: float | None = None
         self.manager = manager
         self.engine: RunEngine | None = None
-        self.status = "created"
+        self.status = RunStatus.created
         self.error: str | None = None
         self.metrics: dict | None = None
         self.k = 0
         self.dt: float | None = None
         self.n_steps: int | None = None
-        self.buffer: Telemetry | None = Telemetry(1024)  # rows while flying; None once all are on disk
         self.events: list[dict] = []
         self._engine_events_seen = 0
         self.pacing: Pacing | None = None  # real-time runs: lateness of each step against the wall clock
@@ -126,7 +126,7 @@ class Run:
         return {
             "id": self.id,
             "name": self.spec.name,
-            "status": self.status,
+            "status": self.status.value,
             "mode": self.mode,
             "speed": self.speed,
             "plant_id": self.plant.id,
@@ -146,7 +146,16 @@ class Run:
 
     @property
     def live(self) -> bool:
-        return self.status in LIVE
+        return self.status.value in LIVE_STATUSES
+
+    def rows(self, start: int, stop: int | None) -> tuple[np.ndarray, int]:
+        """Rows with k in [start, stop) from the engine's telemetry, and how many it holds. The
+        worker only appends (below n a row never changes), so this reads without the run's lock."""
+        engine = self.engine
+        if engine is None:
+            return np.zeros((0, len(COLUMNS))), 0
+        n = engine.telemetry.n
+        return engine.telemetry.data[start : n if stop is None else min(stop, n)].copy(), n
 
     # -- control (request threads) ------------------------------------------------------------
 
@@ -178,25 +187,27 @@ class Run:
             engine = m.engine_factory(self.spec, self.plant)
         except Exception as exc:  # the run ends as failed with the reason; the service goes on
             log.exception("run %s: engine could not be built", self.id)
-            self._finish("failed", f"could not start: {type(exc).__name__}: {exc}")
+            self._finish(RunStatus.failed, f"could not start: {type(exc).__name__}: {exc}")
             return
         with self.lock:
             self.engine, self.dt, self.n_steps = engine, engine.dt, engine.n_steps
             self._sync_events(source="scenario")
         self.ready.set()
         self.started_at = time.time()
-        self.status = "running"
-        m.store.update_run(self.id, status="running", dt=self.dt, n_steps=self.n_steps, started_at=self.started_at)
+        self.status = RunStatus.running
+        m.store.update_run(
+            self.id, status=self.status.value, dt=self.dt, n_steps=self.n_steps, started_at=self.started_at
+        )
         m.call_viewer(
             "on_run_started", RunInfo(self.id, self.spec, self.mode, self.speed, self.dt, self.n_steps, self.plant.id)
         )
         status, error = self._fly(engine)
         self._finish(status, error)
 
-    def _fly(self, engine: RunEngine) -> tuple[str, str | None]:
+    def _fly(self, engine: RunEngine) -> tuple[RunStatus, str | None]:
         m, s = self.manager, self.manager.settings
         pending: list[np.ndarray] = []
-        t0 = last_flush = last_metrics = time.perf_counter()
+        last_flush = last_metrics = time.perf_counter()
         k0 = engine.k
         pace = self.dt / self.speed if self.mode == "realtime" else 0.0
         pacing = self.pacing = Pacing(pace) if pace else None
@@ -222,7 +233,6 @@ class Run:
                     else:
                         pacing.add(time.perf_counter() - due)
                 self.k = int(row[0]) + 1
-                self.buffer.append(row)
                 pending.append(row)
                 m.publish_row(self.id, row)
                 now = time.perf_counter()
@@ -238,18 +248,18 @@ class Run:
                     last_metrics = now
                 if engine.done:
                     break
-            status, error = status_value(engine.status), engine.error
-            if status in LIVE:  # stopped before it flew a step, or an engine that did not say
-                status = "stopped" if self.stop_requested.is_set() else "finished"
+            status, error = RunStatus(engine.status), engine.error
+            if status.value in LIVE_STATUSES:  # stopped before it flew a step, or an engine that did not say
+                status = RunStatus.stopped if self.stop_requested.is_set() else RunStatus.finished
         except Exception as exc:  # an engine bug: the run fails with the reason, the service goes on
             log.exception("run %s: step %d raised", self.id, self.k)
-            status, error = "failed", f"step {self.k} raised {type(exc).__name__}: {exc}"
+            status, error = RunStatus.failed, f"step {self.k} raised {type(exc).__name__}: {exc}"
         finally:
             if pending:
                 m.store.insert_rows(self.id, np.array(pending))
         if pacing is not None:
             self.pacing_report = pacing.report()
-        if status == "stopped" and self.stop_reason:
+        if status is RunStatus.stopped and self.stop_reason:
             error = error or self.stop_reason
         try:
             self.metrics = finite_json(engine.metrics())
@@ -283,9 +293,9 @@ class Run:
         self.manager.publish_event(self.id, event)
         return event
 
-    def _finish(self, status: str, error: str | None) -> None:
+    def _finish(self, status: RunStatus, error: str | None) -> None:
         m = self.manager
-        if status == "failed" and not any(e["kind"] == "run_failed" for e in self.events):
+        if status is RunStatus.failed and not any(e["kind"] == "run_failed" for e in self.events):
             self._publish_event(
                 {"kind": "run_failed", "k": self.k, "t": self.k * (self.dt or 0.0), "params": {"reason": error}},
                 "service",
@@ -294,7 +304,7 @@ class Run:
         self.ready.set()
         final = m.store.update_run(
             self.id,
-            status=status,
+            status=status.value,
             error=error,
             k=self.k,
             metrics=self.metrics,
@@ -306,15 +316,13 @@ class Run:
         try:
             final.result()  # every batch handed over before this one is on disk too
         except Exception:
-            log.exception("run %s: final write failed; its rows stay in memory", self.id)
-        else:
-            self.buffer = None
+            log.exception("run %s: final write failed", self.id)
         m.hub.publish(
             self.id,
             {
                 "type": "status",
                 "run_id": self.id,
-                "status": status,
+                "status": status.value,
                 "k": self.k,
                 "metrics": self.metrics,
                 "error": error,
@@ -322,7 +330,7 @@ class Run:
             end=True,
         )
         if hasattr(m.viewer, "on_run_ended"):
-            m.call_viewer("on_run_ended", self.id, status)
+            m.call_viewer("on_run_ended", self.id, status.value)
         m.ended(self)
 
 
@@ -398,7 +406,9 @@ class RunManager:
         with self._lock:  # shutdown joins exactly the workers started before it began
             if self._closing:
                 del self._runs[run.id]
-                self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, ended_at=time.time())
+                self.store.update_run(
+                    run.id, status=RunStatus.stopped.value, error=SHUTDOWN_REASON, ended_at=time.time()
+                )
                 raise Conflict("the service is shutting down")
             run.thread.start()
         return run.record()
@@ -456,10 +466,8 @@ class RunManager:
     def telemetry(self, run_id: str, start: int, stop: int | None) -> tuple[np.ndarray, int]:
         """Rows with k in [start, stop) and the number of rows recorded so far."""
         run = self._live(run_id)
-        buffer = None if run is None else run.buffer
-        if buffer is not None:
-            n = buffer.n
-            return buffer.data[start : n if stop is None else min(stop, n)].copy(), n
+        if run is not None:
+            return run.rows(start, stop)
         record = self.get(run_id)
         return self.store.rows(run_id, record["columns"], start, stop), self.store.count_rows(run_id)
 
@@ -497,7 +505,9 @@ class RunManager:
                     run.id,
                     self.settings.shutdown_timeout_s,
                 )
-                self.store.update_run(run.id, status="stopped", error=SHUTDOWN_REASON, k=run.k, ended_at=time.time())
+                self.store.update_run(
+                    run.id, status=RunStatus.stopped.value, error=SHUTDOWN_REASON, k=run.k, ended_at=time.time()
+                )
 
 
 def _check_flyable(spec: ScenarioSpec) -> None:

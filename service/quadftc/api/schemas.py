@@ -12,6 +12,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import PRESETS
 from quadftc.sim.scenario import ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
 from quadftc.sim.telemetry import COLUMNS
@@ -69,7 +70,7 @@ class RunCreate(_Body):
 class RunPublic(BaseModel):
     id: str
     name: str = Field(description="the scenario's name")
-    status: str = Field(description="created | running | finished | stopped | failed")
+    status: RunStatus
     mode: RunMode
     speed: float
     plant: str

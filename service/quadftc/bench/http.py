@@ -31,6 +31,8 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
+from quadftc.store.sqlite import LIVE_STATUSES
+
 HOVER = {
     "name": "bench-hover",
     "reference": {"kind": "hover", "center": [0.0, 0.0, 1.0]},
@@ -104,7 +106,7 @@ def _wait(c, run_id: str, done, timeout: float = 120.0) -> dict:
 
 
 def _ended(run: dict) -> bool:
-    return run["status"] in ("finished", "stopped", "failed")
+    return run["status"] not in LIVE_STATUSES
 
 
 def _start(c, n: int, duration_s: float, mode: str) -> list[str]:

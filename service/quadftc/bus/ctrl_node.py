@@ -227,6 +227,7 @@ class ControllerRun:
         state_timeout_s: float | None = None,
         outer_timeout_s: float = 1.0,
         on_state: Callable[[PlantState], None] | None = None,
+        keep: bool = True,
     ):
         if not (isinstance(N, int) and N >= 1):
             raise ValueError(f"N must be a positive integer, got {N!r}")
@@ -236,6 +237,9 @@ class ControllerRun:
         self.inner, self.outer, self.N = inner, outer, N
         self.faults_at = faults_at
         self.on_state = on_state
+        # keep every state, command, outer sample, estimate and inner result for the outcome; a caller
+        # that records its own telemetry (a run engine) passes False, so a long run's memory stays flat
+        self.keep = keep
         self.outer_timeout_s = outer_timeout_s
         self._waker = Waker(name=f"quadftc-ctrl-{request.run_id}-waker")
         rid = request.run_id
@@ -291,6 +295,8 @@ class ControllerRun:
     def run(self) -> RunOutcome:
         req, N = self.request, self.N
         states, cmds, outers, ests, inners = [], [], [], [], []
+        kept = (lambda records, item: records.append(item)) if self.keep else (lambda records, item: None)
+        last: PlantState | None = None
         inner_us, outer_us, period_us = [], [], []
         latest: OuterSample | None = None
         t_prev = None
@@ -305,7 +311,8 @@ class ControllerRun:
             if t_prev is not None:
                 period_us.append((t_now - t_prev) * 1e6)
             t_prev = t_now
-            states.append(state)
+            kept(states, state)
+            last = state
             if self.on_state is not None:
                 self.on_state(state)
             k = state.k
@@ -332,7 +339,7 @@ class ControllerRun:
                         reason = self.follower.watch.lost_reason or "outer_timeout"
                         break
                 outer_us.append((time.perf_counter() - t0) * 1e6)
-                outers.append(latest)
+                kept(outers, latest)
             elif latest is None:
                 reason = f"the first step must be an outer step (k % N == 0), got k = {k}"
                 break
@@ -340,15 +347,14 @@ class ControllerRun:
             result = self.inner(k, state.q, state.omega, latest)
             cmd, est = split_inner(result, k, state.t)
             inner_us.append((time.perf_counter() - t0) * 1e6)
-            inners.append(result)
+            kept(inners, result)
             self._cmd_pub.put(codec.encode_command(cmd))
-            cmds.append(cmd)
+            kept(cmds, cmd)
             if est is not None:
                 self._est_pub.put(codec.encode_estimates(est))
-                ests.append(est)
+                kept(ests, est)
         watch = self.follower.watch
         if phase is Phase.failed:
-            last = states[-1] if states else None
             ev = Event(
                 k=last.k if last else 0,
                 t=last.t if last else 0.0,

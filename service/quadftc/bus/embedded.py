@@ -38,6 +38,7 @@ def fly_embedded(
     separate_process: bool = False,
     start_timeout_s: float = 30.0,
     outer_participant: OuterFn | None = None,
+    keep: bool = True,
 ) -> RunOutcome:
     """Fly one run over Zenoh on loopback and return the controller's outcome (its
     plant_status is the plant's final status when it arrived in time). With `outer_participant`
@@ -80,6 +81,7 @@ def fly_embedded(
                 on_state=on_state,
                 start_timeout_s=start_timeout_s,
                 outer_participant=outer_participant,
+                keep=keep,
             )
         finally:
             if node is not None:
@@ -104,6 +106,7 @@ def fly_on_session(
     on_state: Callable[[PlantState], None] | None = None,
     start_timeout_s: float = 30.0,
     outer_participant: OuterFn | None = None,
+    keep: bool = True,
 ) -> RunOutcome:
     """Fly one run on an open session against the plant node `plant` (already seen): the
     controller (and, with `outer_participant`, an outer-loop participant beside it)."""
@@ -113,7 +116,9 @@ def fly_on_session(
             raise ValueError("give the outer loop inline (outer) or as a participant (outer_participant), not both")
         node = OuterNode(session, request.run_id, request.n_steps, outer_participant, N, plant=plant)
         participant = node, threading.Thread(target=node.run, name=f"quadftc-outer-{request.run_id}", daemon=True)
-    run = ControllerRun(session, request, inner, N, outer=outer, plant=plant, faults_at=faults_at, on_state=on_state)
+    run = ControllerRun(
+        session, request, inner, N, outer=outer, plant=plant, faults_at=faults_at, on_state=on_state, keep=keep
+    )
     try:
         if participant is not None:
             participant[1].start()

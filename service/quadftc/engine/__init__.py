@@ -22,6 +22,7 @@ import numpy as np
 from quadftc.engine.inprocess import InProcessRun
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.telemetry import Telemetry
 
 
 @runtime_checkable
@@ -30,6 +31,7 @@ class RunEngine(Protocol):
     n_steps: int  # steps of the whole run
     error: str | None  # why it failed, when it did
     events: list[dict]  # {kind, k, t, params}: scheduled faults first, then what add_fault/failures appended
+    telemetry: Telemetry  # the rows flown so far (only appended: the service reads it while it flies)
 
     @property
     def status(self) -> Any: ...  # a RunStatus (or its value): created, running, finished, stopped, failed
@@ -87,7 +89,3 @@ def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
 
 
 ENGINES: dict[str, EngineFactory] = {"process": process_engine, "inproc": in_process_engine}
-
-
-def status_value(status: Any) -> str:
-    return str(getattr(status, "value", status))

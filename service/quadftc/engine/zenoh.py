@@ -221,6 +221,7 @@ class ZenohRun(RunCore):
             faults_at=self._faults_at,
             on_state=self._on_state,
             start_timeout_s=self.options.start_timeout_s,
+            keep=False,  # the rows go into self.telemetry: the outcome need not hold every sample too
         )
         if self.options.session is not None:
             return self._fly_on(self.options.session, request, loops)

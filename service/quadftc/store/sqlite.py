@@ -27,13 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import COLUMNS
 
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
 RESTART_REASON = "service restarted"
-LIVE_STATUSES = ("created", "running")
+LIVE_STATUSES = (RunStatus.created.value, RunStatus.running.value)  # a run not yet ended
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -191,7 +192,7 @@ class Store:
 
     def _hold_lock(self) -> None:
         """One service per database: a second one would mark the first one's live runs failed."""
-        self._lock_file = open(self.path.with_suffix(".lock"), "a+")
+        self._lock_file = open(self.path.with_suffix(".lock"), "a+")  # noqa: SIM115 - held while the store is open
         try:
             fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -204,7 +205,7 @@ class Store:
     def _recover(conn: sqlite3.Connection) -> list[str]:
         """Runs a previous service left live did not end cleanly: mark them failed, keep their data."""
         now = time.time()
-        ids = [r[0] for r in conn.execute(f"SELECT id FROM runs WHERE status IN {LIVE_STATUSES}")]
+        ids = [r[0] for r in conn.execute("SELECT id FROM runs WHERE status IN (?, ?)", LIVE_STATUSES)]
         conn.execute("BEGIN")
         for run_id in ids:
             last_k = conn.execute("SELECT MAX(k) FROM telemetry WHERE run_id = ?", (run_id,)).fetchone()[0]
@@ -214,8 +215,8 @@ class Store:
                 "SELECT COALESCE(MAX(id) + 1, 0) FROM events WHERE run_id = ?", (run_id,)
             ).fetchone()[0]
             conn.execute(
-                "UPDATE runs SET status = 'failed', error = ?, ended_at = ?, k = ? WHERE id = ?",
-                (RESTART_REASON, now, k, run_id),
+                "UPDATE runs SET status = ?, error = ?, ended_at = ?, k = ? WHERE id = ?",
+                (RunStatus.failed.value, RESTART_REASON, now, k, run_id),
             )
             conn.execute(
                 _INSERT_EVENT,

@@ -1,9 +1,16 @@
 """Per-run buffers: the latest-value hand-over between the service's threads and the view's thread.
 
+A buffer is bounded: it keeps at most `capacity` rows, evenly spaced over the run. Every row is kept
+until the buffer is full; then every other kept row is dropped and only every second row is kept
+from then on (the stride doubles), so a long run costs the same memory as a short one and the
+trail, the charts and replay show it whole at a coarser step. The newest row is kept apart
+(`latest()`) so that the live pose follows every step.
+
 Writers (the service's run threads, through FlightView.on_row / on_event) only copy a row into a
 preallocated array under a short lock. The view's thread takes a snapshot `(array, n)` under the same
-lock and reads rows [0, n) without it: a writer never rewrites a filled row, and when the array is
-full it copies into a new, larger one, so the snapshot's array stays valid and unchanged below n.
+lock and reads rows [0, n) without it: a writer never rewrites a kept row, and a compaction writes
+into a new array, so the snapshot's array stays valid and unchanged below n. `stride` tells the
+view when the kept rows were laid out anew.
 """
 
 from __future__ import annotations
@@ -13,10 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import COLUMNS, INDEX
 from quadftc.viz.events import event_key
 
 N_COLUMNS = len(COLUMNS)
+CAPACITY = 8192  # rows kept per run: the charts show 400 points, the trail is a line
 
 
 @dataclass
@@ -24,14 +33,18 @@ class RunBuffer:
     run_id: str
     spec: dict = field(default_factory=dict)
     reference: np.ndarray | None = None  # (n, 3) desired path [m]
-    status: str = "running"
+    status: str = RunStatus.running.value
     n_steps: int | None = None  # rows the whole run will have, when known
-    capacity: int = 1024
+    capacity: int = CAPACITY
 
     def __post_init__(self):
         self._lock = threading.Lock()
-        self._rows = np.full((max(int(self.capacity), 16), N_COLUMNS), np.nan)
+        self.capacity = max(int(self.capacity) // 2 * 2, 16)  # even: a compaction halves it exactly
+        self._rows = np.full((self.capacity, N_COLUMNS), np.nan)
         self._n = 0
+        self._seen = 0  # rows appended, kept or not
+        self.stride = 1  # every stride-th row is kept
+        self._latest: np.ndarray | None = None
         self._events: list[dict] = []
         self._event_keys: set[tuple] = set()
         self.version = 0  # bumped on every change other than a row (events, status), for the view
@@ -41,16 +54,20 @@ class RunBuffer:
         cls,
         run_id: str,
         rows: np.ndarray,
-        status: str = "finished",
+        status: str = RunStatus.finished.value,
         spec: dict | None = None,
         events: list[dict] | None = None,
     ) -> RunBuffer:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != N_COLUMNS:
             raise ValueError(f"telemetry must have shape (n, {N_COLUMNS}), got {rows.shape}")
-        buf = cls(run_id, spec=dict(spec or {}), status=status, capacity=len(rows) + 1)
-        buf._rows[: len(rows)] = rows
-        buf._n = len(rows)
+        buf = cls(run_id, spec=dict(spec or {}), status=status)
+        while len(rows) > buf.stride * buf.capacity:
+            buf.stride *= 2
+        kept = rows[:: buf.stride]
+        buf._rows[: len(kept)] = kept
+        buf._n, buf._seen = len(kept), len(rows)
+        buf._latest = rows[-1].copy() if len(rows) else None
         for e in events or ():
             buf.add_event(e)
         return buf
@@ -58,13 +75,25 @@ class RunBuffer:
     # -- writers (any thread) ------------------------------------------------------------------
     def append(self, row: np.ndarray) -> None:
         with self._lock:
-            n = self._n
-            if n == self._rows.shape[0]:
-                grown = np.full((2 * n, N_COLUMNS), np.nan)
-                grown[:n] = self._rows
-                self._rows = grown  # readers holding the old array keep a valid, frozen copy
-            self._rows[n] = row
-            self._n = n + 1
+            self._latest = np.array(row, dtype=float)
+            keep = self._seen % self.stride == 0
+            self._seen += 1
+            if not keep:
+                return
+            if self._n == self.capacity:
+                self._compact()
+                if (self._seen - 1) % self.stride:
+                    return
+            self._rows[self._n] = row
+            self._n += 1
+
+    def _compact(self) -> None:
+        """Drop every other kept row into a new array (readers holding the old one keep it whole)."""
+        half = np.full_like(self._rows, np.nan)
+        kept = self._rows[::2]
+        half[: len(kept)] = kept
+        self._rows, self._n = half, len(kept)
+        self.stride *= 2
 
     def add_event(self, event: dict) -> bool:
         """Record an event once (duplicates by kind, step and params are ignored); True if new."""
@@ -84,7 +113,7 @@ class RunBuffer:
 
     # -- readers (the view's thread) -----------------------------------------------------------
     def snapshot(self) -> tuple[np.ndarray, list[dict], str, int]:
-        """(rows (n, C) valid up to n, events, status, version), consistent with each other."""
+        """(kept rows (n, C), events, status, version), consistent with each other."""
         with self._lock:
             return self._rows[: self._n], list(self._events), self.status, self.version
 
@@ -92,9 +121,15 @@ class RunBuffer:
     def n(self) -> int:
         return self._n
 
+    @property
+    def seen(self) -> int:
+        """Rows appended (the run's rows so far), kept or not."""
+        return self._seen
+
     def latest(self) -> np.ndarray | None:
+        """The newest row (a copy), kept or not."""
         with self._lock:
-            return None if self._n == 0 else self._rows[self._n - 1].copy()
+            return None if self._latest is None else self._latest.copy()
 
     @property
     def duration_s(self) -> float | None:

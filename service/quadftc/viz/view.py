@@ -23,7 +23,9 @@ import numpy as np
 import viser
 
 from quadftc.params import FLIGHT_S, INNER_PERIOD_S, QuadrotorParams
+from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import INDEX, span
+from quadftc.store.sqlite import LIVE_STATUSES
 from quadftc.viz import plots
 from quadftc.viz.actions import ViewerActions
 from quadftc.viz.buffer import RunBuffer
@@ -117,6 +119,7 @@ class FlightView:
         # drawing-thread state (touched only by render_once)
         self._drawn_gen = -1
         self._drawn_n = 0
+        self._drawn_stride = 1
         self._drawn_version = -1
         self._drawn_status = ""
         self._replay_t: float | None = None  # None: live (show the latest row)
@@ -185,12 +188,10 @@ class FlightView:
         with self._lock:
             buf = self._runs.get(run_id)
             if buf is None:
-                self._runs[run_id] = RunBuffer(
-                    run_id, spec=spec, reference=ref, status="running", n_steps=n_steps, capacity=(n_steps or 1024) + 16
-                )
+                self._runs[run_id] = RunBuffer(run_id, spec=spec, reference=ref, n_steps=n_steps)
             else:  # events (the scenario's scheduled faults) may have come first: keep them
                 buf.spec, buf.reference, buf.n_steps = spec, ref, n_steps
-                buf.set_status("running")
+                buf.set_status(RunStatus.running.value)
                 if self._selected == run_id:
                     self._select_gen += 1  # redraw with the desired path
             self._runs.move_to_end(run_id)
@@ -217,7 +218,7 @@ class FlightView:
         buf = self._runs.get(run_id)
         if buf is None:
             buf = self._adopt(str(run_id))
-        buf.set_status(getattr(status, "value", status))
+        buf.set_status(RunStatus(status).value)
         with self._lock:
             self._runs_dirty = True
 
@@ -235,7 +236,9 @@ class FlightView:
 
     def _evict_locked(self) -> None:
         while len(self._runs) > self.max_runs:
-            victim = next((r for r, b in self._runs.items() if b.status != "running" and r != self._selected), None)
+            victim = next(
+                (r for r, b in self._runs.items() if b.status != RunStatus.running and r != self._selected), None
+            )
             if victim is None:
                 break
             del self._runs[victim]
@@ -257,7 +260,7 @@ class FlightView:
     def _load(self, run_id: str) -> None:
         if self.actions is None:
             raise KeyError(f"run {run_id!r} is not held by the view and no actions are plugged in")
-        status, spec = "finished", {}
+        status, spec = RunStatus.finished.value, {}
         for info in self._list_runs():
             if info["id"] == run_id:
                 status = info.get("status", status)
@@ -443,7 +446,7 @@ class FlightView:
             raise RuntimeError("no service actions plugged in")
         run_id = self._selected
         buf = self._runs.get(run_id) if run_id else None
-        if buf is None or buf.status != "running":
+        if buf is None or buf.status != RunStatus.running:
             raise RuntimeError("pick a running run first")
         fault = {**fault, "at_s": None}
         event = self.actions.inject_fault(run_id, fault)
@@ -526,14 +529,15 @@ class FlightView:
         if buf is None:
             return
         rows, events, status, version = buf.snapshot()
-        if status == "running":
+        if status == RunStatus.running:
             status = self._infer_status(buf, rows, events, now)
-        finished = status != "running"
+        finished = status != RunStatus.running
         self._update_replay_controls(buf, rows, finished)
         if self.gui_pause.value and self._replay_t is None:
             return
         target = len(rows) if self._replay_t is None else self._replay_index(rows, self._replay_t)
-        if target < self._drawn_n:
+        if target < self._drawn_n or buf.stride != self._drawn_stride:  # replayed back, or laid out anew
+            self._drawn_stride = buf.stride
             self.trail.clear()
             self._drawn_n = 0
         if self.reference is None and len(rows) >= 2:
@@ -544,6 +548,8 @@ class FlightView:
         if target == 0:
             return
         row = rows[target - 1]
+        if self._replay_t is None:  # live: the newest row, which a long run's buffer may not keep
+            row = buf.latest()
         k_now = int(row[_K])
         self.quad.set_pose(row[_P], euler_zyx_to_wxyz(row[_Q]))
         self.quad.set_thrust(row[_ROTOR])
@@ -551,7 +557,7 @@ class FlightView:
         self._place_markers(rows, target, events, k_now)
         self._follow(row[_P])
         if version != self._drawn_version or status != self._drawn_status or now - self._last_text > 0.2:
-            self._update_text(buf, rows, target, events, status, k_now)
+            self._update_text(buf, row, events, status, k_now)
             self._drawn_version, self._drawn_status, self._last_text = version, status, now
         if target != self._plotted_n and now - self._last_plot >= 1.0 / self.plot_hz:
             for chart in plots.CHARTS:  # whole charts are re-sent: only when rows were added (or replayed)
@@ -561,20 +567,20 @@ class FlightView:
     def _infer_status(self, buf: RunBuffer, rows: np.ndarray, events: list[dict], now: float) -> str:
         """A run's end when the service does not call on_run_ended: a run_failed event, all n_steps
         rows in, or (rows stalled for STALL_S) the status the service lists."""
-        status = "running"
+        status = RunStatus.running.value
         if any(e.get("kind") == "run_failed" for e in events):
-            status = "failed"
-        elif buf.n_steps and len(rows) >= buf.n_steps:
-            status = "finished"
+            status = RunStatus.failed.value
+        elif buf.n_steps and buf.seen >= buf.n_steps:
+            status = RunStatus.finished.value
         else:
-            if len(rows) != self._seen_n:
-                self._seen_n, self._seen_at = len(rows), now
+            if buf.seen != self._seen_n:
+                self._seen_n, self._seen_at = buf.seen, now
             elif self.actions is not None and now - self._seen_at > STALL_S and now - self._last_poll > STALL_S:
                 self._last_poll = now
                 for info in self._list_runs():
-                    if info["id"] == buf.run_id and info.get("status") not in (None, "running", "created"):
+                    if info["id"] == buf.run_id and info.get("status") not in (None, *LIVE_STATUSES):
                         status = str(info["status"])
-        if status != "running":
+        if status != RunStatus.running:
             buf.set_status(status)
             self._runs_dirty = True
         return status
@@ -630,13 +636,13 @@ class FlightView:
         self.gui_replay.value = round(min(shown, t_end), 2)
 
     def _place_markers(self, rows: np.ndarray, target: int, events: list[dict], k_now: int) -> None:
-        k0 = int(rows[0, _K])
+        ks = rows[:target, _K]
         for i, event in enumerate(events):
             if i in self.markers.handles:
                 continue
             k = int(event.get("k", -1))
-            idx = k - k0
-            if 0 <= idx < target:  # the row of the step at which it took effect is here
+            idx = int(np.searchsorted(ks, k))
+            if idx < target and k >= ks[0]:  # the row of the step at which it took effect (or the next kept)
                 self.markers.place(i, event, rows[idx, _P])
         self.markers.set_visible_until(events, k_now)
 
@@ -656,15 +662,12 @@ class FlightView:
                 cam.position = p + offset
                 cam.look_at = p
 
-    def _update_text(
-        self, buf: RunBuffer, rows: np.ndarray, target: int, events: list[dict], status: str, k_now: int
-    ) -> None:
-        row = rows[target - 1]
+    def _update_text(self, buf: RunBuffer, row: np.ndarray, events: list[dict], status: str, k_now: int) -> None:
         name = buf.spec.get("name", "")
         mode = "live" if self._replay_t is None else "replay"
         lines = [
             f"**{buf.run_id}** {name} · **{status}** · {mode}",
-            f"t = {row[_T]:.2f} s · err = {row[INDEX['err']]:.3f} m · rows {len(rows)}",
+            f"t = {row[_T]:.2f} s · err = {row[INDEX['err']]:.3f} m · rows {buf.seen}",
             "rotor cmd [N]: " + " ".join(f"{x:.2f}" for x in row[_ROTOR]),
         ]
         self.gui_status.content = "  \n".join(lines)

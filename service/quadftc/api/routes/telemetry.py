@@ -18,7 +18,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from quadftc.api.deps import Manager
 from quadftc.api.errors import NotFound
-from quadftc.api.runs import LIVE, RunManager
+from quadftc.api.runs import RunManager
 from quadftc.api.schemas import (
     MAX_STEP,
     EventPublic,
@@ -31,6 +31,7 @@ from quadftc.api.schemas import (
 )
 from quadftc.api.streams import StreamHub
 from quadftc.sim.telemetry import COLUMNS, INDEX, Telemetry
+from quadftc.store.sqlite import LIVE_STATUSES
 
 router = APIRouter(prefix="/runs/{run_id}", tags=["telemetry"], responses=problems(404, 422))
 
@@ -75,7 +76,7 @@ def telemetry(
     if limit > MAX_PAGE:
         raise HTTPException(422, f"limit must be at most {MAX_PAGE} for JSON pages (use format=csv for more)")
     rows, total = manager.telemetry(run_id, start, start + limit)
-    more = start + len(rows) < total or record["status"] in LIVE
+    more = start + len(rows) < total or record["status"] in LIVE_STATUSES
     page = {
         "run_id": run_id,
         "columns": list(COLUMNS),
