@@ -59,45 +59,20 @@ const fmt = (x, digits = 3) => {
   if (Number.isInteger(x) || Math.abs(x) >= 1000) return x.toFixed(0);
   return x.toPrecision(digits);
 };
-const vec = (v) => `(${v.map((x) => +(+x).toPrecision(3)).join(", ")})`;
-
-function describeEvent(e) {
-  const p = e.params || {};
-  switch (e.kind) {
-    case "rotor_loe": return `rotor ${p.rotor} effectiveness ${(+p.effectiveness).toFixed(2)}`;
-    case "rotor_bias": return `rotor ${p.rotor} bias ${p.bias_n >= 0 ? "+" : ""}${(+p.bias_n).toFixed(2)} N`;
-    case "wrench": {
-      let s = `σT=${p.sigma_T} στ=${vec(p.sigma_tau || [])}`;
-      if (p.sigma_T0) s += ` σT0=${p.sigma_T0} N`;
-      if ((p.sigma_tau0 || []).some((x) => x)) s += ` στ0=${vec(p.sigma_tau0)} N·m`;
-      return s;
-    }
-    case "gust": return `gust ${vec(p.peak_n || [])} N over ${p.duration_s} s (${p.profile})`;
-    case "mass_rate": return `mass rate ${(+p.rate_kg_s).toFixed(4)} kg/s`;
-    case "clear": return "clear all faults";
-    case "run_failed": return `run failed: ${p.reason ?? ""}`;
-    default: return JSON.stringify(p);
-  }
-}
+// The service describes each event (its `description`) and defines the charts (GET /api/charts).
+const describeEvent = (e) => e.description ?? `${e.kind} ${JSON.stringify(e.params || {})}`;
 
 // ---------------------------------------------------------------------------------------------- charts
-const AX = { x: "#d62728", y: "#2ca02c", z: "#1f77b4" };
-const xyz = (hat, tru, hl, tl) => ["x", "y", "z"].flatMap((a) => [
-  { col: `${hat}_${a}`, label: `${hl} ${a}`, stroke: AX[a] },
-  { col: `${tru}_${a}`, label: `${tl} ${a}`, stroke: AX[a], dash: [6, 4] },
-]);
-const CHARTS = [
-  { key: "err", title: "tracking error ‖p − pd‖ [m]", lines: [{ col: "err", label: "err", stroke: "#d62728" }] },
-  { key: "sigma_p", title: "σ̂p vs true m/σT [kg]", lines: [
-    { col: "sigma_p_hat", label: "σ̂p", stroke: "#e6550d" },
-    { col: "sigma_p_true", label: "m/σT", stroke: "#444", dash: [6, 4] }] },
-  { key: "sigma_p0", title: "σ̂p0 vs true [m/s²]", lines: xyz("sigma_p0_hat", "sigma_p0_true", "σ̂p0", "true") },
-  { key: "sigma_q0", title: "σ̂q0 vs true [rad/s²]", lines: xyz("sigma_q0_hat", "sigma_q0_true", "σ̂q0", "true") },
-  { key: "thrust", title: "thrust: commanded uT vs applied [N]", lines: [
-    { col: "uT", label: "uT", stroke: "#1f77b4" },
-    { col: "thrust", label: "applied", stroke: "#444", dash: [6, 4] }] },
-];
-const CHART_COLUMNS = ["k", "t", ...new Set(CHARTS.flatMap((c) => c.lines.map((l) => l.col)))];
+let CHARTS = []; // the dashboard's charts, in their order: {key, title, lines: [{col, label, stroke, dash}]}
+let CHART_COLUMNS = ["k", "t"];
+
+function useCharts(defs) {
+  CHARTS = defs.filter((c) => c.dashboard !== null).sort((a, b) => a.dashboard - b.dashboard).map((c) => ({
+    key: c.key, title: c.title,
+    lines: c.lines.map((l) => ({ col: l.column, label: l.label, stroke: l.colour, dash: l.dashed ? [6, 4] : undefined })),
+  }));
+  CHART_COLUMNS = ["k", "t", ...new Set(CHARTS.flatMap((c) => c.lines.map((l) => l.col)))];
+}
 const MAX_CHART_POINTS = 2000;
 
 class Series {
@@ -404,6 +379,8 @@ async function init() {
   });
   $("#scenario").addEventListener("change", () => { $("#scenario-desc").textContent = scenarioByName($("#scenario").value)?.description || ""; });
   showFaultFields();
+  try { useCharts(await api.get("/charts")); } catch (err) { console.warn("charts:", err); }
+  state.series = new Series();
   state.charts = makeCharts($("#charts"));
   setInterval(drawCharts, 200);
   setInterval(refreshRuns, 2000);

@@ -24,7 +24,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from quadftc.api.errors import Conflict, Invalid, NotFound
 from quadftc.api.parts import Viewer, ViewerActionsFactory, ViewerFactory, make_bus
 from quadftc.api.plants import PlantRegistry
-from quadftc.api.routes import faults, plants, runs, scenarios, system, telemetry
+from quadftc.api.routes import charts, faults, plants, runs, scenarios, system, telemetry
 from quadftc.api.runs import RunManager
 from quadftc.api.schemas import RunCreate
 from quadftc.api.settings import Settings
@@ -100,7 +100,7 @@ def create_app(
     app.state.viewer_factory = viewer_factory
     app.state.viewer_actions = viewer_actions
     app.state.startup_runs = list(startup_runs)
-    for router in (runs.router, faults.router, telemetry.router, scenarios.router, system.router):
+    for router in (runs.router, faults.router, telemetry.router, scenarios.router, charts.router, system.router):
         app.include_router(router, prefix="/api")
     upload_body = settings.max_upload_bytes * 4 // 3 + 64 * 1024  # base64 plus the JSON around it
     app.include_router(plants.router, prefix="/api", max_body_size=upload_body)

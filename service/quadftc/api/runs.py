@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.event_text import describe, with_description
 from quadftc.api.parts import Viewer
 from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
@@ -289,6 +290,7 @@ class Run:
             "source": source,
             "created_at": time.time(),
         }
+        event["description"] = describe(event)
         self.events.append(event)
         self.manager.publish_event(self.id, event)
         return event
@@ -477,7 +479,7 @@ class RunManager:
             events = list(run.events)
             return events[start : None if limit is None else start + limit]
         self.get(run_id)
-        return self.store.events(run_id, start, limit)
+        return [with_description(e) for e in self.store.events(run_id, start, limit)]
 
     def live_count(self) -> int:
         with self._lock:

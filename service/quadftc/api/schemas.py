@@ -126,6 +126,7 @@ class EventPublic(BaseModel):
     k: int = Field(description="inner step at which it takes effect")
     t: float = Field(description="sim time at which it takes effect [s] (k * dt)")
     params: dict[str, Any]
+    description: str = Field(description="what it does, in words, e.g. 'rotor 1 bias +1.00 N'")
     source: Literal["scenario", "api", "engine", "service"]
     created_at: float
 

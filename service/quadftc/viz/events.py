@@ -1,4 +1,5 @@
-"""Fault events as the view shows them: the actuator state they imply and a one-line label.
+"""Fault events as the view shows them: the actuator state they imply and a marker label (the
+description itself is the API's, quadftc.api.event_text).
 
 An event is the driver's record `{"kind", "k", "t", "params"}` (quadftc.sim.core): a fault
 spec's fields without kind and at_s, taking effect from step k. The rotor health the view colours is
@@ -11,21 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import TypeAdapter, ValidationError
 
+from quadftc.api.event_text import describe, fault_spec
 from quadftc.plant.interface import Faults
 from quadftc.sim.faults import apply
-from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
+from quadftc.sim.scenario import Gust
 
-_FAULT = TypeAdapter(FaultSpec)
-
-
-def fault_spec(event: dict):
-    """The FaultSpec an event records, or None for non-fault events (e.g. run_failed)."""
-    try:
-        return _FAULT.validate_python({"kind": event.get("kind"), **(event.get("params") or {})})
-    except ValidationError:
-        return None
+__all__ = ["ActuatorState", "actuator_state", "describe", "event_key", "fault_spec", "label"]
 
 
 @dataclass(frozen=True)
@@ -77,36 +70,6 @@ def actuator_state(events: list[dict], k: int) -> ActuatorState:
         float(faults.sigma_T0),
         faults.sigma_tau0.copy(),
     )
-
-
-def _v(x) -> str:
-    return "(" + ", ".join(f"{float(c):g}" for c in x) + ")"
-
-
-def describe(event: dict) -> str:
-    """What the event does, e.g. 'rotor 1 bias +1.00 N' (no time)."""
-    kind, p = event.get("kind"), event.get("params") or {}
-    spec = fault_spec(event)
-    if isinstance(spec, RotorLoE):
-        return f"rotor {spec.rotor} effectiveness {spec.effectiveness:.2f}"
-    if isinstance(spec, RotorBias):
-        return f"rotor {spec.rotor} bias {spec.bias_n:+.2f} N"
-    if isinstance(spec, WrenchFault):
-        parts = [f"σT={spec.sigma_T:g}", f"στ={_v(spec.sigma_tau)}"]
-        if spec.sigma_T0:
-            parts.append(f"σT0={spec.sigma_T0:+g} N")
-        if any(spec.sigma_tau0):
-            parts.append(f"στ0={_v(spec.sigma_tau0)} N·m")
-        return "wrench " + " ".join(parts)
-    if isinstance(spec, Gust):
-        return f"gust {_v(spec.peak_n)} N over {spec.duration_s:g} s ({spec.profile})"
-    if isinstance(spec, MassRate):
-        return f"mass rate {spec.rate_kg_s:+.4f} kg/s"
-    if isinstance(spec, ClearFaults):
-        return "clear all faults"
-    if kind == "run_failed":
-        return f"run failed: {p.get('reason', '')}"
-    return f"{kind} {p}"
 
 
 def label(event: dict) -> str:

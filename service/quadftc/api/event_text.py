@@ -1,0 +1,53 @@
+"""Each event's one-line human description (the `description` of an event in the API), written
+once here for the dashboard, the 3D view and anything else that shows events."""
+
+from __future__ import annotations
+
+from pydantic import TypeAdapter, ValidationError
+
+from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
+
+_FAULT = TypeAdapter(FaultSpec)
+
+
+def fault_spec(event: dict):
+    """The FaultSpec an event records, or None for non-fault events (e.g. run_failed)."""
+    try:
+        return _FAULT.validate_python({"kind": event.get("kind"), **(event.get("params") or {})})
+    except ValidationError:
+        return None
+
+
+def _v(x) -> str:
+    return "(" + ", ".join(f"{float(c):g}" for c in x) + ")"
+
+
+def describe(event: dict) -> str:
+    """What the event does, e.g. 'rotor 1 bias +1.00 N' (no time)."""
+    kind, p = event.get("kind"), event.get("params") or {}
+    spec = fault_spec(event)
+    if isinstance(spec, RotorLoE):
+        return f"rotor {spec.rotor} effectiveness {spec.effectiveness:.2f}"
+    if isinstance(spec, RotorBias):
+        return f"rotor {spec.rotor} bias {spec.bias_n:+.2f} N"
+    if isinstance(spec, WrenchFault):
+        parts = [f"σT={spec.sigma_T:g}", f"στ={_v(spec.sigma_tau)}"]
+        if spec.sigma_T0:
+            parts.append(f"σT0={spec.sigma_T0:+g} N")
+        if any(spec.sigma_tau0):
+            parts.append(f"στ0={_v(spec.sigma_tau0)} N·m")
+        return "wrench " + " ".join(parts)
+    if isinstance(spec, Gust):
+        return f"gust {_v(spec.peak_n)} N over {spec.duration_s:g} s ({spec.profile})"
+    if isinstance(spec, MassRate):
+        return f"mass rate {spec.rate_kg_s:+.4f} kg/s"
+    if isinstance(spec, ClearFaults):
+        return "clear all faults"
+    if kind == "run_failed":
+        return f"run failed: {p.get('reason', '')}"
+    return f"{kind} {p}"
+
+
+def with_description(event: dict) -> dict:
+    """The event with its `description` (kept if it has one)."""
+    return event if "description" in event else {**event, "description": describe(event)}
