@@ -40,11 +40,5 @@ class ViewerActions(Protocol):
 
 
 # Optional: a true `read_only` attribute disables the GUI's start and fault buttons (e.g. when the
-# service requires a token: viser itself has no authentication).
-
-
-class ViewerEventSource(Protocol):
-    """Optional extra: if the actions object also has `events(run_id)`, a run picked for replay
-    that this view did not watch live gets its fault markers too."""
-
-    def events(self, run_id: str) -> list[dict]: ...
+# service requires a token: viser itself has no authentication); an `events(run_id)` method (the
+# run's event records) gives a run picked for replay that this view did not watch its fault markers.
