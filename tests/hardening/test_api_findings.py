@@ -1,4 +1,4 @@
-"""What the API fuzzers found, each pinned by a direct test (all failed before their fix)."""
+"""Requests that once broke the API (a 500, a hang, invalid JSON), each pinned by a direct test."""
 
 from __future__ import annotations
 

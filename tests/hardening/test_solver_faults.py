@@ -16,7 +16,7 @@ from quadftc.sim.binding import build_controller
 
 
 def test_ipopt_runs_in_parallel_threads_neither_crash_nor_change_the_flight():
-    # In a child: before the fix this process died (SIGSEGV or abort in IPOPT's MUMPS) in 3 of 3 tries.
+    # In a child: IPOPT (its MUMPS) is not thread-safe, so unserialised solves kill the process (SIGSEGV or abort).
     done = subprocess.run(
         [sys.executable, "-m", "tests.hardening._ipopt_threads", "3", "20"],
         cwd=REPO,

@@ -1,4 +1,4 @@
-"""A remote plant node announced over Zenoh is listed by the service and flies a run (issue 5)."""
+"""A remote plant node announced over Zenoh is listed by the service and flies a run."""
 
 from __future__ import annotations
 

@@ -142,7 +142,7 @@ def test_hooks_from_a_run_thread_while_the_view_draws(flight):
         stats = view.stats()
         print(f"fed {len(flight.rows)} rows in {fed_s:.2f} s, drawn at {display_hz:.1f} Hz; view {stats}")
         assert not stats["errors"]
-        assert 20.0 <= display_hz <= 26.0  # the 20-30 Hz; 25 Hz asked, never a catch-up burst
+        assert 20.0 <= display_hz <= 26.0  # smooth is 20-30 Hz; 25 Hz asked, never a catch-up burst
         np.testing.assert_allclose(view.node("/quad").position, flight.rows[-1, span("p")])
     finally:
         view.close()

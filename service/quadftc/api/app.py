@@ -2,8 +2,8 @@
 
 Long-lived parts are built and ended in the lifespan, each with one owner, ended in reverse order:
 the store (database writer), the Zenoh peer and the viewer (quadftc.api.parts; the caller plugs the
-viewer in), the stream hub, and the run manager, whose shutdown stops every live run (they end as `stopped`) and waits
-for their last rows to reach the database before the store closes.
+viewer in), the stream hub, and the run manager, whose shutdown stops every live run (they end as
+`stopped`) and waits for their last rows to reach the database before the store closes.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Domain errors of the service, mapped to HTTP statuses in one place (service.api.app)."""
+"""Domain errors of the service, mapped to HTTP statuses in one place (quadftc.api.app)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Check an uploaded FMU in a child process: `python -m service.api.fmu_check FMU [MAPPING.json]`.
+"""Check an uploaded FMU in a child process: `python -m quadftc.api.fmu_check FMU [MAPPING.json]`.
 
 An FMU is native code: loading one may crash the process that loads it, so the service never loads
 an uploaded FMU into itself. This child validates the model description
@@ -50,7 +50,7 @@ def check(fmu: str, mapping: str | None) -> dict:
 
 def main(argv: list[str]) -> int:
     if len(argv) not in (1, 2):
-        print("usage: python -m service.api.fmu_check FMU [MAPPING.json]", file=sys.stderr)
+        print("usage: python -m quadftc.api.fmu_check FMU [MAPPING.json]", file=sys.stderr)
         return 2
     try:
         result = check(argv[0], argv[1] if len(argv) == 2 else None)

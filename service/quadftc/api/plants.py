@@ -3,7 +3,7 @@
 An upload is accepted only after (1) the archive is checked here: a zip whose every member is a
 plain file or folder under the archive root (no absolute paths, no `..`, no symlinks or other
 special files, no encryption), within the unpacked-size budget, with a modelDescription.xml; and
-(2) a child process (service.api.fmu_check) validated the model description and loaded the FMU
+(2) a child process (quadftc.api.fmu_check) validated the model description and loaded the FMU
 through the plant runner with the mapping. Nothing is kept of a refused upload.
 """
 

@@ -1,4 +1,4 @@
-"""The run manager: every run flies in its own worker thread, driving a RunEngine (service.api.engine).
+"""The run manager: every run flies in its own worker thread, driving a RunEngine (quadftc.engine).
 
 A worker builds its engine, then steps it (as fast as it can in lock-step mode, paced to wall clock
 x speed in real-time mode), hands the rows to the store in batches (every `flush_rows` rows or
@@ -123,7 +123,7 @@ class Run:
     # -- views --------------------------------------------------------------------------------
 
     def record(self) -> dict:
-        """The run as the store keeps it (see service.store.sqlite)."""
+        """The run as the store keeps it (see quadftc.store.sqlite)."""
         return {
             "id": self.id,
             "name": self.spec.name,

@@ -1,5 +1,5 @@
 """The API's request and response bodies. Scenario and fault bodies are the simulation's own
-models (service.sim.scenario): one definition validates the command line, the driver and the API.
+models (quadftc.sim.scenario): one definition validates the command line, the driver and the API.
 
 Create schemas take what a client may send; Public schemas are what the service answers.
 """
@@ -83,7 +83,7 @@ class RunPublic(BaseModel):
     n_steps: int | None = None
     progress: float = Field(description="fraction of the run flown, 0..1")
     metrics: dict[str, Any] | None = Field(
-        None, description="live while flying, final once ended (service.sim.metrics keys)"
+        None, description="live while flying, final once ended (quadftc.sim.metrics keys)"
     )
     error: str | None = None
     pacing: dict[str, Any] | None = Field(
@@ -175,7 +175,7 @@ class PlantCreate(_Body):
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
     fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
     mapping: dict[str, Any] | None = Field(
-        None, description='{"signals": {standard signal: FMU variable}} (service.plant.mapping); null: standard names'
+        None, description='{"signals": {standard signal: FMU variable}} (quadftc.plant.mapping); null: standard names'
     )
 
 

@@ -53,7 +53,7 @@ CREATE TABLE IF NOT EXISTS runs (
     created_at  REAL NOT NULL,            -- wall clock, Unix seconds
     started_at  REAL,
     ended_at    REAL,
-    metrics     TEXT,                     -- JSON, the metrics keys of service.sim.metrics
+    metrics     TEXT,                     -- JSON, the metrics keys of quadftc.sim.metrics
     error       TEXT,
     pacing      TEXT                      -- JSON, real-time runs: lateness against the wall clock
 );

@@ -16,7 +16,7 @@ import numpy as np
 @runtime_checkable
 class ViewerActions(Protocol):
     def start_run(self, preset_name: str, mode: str = "realtime", speed: float = 1.0) -> str:
-        """Start a run of the named scenario preset (service.sim.presets); returns its run id.
+        """Start a run of the named scenario preset (quadftc.sim.presets); returns its run id.
         mode: "realtime" (paced to wall clock x speed) or "lockstep" (as fast as it flies).
 
         The service then calls the view's on_run_started / on_row / on_event / on_run_ended hooks
@@ -35,7 +35,7 @@ class ViewerActions(Protocol):
         ...
 
     def telemetry(self, run_id: str) -> np.ndarray:
-        """All telemetry rows of a run, shape (n, len(service.sim.telemetry.COLUMNS)), for replay."""
+        """All telemetry rows of a run, shape (n, len(quadftc.sim.telemetry.COLUMNS)), for replay."""
         ...
 
 

@@ -4,7 +4,7 @@ description itself is the API's, quadftc.api.event_text).
 An event is the driver's record `{"kind", "k", "t", "params"}` (quadftc.sim.core): a fault
 spec's fields without kind and at_s, taking effect from step k. The rotor health the view colours is
 the fold of the step faults (rotor_loe, rotor_bias, wrench, clear) with k <= the displayed step,
-computed with the simulation's own `service.sim.faults.apply`, so the two cannot disagree.
+computed with the simulation's own `quadftc.sim.faults.apply`, so the two cannot disagree.
 """
 
 from __future__ import annotations

@@ -160,7 +160,7 @@ class FlightView(Controls, Drawing, Replay):
         """A run starts: keep its spec and desired path (n, 3) [m]; show it if 'show newest run' is on.
 
         Called either as on_run_started(run_id, spec_dict, reference_path) or with the service's
-        run record (an object with id, spec (ScenarioSpec) and n_steps, e.g. service.api.runs.RunInfo);
+        run record (an object with id, spec (ScenarioSpec) and n_steps, e.g. quadftc.api.runs.RunInfo);
         a missing reference path is sampled from the spec's reference."""
         n_steps = None
         if hasattr(run, "id") and hasattr(run, "spec"):

@@ -64,7 +64,7 @@ def _cell(x: float) -> float | None:
 def telemetry(
     run_id: str, manager: Manager, start: Start = 0, limit: Limit = None, format: Literal["json", "csv"] = "json"
 ) -> Response:
-    """Every inner-step sample of the run (COLUMNS of service.sim.telemetry), from step `start` on."""
+    """Every inner-step sample of the run (COLUMNS of quadftc.sim.telemetry), from step `start` on."""
     record = manager.get(run_id)  # 404 before any byte is sent
     if format == "csv":
         return StreamingResponse(
