@@ -95,6 +95,7 @@ class _Loops(TypedDict):
     faults_at: FaultsAt | None
     on_state: Callable[[PlantState], None] | None
     start_timeout_s: float
+    keep: bool
 
 
 class ZenohRun(RunCore):
