@@ -61,7 +61,7 @@ async def lifespan(app: FastAPI):
         stack.callback(hub.close)
         plant_registry = PlantRegistry(s, store, bus)
         manager = RunManager(s, store, hub, app.state.engine_factory, plant_registry.ref, viewer)
-        if viewer is not None and app.state.viewer_actions is not None:
+        if viewer is not None and hasattr(viewer, "actions") and app.state.viewer_actions is not None:
             viewer.actions = app.state.viewer_actions(manager)
         stack.push_async_callback(asyncio.to_thread, manager.shutdown)
         app.state.store, app.state.hub, app.state.viewer = store, hub, viewer

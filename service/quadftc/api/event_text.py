@@ -7,7 +7,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
 
-_FAULT = TypeAdapter(FaultSpec)
+_FAULT: TypeAdapter[FaultSpec] = TypeAdapter(FaultSpec)
 
 
 def fault_spec(event: dict):

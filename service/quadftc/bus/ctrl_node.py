@@ -295,7 +295,6 @@ class ControllerRun:
     def run(self) -> RunOutcome:
         req, N = self.request, self.N
         states, cmds, outers, ests, inners = [], [], [], [], []
-        kept = (lambda records, item: records.append(item)) if self.keep else (lambda records, item: None)
         last: PlantState | None = None
         inner_us, outer_us, period_us = [], [], []
         latest: OuterSample | None = None
@@ -311,7 +310,8 @@ class ControllerRun:
             if t_prev is not None:
                 period_us.append((t_now - t_prev) * 1e6)
             t_prev = t_now
-            kept(states, state)
+            if self.keep:
+                states.append(state)
             last = state
             if self.on_state is not None:
                 self.on_state(state)
@@ -339,7 +339,8 @@ class ControllerRun:
                         reason = self.follower.watch.lost_reason or "outer_timeout"
                         break
                 outer_us.append((time.perf_counter() - t0) * 1e6)
-                kept(outers, latest)
+                if self.keep:
+                    outers.append(latest)
             elif latest is None:
                 reason = f"the first step must be an outer step (k % N == 0), got k = {k}"
                 break
@@ -347,12 +348,15 @@ class ControllerRun:
             result = self.inner(k, state.q, state.omega, latest)
             cmd, est = split_inner(result, k, state.t)
             inner_us.append((time.perf_counter() - t0) * 1e6)
-            kept(inners, result)
+            if self.keep:
+                inners.append(result)
             self._cmd_pub.put(codec.encode_command(cmd))
-            kept(cmds, cmd)
+            if self.keep:
+                cmds.append(cmd)
             if est is not None:
                 self._est_pub.put(codec.encode_estimates(est))
-                kept(ests, est)
+                if self.keep:
+                    ests.append(est)
         watch = self.follower.watch
         if phase is Phase.failed:
             ev = Event(

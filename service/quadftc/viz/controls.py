@@ -13,6 +13,7 @@ from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import INDEX
 from quadftc.viz import plots
 from quadftc.viz.scene import THRUST_M_PER_N
+from quadftc.viz.view_state import ViewState
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +25,7 @@ LEGEND = (
 )
 
 
-class Controls:
+class Controls(ViewState):
     """FlightView's GUI (a mixin: the handles are attributes of the view, gui_*)."""
 
     @property
@@ -156,7 +157,7 @@ class Controls:
             raise RuntimeError("no service actions plugged in")
         run_id = self._selected
         buf = self._runs.get(run_id) if run_id else None
-        if buf is None or buf.status != RunStatus.running:
+        if run_id is None or buf is None or buf.status != RunStatus.running:
             raise RuntimeError("pick a running run first")
         fault = {**fault, "at_s": None}
         event = self.actions.inject_fault(run_id, fault)

@@ -17,6 +17,7 @@ from quadftc.viz.controls import NO_RUN
 from quadftc.viz.events import actuator_state, describe
 from quadftc.viz.geometry import euler_zyx_to_wxyz
 from quadftc.viz.scene import add_reference
+from quadftc.viz.view_state import ViewState
 
 _P, _Q, _ROTOR = span("p"), span("q"), span("rotor", 4)
 _K, _T = INDEX["k"], INDEX["t"]
@@ -24,7 +25,7 @@ FOLLOW_DISTANCE_M = 10.0
 STALL_S = 2.0  # rows stalled this long: ask the service whether the run ended
 
 
-class Drawing:
+class Drawing(ViewState):
     """FlightView's drawing thread (a mixin: the scene objects and the drawn state are the view's)."""
 
     def _loop(self) -> None:

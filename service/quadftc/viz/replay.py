@@ -6,11 +6,12 @@ import numpy as np
 
 from quadftc.sim.telemetry import INDEX
 from quadftc.viz.buffer import RunBuffer
+from quadftc.viz.view_state import ViewState
 
 _T = INDEX["t"]
 
 
-class Replay:
+class Replay(ViewState):
     """FlightView's replay controls (a mixin: the GUI handles and _replay_t are the view's own)."""
 
     def _on_replay_slider(self, event) -> None:
