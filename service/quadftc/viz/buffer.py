@@ -20,12 +20,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadftc.api.charts import CHARTS
 from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import COLUMNS, INDEX
 from quadftc.viz.events import event_key
 
 N_COLUMNS = len(COLUMNS)
 CAPACITY = 8192  # rows kept per run: the charts show 400 points, the trail is a line
+# Columns a chart shows as running sums over the outer-step rows: the buffer sums every row, kept
+# or not, so that a sum survives decimation (a running sum's samples stay exact when rows are dropped).
+SUMMED = tuple(dict.fromkeys(c for chart in CHARTS for c in chart.cumulative))
+_SUMMED = [INDEX[c] for c in SUMMED]
+_OUTER = INDEX["outer"]
 
 
 @dataclass
@@ -41,6 +47,8 @@ class RunBuffer:
         self._lock = threading.Lock()
         self.capacity = max(int(self.capacity) // 2 * 2, 16)  # even: a compaction halves it exactly
         self._rows = np.full((self.capacity, N_COLUMNS), np.nan)
+        self._sums = np.zeros((self.capacity, len(SUMMED)))  # per kept row: the running sums up to it
+        self._running = np.zeros(len(SUMMED))
         self._n = 0
         self._seen = 0  # rows appended, kept or not
         self.stride = 1  # every stride-th row is kept
@@ -66,6 +74,11 @@ class RunBuffer:
             buf.stride *= 2
         kept = rows[:: buf.stride]
         buf._rows[: len(kept)] = kept
+        outer = rows[:, [_OUTER]] > 0.5
+        sums = np.cumsum(np.where(outer, np.nan_to_num(rows[:, _SUMMED]), 0.0), axis=0)
+        buf._sums[: len(kept)] = sums[:: buf.stride]
+        if len(rows):
+            buf._running = sums[-1].copy()
         buf._n, buf._seen = len(kept), len(rows)
         buf._latest = rows[-1].copy() if len(rows) else None
         for e in events or ():
@@ -76,6 +89,8 @@ class RunBuffer:
     def append(self, row: np.ndarray) -> None:
         with self._lock:
             self._latest = np.array(row, dtype=float)
+            if row[_OUTER] > 0.5:
+                self._running += np.nan_to_num(self._latest[_SUMMED])
             keep = self._seen % self.stride == 0
             self._seen += 1
             if not keep:
@@ -85,6 +100,7 @@ class RunBuffer:
                 if (self._seen - 1) % self.stride:
                     return
             self._rows[self._n] = row
+            self._sums[self._n] = self._running
             self._n += 1
 
     def _compact(self) -> None:
@@ -92,7 +108,9 @@ class RunBuffer:
         half = np.full_like(self._rows, np.nan)
         kept = self._rows[::2]
         half[: len(kept)] = kept
-        self._rows, self._n = half, len(kept)
+        sums = np.zeros_like(self._sums)
+        sums[: len(kept)] = self._sums[::2]
+        self._rows, self._sums, self._n = half, sums, len(kept)
         self.stride *= 2
 
     def add_event(self, event: dict) -> bool:
@@ -114,8 +132,15 @@ class RunBuffer:
     # -- readers (the view's thread) -----------------------------------------------------------
     def snapshot(self) -> tuple[np.ndarray, list[dict], str, int]:
         """(kept rows (n, C), events, status, version), consistent with each other."""
+        rows, _sums, events, status, version = self.snapshot_with_sums()
+        return rows, events, status, version
+
+    def snapshot_with_sums(self) -> tuple[np.ndarray, dict[str, np.ndarray], list[dict], str, int]:
+        """As snapshot(), with the running sums of the SUMMED columns at each kept row."""
         with self._lock:
-            return self._rows[: self._n], list(self._events), self.status, self.version
+            n = self._n
+            sums = {c: self._sums[:n, i] for i, c in enumerate(SUMMED)}
+            return self._rows[:n], sums, list(self._events), self.status, self.version
 
     @property
     def n(self) -> int:

@@ -71,7 +71,7 @@ class Drawing(ViewState):
 
     def _draw_run(self, buf: RunBuffer, now: float) -> None:
         """Draw the shown run: trail, body, markers, camera, text and charts up to the shown row."""
-        rows, events, status, version = buf.snapshot()
+        rows, sums, events, status, version = buf.snapshot_with_sums()
         if status == RunStatus.running:
             status = self._infer_status(buf, rows, events, now)
         finished = status != RunStatus.running
@@ -104,7 +104,8 @@ class Drawing(ViewState):
             self._drawn_version, self._drawn_status, self._last_text = version, status, now
         if target != self._plotted_n and now - self._last_plot >= 1.0 / self.plot_hz:
             for chart in plots.CHARTS:  # whole charts are re-sent: only when rows were added (or replayed)
-                self.gui_plots[chart.key].data = plots.chart_data(chart, rows[:target])
+                shown = {c: s[:target] for c, s in sums.items()}
+                self.gui_plots[chart.key].data = plots.chart_data(chart, rows[:target], sums=shown)
             self._last_plot, self._plotted_n = now, target
 
     def _infer_status(self, buf: RunBuffer, rows: np.ndarray, events: list[dict], now: float) -> str:

@@ -32,17 +32,23 @@ def _fill_nan(y: np.ndarray) -> np.ndarray:
     return y
 
 
-def chart_data(chart: Chart, rows: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, ...]:
-    """(t, y_1, ..., y_m) for one chart from telemetry rows (n, C); empty arrays if no rows."""
+def chart_data(
+    chart: Chart, rows: np.ndarray, max_points: int = MAX_POINTS, sums: dict[str, np.ndarray] | None = None
+) -> tuple[np.ndarray, ...]:
+    """(t, y_1, ..., y_m) for one chart from telemetry rows (n, C); empty arrays if no rows. `sums`:
+    the running sums of cumulative columns at each row, when the rows are a decimated record."""
+    sums = dict(sums or {})
     if chart.outer_only and len(rows):
-        rows = rows[rows[:, INDEX["outer"]] > 0.5]
+        outer = rows[:, INDEX["outer"]] > 0.5
+        rows = rows[outer]
+        sums = {c: s[outer] for c, s in sums.items()}
     if len(rows) == 0:
         return tuple(np.zeros(0) for _ in range(len(chart.lines) + 1))
     cols = {}
     for line in chart.lines:
         y = rows[:, INDEX[line.column]]
         if line.column in chart.cumulative:
-            y = np.cumsum(np.nan_to_num(y))
+            y = sums[line.column] if line.column in sums else np.cumsum(np.nan_to_num(y))
         cols[line.column] = y
     idx = decimate_index(len(rows), max_points)
     t = rows[idx, INDEX["t"]]
