@@ -328,6 +328,16 @@ def _dumps(obj: Mapping[str, Any]) -> bytes:
         raise ValueError(f"JSON messages carry finite numbers only: {exc}") from None
 
 
+def _message(schema: str, **fields: Any) -> bytes:
+    """A JSON message: the envelope every reader checks first (see _loads), then its fields."""
+    return _dumps({"schema": schema, "version": VERSION, **fields})
+
+
+def _report(schema: str, report: Event | Status, **fields: Any) -> bytes:
+    """An event or a status: what a participant reports at step k, then the report's own fields."""
+    return _message(schema, k=int(report.k), t=float(report.t), source=report.source, **fields)
+
+
 def _reject_constant(name: str) -> NoReturn:
     raise CodecError(Reject.non_finite, f"JSON constant {name}")
 
@@ -458,7 +468,7 @@ def _fault_from(obj: object) -> FaultCommand:
 
 
 def encode_fault(c: FaultCommand) -> bytes:
-    return _dumps({"schema": "quadftc.fault", "version": VERSION, **_fault_obj(c)})
+    return _message("quadftc.fault", **_fault_obj(c))
 
 
 def decode_fault(buf: Wire) -> FaultCommand:
@@ -466,17 +476,7 @@ def decode_fault(buf: Wire) -> FaultCommand:
 
 
 def encode_event(e: Event) -> bytes:
-    return _dumps(
-        {
-            "schema": "quadftc.event",
-            "version": VERSION,
-            "k": int(e.k),
-            "t": float(e.t),
-            "source": e.source,
-            "kind": e.kind,
-            "detail": dict(e.detail),
-        }
-    )
+    return _report("quadftc.event", e, kind=e.kind, detail=dict(e.detail))
 
 
 def decode_event(buf: Wire) -> Event:
@@ -491,18 +491,7 @@ def decode_event(buf: Wire) -> Event:
 
 
 def encode_status(s: Status) -> bytes:
-    return _dumps(
-        {
-            "schema": "quadftc.status",
-            "version": VERSION,
-            "k": int(s.k),
-            "t": float(s.t),
-            "source": s.source,
-            "phase": s.phase.value,
-            "stats": dict(s.stats),
-            "rejects": dict(s.rejects),
-        }
-    )
+    return _report("quadftc.status", s, phase=s.phase.value, stats=dict(s.stats), rejects=dict(s.rejects))
 
 
 def decode_status(buf: Wire) -> Status:
@@ -523,22 +512,19 @@ def decode_status(buf: Wire) -> Status:
 
 def encode_run_request(r: RunRequest) -> bytes:
     i = r.initial
-    return _dumps(
-        {
-            "schema": "quadftc.run-request",
-            "version": VERSION,
-            "run_id": r.run_id,
-            "dt": r.dt,
-            "n_steps": r.n_steps,
-            "initial": {name: np.asarray(getattr(i, name), float).tolist() for name in ("p", "v", "q", "omega")},
-            "speed": r.speed,
-            "realtime": r.realtime,
-            "watchdog_s": r.watchdog_s,
-            "safety": r.safety.value,
-            "faults": [_fault_obj(f) for f in r.faults],
-            "status_every": r.status_every,
-            "start_timeout_s": r.start_timeout_s,
-        }
+    return _message(
+        "quadftc.run-request",
+        run_id=r.run_id,
+        dt=r.dt,
+        n_steps=r.n_steps,
+        initial={name: np.asarray(getattr(i, name), float).tolist() for name in ("p", "v", "q", "omega")},
+        speed=r.speed,
+        realtime=r.realtime,
+        watchdog_s=r.watchdog_s,
+        safety=r.safety.value,
+        faults=[_fault_obj(f) for f in r.faults],
+        status_every=r.status_every,
+        start_timeout_s=r.start_timeout_s,
     )
 
 
@@ -574,16 +560,7 @@ def decode_run_request(buf: Wire) -> RunRequest:
 
 
 def encode_run_reply(r: RunReply) -> bytes:
-    return _dumps(
-        {
-            "schema": "quadftc.run-reply",
-            "version": VERSION,
-            "run_id": r.run_id,
-            "accepted": r.accepted,
-            "plant": r.plant,
-            "reason": r.reason,
-        }
-    )
+    return _message("quadftc.run-reply", run_id=r.run_id, accepted=r.accepted, plant=r.plant, reason=r.reason)
 
 
 def decode_run_reply(buf: Wire) -> RunReply:
