@@ -77,6 +77,16 @@ def close(fig: Figure) -> None:
     plt.close(fig)
 
 
+def _finish(
+    fig: Figure, title: str, fontsize: float = 11, rect: tuple[float, float, float, float] | None = None
+) -> Figure:
+    """`fig` with its title over all panels, the panels laid out around it (inside `rect`, when
+    a legend below the panels needs room)."""
+    fig.suptitle(title, fontsize=fontsize)
+    fig.tight_layout(rect=rect)
+    return fig
+
+
 def _fault_line(ax, t_fault: float | None = PAPER_FAULT_S, label: bool = False) -> None:
     if t_fault is not None:
         ax.axvline(t_fault, color="0.45", ls=":", lw=1.0, label="fault" if label else None)
@@ -151,13 +161,11 @@ def fig5_translation(tels: dict[str, FloatArray]) -> Figure:
     ax.set_title("after the fault", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.suptitle(
+    return _finish(
+        fig,
         "Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
         "loss of effectiveness at 15 s)",
-        fontsize=11,
     )
-    fig.tight_layout()
-    return fig
 
 
 def fig6_rotation(tels: dict[str, FloatArray]) -> Figure:
@@ -181,14 +189,13 @@ def fig6_rotation(tels: dict[str, FloatArray]) -> Figure:
     axes[0, 0].legend(fontsize=8)
     for ax in axes.flat:
         ax.ticklabel_format(axis="y", useOffset=False)
-    fig.suptitle(
+    return _finish(
+        fig,
         "Fig. 6 analogue — rotational motion: Euler angles (top), tracking error against the outer loop's "
         "q^r (middle), body rates (bottom)\nthe small 2.5 Hz ripple comes from (18e) being active almost "
         "always (a property of the method, see report)",
         fontsize=10.5,
     )
-    fig.tight_layout()
-    return fig
 
 
 def fig7_estimates(tels: dict[str, FloatArray]) -> Figure:
@@ -226,13 +233,11 @@ def fig7_estimates(tels: dict[str, FloatArray]) -> Figure:
                 ax.set_title(title, fontsize=10)
             if i == 2:
                 ax.set_xlabel("t [s]")
-    fig.suptitle(
+    return _finish(
+        fig,
         "Fig. 7 analogue — online estimates (solid) against the true values (dashed); without "
         "adaptation the estimates stay at their initial values",
-        fontsize=11,
     )
-    fig.tight_layout()
-    return fig
 
 
 def fig8_inputs(tels: dict[str, FloatArray], cfg: ControllerConfig | None = None) -> Figure:
@@ -280,9 +285,9 @@ def fig8_inputs(tels: dict[str, FloatArray], cfg: ControllerConfig | None = None
         plt.Line2D([], [], color="0.5", lw=0.6, label=f"m g = {mg:.2f} N"),
     ]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8.5, frameon=False)
-    fig.suptitle("Fig. 8 analogue — control commands (left) and applied force and torques (right)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return fig
+    return _finish(
+        fig, "Fig. 8 analogue — control commands (left) and applied force and torques (right)", rect=(0, 0.03, 1, 1)
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -347,11 +352,7 @@ def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     ax.set_ylabel("‖p − p_d‖ [m] (log)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.suptitle(
-        "Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free", fontsize=11
-    )
-    fig.tight_layout()
-    return fig
+    return _finish(fig, "Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free")
 
 
 def _adapt_pair(tels, name) -> tuple[Tel, Tel]:
@@ -386,13 +387,11 @@ def fig10_gust(tels: dict[str, FloatArray], t_gust: float, gust_s: float) -> Fig
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
     peak = float(np.max(np.linalg.norm(a.vec("sigma_p0_true"), axis=1) * mass))
-    fig.suptitle(
+    return _finish(
+        fig,
         f"Fig. 10 analogue — wind gust (1 − cos force pulse, peak {peak:.2g} N along x, "
         f"{t_gust:g}–{t_gust + gust_s:g} s)",
-        fontsize=11,
     )
-    fig.tight_layout()
-    return fig
 
 
 def fig11_mass(tels: dict[str, FloatArray]) -> Figure:
@@ -410,13 +409,11 @@ def fig11_mass(tels: dict[str, FloatArray]) -> Figure:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=9)
     m0, m1 = float(a.col("mass")[0]), float(a.col("mass")[-1])
-    fig.suptitle(
+    return _finish(
+        fig,
         f"Fig. 11 analogue — mass falling from {m0:.3f} kg to {m1:.3f} kg during flight "
         f"({100 * (1 - m1 / m0):.1f} %, inertia scaled with it)",
-        fontsize=11,
     )
-    fig.tight_layout()
-    return fig
 
 
 # --------------------------------------------------------------------------------------------
@@ -473,12 +470,12 @@ def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[flo
             ax.grid(alpha=0.3, which="both")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.suptitle(
+    return _finish(
+        fig,
         f"Fault-tolerance envelope (Section 6.2.1), fault at 15 s: filled = tolerated, hollow = not; grey lines: "
         f"limits {limits[0]:g} m (peak) and {limits[1]:g} m (dashed, last 5 s)\ndotted: hover-feasibility "
         "bound of the command set Ω_T (same colour as its sweep); dash-dot: the paper's claim; errors "
         "clipped to [1 mm, 100 m]",
         fontsize=10,
+        rect=(0, 0.04, 1, 1),
     )
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    return fig
