@@ -16,6 +16,7 @@ import numpy as np
 import zenoh
 
 from quadftc.bus import codec, keys
+from quadftc.bus import messages as msg
 from quadftc.bus.chaos import ChaosConfig, ChaosInbox
 from quadftc.bus.codec import CodecError, Reject, RejectCounter
 from quadftc.bus.inbox import Inbox, Waker
@@ -26,16 +27,6 @@ from quadftc.bus.lockstep import (
     Window,
     decode_sample,
     enc,
-)
-from quadftc.bus.messages import (
-    Event,
-    FaultCommand,
-    Phase,
-    RotorCommand,
-    RunReply,
-    RunRequest,
-    SafetyPolicy,
-    Status,
 )
 from quadftc.bus.session import BusConfig, has_subscriber, open_session
 from quadftc.params import QuadrotorParams
@@ -87,20 +78,20 @@ class PlantRun:
     def __init__(
         self,
         session: zenoh.Session,
-        request: RunRequest,
+        request: msg.RunRequest,
         plant: SteppablePlant,
         name: str,
         waker: Waker,
-        hover_thrust_n: float | None = None,
-        chaos: ChaosConfig | None = None,
+        hover_thrust_n: float | None,
+        chaos: ChaosConfig | None,
     ):
         self.request = request
         self.plant = plant
         self.name = name
         self.rejects = RejectCounter()
         self.stats = PlantRunStats()
-        self.events: list[Event] = []
-        self.phase = Phase.starting
+        self.events: list[msg.Event] = []
+        self.phase = msg.Phase.starting
         self.reason = ""
         self.detail = ""
         self._params = QuadrotorParams()
@@ -115,10 +106,10 @@ class PlantRun:
         )
         self._event_pub = session.declare_publisher(keys.events(rid), encoding=enc("event"))
         self._status_pub = session.declare_publisher(keys.status(rid), encoding=enc("status"))
-        self._pending: list[FaultCommand] = list(request.faults)
+        self._pending: list[msg.FaultCommand] = list(request.faults)
         self._stop = threading.Event()
         self._go = threading.Event()  # a subscriber of the state is there, or stop()
-        self._last: RotorCommand | None = None  # the newest command received (what "hold" holds)
+        self._last: msg.RotorCommand | None = None  # the newest command received (what "hold" holds)
         self._last_cmd_wall = 0.0
         self._tripped = False
         self._t_first = 0.0  # wall time state 0 went out
@@ -128,7 +119,7 @@ class PlantRun:
 
     # -- outputs --------------------------------------------------------------------------------
     def _event(self, kind: str, **detail: object) -> None:
-        ev = Event(k=self._k, t=self._t, source="plant", kind=kind, detail=detail)
+        ev = msg.Event(k=self._k, t=self._t, source="plant", kind=kind, detail=detail)
         self.events.append(ev)
         self._event_pub.put(codec.encode_event(ev))
 
@@ -137,7 +128,9 @@ class PlantRun:
         if self.reason:
             stats["reason"] = self.reason
             stats["detail"] = self.detail  # e.g. the FMU's own message: the controller reports it
-        st = Status(k=self._k, t=self._t, source="plant", phase=self.phase, stats=stats, rejects=self.rejects.as_dict())
+        st = msg.Status(
+            k=self._k, t=self._t, source="plant", phase=self.phase, stats=stats, rejects=self.rejects.as_dict()
+        )
         self._status_pub.put(codec.encode_status(st))
 
     def _publish(self, state: PlantState) -> float:
@@ -155,15 +148,15 @@ class PlantRun:
 
     def _safety_cmd(self) -> FloatArray | None:
         policy = self.request.safety
-        if policy is SafetyPolicy.stop:
+        if policy is msg.SafetyPolicy.stop:
             return None
-        if policy is SafetyPolicy.hold and self._last is not None:
+        if policy is msg.SafetyPolicy.hold and self._last is not None:
             return self._last.rotors
         return self._hover_cmd()
 
-    def _take(self, sample: zenoh.Sample, k: int) -> RotorCommand | None:
+    def _take(self, sample: zenoh.Sample, k: int) -> msg.RotorCommand | None:
         """A decoded command for step k, or None (counted when bad)."""
-        cmd: RotorCommand | None = decode_sample(sample, codec.decode_command, self.rejects)
+        cmd: msg.RotorCommand | None = decode_sample(sample, codec.decode_command, self.rejects)
         if cmd is None:
             return None
         if cmd.k == k:
@@ -283,7 +276,7 @@ class PlantRun:
             pass
         return self._stop.is_set()
 
-    def run(self) -> Phase:
+    def run(self) -> msg.Phase:
         req = self.request
         try:
             state = self.plant.state()
@@ -297,7 +290,7 @@ class PlantRun:
                         "no_subscriber", f"nobody subscribed to {keys.state(req.run_id)} within {req.start_timeout_s} s"
                     )
                 return self.phase
-            self.phase = Phase.running
+            self.phase = msg.Phase.running
             wall_dt = req.step_wall_s()
             t_sent = t0 = self._t_first = self._publish(state)
             k = 0
@@ -331,7 +324,7 @@ class PlantRun:
                     t_sent = self._publish(state)
                 if k % req.status_every == 0 and k < req.n_steps:
                     self._status()
-            self.phase = Phase.done
+            self.phase = msg.Phase.done
             self._event("run_done", n_steps=req.n_steps)
             self._status(whole=True)
         except PlantError as exc:
@@ -342,7 +335,7 @@ class PlantRun:
         return self.phase
 
     def _fail(self, reason: str, detail: str) -> None:
-        self.phase, self.reason, self.detail = Phase.failed, reason, detail
+        self.phase, self.reason, self.detail = msg.Phase.failed, reason, detail
         self._event("run_failed", reason=reason, detail=detail)
         self._status(whole=True)
 
@@ -383,14 +376,14 @@ class PlantNode:
         self.current: PlantRun | None = None
         self._waker = Waker(name=f"quadftc-plant-{name}-waker")
         self._cond = threading.Condition()
-        self._queue: list[tuple[RunRequest, zenoh.Query]] = []
+        self._queue: list[tuple[msg.RunRequest, zenoh.Query]] = []
         self._stopped = False
         self._thread: threading.Thread | None = None
         self._queryable = session.declare_queryable(keys.plant_start(name), self._on_query)
         self._token = session.liveliness().declare_token(keys.plant_token(name))
 
     def _refuse(self, query: zenoh.Query, run_id: str, reason: str) -> None:
-        reply = RunReply(run_id=run_id, accepted=False, plant=self.name, reason=reason)
+        reply = msg.RunReply(run_id=run_id, accepted=False, plant=self.name, reason=reason)
         query.reply_err(codec.encode_run_reply(reply), encoding=enc("run-reply"))
         query.drop()  # the final reply now, not whenever Python lets go of the object
 
@@ -414,7 +407,7 @@ class PlantNode:
         if busy:
             self._refuse(query, request.run_id, "busy")
 
-    def _serve_one(self, request: RunRequest, query: zenoh.Query) -> None:
+    def _serve_one(self, request: msg.RunRequest, query: zenoh.Query) -> None:
         try:
             plant = self.factory(request)
         except Exception as exc:  # any failure to build the plant is reported to the requester
@@ -427,7 +420,7 @@ class PlantNode:
             return
         with self._cond:
             self.current = run
-        reply = RunReply(run_id=request.run_id, accepted=True, plant=self.name)
+        reply = msg.RunReply(run_id=request.run_id, accepted=True, plant=self.name)
         query.reply(query.key_expr, codec.encode_run_reply(reply), encoding=enc("run-reply"))
         query.drop()
         try:
