@@ -107,9 +107,8 @@ class OuterLoop:
         t = k * cfg.dt
         # CHOICE: p_ddot_d over the horizon sampled at the start of each interval (see quadftc.control.mpc)
         pds, pds_dot, pds_ddot = self.reference.eval_many(t + self._horizon)
-        pd, pd_dot, pd_ddot = pds[0], pds_dot[0], pds_ddot[0]
-        e_p = p - pd
-        e_v = v - pd_dot
+        e_p = p - pds[0]  # the reference at ko is the first point of the horizon's
+        e_v = v - pds_dot[0]
         s_p = gn.lambda_p * e_p + e_v  # (10)
 
         sol, warm = self.mpc.solve(MPCProblem(e_p, e_v, st.sigma_p, st.sigma_p0, pds_ddot), st.warm)
@@ -129,9 +128,9 @@ class OuterLoop:
             t=t,
             q_r=q_r,
             u_T=u_T,
-            pd=pd,
-            pd_dot=pd_dot,
-            pd_ddot=pd_ddot,
+            pd=pds[0],
+            pd_dot=pds_dot[0],
+            pd_ddot=pds_ddot[0],
             e_p=e_p,
             e_v=e_v,
             s_p=s_p,
