@@ -304,17 +304,9 @@ class Run:
             )
         self.status, self.error, self.ended_at = status, error, time.time()
         self.ready.set()
-        final = m.store.update_run(
-            self.id,
-            status=status.value,
-            error=error,
-            k=self.k,
-            metrics=self.metrics,
-            ended_at=self.ended_at,
-            dt=self.dt,
-            n_steps=self.n_steps,
-            pacing=self.pacing_report,
-        )
+        record = self.record()  # the run's fields as the store keeps them; the end settles these
+        ended = ("status", "error", "k", "metrics", "ended_at", "dt", "n_steps", "pacing")
+        final = m.store.update_run(self.id, **{name: record[name] for name in ended})
         try:
             final.result()  # every batch handed over before this one is on disk too
         except Exception:
