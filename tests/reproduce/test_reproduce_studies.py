@@ -158,9 +158,9 @@ def test_readme_section_is_replaced_between_the_markers_only(tmp_path):
 
 
 def test_zenoh_transport_flies_the_same_numbers_as_inproc(quadrotor_fmu):
-    from quadftc.reproduce.studies import Run, variant
+    from quadftc.reproduce.studies import Run
 
-    spec = variant(preset("paper-fault"), "short-fault", faults=paper_fault_events(at_s=1.0))
+    spec = preset("paper-fault").with_overrides(name="short-fault", faults=paper_fault_events(at_s=1.0))
     spec = spec.model_copy(update={"duration_s": 3.0})
     run = Run("short-fault", spec)
     over_zenoh = runner.fly_one(run, "zenoh", str(quadrotor_fmu))

@@ -24,25 +24,6 @@ class Run:
     keep: bool = False
 
 
-def variant(
-    spec: ScenarioSpec,
-    name: str,
-    *,
-    adapt: bool | None = None,
-    T_bar: float | None = None,
-    faults: list | None = None,
-    initial: InitialSpec | None = None,
-    description: str | None = None,
-    anti_windup: bool | None = None,
-) -> ScenarioSpec:
-    """`spec` renamed, with the fields given replaced (None: kept), re-validated through the scenario model."""
-    knobs = {"adapt": adapt, "T_bar": T_bar, "anti_windup": anti_windup}
-    controller = {key: value for key, value in knobs.items() if value is not None}
-    return spec.with_overrides(
-        name=name, description=description, controller=controller, faults=faults, initial=initial
-    )
-
-
 # --------------------------------------------------------------------------------------------
 # Fig. 5-11
 # --------------------------------------------------------------------------------------------
@@ -81,14 +62,19 @@ def figure_runs(quick: bool = False) -> list[Run]:
             init = InitialSpec(p=list(p0), v=[0.0, 0.0, 0.0])
             name = far_start_name(p0, aw)
             what = f"Section 6.2.2: start at {list(p0)} m from rest" + ("; anti-windup" if aw else "")
-            runs.append(Run(name, variant(nominal, name, initial=init, anti_windup=aw, description=what), keep=True))
+            spec = nominal.with_overrides(name=name, initial=init, controller={"anti_windup": aw}, description=what)
+            runs.append(Run(name, spec, keep=True))
     for name in ("waypoints", "gust", "mass-drop"):
         spec = preset(name)
         runs.append(Run(name, spec, keep=True))
         runs.append(
             Run(
                 f"{name}-noadapt",
-                variant(spec, f"{name}-noadapt", adapt=False, description=spec.description + "; adaptation off"),
+                spec.with_overrides(
+                    name=f"{name}-noadapt",
+                    controller={"adapt": False},
+                    description=spec.description + "; adaptation off",
+                ),
                 keep=True,
             )
         )
@@ -96,7 +82,9 @@ def figure_runs(quick: bool = False) -> list[Run]:
     runs.append(
         Run(
             "waypoints-aw",
-            variant(wp, "waypoints-aw", anti_windup=True, description=wp.description + "; anti-windup"),
+            wp.with_overrides(
+                name="waypoints-aw", controller={"anti_windup": True}, description=wp.description + "; anti-windup"
+            ),
             keep=True,
         )
     )
@@ -203,10 +191,9 @@ def envelope_name(axis: str, magnitude: float, combined: bool, T_bar: float) -> 
 def envelope_spec(axis: str, magnitude: float, combined: bool, T_bar: float) -> ScenarioSpec:
     """The paper's spiral with the sweep point's fault at 15 s and thrust bound T-bar [N]."""
     what = "with the paper's fault" if combined else "alone"
-    return variant(
-        preset("paper-nominal"),
-        envelope_name(axis, magnitude, combined, T_bar),
-        T_bar=T_bar,
+    return preset("paper-nominal").with_overrides(
+        name=envelope_name(axis, magnitude, combined, T_bar),
+        controller={"T_bar": T_bar},
         faults=envelope_faults(axis, magnitude, combined),
         description=f"Section 6.2.1 envelope: {AXIS[axis].label} = {magnitude:g} {what}, T_bar = {T_bar:g} N",
     )
