@@ -90,6 +90,12 @@ class CompiledSolvers:
                 self._built[key] = make()
             return self._built[key]
 
+    @property
+    def builds(self) -> int:
+        """How many solvers this process has built (one per NLP: bounds are parameters, not part of it)."""
+        with self._build_lock:
+            return len(self._built)
+
     def compile(self, fn: ca.Function) -> tuple[ca.Function, BuildInfo]:
         return compile_function(fn)
 

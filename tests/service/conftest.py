@@ -11,7 +11,3 @@ def service(tmp_path_factory):
     """One open service (no token) shared by the tests that need no special settings."""
     with running_server(tmp_path_factory.mktemp("service-data")) as (url, _):
         yield url
-
-
-def pytest_configure(config):
-    config.addinivalue_line("markers", "slow: a long test (a run of many simulated minutes)")
