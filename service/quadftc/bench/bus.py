@@ -18,6 +18,7 @@ import os
 import threading
 import time
 from dataclasses import replace
+from multiprocessing.process import BaseProcess
 
 import numpy as np
 
@@ -89,28 +90,9 @@ def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: flo
     child = mp.get_context("spawn").Process(
         target=serve_plant, args=(loopback_peer(endpoint), PLANT, FmuFactory(fmu), 1, timeout), daemon=True
     )
-    came_up = threading.Event()
     with pinned(default_cpu() if pin else None):  # the child inherits the affinity it is started with
         try:
-            with open_session(BusConfig(listen=(endpoint,))) as session:
-                child.start()
-
-                def came_up_on_exit() -> None:  # a child that dies early ends the wait for its plant
-                    if mp_connection.wait([child.sentinel], timeout):
-                        came_up.set()
-
-                threading.Thread(target=came_up_on_exit, daemon=True).start()
-                if not wait_for_plant(session, PLANT, timeout, also=came_up):
-                    raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
-                run = ControllerRun(session, request, ctl.inner, cfg.N, outer=ctl.outer, plant=PLANT)
-                try:
-                    run.start(timeout)
-                    t0 = time.perf_counter()
-                    outcome = run.run()
-                    wall = time.perf_counter() - t0
-                    final = run.wait_plant_final(5.0)
-                finally:
-                    run.close()
+            outcome, wall, final = _fly_against(child, endpoint, request, ctl, cfg.N, timeout)
             child.join(timeout)
         finally:
             if child.is_alive():
@@ -132,6 +114,37 @@ def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: flo
         "inner": outcome.stats["inner"],
         "outer": outcome.stats["outer"],
     }
+
+
+def _fly_against(child: BaseProcess, endpoint: str, request: RunRequest, ctl, n_inner: int, timeout: float):
+    """Start the plant process on a session listening at `endpoint`, fly the run against it;
+    returns (outcome, wall time of the run [s], the plant's final message or None)."""
+    with open_session(BusConfig(listen=(endpoint,))) as session:
+        child.start()
+        if not wait_for_plant(session, PLANT, timeout, also=_exited(child, timeout)):
+            raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
+        run = ControllerRun(session, request, ctl.inner, n_inner, outer=ctl.outer, plant=PLANT)
+        try:
+            run.start(timeout)
+            t0 = time.perf_counter()
+            outcome = run.run()
+            wall = time.perf_counter() - t0
+            final = run.wait_plant_final(5.0)
+        finally:
+            run.close()
+    return outcome, wall, final
+
+
+def _exited(child: BaseProcess, timeout: float) -> threading.Event:
+    """An event set when `child` exits within `timeout`: a child that dies early ends the wait for its plant."""
+    came_up = threading.Event()
+
+    def came_up_on_exit() -> None:
+        if mp_connection.wait([child.sentinel], timeout):
+            came_up.set()
+
+    threading.Thread(target=came_up_on_exit, daemon=True).start()
+    return came_up
 
 
 VARIANTS = {  # name: (loops, pinned)

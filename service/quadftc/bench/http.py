@@ -18,6 +18,7 @@ the idle baseline measured in the same run (the machine's load moves both alike)
 
 from __future__ import annotations
 
+import functools
 import os
 import random
 import signal
@@ -30,8 +31,12 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from quadftc.store.sqlite import LIVE_STATUSES
+
+if TYPE_CHECKING:  # imported where used: the module loads without httpx
+    import httpx
 
 HOVER = {
     "name": "bench-hover",
@@ -179,6 +184,55 @@ def capacity(url: str, seconds: float, largest: int) -> dict:
     return {"seconds_each": seconds, "largest_without_missed_deadline": best, "ramp": steps}
 
 
+class _Tally:
+    """Latencies and wrong answers, gathered from every client thread."""
+
+    def __init__(self) -> None:
+        self.latency_ms: list[float] = []
+        self.errors: list[str] = []
+        self._lock = threading.Lock()
+
+    def add(self, ms: float, status: int | str, ok: tuple[int, ...]) -> None:
+        with self._lock:
+            self.latency_ms.append(ms)
+            if status not in ok:
+                self.errors.append(str(status))
+
+
+def _request(c: httpx.Client, rng: random.Random, run_id: str, roll: float) -> tuple[httpx.Response, tuple[int, ...]]:
+    """One read or fault injection, picked by `roll`; returns the response and the status codes
+    that answer it rightly."""
+    if roll < 0.4:
+        return c.get(f"/api/runs/{run_id}"), (200,)
+    if roll < 0.8:
+        return c.get(f"/api/runs/{run_id}/telemetry", params={"start": rng.randrange(400), "limit": 100}), (200,)
+    if roll < 0.9:
+        return c.get(f"/api/runs/{run_id}/events"), (200,)
+    fault = {"kind": "rotor_loe", "rotor": rng.randint(1, 4), "effectiveness": rng.uniform(0.97, 1.0)}
+    return c.post(f"/api/runs/{run_id}/faults", json=fault), (201, 409)
+
+
+def _load_client(url: str, ids: list[str], until: float, budget: int, tally: _Tally, seed: int) -> int:
+    """Send requests as fast as they are answered until `until` or `budget`; returns how many were sent."""
+    import httpx
+
+    rng, sent = random.Random(seed), 0
+    with httpx.Client(base_url=url, timeout=30) as c:
+        while time.monotonic() < until and sent < budget:
+            run_id, roll = rng.choice(ids), rng.random()
+            t0 = time.perf_counter()
+            ok: tuple[int, ...]
+            status: int | str
+            try:
+                r, ok = _request(c, rng, run_id, roll)
+                status = r.status_code
+            except httpx.HTTPError as exc:
+                status, ok = f"{type(exc).__name__}", ()
+            tally.add((time.perf_counter() - t0) * 1e3, status, ok)
+            sent += 1
+    return sent
+
+
 def load(url: str, seconds: float, realtime: int, clients: int, max_requests: int) -> dict:
     """The bigger version of tests/hardening/test_load.py: unthrottled clients."""
     import httpx
@@ -186,51 +240,8 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
     with httpx.Client(base_url=url, timeout=60) as c:
         ids = _start(c, realtime, seconds + 4.0, "realtime")
     until = time.monotonic() + seconds
-    lat: list[float] = []
-    errors: list[str] = []
-    lock = threading.Lock()
-
-    def client(seed: int) -> int:
-        rng, sent = random.Random(seed), 0
-        with httpx.Client(base_url=url, timeout=30) as c:
-            while time.monotonic() < until and sent < max_requests // clients:
-                run_id, roll = rng.choice(ids), rng.random()
-                t0 = time.perf_counter()
-                ok: tuple[int, ...]  # the status codes that answer this request rightly
-                status: int | str
-                try:
-                    if roll < 0.4:
-                        r, ok = c.get(f"/api/runs/{run_id}"), (200,)
-                    elif roll < 0.8:
-                        r, ok = (
-                            c.get(f"/api/runs/{run_id}/telemetry", params={"start": rng.randrange(400), "limit": 100}),
-                            (200,),
-                        )
-                    elif roll < 0.9:
-                        r, ok = c.get(f"/api/runs/{run_id}/events"), (200,)
-                    else:
-                        r, ok = (
-                            c.post(
-                                f"/api/runs/{run_id}/faults",
-                                json={
-                                    "kind": "rotor_loe",
-                                    "rotor": rng.randint(1, 4),
-                                    "effectiveness": rng.uniform(0.97, 1.0),
-                                },
-                            ),
-                            (201, 409),
-                        )
-                    status = r.status_code
-                except httpx.HTTPError as exc:
-                    status, ok = f"{type(exc).__name__}", ()
-                ms = (time.perf_counter() - t0) * 1e3
-                with lock:
-                    lat.append(ms)
-                    if status not in ok:
-                        errors.append(str(status))
-                sent += 1
-        return sent
-
+    tally = _Tally()
+    client = functools.partial(_load_client, url, ids, until, max_requests // clients, tally)
     t0 = time.monotonic()
     with ThreadPoolExecutor(clients) as pool:
         sent = sum(pool.map(client, range(clients)))
@@ -244,9 +255,9 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
         "clients": clients,
         "requests": sent,
         "requests_per_s": sent / wall,
-        "errors": len(errors),
-        "error_kinds": sorted(set(errors)),
-        "latency": _ms(lat),
+        "errors": len(tally.errors),
+        "error_kinds": sorted(set(tally.errors)),
+        "latency": _ms(tally.latency_ms),
         "runs_finished": sum(r["status"] == "finished" for r in runs),
         "missed_deadlines": [p.get("missed") for p in pacing],
         "late_ms_p99": [p.get("late_ms_p99") for p in pacing],

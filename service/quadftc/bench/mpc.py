@@ -22,6 +22,7 @@ import gc
 import os
 import platform
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import casadi as ca
@@ -166,6 +167,81 @@ def _time_fast(mpc: LyapunovMPC, chains: list[list[MPCProblem]], repeats: int):
     return ms, its, costs, fails, fallbacks
 
 
+@contextmanager
+def _gc_paused():
+    """No garbage collection pauses inside the timed solves."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _warm_up(fast: LyapunovMPC, ipopt: LyapunovMPC, opti: OptiBaseline, problems: list[MPCProblem]) -> None:
+    """First calls map the compiled library and allocate: keep them out of the timings."""
+    for prob in problems:
+        fast.solve(prob)
+        ipopt.solve(prob)
+        prep = fast.prepare(prob)
+        opti.solve(prep.pvec, prep.z_lemma)
+
+
+def _time_ipopt(fast: LyapunovMPC, ipopt: LyapunovMPC, opti: OptiBaseline, instances: list[MPCProblem]):
+    """Each instance cold from the Lemma-1 point: once by Opti + IPOPT, once by the controller's nlpsol."""
+    o_ms, o_its, o_cost, o_fail = [], [], [], 0
+    n_ms, n_cost, n_fail = [], [], 0
+    for prob in instances:
+        prep = fast.prepare(prob)
+        t1 = time.perf_counter_ns()
+        ok, cost, it, _ = opti.solve(prep.pvec, prep.z_lemma)
+        o_ms.append((time.perf_counter_ns() - t1) / 1e6)
+        o_its.append(it)
+        o_cost.append(cost if ok else np.nan)
+        o_fail += not ok
+        t1 = time.perf_counter_ns()
+        sol, _ = ipopt.solve(prob)
+        n_ms.append((time.perf_counter_ns() - t1) / 1e6)
+        n_cost.append(sol.stats.cost if sol.stats.success else np.nan)
+        n_fail += not sol.stats.success
+    return (o_ms, o_its, o_cost, o_fail), (n_ms, n_cost, n_fail)
+
+
+def _rel_diff(a, b) -> float:
+    """Largest |a - b| / |b| over the instances both solved."""
+    a, b = np.asarray(a), np.asarray(b)
+    ok = np.isfinite(a) & np.isfinite(b)
+    if not ok.any():
+        return float("nan")
+    return float(np.max(np.abs(a[ok] - b[ok]) / np.maximum(np.abs(b[ok]), 1e-12)))
+
+
+def _fast_doc(ms, its, flight_cost, fails: int, fallbacks: int, build: dict) -> dict:
+    """The fast solver's timings, iterations, failures and how its solver was built."""
+    return {
+        **_summary(ms),
+        "iterations_median": float(np.median(its)),
+        "iterations_max": int(np.max(its)),
+        "failures": int(fails),
+        "fallbacks": int(fallbacks),
+        "failures_on_flight": int(sum(np.isnan(flight_cost))),
+        **build,
+    }
+
+
+def _build_doc(fast: LyapunovMPC, build_s: float) -> dict:
+    return {"compiled": bool(fast.build_info and fast.build_info.compiled), "build_s": build_s}
+
+
+def _machine() -> dict:
+    return {
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": ca.__version__,  # type: ignore[attr-defined]  # set at import, absent from the stubs
+    }
+
+
 def run(quick: bool = False) -> dict:
     """Fast SQP vs Opti + IPOPT on recorded and perturbed instances of (18)."""
     cfg = ControllerConfig.paper()
@@ -177,86 +253,50 @@ def run(quick: bool = False) -> dict:
 
     flight = record_flight(cfg, duration=6.0 if quick else 30.0, fault_at=3.0 if quick else 15.0)
     sweep = perturbed(flight, 30 if quick else 300)
-    instances = flight + sweep
     chains = [flight] + [[p] for p in sweep]  # the flight is solved warm-started, the sweep cold
     repeats = 1 if quick else 3
 
-    # warm-up: first calls map the compiled library and allocate
-    for prob in flight[:5]:
-        fast.solve(prob)
-        ipopt.solve(prob)
-        prep = fast.prepare(prob)
-        opti.solve(prep.pvec, prep.z_lemma)
-
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
+    _warm_up(fast, ipopt, opti, flight[:5])
+    with _gc_paused():
         f_ms, f_its, f_cost, f_fail, f_fb = _time_fast(fast, chains, repeats)
-        o_ms, o_its, o_cost, o_fail = [], [], [], 0
-        n_ms, n_cost, n_fail = [], [], 0
-        for prob in instances:
-            prep = fast.prepare(prob)
-            t1 = time.perf_counter_ns()
-            ok, cost, it, _ = opti.solve(prep.pvec, prep.z_lemma)
-            o_ms.append((time.perf_counter_ns() - t1) / 1e6)
-            o_its.append(it)
-            o_cost.append(cost if ok else np.nan)
-            o_fail += not ok
-            t1 = time.perf_counter_ns()
-            sol, _ = ipopt.solve(prob)
-            n_ms.append((time.perf_counter_ns() - t1) / 1e6)
-            n_cost.append(sol.stats.cost if sol.stats.success else np.nan)
-            n_fail += not sol.stats.success
-    finally:
-        if gc_was_enabled:
-            gc.enable()
+        (o_ms, o_its, o_cost, o_fail), (n_ms, n_cost, n_fail) = _time_ipopt(fast, ipopt, opti, flight + sweep)
 
-    def rel_diff(a, b) -> float:
-        a, b = np.asarray(a), np.asarray(b)
-        ok = np.isfinite(a) & np.isfinite(b)
-        if not ok.any():
-            return float("nan")
-        return float(np.max(np.abs(a[ok] - b[ok]) / np.maximum(np.abs(b[ok]), 1e-12)))
-
-    fast_res = {
-        **_summary(f_ms),
-        "iterations_median": float(np.median(f_its)),
-        "iterations_max": int(np.max(f_its)),
-        "failures": int(f_fail),
-        "fallbacks": int(f_fb),
-        "failures_on_flight": int(sum(np.isnan(f_cost[: len(flight)]))),
-        "compiled": bool(fast.build_info and fast.build_info.compiled),
-        "build_s": build_s,
-    }
+    fast_res = _fast_doc(f_ms, f_its, f_cost[: len(flight)], f_fail, f_fb, _build_doc(fast, build_s))
     opti_res = {**_summary(o_ms), "iterations_median": float(np.median(o_its)), "failures": int(o_fail)}
     nlpsol_res = {**_summary(n_ms), "failures": int(n_fail)}
-    speedup = opti_res["median_ms"] / fast_res["median_ms"]
     result = {
         "what": "MPC (18) solve: fast SQP vs CasADi Opti + IPOPT, same instances",
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
-            "casadi": ca.__version__,  # type: ignore[attr-defined]  # set at import, absent from the stubs
-        },
+        "machine": _machine(),
         "instances": {"flight": len(flight), "perturbed": len(sweep), "repeats_fast": repeats},
         "fast": fast_res,
         "ipopt": opti_res,
         "ipopt_nlpsol": nlpsol_res,
-        "speedup": speedup,
-        "speedup_vs_nlpsol": nlpsol_res["median_ms"] / fast_res["median_ms"],
-        "max_cost_rel_diff": rel_diff(f_cost, o_cost),
-        "max_cost_rel_diff_flight": rel_diff(f_cost[: len(flight)], o_cost[: len(flight)]),
-        "max_cost_rel_diff_nlpsol": rel_diff(f_cost, n_cost),
-        # signed: > 0 where the fast solver's optimum is worse than IPOPT's
-        "max_cost_rel_excess_over_ipopt": rel_diff(np.maximum(f_cost, o_cost), o_cost),
+        **_comparison(fast_res, opti_res, nlpsol_res, f_cost, o_cost, n_cost, len(flight)),
         "targets": TARGETS,
     }
-    result["meets_targets"] = bool(
+    result["meets_targets"] = _meets_targets(fast_res, result["speedup"])
+    return result
+
+
+def _comparison(fast_res, opti_res, nlpsol_res, f_cost, o_cost, n_cost, n_flight: int) -> dict:
+    """Speed-ups of the fast solver and how far its optima lie from IPOPT's."""
+    return {
+        "speedup": opti_res["median_ms"] / fast_res["median_ms"],
+        "speedup_vs_nlpsol": nlpsol_res["median_ms"] / fast_res["median_ms"],
+        "max_cost_rel_diff": _rel_diff(f_cost, o_cost),
+        "max_cost_rel_diff_flight": _rel_diff(f_cost[:n_flight], o_cost[:n_flight]),
+        "max_cost_rel_diff_nlpsol": _rel_diff(f_cost, n_cost),
+        # signed: > 0 where the fast solver's optimum is worse than IPOPT's
+        "max_cost_rel_excess_over_ipopt": _rel_diff(np.maximum(f_cost, o_cost), o_cost),
+    }
+
+
+def _meets_targets(fast_res: dict, speedup: float) -> bool:
+    return bool(
         fast_res["median_ms"] <= TARGETS["median_ms"]
         and fast_res["p99_ms"] <= TARGETS["p99_ms"]
         and speedup >= TARGETS["speedup"]
     )
-    return result
 
 
 def summary_lines(res: dict) -> list[str]:

@@ -302,7 +302,16 @@ def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     nominal = Tel(tels["paper-nominal"])
     starts = [(p0, Tel(tels[far_start_name(p0)])) for p0 in far_starts]
     colors = plt.cm.tab10(np.arange(len(starts)) % 10)
-    ax = fig.add_subplot(gs[0, 0], projection="3d")
+    _far_start_paths(fig.add_subplot(gs[0, 0], projection="3d"), nominal, starts, colors)
+    _far_start_errors(fig.add_subplot(gs[1, 0]), tels, nominal, starts, colors)
+    wp, wpn = Tel(tels["waypoints"]), Tel(tels["waypoints-noadapt"])
+    _reference_paths(fig.add_subplot(gs[0, 1], projection="3d"), nominal, wp)
+    _reference_errors(fig.add_subplot(gs[1, 1]), tels, nominal, wp, wpn)
+    return _finish(fig, "Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free")
+
+
+def _far_start_paths(ax, nominal: Tel, starts: list[tuple[tuple[float, float, float], Tel]], colors) -> None:
+    """The 3D paths from each far start, against the spiral."""
     ax.plot(*nominal.vec("pd").T, "k--", lw=1.0, label="reference (spiral)")
     for (p0, tel), col in zip(starts, colors):
         ax.plot(*tel.vec("p").T, color=col, lw=0.9, label="p(0) = [" + ", ".join(f"{x:g}" for x in p0) + "] m")
@@ -310,7 +319,12 @@ def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     _label3d(ax)
     ax.set_title("different initial positions (from rest); dots: p(0)", fontsize=9)
     ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(-0.12, 1.02))
-    ax = fig.add_subplot(gs[1, 0])
+
+
+def _far_start_errors(
+    ax, tels: dict[str, FloatArray], nominal: Tel, starts: list[tuple[tuple[float, float, float], Tel]], colors
+) -> None:
+    """The far starts' tracking errors, with the paper's laws and with anti-windup, and the paper's start."""
     for (p0, tel), col in zip(starts, colors):
         _log_err(ax, tel.t, tel.err, color=col, lw=0.9)
         aw = tels.get(far_start_name(p0, anti_windup=True))
@@ -330,8 +344,10 @@ def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     ax.set_title("tracking error (colours as above); solid: the paper's laws, dashed: with anti-windup", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7.5, loc="lower left")
-    wp, wpn = Tel(tels["waypoints"]), Tel(tels["waypoints-noadapt"])
-    ax = fig.add_subplot(gs[0, 1], projection="3d")
+
+
+def _reference_paths(ax, nominal: Tel, wp: Tel) -> None:
+    """The 3D paths along the smooth spiral and the waypoints, with their references."""
     ax.plot(*nominal.vec("pd").T, "k--", lw=0.9)
     ax.plot(*nominal.vec("p").T, color="tab:blue", lw=1.0, label="smooth (spiral)")
     ax.plot(*wp.vec("pd").T, color="0.3", ls=":", lw=0.9)
@@ -339,7 +355,10 @@ def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     _label3d(ax)
     ax.legend(fontsize=8)
     ax.set_title("smooth and non-smooth references (dashed/dotted)", fontsize=9)
-    ax = fig.add_subplot(gs[1, 1])
+
+
+def _reference_errors(ax, tels: dict[str, FloatArray], nominal: Tel, wp: Tel, wpn: Tel) -> None:
+    """Tracking errors along the spiral and the waypoints (with and without adaptation, with anti-windup)."""
     _log_err(ax, nominal.t, nominal.err, color="tab:blue", lw=0.9, label="smooth spiral, adaptive")
     _log_err(ax, wp.t, wp.err, color="tab:red", lw=0.9, label="waypoints, adaptive")
     _log_err(ax, wpn.t, wpn.err, color="tab:purple", lw=0.9, ls="--", label="waypoints, no adaptation")
@@ -352,7 +371,6 @@ def fig9_convergence(tels: dict[str, FloatArray], far_starts) -> Figure:
     ax.set_ylabel("‖p − p_d‖ [m] (log)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    return _finish(fig, "Fig. 9 analogue — region of convergence (left) and a non-smooth reference (right), fault-free")
 
 
 def _adapt_pair(tels, name) -> tuple[Tel, Tel]:
@@ -421,6 +439,9 @@ def fig11_mass(tels: dict[str, FloatArray]) -> Figure:
 # --------------------------------------------------------------------------------------------
 
 
+ENVELOPE_STYLE = {False: ("tab:blue", "alone"), True: ("tab:orange", "with the paper's fault")}
+
+
 def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[float, float]) -> Figure:
     """Peak error after the fault and mean error over the last 5 s against the fault size, one
     column per axis, one row per T-bar; hollow markers: not tolerated."""
@@ -429,45 +450,13 @@ def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[flo
     fig, axes = plt.subplots(
         len(t_bars), len(axes_keys), figsize=(4.4 * len(axes_keys), 3.6 * len(t_bars)), squeeze=False
     )
-    style = {False: ("tab:blue", "alone"), True: ("tab:orange", "with the paper's fault")}
     for r, tb in enumerate(t_bars):
         for c, key in enumerate(axes_keys):
-            ax, axis = axes[r, c], AXIS[key]
+            ax = axes[r, c]
             for s in (s for s in sweeps if s.T_bar == tb and s.axis == key):
-                color, what = style[s.combined]
-                pts = s.sorted_points()
-                x = np.array([p.magnitude * axis.scale for p in pts])
-                for attr, marker, ls, name in (
-                    ("peak_m", "o", "-", "peak after fault"),
-                    ("last5_m", "s", "--", "mean last 5 s"),
-                ):
-                    y = np.array([np.nan if getattr(p, attr) is None else getattr(p, attr) for p in pts], float)
-                    y = np.clip(y, 1e-3, 1e2)
-                    ax.plot(x, y, color=color, ls=ls, lw=0.9, label=f"{name}, {what}")
-                    tol = np.array([p.tolerated for p in pts])
-                    ax.scatter(x[tol], y[tol], color=color, marker=marker, s=14, zorder=3)
-                    ax.scatter(x[~tol], y[~tol], facecolors="none", edgecolors=color, marker=marker, s=14, zorder=3)
-                hb = bounds[s.key]["command_set"]
-                if hb is not None:
-                    for edge in hb:
-                        if min(s.grid) < edge < max(s.grid):
-                            ax.axvline(edge * axis.scale, color=color, ls=":", lw=1.2)
-            for sgn in (1,) if key == "loe" else (-1, 1):
-                ax.axvline(
-                    sgn * axis.claim * axis.scale,
-                    color="crimson",
-                    ls="-.",
-                    lw=1.0,
-                    label="paper's claim" if sgn > 0 else None,
-                )
-            ax.axhline(limits[0], color="0.3", lw=0.8)
-            ax.axhline(limits[1], color="0.3", lw=0.8, ls="--")
-            ax.set_yscale("log")
-            ax.set_ylim(1e-3, 1.5e2)
-            ax.set_xlabel(f"{axis.label} [{axis.unit}]", fontsize=8.5)
-            ax.set_ylabel("error [m]")
-            ax.set_title(f"T̄ = {tb:g} N", fontsize=10)
-            ax.grid(alpha=0.3, which="both")
+                _envelope_sweep(ax, s, bounds[s.key]["command_set"])
+            _envelope_claim(ax, key)
+            _envelope_axes(ax, key, tb, limits)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     return _finish(
@@ -479,3 +468,52 @@ def fig_envelope(sweeps: list[Sweep], bounds: dict[str, dict], limits: tuple[flo
         fontsize=10,
         rect=(0, 0.04, 1, 1),
     )
+
+
+def _envelope_sweep(ax, s: Sweep, hover_bound) -> None:
+    """One sweep's errors against the fault size (hollow where not tolerated), and the edges of
+    its command set's hover-feasible interval inside the grid."""
+    axis = AXIS[s.axis]
+    color, what = ENVELOPE_STYLE[s.combined]
+    pts = s.sorted_points()
+    x = np.array([p.magnitude * axis.scale for p in pts])
+    for attr, marker, ls, name in (
+        ("peak_m", "o", "-", "peak after fault"),
+        ("last5_m", "s", "--", "mean last 5 s"),
+    ):
+        y = np.array([np.nan if getattr(p, attr) is None else getattr(p, attr) for p in pts], float)
+        y = np.clip(y, 1e-3, 1e2)
+        ax.plot(x, y, color=color, ls=ls, lw=0.9, label=f"{name}, {what}")
+        tol = np.array([p.tolerated for p in pts])
+        ax.scatter(x[tol], y[tol], color=color, marker=marker, s=14, zorder=3)
+        ax.scatter(x[~tol], y[~tol], facecolors="none", edgecolors=color, marker=marker, s=14, zorder=3)
+    if hover_bound is not None:
+        for edge in hover_bound:
+            if min(s.grid) < edge < max(s.grid):
+                ax.axvline(edge * axis.scale, color=color, ls=":", lw=1.2)
+
+
+def _envelope_claim(ax, key: str) -> None:
+    """The paper's claimed fault size on this axis (both signs for the additive faults)."""
+    axis = AXIS[key]
+    for sgn in (1,) if key == "loe" else (-1, 1):
+        ax.axvline(
+            sgn * axis.claim * axis.scale,
+            color="crimson",
+            ls="-.",
+            lw=1.0,
+            label="paper's claim" if sgn > 0 else None,
+        )
+
+
+def _envelope_axes(ax, key: str, tb: float, limits: tuple[float, float]) -> None:
+    """The tolerance limits, the log scale and the labels of one panel."""
+    axis = AXIS[key]
+    ax.axhline(limits[0], color="0.3", lw=0.8)
+    ax.axhline(limits[1], color="0.3", lw=0.8, ls="--")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-3, 1.5e2)
+    ax.set_xlabel(f"{axis.label} [{axis.unit}]", fontsize=8.5)
+    ax.set_ylabel("error [m]")
+    ax.set_title(f"T̄ = {tb:g} N", fontsize=10)
+    ax.grid(alpha=0.3, which="both")

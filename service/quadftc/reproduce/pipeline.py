@@ -115,9 +115,6 @@ def reproduce(
     """Fly every Section 6 study and write figures, report.md and metrics.json into `out`.
     With `publish` (a checkout's root): also the small README figures under web/figures/ and the
     README section between its markers. Returns the metrics document."""
-    from quadftc.reproduce import report as R
-    from quadftc.reproduce.stability_plots import stability_numbers
-
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -136,26 +133,55 @@ def reproduce(
 
     bounds = {s.key: env.bounds_for(s, cfg) for s in sweeps}
     far_starts = FAR_STARTS_QUICK if quick else FAR_STARTS_FULL
+    draw(outcomes, sweeps, bounds, tolerance, far_starts, _figure_targets(out, publish), cfg)
+
+    meta = _meta(command, quick, jobs, n_runs, t_flights, fmu_path)
+    doc = metrics_doc(meta, tr, tolerance, outcomes, sweeps, bounds, rounds, cfg)
+    doc["meta"]["wall_s"] = time.perf_counter() - t0  # the report's own writing is milliseconds
+    write_outputs(out, publish, doc, outcomes, sweeps, bounds, tolerance, far_starts, cfg)
+    return doc
+
+
+def _meta(command: str | None, quick: bool, jobs: int, n_runs: int, t_flights: float, fmu_path: str) -> dict:
+    """How and when the runs were made (the total wall time is added once the figures are drawn)."""
+    return {
+        "command": command or f"quadftc reproduce{' --quick' if quick else ''}",
+        "quick": quick,
+        "jobs": jobs,
+        "n_runs": n_runs,
+        "flights_wall_s": t_flights,
+        "generated_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "python": platform.python_version(),
+        "fmu": str(fmu_path),
+    }
+
+
+def _figure_targets(out: Path, publish: str | Path | None) -> list[tuple[Path, int, tuple[str, ...], bool]]:
+    """Every figure into `out`; with `publish`, the README's few, smaller, under web/figures/."""
     targets = [(out, REPORT_DPI, tuple(FIGURES), False)]
     if publish is not None:
         targets.append((Path(publish) / "web" / "figures", README_DPI, README_FIGURES, True))
-    draw(outcomes, sweeps, bounds, tolerance, far_starts, targets, cfg)
+    return targets
 
+
+def hover_loe_bound(cfg: ControllerConfig) -> float:
+    """The largest loss of effectiveness at which a level hover is possible with T-bar = 2 N."""
     # the fault-free anchor hovers, so the interval exists
     hover_loe = env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, (0.0, 1.0), cfg)
     if hover_loe is None:
         raise RuntimeError("the fault-free quadrotor cannot hover at T-bar = 2 N")
-    doc: dict[str, Any] = {  # metrics.json
-        "meta": {
-            "command": command or f"quadftc reproduce{' --quick' if quick else ''}",
-            "quick": quick,
-            "jobs": jobs,
-            "n_runs": n_runs,
-            "flights_wall_s": t_flights,
-            "generated_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-            "python": platform.python_version(),
-            "fmu": str(fmu_path),
-        },
+    return hover_loe[1]
+
+
+def metrics_doc(
+    meta: dict, tr, tolerance: env.Tolerance, outcomes: dict, sweeps: list[env.Sweep], bounds: dict, rounds: int, cfg
+) -> dict[str, Any]:
+    """metrics.json: how the runs were made, the analyses, and every run's spec and results."""
+    from quadftc.reproduce import report as R
+    from quadftc.reproduce.stability_plots import stability_numbers
+
+    return {
+        "meta": meta,
         # "requested" is always "name" now; the key stays because metrics.json's readers expect it
         "transport": {"name": tr.name, "requested": tr.name, "note": tr.note},
         "tolerance": {
@@ -165,28 +191,43 @@ def reproduce(
             "text": tolerance.describe(),
         },
         "stability": stability_numbers(cfg),
-        "hover_loe_bound_T2": hover_loe[1],
+        "hover_loe_bound_T2": hover_loe_bound(cfg),
         "envelope_meta": {"bisection_rounds": rounds, "fault_time_s": 15.0},
         "envelope": {s.key: R.sweep_doc(s, bounds[s.key]) for s in sweeps},
         "claims": R.claims(sweeps, bounds, cfg),
         "figures": {k: FIGURES[k] for k in FIGURES},
-        "runs": {
-            n: {
-                "spec": o.spec,
-                "status": o.status,
-                "error": o.error,
-                "metrics": o.metrics,
-                "extra": o.extra,
-                "wall_s": o.wall_s,
-            }
-            for n, o in outcomes.items()
-        },
+        "runs": {n: _run_doc(o) for n, o in outcomes.items()},
     }
-    doc["meta"]["wall_s"] = time.perf_counter() - t0  # the report's own writing is milliseconds
+
+
+def _run_doc(o) -> dict:
+    return {
+        "spec": o.spec,
+        "status": o.status,
+        "error": o.error,
+        "metrics": o.metrics,
+        "extra": o.extra,
+        "wall_s": o.wall_s,
+    }
+
+
+def write_outputs(
+    out: Path,
+    publish: str | Path | None,
+    doc: dict,
+    outcomes: dict,
+    sweeps: list[env.Sweep],
+    bounds: dict,
+    tolerance: env.Tolerance,
+    far_starts,
+    cfg: ControllerConfig,
+) -> None:
+    """report.md and metrics.json into `out`; with `publish`, the README section too."""
+    from quadftc.reproduce import report as R
+
     report = R.report_md(doc, outcomes, sweeps, bounds, tolerance, FIGURES, far_starts, cfg)
     (out / "report.md").write_text(report)
     R.write_json(out / "metrics.json", doc)
     if publish is not None:
         figs = {k: f"web/figures/{FIGURES[k]}" for k in README_FIGURES}
         R.update_readme(Path(publish) / "README.md", R.readme_section(doc, sweeps, bounds, tolerance, figs, cfg))
-    return doc

@@ -43,17 +43,34 @@ def stability_numbers(cfg: ControllerConfig | None = None) -> dict:
     }
 
 
-def plot_c2(cfg: ControllerConfig | None = None):
-    """Fig. 3 analogue: LHS and RHS of (C2) against Delta; (C2) holds where RHS >= LHS."""
+def _pyplot():
+    """pyplot on the headless Agg backend, imported only when a figure is drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_c2(cfg: ControllerConfig | None = None):
+    """Fig. 3 analogue: LHS and RHS of (C2) against Delta; (C2) holds where RHS >= LHS."""
+    plt = _pyplot()
     cfg = cfg or ControllerConfig.paper()
-    g = cfg.gains
     dts = np.linspace(2e-4, 0.035, 400)
     fig, ax = plt.subplots(figsize=(7.5, 5.6))
+    _c2_curves(ax, plt, cfg, dts)
+    r = check_config(cfg)
+    ax.axvline(cfg.dt * 1e3, color="tab:red", ls="--", lw=1.2, label=f"Δ = {cfg.dt * 1e3:g} ms (Section 6)")
+    ax.plot([cfg.dt * 1e3], [r.c2_lhs], "o", color="tab:red", ms=5)
+    _c2_labels(ax, cfg, dts, r)
+    fig.tight_layout()
+    return fig
+
+
+def _c2_curves(ax, plt, cfg: ControllerConfig, dts: np.ndarray) -> None:
+    """The LHS of (C2), and its RHS with the Delta_max it gives for each c_p of C_P_CURVES."""
+    g = cfg.gains
     lhs = [stability_conditions(float(d), cfg.N, g.eps, g.c_p, g.c_q).c2_lhs for d in dts]
     ax.plot(dts * 1e3, lhs, color="k", lw=2, label="LHS  ϵ/Δ + Δ(γ_p N + ζ(N−1) + γ_q)")
     colors = plt.cm.viridis(np.linspace(0.0, 0.85, len(C_P_CURVES)))
@@ -70,9 +87,11 @@ def plot_c2(cfg: ControllerConfig | None = None):
         dmax = s_all[0].dt_max
         if dmax > 0:
             ax.axvline(dmax * 1e3, color=col, ls=":", lw=1)
-    ax.axvline(cfg.dt * 1e3, color="tab:red", ls="--", lw=1.2, label=f"Δ = {cfg.dt * 1e3:g} ms (Section 6)")
-    r = check_config(cfg)
-    ax.plot([cfg.dt * 1e3], [r.c2_lhs], "o", color="tab:red", ms=5)
+
+
+def _c2_labels(ax, cfg: ControllerConfig, dts: np.ndarray, r) -> None:
+    """Axes, the title with the configuration's own (C2) values, and the legend below the plot."""
+    g = cfg.gains
     ax.set_xlabel("inner sampling period Δ [ms]")
     ax.set_ylabel("(C2) terms [–]")
     ax.set_ylim(0, 8)
@@ -92,24 +111,25 @@ def plot_c2(cfg: ControllerConfig | None = None):
         title="RHS = 2λ_min(C)(ρ_s − µ) − c_p η (N−1) Δ;  (C2) holds where RHS ≥ LHS",
         title_fontsize=8,
     )
-    fig.tight_layout()
-    return fig
 
 
 def plot_c1(cfg: ControllerConfig | None = None):
     """Fig. 4 analogue: where (C1) c_p c_q / eps > alpha^2/4 holds in (eps, c_p) with c_q = c_p,
     and where (C1) and (C2) both hold at the configuration's Delta and N."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
-
+    plt = _pyplot()
     cfg = cfg or ControllerConfig.paper()
-    g = cfg.gains
-    eps = np.linspace(0.001, 1.0, 200)
-    top = 15.0
     fig, ax = plt.subplots(figsize=(7.0, 4.4))
+    _c1_regions(ax, cfg, eps=np.linspace(0.001, 1.0, 200), top=15.0)
+    _c1_configuration(ax, cfg)
+    _c1_labels(ax, plt, cfg)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _c1_regions(ax, cfg: ControllerConfig, eps: np.ndarray, top: float) -> None:
+    """Shade where (C1) holds and where (C1) and (C2) both hold, and draw the (C1) boundary."""
+    g = cfg.gains
     c1_edge = SECTION6.alpha * np.sqrt(eps) / 2.0  # (C1): c_p^2 / eps > alpha^2 / 4 with c_q = c_p
     # (C1) and (C2): c_p above the smallest admissible gain at this eps (c_q / c_p = 1 kept)
     both_edge = np.array([stability_conditions(cfg.dt, cfg.N, float(e), g.c_p, g.c_p).c_p_min for e in eps])
@@ -119,6 +139,11 @@ def plot_c1(cfg: ControllerConfig | None = None):
     ax.set_ylim(0, top)
     ax.set_xlim(0, 1.0)
     ax.plot(eps, c1_edge, color="k", lw=1.2)
+
+
+def _c1_configuration(ax, cfg: ControllerConfig) -> None:
+    """The Section 6 point (eps, c_p), its eps_max (x) and its smallest admissible c_p."""
+    g = cfg.gains
     r = check_config(cfg)
     ax.plot([g.eps], [g.c_p], "o", color="tab:red", ms=6)
     ax.annotate(
@@ -132,6 +157,12 @@ def plot_c1(cfg: ControllerConfig | None = None):
     )
     if r.eps_max > 0:
         ax.plot([r.eps_max], [g.c_p], "x", color="tab:red", ms=7)
+
+
+def _c1_labels(ax, plt, cfg: ControllerConfig) -> None:
+    """Axes, title and the legend of the shaded regions."""
+    from matplotlib.patches import Patch
+
     ax.set_xlabel("singular-perturbation parameter ε [–]")
     ax.set_ylabel("gain c_p = c_q [1/s]")
     ax.set_title(
@@ -147,6 +178,3 @@ def plot_c1(cfg: ControllerConfig | None = None):
         fontsize=8,
         loc="lower right",
     )
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
