@@ -126,23 +126,37 @@ def fig5_translation(tels: dict[str, FloatArray]) -> Figure:
     gs = fig.add_gridspec(2, 3)
     ref = cases[0][3]
     for i, axis in enumerate(XYZ):
-        ax = fig.add_subplot(gs[0, i])
-        ax.plot(ref.t, ref.vec("pd")[:, i], "k--", lw=1.2, label="reference p_d")
-        for name, label, color, tel in cases:
-            ax.plot(tel.t, tel.vec("p")[:, i], color=color, lw=1.1, label=label, zorder=CASE_Z[name])
-        _fault_line(ax)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(f"{axis} [m]")
-        ax.grid(alpha=0.3)
-        if i == 0:
-            ax.legend(fontsize=8)
+        _position_panel(fig.add_subplot(gs[0, i]), ref, cases, i, axis)
     ax3 = fig.add_subplot(gs[1, 0], projection="3d")
     ax3.plot(*ref.vec("pd").T, "k--", lw=1.0)
     for _, _label, color, tel in cases:
         ax3.plot(*tel.vec("p").T, color=color, lw=1.0)
     _label3d(ax3)
     ax3.set_title("3D path", fontsize=9)
-    ax = fig.add_subplot(gs[1, 1])
+    _tracking_error_panel(fig.add_subplot(gs[1, 1]), cases)
+    _after_fault_panel(fig.add_subplot(gs[1, 2]), cases)
+    return _finish(
+        fig,
+        "Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
+        "loss of effectiveness at 15 s)",
+    )
+
+
+def _position_panel(ax, ref: Tel, cases: list[tuple[str, str, str, Tel]], i: int, axis: str) -> None:
+    """One coordinate of each case's position against the reference."""
+    ax.plot(ref.t, ref.vec("pd")[:, i], "k--", lw=1.2, label="reference p_d")
+    for name, label, color, tel in cases:
+        ax.plot(tel.t, tel.vec("p")[:, i], color=color, lw=1.1, label=label, zorder=CASE_Z[name])
+    _fault_line(ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{axis} [m]")
+    ax.grid(alpha=0.3)
+    if i == 0:
+        ax.legend(fontsize=8)
+
+
+def _tracking_error_panel(ax, cases: list[tuple[str, str, str, Tel]]) -> None:
+    """Each case's tracking error over the whole flight, log scale."""
     for name, label, color, tel in cases:
         _log_err(ax, tel.t, tel.err, color=color, lw=1.0, label=label, zorder=CASE_Z[name])
     _fault_line(ax, label=True)
@@ -151,7 +165,10 @@ def fig5_translation(tels: dict[str, FloatArray]) -> Figure:
     ax.set_ylabel("‖p − p_d‖ [m] (log)")
     ax.set_title("tracking error", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax = fig.add_subplot(gs[1, 2])
+
+
+def _after_fault_panel(ax, cases: list[tuple[str, str, str, Tel]]) -> None:
+    """The fault cases' tracking error from a second before the fault, in cm."""
     for _, label, color, tel in cases[1:]:
         after = tel.t >= PAPER_FAULT_S - 1.0
         ax.plot(tel.t[after], 100 * tel.err[after], color=color, lw=1.1, label=label)
@@ -161,11 +178,6 @@ def fig5_translation(tels: dict[str, FloatArray]) -> Figure:
     ax.set_title("after the fault", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _finish(
-        fig,
-        "Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
-        "loss of effectiveness at 15 s)",
-    )
 
 
 def fig6_rotation(tels: dict[str, FloatArray]) -> Figure:
@@ -253,23 +265,7 @@ def fig8_inputs(tels: dict[str, FloatArray], cfg: ControllerConfig | None = None
         ("u_tau_z", "torque_z", "τ_z [N·m]"),
     )
     for r, (cmd, applied, ylabel) in enumerate(rows):
-        for name, label, color, tel in cases:
-            axes[r, 0].plot(tel.t, tel.col(cmd), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
-            axes[r, 1].plot(tel.t, tel.col(applied), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
-        if r == 0:
-            for c, half in ((0, b.uT_halfwidth), (1, b.T_bar)):
-                for sgn in (-1, 1):
-                    axes[0, c].axhline(mg + sgn * half, color="crimson", ls="--", lw=1.0)
-                axes[0, c].axhline(mg, color="0.5", lw=0.6)
-        else:
-            for c, lim in ((0, b.tau_max), (1, b.tau_bar)):
-                for sgn in (-1, 1):
-                    axes[r, c].axhline(sgn * lim, color="crimson", ls="--", lw=1.0)
-                axes[r, c].set_ylim(-1.15 * lim, 1.15 * lim)
-        for c in range(2):
-            axes[r, c].set_ylabel(ylabel)
-            axes[r, c].grid(alpha=0.3)
-            _fault_line(axes[r, c])
+        _input_row(axes, r, cases, cmd, applied, ylabel, b, mg)
     axes[0, 0].set_title(
         f"commanded (u_T, u_τ); dashed: (6) |u_T − m g| ≤ {b.uT_halfwidth:g} N, ‖u_τ‖ ≤ {b.tau_max:g} N·m", fontsize=9.5
     )
@@ -288,6 +284,27 @@ def fig8_inputs(tels: dict[str, FloatArray], cfg: ControllerConfig | None = None
     return _finish(
         fig, "Fig. 8 analogue — control commands (left) and applied force and torques (right)", rect=(0, 0.03, 1, 1)
     )
+
+
+def _input_row(axes, r: int, cases, cmd: str, applied: str, ylabel: str, b, mg: float) -> None:
+    """Row `r`: one input commanded (left) and applied (right), with its bounds (around m g for the thrust)."""
+    for name, label, color, tel in cases:
+        axes[r, 0].plot(tel.t, tel.col(cmd), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
+        axes[r, 1].plot(tel.t, tel.col(applied), color=color, lw=0.8, label=label, zorder=CASE_Z[name])
+    if r == 0:
+        for c, half in ((0, b.uT_halfwidth), (1, b.T_bar)):
+            for sgn in (-1, 1):
+                axes[0, c].axhline(mg + sgn * half, color="crimson", ls="--", lw=1.0)
+            axes[0, c].axhline(mg, color="0.5", lw=0.6)
+    else:
+        for c, lim in ((0, b.tau_max), (1, b.tau_bar)):
+            for sgn in (-1, 1):
+                axes[r, c].axhline(sgn * lim, color="crimson", ls="--", lw=1.0)
+            axes[r, c].set_ylim(-1.15 * lim, 1.15 * lim)
+    for c in range(2):
+        axes[r, c].set_ylabel(ylabel)
+        axes[r, c].grid(alpha=0.3)
+        _fault_line(axes[r, c])
 
 
 # --------------------------------------------------------------------------------------------

@@ -68,23 +68,8 @@ def draw(
     """Draw each figure once and save it to every (folder, dpi, keys, palette) target that wants it."""
     from quadftc.reproduce import figures as F
     from quadftc.reproduce.stability_plots import plot_c1, plot_c2
-    from quadftc.sim.presets import preset
-    from quadftc.sim.scenario import Gust
 
-    tels = {n: o.telemetry for n, o in outcomes.items() if o.telemetry is not None}
-    gust = preset("gust").faults[0]
-    if not isinstance(gust, Gust) or gust.at_s is None:
-        raise ValueError(f"the gust preset must start with a timed gust, not {gust!r}")
-    makers = {
-        "fig5": lambda: F.fig5_translation(tels),
-        "fig6": lambda: F.fig6_rotation(tels),
-        "fig7": lambda: F.fig7_estimates(tels),
-        "fig8": lambda: F.fig8_inputs(tels, cfg),
-        "fig9": lambda: F.fig9_convergence(tels, far_starts),
-        "fig10": lambda: F.fig10_gust(tels, gust.at_s, gust.duration_s),
-        "fig11": lambda: F.fig11_mass(tels),
-        "envelope": lambda: F.fig_envelope(sweeps, bounds, (tolerance.peak_m, tolerance.last5_m)),
-    }
+    makers = _figure_makers(outcomes, sweeps, bounds, tolerance, far_starts, cfg)
     for key, make in makers.items():
         wanted = [(folder, dpi, palette) for folder, dpi, keys, palette in targets if key in keys]
         if not wanted:
@@ -99,6 +84,30 @@ def draw(
                 fig = plot(cfg)
                 F.save(fig, folder / FIGURES[key], dpi, palette)
                 F.close(fig)
+
+
+def _figure_makers(
+    outcomes: dict, sweeps: list[env.Sweep], bounds: dict, tolerance: env.Tolerance, far_starts, cfg: ControllerConfig
+) -> dict:
+    """Each telemetry figure's key and how to draw it (the stability plots need no flights)."""
+    from quadftc.reproduce import figures as F
+    from quadftc.sim.presets import preset
+    from quadftc.sim.scenario import Gust
+
+    tels = {n: o.telemetry for n, o in outcomes.items() if o.telemetry is not None}
+    gust = preset("gust").faults[0]
+    if not isinstance(gust, Gust) or gust.at_s is None:
+        raise ValueError(f"the gust preset must start with a timed gust, not {gust!r}")
+    return {
+        "fig5": lambda: F.fig5_translation(tels),
+        "fig6": lambda: F.fig6_rotation(tels),
+        "fig7": lambda: F.fig7_estimates(tels),
+        "fig8": lambda: F.fig8_inputs(tels, cfg),
+        "fig9": lambda: F.fig9_convergence(tels, far_starts),
+        "fig10": lambda: F.fig10_gust(tels, gust.at_s, gust.duration_s),
+        "fig11": lambda: F.fig11_mass(tels),
+        "envelope": lambda: F.fig_envelope(sweeps, bounds, (tolerance.peak_m, tolerance.last5_m)),
+    }
 
 
 def reproduce(

@@ -532,25 +532,8 @@ def _stability_lines(st: dict, figures: dict[str, str]) -> list[str]:
 def readme_section(
     doc: dict, sweeps: list[Sweep], bounds: dict, tolerance: Tolerance, figures: dict[str, str], cfg
 ) -> str:
-    meta, st = doc["meta"], doc["stability"]
-    runs = doc["runs"]
-    pf, pn = runs["paper-fault"]["metrics"], runs["paper-fault-noadapt"]["metrics"]
-    nom = runs["paper-nominal"]["metrics"]
     L = [README_START, "## Reproducing Section 6 of the paper", ""]
-    L.append(
-        "```sh\nquadftc reproduce --out out/reproduce          # full: every study, "
-        f"{meta['wall_s'] / 60:.1f} min on {meta['jobs']} cores\n"
-        "quadftc reproduce --quick --out out/quick      # coarse sweep, fewer starts (the test suite runs it)\n```\n"
-    )
-    L.append(
-        f"It flies every Section 6 study ({meta['n_runs']} flights, transport `{doc['transport']['name']}`) and "
-        "writes Fig. 3–11 analogues as PNGs, `report.md` and `metrics.json`. Fault-free tracking: RMSE "
-        f"{100 * nom['rmse_m']:.2f} cm over 30 s; the paper's fault at 15 s: peak error "
-        f"{100 * pf['max_err_post_fault_m']:.1f} cm, then decaying with adaptation "
-        f"({100 * pf['mean_err_last_5s_m']:.1f} cm over the last 5 s) against "
-        f"{100 * pn['mean_err_last_5s_m']:.1f} cm without. (C1) {st['c1_lhs']:.4g} > {st['c1_rhs']:.4g} and "
-        f"(C2) {st['c2_lhs']:.4f} ≤ {st['c2_rhs']:.4f} hold at the Section 6 parameters.\n"
-    )
+    L += _readme_intro(doc)
     for key, caption in (
         ("fig5", "Translational motion (Fig. 5 analogue)"),
         ("fig7", "Online estimates (Fig. 7 analogue)"),
@@ -574,6 +557,26 @@ def readme_section(
     L += [f"- {line}" for line in claims_compact(doc["claims"])]
     L += ["", README_END]
     return "\n".join(L) + "\n"
+
+
+def _readme_intro(doc: dict) -> list[str]:
+    """How to run the reproduction, and its headline numbers."""
+    meta, st = doc["meta"], doc["stability"]
+    runs = doc["runs"]
+    pf, pn = runs["paper-fault"]["metrics"], runs["paper-fault-noadapt"]["metrics"]
+    nom = runs["paper-nominal"]["metrics"]
+    return [
+        "```sh\nquadftc reproduce --out out/reproduce          # full: every study, "
+        f"{meta['wall_s'] / 60:.1f} min on {meta['jobs']} cores\n"
+        "quadftc reproduce --quick --out out/quick      # coarse sweep, fewer starts (the test suite runs it)\n```\n",
+        f"It flies every Section 6 study ({meta['n_runs']} flights, transport `{doc['transport']['name']}`) and "
+        "writes Fig. 3–11 analogues as PNGs, `report.md` and `metrics.json`. Fault-free tracking: RMSE "
+        f"{100 * nom['rmse_m']:.2f} cm over 30 s; the paper's fault at 15 s: peak error "
+        f"{100 * pf['max_err_post_fault_m']:.1f} cm, then decaying with adaptation "
+        f"({100 * pf['mean_err_last_5s_m']:.1f} cm over the last 5 s) against "
+        f"{100 * pn['mean_err_last_5s_m']:.1f} cm without. (C1) {st['c1_lhs']:.4g} > {st['c1_rhs']:.4g} and "
+        f"(C2) {st['c2_lhs']:.4f} ≤ {st['c2_rhs']:.4f} hold at the Section 6 parameters.\n",
+    ]
 
 
 def update_readme(readme: Path, section: str) -> None:
