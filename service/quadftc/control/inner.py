@@ -63,17 +63,20 @@ class InnerSample:
     sigma_q0: np.ndarray  # (3,) estimate used at k
 
 
+History = tuple[tuple[int, np.ndarray], ...]  # the last (<= 3) outer samples (k, q_r)
+
+
 @dataclass(frozen=True)
 class InnerState:
     sigma_q: np.ndarray  # estimates for the next step
     sigma_q0: np.ndarray
-    history: tuple[tuple[int, np.ndarray], ...]  # the last (<= 3) outer samples (k, q_r)
+    history: History
     q_r_dot: np.ndarray  # held between outer samples
     q_r_ddot: np.ndarray
     k_last: int | None
 
 
-def reference_derivatives(history: tuple[tuple[int, np.ndarray], ...], dt: float) -> tuple[np.ndarray, np.ndarray]:
+def reference_derivatives(history: History, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Remark 3: q_r_dot and q_r_ddot by backward differences over the outer samples of q_r
     (spacing from their step numbers, N Delta when none is missed).
     CHOICE: with fewer than 2 samples q_r_dot = 0, with fewer than 3 q_r_ddot = 0 (no kick from
@@ -120,49 +123,20 @@ class InnerLoop:
         return f_q
 
     def step(self, k: int, q: ArrayLike, omega: ArrayLike, outer: OuterCommand) -> InnerSample:
-        cfg, gn = self.cfg, self.cfg.gains
-        if not isinstance(k, (int, np.integer)) or k < 0:
-            raise ValueError(f"InnerLoop.step: k must be a non-negative integer, got {k!r}")
-        k = int(k)
+        """Inner step k on the measured q, omega and the latest outer sample."""
         st = self._state
-        if st.k_last is not None and k <= st.k_last:
-            raise ValueError(f"InnerLoop.step: k={k} does not follow the last step k={st.k_last}; call reset()")
-        if outer.k > k:
-            raise ValueError(f"InnerLoop.step: outer sample of step {outer.k} is from the future of k={k}")
+        k = self._checked_step(k, st, outer)
         q, omega = _vec(q, "q"), _vec(omega, "omega")
-
         history, q_r_dot, q_r_ddot = st.history, st.q_r_dot, st.q_r_ddot
         if not history or history[-1][0] != outer.k:  # a new outer sample: update the differences
-            if history and outer.k < history[-1][0]:
-                raise ValueError(f"InnerLoop.step: outer sample of step {outer.k} is older than {history[-1][0]}")
-            history = (history + ((int(outer.k), np.array(outer.q_r, dtype=float)),))[-3:]
-            q_r_dot, q_r_ddot = reference_derivatives(history, cfg.dt)  # Remark 3, held
-
-        eps, lq, cq = gn.eps, gn.lambda_q, gn.c_q
+            history, q_r_dot, q_r_ddot = self._new_reference(history, outer)
         q_r = history[-1][1]
-        e_q = q - q_r
-        e_w = omega - q_r_dot
-        s_q = (lq / eps) * e_q + e_w  # (28)
-        u_raw = st.sigma_q * (-(cq / eps) * s_q - (lq / eps) * e_w - self.f_q(omega) - st.sigma_q0 + q_r_ddot)  # (29)
-        tau_max = cfg.bounds.tau_max
-        n = math.sqrt(float(u_raw @ u_raw))
-        saturated = n > tau_max
-        u_tau = (
-            u_raw * (tau_max / n) if saturated else u_raw
-        )  # (6b) CHOICE (docs/paper-notes.md): radial saturation onto Omega_tau
-
-        _, _, kq, kq0 = cfg.kappa
-        if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated
-            kq = kq0 = 0.0
-        rate_q, rate_q0 = inner_rates(s_q, u_tau, st.sigma_q, eps, kq, kq0, cfg.inner_adapt_literal)  # (27)
-        floor = cfg.estimate_floor * self._inertia  # CHOICE: keep sigma_q positive
-        sigma_q_next = np.maximum(st.sigma_q + cfg.dt * rate_q, floor)
-        sigma_q0_next = st.sigma_q0 + cfg.dt * rate_q0
+        e_q, s_q, u_raw, u_tau, saturated = self._rotation(st, q, omega, q_r, q_r_dot, q_r_ddot)
+        sigma_q_next, sigma_q0_next = self._adapted(st, s_q, u_tau, saturated)
         self._state = InnerState(sigma_q_next, sigma_q0_next, history, q_r_dot, q_r_ddot, k)
-
         return InnerSample(
             k=k,
-            t=k * cfg.dt,
+            t=k * self.cfg.dt,
             outer_k=int(outer.k),
             rotors=self.mixer.rotors(outer.u_T, u_tau),
             u_T=float(outer.u_T),
@@ -177,3 +151,63 @@ class InnerLoop:
             sigma_q=st.sigma_q,
             sigma_q0=st.sigma_q0,
         )
+
+    @staticmethod
+    def _checked_step(k: int, st: InnerState, outer: OuterCommand) -> int:
+        """k as an int, refused unless it follows the last step and the outer sample is not from its future."""
+        if not isinstance(k, (int, np.integer)) or k < 0:
+            raise ValueError(f"InnerLoop.step: k must be a non-negative integer, got {k!r}")
+        k = int(k)
+        if st.k_last is not None and k <= st.k_last:
+            raise ValueError(f"InnerLoop.step: k={k} does not follow the last step k={st.k_last}; call reset()")
+        if outer.k > k:
+            raise ValueError(f"InnerLoop.step: outer sample of step {outer.k} is from the future of k={k}")
+        return k
+
+    def _new_reference(self, history: History, outer: OuterCommand) -> tuple[History, np.ndarray, np.ndarray]:
+        """The q_r history with the new outer sample in it, and q_r_dot, q_r_ddot (Remark 3), held
+        until the next one."""
+        if history and outer.k < history[-1][0]:
+            raise ValueError(f"InnerLoop.step: outer sample of step {outer.k} is older than {history[-1][0]}")
+        history = (history + ((int(outer.k), np.array(outer.q_r, dtype=float)),))[-3:]
+        q_r_dot, q_r_ddot = reference_derivatives(history, self.cfg.dt)
+        return history, q_r_dot, q_r_ddot
+
+    def _rotation(
+        self,
+        st: InnerState,
+        q: np.ndarray,
+        omega: np.ndarray,
+        q_r: np.ndarray,
+        q_r_dot: np.ndarray,
+        q_r_ddot: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """e_q, the sliding error s_q (28), the law (29) and its saturation onto Omega_tau (6b):
+        (e_q, s_q, u_raw, u_tau, saturated)."""
+        gn = self.cfg.gains
+        eps, lq, cq = gn.eps, gn.lambda_q, gn.c_q
+        e_q = q - q_r
+        e_w = omega - q_r_dot
+        s_q = (lq / eps) * e_q + e_w  # (28)
+        u_raw = st.sigma_q * (-(cq / eps) * s_q - (lq / eps) * e_w - self.f_q(omega) - st.sigma_q0 + q_r_ddot)  # (29)
+        tau_max = self.cfg.bounds.tau_max
+        n = math.sqrt(float(u_raw @ u_raw))
+        saturated = n > tau_max
+        u_tau = (
+            u_raw * (tau_max / n) if saturated else u_raw
+        )  # (6b) CHOICE (docs/paper-notes.md): radial saturation onto Omega_tau
+        return e_q, s_q, u_raw, u_tau, saturated
+
+    def _adapted(
+        self, st: InnerState, s_q: np.ndarray, u_tau: np.ndarray, saturated: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The estimates for the next step by the sampled adaptive law (27)."""
+        cfg = self.cfg
+        _, _, kq, kq0 = cfg.kappa
+        if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated
+            kq = kq0 = 0.0
+        rate_q, rate_q0 = inner_rates(s_q, u_tau, st.sigma_q, cfg.gains.eps, kq, kq0, cfg.inner_adapt_literal)  # (27)
+        floor = cfg.estimate_floor * self._inertia  # CHOICE: keep sigma_q positive
+        sigma_q_next = np.maximum(st.sigma_q + cfg.dt * rate_q, floor)
+        sigma_q0_next = st.sigma_q0 + cfg.dt * rate_q0
+        return sigma_q_next, sigma_q0_next

@@ -67,37 +67,38 @@ def _c2_terms(dt: float, N: int, eps: float, c_p: float, c_q: float, k: Stabilit
     return lhs, rhs
 
 
-def stability_conditions(
-    dt: float, N: int, eps: float, c_p: float, c_q: float, constants: StabilityConstants = SECTION6
-) -> StabilityResult:
-    """Evaluate (C1), (C2) and the admissible ranges of Section 6.1's steps 3-4."""
-    if not (dt > 0 and eps > 0 and c_p > 0 and c_q > 0 and isinstance(N, int) and N >= 1):
-        raise ValueError("stability_conditions: dt, eps, c_p, c_q must be positive and N a positive integer")
-    k = constants
-    margin = k.rho_s - k.mu
-    c1_lhs, c1_rhs = c_p * c_q / eps, k.alpha**2 / 4.0
-    c2_lhs, c2_rhs = _c2_terms(dt, N, eps, c_p, c_q, k)
-    lam = _lambda_min(c_p, c_q, eps, k.alpha)
+def _dt_quadratic(N: int, c_p: float, k: StabilityConstants) -> float:
+    """A of (C2) read as A Delta^2 - B Delta + eps_step <= 0."""
+    return k.gamma_p * N + k.zeta * (N - 1) + k.gamma_q + c_p * k.eta * (N - 1)
 
-    # Delta range at this eps: A Delta^2 - B Delta + eps_step <= 0
-    A = k.gamma_p * N + k.zeta * (N - 1) + k.gamma_q + c_p * k.eta * (N - 1)
-    B = 2.0 * lam * margin
+
+def _dt_range(lam: float, N: int, c_p: float, c1: bool, k: StabilityConstants) -> tuple[float, float]:
+    """(dt_min, dt_max): the Delta range of (C2) at this eps, A Delta^2 - B Delta + eps_step <= 0
+    ((0, 0) if none)."""
+    A = _dt_quadratic(N, c_p, k)
+    B = 2.0 * lam * (k.rho_s - k.mu)
     disc = B * B - 4.0 * A * k.eps_step
-    if B > 0 and disc >= 0 and c1_lhs > c1_rhs:
-        dt_max = (B + math.sqrt(disc)) / (2.0 * A)
-        dt_min = (B - math.sqrt(disc)) / (2.0 * A)
-    else:
-        dt_max = dt_min = 0.0
+    if B > 0 and disc >= 0 and c1:
+        return (B - math.sqrt(disc)) / (2.0 * A), (B + math.sqrt(disc)) / (2.0 * A)
+    return 0.0, 0.0
 
-    # eps range at this Delta: lambda_min(C) >= lam_req, i.e. (c_p - lam_req)(c_q/eps - lam_req) >= alpha^2/4
-    eps_max = 0.0
+
+def _eps_max(dt: float, N: int, c_p: float, c_q: float, k: StabilityConstants) -> float:
+    """The largest eps at this Delta: lambda_min(C) >= lam_req, i.e.
+    (c_p - lam_req)(c_q/eps - lam_req) >= alpha^2/4 (0 if none)."""
+    margin = k.rho_s - k.mu
     if margin > 0:
-        lam_req = (k.eps_step / dt + dt * A) / (2.0 * margin)
+        lam_req = (k.eps_step / dt + dt * _dt_quadratic(N, c_p, k)) / (2.0 * margin)
         if c_p > lam_req:
-            eps_max = c_q / (lam_req + k.alpha**2 / (4.0 * (c_p - lam_req)))
+            return c_q / (lam_req + k.alpha**2 / (4.0 * (c_p - lam_req)))
+    return 0.0
 
-    # smallest c_p (ratio c_q / c_p fixed): g(c) = rhs - lhs is concave in c, negative near 0
+
+def _c_p_min(dt: float, N: int, eps: float, c_p: float, c_q: float, k: StabilityConstants) -> float:
+    """The smallest c_p (ratio c_q / c_p fixed) for (C1), (C2), by bisection: g(c) = rhs - lhs is
+    concave in c, negative near 0 (nan if none below 1e6)."""
     ratio = c_q / c_p
+    c1_rhs = k.alpha**2 / 4.0
 
     def g(c: float) -> float:
         if c * c * ratio / eps <= c1_rhs:
@@ -105,20 +106,32 @@ def stability_conditions(
         lhs, rhs = _c2_terms(dt, N, eps, c, c * ratio, k)
         return rhs - lhs
 
-    c_p_min = math.nan
     hi = max(c_p, 1e-6)
     while g(hi) < 0 and hi < 1e6:
         hi *= 2.0
-    if g(hi) >= 0:
-        lo = 0.0
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            if g(mid) >= 0:
-                hi = mid
-            else:
-                lo = mid
-        c_p_min = hi
+    if g(hi) < 0:
+        return math.nan
+    lo = 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if g(mid) >= 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
+
+def stability_conditions(
+    dt: float, N: int, eps: float, c_p: float, c_q: float, constants: StabilityConstants = SECTION6
+) -> StabilityResult:
+    """Evaluate (C1), (C2) and the admissible ranges of Section 6.1's steps 3-4."""
+    if not (dt > 0 and eps > 0 and c_p > 0 and c_q > 0 and isinstance(N, int) and N >= 1):
+        raise ValueError("stability_conditions: dt, eps, c_p, c_q must be positive and N a positive integer")
+    k = constants
+    c1_lhs, c1_rhs = c_p * c_q / eps, k.alpha**2 / 4.0
+    c2_lhs, c2_rhs = _c2_terms(dt, N, eps, c_p, c_q, k)
+    lam = _lambda_min(c_p, c_q, eps, k.alpha)
+    dt_min, dt_max = _dt_range(lam, N, c_p, c1_lhs > c1_rhs, k)
     return StabilityResult(
         c1=c1_lhs > c1_rhs,
         c2=c2_lhs <= c2_rhs,
@@ -127,10 +140,10 @@ def stability_conditions(
         c2_lhs=c2_lhs,
         c2_rhs=c2_rhs,
         lambda_min_C=lam,
-        eps_max=eps_max,
+        eps_max=_eps_max(dt, N, c_p, c_q, k),
         dt_max=dt_max,
         dt_min=dt_min,
-        c_p_min=c_p_min,
+        c_p_min=_c_p_min(dt, N, eps, c_p, c_q, k),
     )
 
 
