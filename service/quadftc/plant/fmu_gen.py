@@ -41,19 +41,8 @@ def _xml_start(v: FmuVar) -> str:
     return f' start="{_num(v.start)}"'
 
 
-def model_description_xml(
-    identifier: str,
-    variables: tuple[FmuVar, ...],
-    guid: str,
-    description: str,
-    source_files: list[str],
-    generation_tool: str = "quadftc",
-    step_size: float = INNER_PERIOD_S,
-    stop_time: float = FLIGHT_S,
-) -> str:
-    """FMI 2.0 Co-Simulation modelDescription.xml (index of a variable = vr + 1)."""
-    used_units = sorted({v.unit for v in variables if v.type == "Real"})
-    lines = [
+def _xml_root(identifier: str, guid: str, description: str, generation_tool: str) -> list[str]:
+    return [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<fmiModelDescription",
         '  fmiVersion="2.0"',
@@ -64,6 +53,11 @@ def model_description_xml(
         '  variableNamingConvention="flat"',
         '  numberOfEventIndicators="0">',
         "",
+    ]
+
+
+def _xml_co_simulation(identifier: str, source_files: list[str]) -> list[str]:
+    return [
         f"  <CoSimulation modelIdentifier={quoteattr(identifier)}",
         '    canHandleVariableCommunicationStepSize="true"',
         '    canInterpolateInputs="false" maxOutputDerivativeOrder="0"',
@@ -75,15 +69,21 @@ def model_description_xml(
         "    </SourceFiles>",
         "  </CoSimulation>",
         "",
-        "  <UnitDefinitions>",
     ]
-    for unit in used_units:
+
+
+def _xml_units(variables: tuple[FmuVar, ...]) -> list[str]:
+    """The units the Real variables use, in SI base-unit exponents."""
+    lines = ["  <UnitDefinitions>"]
+    for unit in sorted({v.unit for v in variables if v.type == "Real"}):
         exps = "".join(f' {k}="{e}"' for k, e in UNITS[unit].items())
         factor = f' factor="{_num(UNIT_FACTORS[unit])}"' if unit in UNIT_FACTORS else ""
         lines.append(f"    <Unit name={quoteattr(unit)}><BaseUnit{exps}{factor}/></Unit>")
-    lines += [
-        "  </UnitDefinitions>",
-        "",
+    return [*lines, "  </UnitDefinitions>", ""]
+
+
+def _xml_logging_and_experiment(step_size: float, stop_time: float) -> list[str]:
+    return [
         "  <LogCategories>",
         '    <Category name="logStatusError" description="errors (always logged)"/>',
         '    <Category name="logAll" description="all messages"/>',
@@ -91,8 +91,11 @@ def model_description_xml(
         "",
         f'  <DefaultExperiment startTime="0" stopTime="{_num(stop_time)}" stepSize="{_num(step_size)}"/>',
         "",
-        "  <ModelVariables>",
     ]
+
+
+def _xml_variables(variables: tuple[FmuVar, ...]) -> list[str]:
+    lines = ["  <ModelVariables>"]
     for v in variables:
         initial = ' initial="exact"' if v.causality == "parameter" else ""
         unit = f" unit={quoteattr(v.unit)}" if v.type == "Real" else ""
@@ -104,10 +107,13 @@ def model_description_xml(
             f"      <{v.type}{_xml_start(v)}{unit}/>",
             "    </ScalarVariable>",
         ]
+    return [*lines, "  </ModelVariables>", ""]
+
+
+def _xml_structure(variables: tuple[FmuVar, ...]) -> list[str]:
+    """Every output is an output and an initial unknown (no dependencies declared)."""
     outputs = [v for v in variables if v.causality == "output"]
-    lines += [
-        "  </ModelVariables>",
-        "",
+    return [
         "  <ModelStructure>",
         "    <Outputs>",
         *[f'      <Unknown index="{v.vr + 1}"/>' for v in outputs],
@@ -117,6 +123,27 @@ def model_description_xml(
         "    </InitialUnknowns>",
         "  </ModelStructure>",
         "",
+    ]
+
+
+def model_description_xml(
+    identifier: str,
+    variables: tuple[FmuVar, ...],
+    guid: str,
+    description: str,
+    source_files: list[str],
+    generation_tool: str = "quadftc",
+    step_size: float = INNER_PERIOD_S,
+    stop_time: float = FLIGHT_S,
+) -> str:
+    """FMI 2.0 Co-Simulation modelDescription.xml (index of a variable = vr + 1)."""
+    lines = [
+        *_xml_root(identifier, guid, description, generation_tool),
+        *_xml_co_simulation(identifier, source_files),
+        *_xml_units(variables),
+        *_xml_logging_and_experiment(step_size, stop_time),
+        *_xml_variables(variables),
+        *_xml_structure(variables),
         "</fmiModelDescription>",
         "",
     ]

@@ -177,75 +177,95 @@ class Binding:
     parameters: tuple[Bound | None, ...]  # PARAMETERS (Table 1) order, each optional
 
 
-def bind(model_description: ModelDescription, mapping: Mapping) -> Binding:
-    """Resolve `mapping` against an fmpy ModelDescription; MappingError lists every problem."""
-    name = getattr(model_description, "modelName", "?")
-    where = f"FMU {name!r} (mapping: {mapping.source})"
-    variables = {v.name: v for v in model_description.modelVariables}
-    problems: list[str] = []
+def _fits(signal: str, var: ModelVariable) -> bool:
+    return var.type == "Real" and var.causality in _ALLOWED_CAUSALITY[signal]
+
+
+def _resolve_identity(variables: dict[str, ModelVariable]) -> dict[str, Bound]:
+    """Every standard signal the FMU has under its own name; a same-named variable of the wrong
+    kind is simply not that signal."""
     resolved: dict[str, Bound] = {}
+    for s in ALL_SIGNALS:
+        var = variables.get(s)
+        if var is not None and _fits(s, var):
+            resolved[s] = Bound(s, s, var.valueReference, 1.0, 0.0)
+    return resolved
 
-    def fits(signal: str, var: ModelVariable) -> bool:
-        return var.type == "Real" and var.causality in _ALLOWED_CAUSALITY[signal]
 
-    if mapping.identity:
-        for s in ALL_SIGNALS:  # a same-named variable of the wrong kind is simply not that signal
-            var = variables.get(s)
-            if var is not None and fits(s, var):
-                resolved[s] = Bound(s, s, var.valueReference, 1.0, 0.0)
-    else:
-        targets: dict[str, list[str]] = {}
-        for m in mapping.signals:
-            targets.setdefault(m.variable, []).append(m.signal)
-        problems += [
-            f"variable {v!r} is mapped to more than one signal ({', '.join(s)})"
-            for v, s in targets.items()
-            if len(s) > 1
-        ]
-        for m in mapping.signals:
-            var = variables.get(m.variable)
-            if var is None:
-                problems.append(f"{m.signal} -> {m.variable!r}: no such variable")
-            elif not fits(m.signal, var):
-                problems.append(
-                    f"{m.signal} -> {m.variable!r}: is a {var.causality} {var.type}, "
-                    f"needs a Real {' or '.join(_ALLOWED_CAUSALITY[m.signal])}"
-                )
-            else:
-                resolved[m.signal] = Bound(m.signal, m.variable, var.valueReference, m.scale, m.offset)
+def _resolve_mapped(variables: dict[str, ModelVariable], mapping: Mapping, problems: list[str]) -> dict[str, Bound]:
+    """The signals of a mapping file; a variable mapped twice or missing or of the wrong kind is
+    a problem."""
+    targets: dict[str, list[str]] = {}
+    for m in mapping.signals:
+        targets.setdefault(m.variable, []).append(m.signal)
+    problems += [
+        f"variable {v!r} is mapped to more than one signal ({', '.join(s)})" for v, s in targets.items() if len(s) > 1
+    ]
+    resolved: dict[str, Bound] = {}
+    for m in mapping.signals:
+        var = variables.get(m.variable)
+        if var is None:
+            problems.append(f"{m.signal} -> {m.variable!r}: no such variable")
+        elif not _fits(m.signal, var):
+            problems.append(
+                f"{m.signal} -> {m.variable!r}: is a {var.causality} {var.type}, "
+                f"needs a Real {' or '.join(_ALLOWED_CAUSALITY[m.signal])}"
+            )
+        else:
+            resolved[m.signal] = Bound(m.signal, m.variable, var.valueReference, m.scale, m.offset)
+    return resolved
 
-    def group(signals: tuple[str, ...], label: str) -> Group | None:
-        have = [s for s in signals if s in resolved]
-        if not have:
-            return None
-        if len(have) < len(signals):
-            problems.append(f"{label} partially mapped: missing {', '.join(s for s in signals if s not in resolved)}")
-            return None
-        return tuple(resolved[s] for s in signals)
 
+def _command_mode(resolved: dict[str, Bound], problems: list[str]) -> Literal["rotor", "wrench"]:
+    """Rotor thrusts if the FMU takes them (or takes neither), else a wrench."""
     rotor = all(s in resolved for s in ROTOR_COMMANDS)
     wrench = all(s in resolved for s in WRENCH_COMMANDS)
-    mode: Literal["rotor", "wrench"] = "rotor" if rotor or not wrench else "wrench"
     if not (rotor or wrench):
         problems.append(
             "missing command inputs: needs rotor thrusts "
             f"{', '.join(s for s in ROTOR_COMMANDS if s not in resolved) or '-'} "
             f"or a wrench {', '.join(s for s in WRENCH_COMMANDS if s not in resolved) or '-'}"
         )
+    return "rotor" if rotor or not wrench else "wrench"
+
+
+def _group(resolved: dict[str, Bound], signals: tuple[str, ...], label: str, problems: list[str]) -> Group | None:
+    """An optional group: all of it or none of it (a partial one is a problem)."""
+    have = [s for s in signals if s in resolved]
+    if not have:
+        return None
+    if len(have) < len(signals):
+        problems.append(f"{label} partially mapped: missing {', '.join(s for s in signals if s not in resolved)}")
+        return None
+    return tuple(resolved[s] for s in signals)
+
+
+def _optional_groups(resolved: dict[str, Bound], problems: list[str]) -> dict[str, Group | None]:
+    """The Binding's optional groups, by field name."""
+    return {
+        "applied_wrench": _group(resolved, APPLIED_WRENCH, "applied wrench outputs", problems),
+        "equivalent_faults": _group(resolved, EQUIVALENT_FAULTS, "equivalent fault outputs", problems),
+        "mass": _group(resolved, MASS, "mass output", problems),
+        "rotor_faults": _group(resolved, ROTOR_FAULTS, "rotor fault inputs", problems),
+        "wrench_faults": _group(resolved, WRENCH_FAULTS, "wrench fault inputs", problems),
+        "wind": _group(resolved, WIND, "wind inputs", problems),
+        "mass_rate": _group(resolved, MASS_RATE, "mass rate input", problems),
+    }
+
+
+def bind(model_description: ModelDescription, mapping: Mapping) -> Binding:
+    """Resolve `mapping` against an fmpy ModelDescription; MappingError lists every problem."""
+    name = getattr(model_description, "modelName", "?")
+    variables = {v.name: v for v in model_description.modelVariables}
+    problems: list[str] = []
+    resolved = _resolve_identity(variables) if mapping.identity else _resolve_mapped(variables, mapping, problems)
+    mode = _command_mode(resolved, problems)
     missing_state = [s for s in STATE if s not in resolved]
     if missing_state:
         problems.append(f"missing state outputs: {', '.join(missing_state)}")
-    optional = {
-        "applied_wrench": group(APPLIED_WRENCH, "applied wrench outputs"),
-        "equivalent_faults": group(EQUIVALENT_FAULTS, "equivalent fault outputs"),
-        "mass": group(MASS, "mass output"),
-        "rotor_faults": group(ROTOR_FAULTS, "rotor fault inputs"),
-        "wrench_faults": group(WRENCH_FAULTS, "wrench fault inputs"),
-        "wind": group(WIND, "wind inputs"),
-        "mass_rate": group(MASS_RATE, "mass rate input"),
-    }
+    optional = _optional_groups(resolved, problems)
     if problems:
-        raise MappingError(f"{where}: " + "; ".join(problems))
+        raise MappingError(f"FMU {name!r} (mapping: {mapping.source}): " + "; ".join(problems))
     return Binding(
         fmu=name,
         mapping=mapping.source,

@@ -52,6 +52,7 @@ from fmpy.fmi2 import (
     fmi2True,
     fmi2ValueReference,
 )
+from fmpy.model_description import ModelDescription
 
 from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant import mapping as sig
@@ -99,6 +100,35 @@ def _to_fmu(values: FloatArray, scale: FloatArray, offset: FloatArray) -> FloatA
     return (values - offset) / scale
 
 
+def _default_fmu() -> Path:
+    from quadftc.plant.build import default_fmu  # the build is needed only when no FMU is given
+
+    return default_fmu()
+
+
+def _read_model_description(fmu_path: Path) -> ModelDescription:
+    """The FMU's model description; only FMI 2.0 Co-Simulation FMUs are flown."""
+    try:
+        md = read_model_description(str(fmu_path))
+    except Exception as e:  # fmpy raises plain Exceptions for unreadable archives and XML
+        raise PlantError(f"cannot read FMU {fmu_path}: {e}") from e
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise PlantError(
+            f"FMU {fmu_path}: need FMI 2.0 Co-Simulation, got FMI {md.fmiVersion}"
+            f"{'' if md.coSimulation else ' without Co-Simulation'}"
+        )
+    return md
+
+
+def _as_mapping(mapping: str | Path | Mapping | None) -> Mapping:
+    """None is the identity; a path is a mapping file."""
+    if mapping is None:
+        return Mapping.identity_mapping()
+    if isinstance(mapping, Mapping):
+        return mapping
+    return Mapping.load(mapping)
+
+
 class FmuPlant:
     """A plant stepped at a fixed dt [s]; k steps done, t = k*dt. See the module docstring."""
 
@@ -127,26 +157,10 @@ class FmuPlant:
         self._env = next(_ids)
         self._log_buffer: deque[str] = deque(maxlen=20)
 
-        if fmu_path is None:
-            from quadftc.plant.build import default_fmu
-
-            fmu_path = default_fmu()
-        self.fmu_path = Path(fmu_path)
-        try:
-            md = read_model_description(str(self.fmu_path))
-        except Exception as e:  # fmpy raises plain Exceptions for unreadable archives and XML
-            raise PlantError(f"cannot read FMU {self.fmu_path}: {e}") from e
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise PlantError(
-                f"FMU {self.fmu_path}: need FMI 2.0 Co-Simulation, got FMI {md.fmiVersion}"
-                f"{'' if md.coSimulation else ' without Co-Simulation'}"
-            )
+        self.fmu_path = Path(fmu_path) if fmu_path is not None else _default_fmu()
+        md = _read_model_description(self.fmu_path)
         self.model_description = md
-        if mapping is None:
-            mapping = Mapping.identity_mapping()
-        elif not isinstance(mapping, Mapping):
-            mapping = Mapping.load(mapping)
-        self.binding: Binding = bind(md, mapping)
+        self.binding: Binding = bind(md, _as_mapping(mapping))
         self._set_params = params is not None
         self._check_parameters()
         self._raw_params = self._resolve_fmu_parameters(fmu_parameters or {})
@@ -154,34 +168,15 @@ class FmuPlant:
         self._initial = initial
         self._prepare_buffers()
         self._faults = Faults()
+        self._open(initial, instance_name)
 
+    # ------------------------------------------------------------------ loading
+
+    def _open(self, initial: InitialState, instance_name: str) -> None:
+        """Instantiate and initialize the FMU; on any failure free what was made, then raise a
+        PlantError (or the interrupt as is)."""
         try:
-            self._unzipdir = extract(str(self.fmu_path))
-            self._fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=self._unzipdir,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=instance_name,
-            )
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = _LOGGER
-            self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-            self._callbacks.freeMemory = defaultCallbacks.freeMemory
-            self._callbacks.componentEnvironment = self._env
-            _add_logger_proxy(self._callbacks)
-            _LOG_BUFFERS[self._env] = self._log_buffer
-            self._c = self._fmu.fmi2Instantiate(
-                instance_name.encode(),
-                1,
-                md.guid.encode(),
-                Path(self._unzipdir, "resources").as_uri().encode(),
-                ctypes.byref(self._callbacks),
-                fmi2False,
-                fmi2False,
-            )
-            if not self._c:  # fmi2Instantiate has no status: NULL is its failure
-                raise FMICallError("fmi2Instantiate", "NULL", self._log_detail())
-            self._fmu.component = self._c
+            self._instantiate(instance_name)
             self._start(initial)
         except BaseException as e:
             self._release()
@@ -190,6 +185,39 @@ class FmuPlant:
             if isinstance(e, Exception):
                 raise PlantError(f"cannot load FMU {self.fmu_path}: {e}") from e
             raise
+
+    def _instantiate(self, instance_name: str) -> None:
+        md = self.model_description
+        self._unzipdir = extract(str(self.fmu_path))
+        self._fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._install_callbacks()
+        self._c = self._fmu.fmi2Instantiate(
+            instance_name.encode(),
+            1,
+            md.guid.encode(),
+            Path(self._unzipdir, "resources").as_uri().encode(),
+            ctypes.byref(self._callbacks),
+            fmi2False,
+            fmi2False,
+        )
+        if not self._c:  # fmi2Instantiate has no status: NULL is its failure
+            raise FMICallError("fmi2Instantiate", "NULL", self._log_detail())
+        self._fmu.component = self._c
+
+    def _install_callbacks(self) -> None:
+        """The shared logger, tagged with this plant's id so its messages reach its own buffer."""
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = _LOGGER
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks.componentEnvironment = self._env
+        _add_logger_proxy(self._callbacks)
+        _LOG_BUFFERS[self._env] = self._log_buffer
 
     # ------------------------------------------------------------------ set-up helpers
 
