@@ -9,7 +9,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import zenoh
 
@@ -202,6 +202,24 @@ class _StateFollower:
         self.watch.close()
 
 
+@dataclass(slots=True)
+class _RunRecord:
+    """What one ControllerRun.run has received, sent and timed so far."""
+
+    fault_key: object  # key() of the faults last commanded
+    latest: OuterSample | None = None  # the outer sample the inner loop uses
+    last: PlantState | None = None
+    t_prev: float | None = None  # perf_counter() at the previous state
+    states: list[PlantState] = field(default_factory=list)
+    cmds: list[RotorCommand] = field(default_factory=list)
+    outers: list[OuterSample] = field(default_factory=list)
+    ests: list[Estimates] = field(default_factory=list)
+    inners: list[object] = field(default_factory=list)
+    inner_us: list[float] = field(default_factory=list)
+    outer_us: list[float] = field(default_factory=list)
+    period_us: list[float] = field(default_factory=list)
+
+
 class ControllerRun:
     """The controller side of one run: the inner loop, with the outer loop either inline (`outer`
     given: computed here and published) or a separate participant (`outer` None: an OuterNode
@@ -293,97 +311,123 @@ class ControllerRun:
             self.rejects.add(Reject.future if o.k > k else Reject.out_of_order)
 
     def run(self) -> RunOutcome:
-        req, N = self.request, self.N
-        states, cmds, outers, ests, inners = [], [], [], [], []
-        last: PlantState | None = None
-        inner_us, outer_us, period_us = [], [], []
-        latest: OuterSample | None = None
-        t_prev = None
-        fkey = Faults().key()
-        phase, reason = Phase.failed, ""
+        rec = _RunRecord(fault_key=Faults().key())
+        phase, reason = self._follow(rec)
+        if phase is Phase.failed:
+            self._publish_failure(rec.last, reason)
+        return self._outcome(rec, phase, reason)
+
+    def _follow(self, rec: _RunRecord) -> tuple[Phase, str]:
+        """Answer every plant state with a command until the last step or a failure: (phase, reason)."""
         while True:
             state, why = self.follower.next()
             if state is None:
-                reason = why
-                break
-            t_now = time.perf_counter()
-            if t_prev is not None:
-                period_us.append((t_now - t_prev) * 1e6)
-            t_prev = t_now
-            if self.keep:
-                states.append(state)
-            last = state
-            if self.on_state is not None:
-                self.on_state(state)
+                return Phase.failed, why
+            self._received(rec, state)
             k = state.k
-            if k >= req.n_steps:
-                phase = Phase.done
-                break
+            if k >= self.request.n_steps:
+                return Phase.done, ""
             if self.faults_at is not None:
-                f = self.faults_at(k)
-                key = f.key()
-                if key != fkey:
-                    self._fault_pub.put(codec.encode_fault(FaultCommand(at_k=k, faults=f)))
-                    fkey = key
-            if k % N == 0:
-                t0 = time.perf_counter()
-                if self.outer is not None:
-                    latest = self.outer(k, state.t, state.p, state.v)
-                    if latest.k != k:
-                        raise ValueError(f"outer loop returned a sample for k={latest.k} at step {k}")
-                    assert self._outer_pub is not None, "declared in __init__ with the inline outer loop"
-                    self._outer_pub.put(codec.encode_outer(latest))
-                else:
-                    latest = self._await_outer(k)
-                    if latest is None:
-                        reason = self.follower.watch.lost_reason or "outer_timeout"
-                        break
-                outer_us.append((time.perf_counter() - t0) * 1e6)
-                if self.keep:
-                    outers.append(latest)
-            elif latest is None:
-                reason = f"the first step must be an outer step (k % N == 0), got k = {k}"
-                break
-            t0 = time.perf_counter()
-            result = self.inner(k, state.q, state.omega, latest)
-            cmd, est = split_inner(result, k, state.t)
-            inner_us.append((time.perf_counter() - t0) * 1e6)
+                self._publish_faults(rec, k, self.faults_at(k))
+            if k % self.N == 0:
+                failed = self._outer_step(rec, state)
+                if failed:
+                    return Phase.failed, failed
+            elif rec.latest is None:
+                return Phase.failed, f"the first step must be an outer step (k % N == 0), got k = {k}"
+            self._inner_step(rec, state)
+
+    def _received(self, rec: _RunRecord, state: PlantState) -> None:
+        t_now = time.perf_counter()
+        if rec.t_prev is not None:
+            rec.period_us.append((t_now - rec.t_prev) * 1e6)
+        rec.t_prev = t_now
+        if self.keep:
+            rec.states.append(state)
+        rec.last = state
+        if self.on_state is not None:
+            self.on_state(state)
+
+    def _publish_faults(self, rec: _RunRecord, k: int, f: Faults) -> None:
+        """A fault command acting at k, when the schedule changed."""
+        key = f.key()
+        if key != rec.fault_key:
+            self._fault_pub.put(codec.encode_fault(FaultCommand(at_k=k, faults=f)))
+            rec.fault_key = key
+
+    def _outer_step(self, rec: _RunRecord, state: PlantState) -> str:
+        """The outer sample of step k, computed and published or awaited: "" or why there is none."""
+        k = state.k
+        t0 = time.perf_counter()
+        if self.outer is not None:
+            latest = self.outer(k, state.t, state.p, state.v)
+            if latest.k != k:
+                raise ValueError(f"outer loop returned a sample for k={latest.k} at step {k}")
+            assert self._outer_pub is not None, "declared in __init__ with the inline outer loop"
+            self._outer_pub.put(codec.encode_outer(latest))
+        else:
+            awaited = self._await_outer(k)
+            if awaited is None:
+                return self.follower.watch.lost_reason or "outer_timeout"
+            latest = awaited
+        rec.latest = latest
+        rec.outer_us.append((time.perf_counter() - t0) * 1e6)
+        if self.keep:
+            rec.outers.append(latest)
+        return ""
+
+    def _inner_step(self, rec: _RunRecord, state: PlantState) -> None:
+        """The inner loop's command (and estimates) for this state, published."""
+        assert rec.latest is not None, "an outer step comes first"
+        k = state.k
+        t0 = time.perf_counter()
+        result = self.inner(k, state.q, state.omega, rec.latest)
+        cmd, est = split_inner(result, k, state.t)
+        rec.inner_us.append((time.perf_counter() - t0) * 1e6)
+        if self.keep:
+            rec.inners.append(result)
+        self._cmd_pub.put(codec.encode_command(cmd))
+        if self.keep:
+            rec.cmds.append(cmd)
+        if est is not None:
+            self._est_pub.put(codec.encode_estimates(est))
             if self.keep:
-                inners.append(result)
-            self._cmd_pub.put(codec.encode_command(cmd))
-            if self.keep:
-                cmds.append(cmd)
-            if est is not None:
-                self._est_pub.put(codec.encode_estimates(est))
-                if self.keep:
-                    ests.append(est)
+                rec.ests.append(est)
+
+    def _publish_failure(self, last: PlantState | None, reason: str) -> None:
+        ev = Event(
+            k=last.k if last else 0,
+            t=last.t if last else 0.0,
+            source="controller",
+            kind="run_failed",
+            detail={"reason": reason},
+        )
+        self._events_pub.put(codec.encode_event(ev))
+
+    def _outcome(self, rec: _RunRecord, phase: Phase, reason: str) -> RunOutcome:
         watch = self.follower.watch
-        if phase is Phase.failed:
-            ev = Event(
-                k=last.k if last else 0,
-                t=last.t if last else 0.0,
-                source="controller",
-                kind="run_failed",
-                detail={"reason": reason},
-            )
-            self._events_pub.put(codec.encode_event(ev))
         rejects = self.rejects.as_dict()
         for name, value in watch.rejects.as_dict().items():
             rejects[f"watch_{name}"] = value
+        stats = {
+            "inner": summarize_us(rec.inner_us),
+            "outer": summarize_us(rec.outer_us),
+            "period": summarize_us(rec.period_us),
+        }
         return RunOutcome(
-            run_id=req.run_id,
+            run_id=self.request.run_id,
             phase=phase,
             reason=reason,
-            states=tuple(states),
-            commands=tuple(cmds),
-            outers=tuple(outers),
-            estimates=tuple(ests),
+            states=tuple(rec.states),
+            commands=tuple(rec.cmds),
+            outers=tuple(rec.outers),
+            estimates=tuple(rec.ests),
             rejects=rejects,
-            stats={"inner": summarize_us(inner_us), "outer": summarize_us(outer_us), "period": summarize_us(period_us)},
+            stats=stats,
             plant_events=tuple(watch.events),
             plant_status=watch.status,
             detected_at=watch.detected_at,
-            inner_samples=tuple(inners),
+            inner_samples=tuple(rec.inners),
         )
 
     def close(self) -> None:

@@ -14,8 +14,10 @@ from __future__ import annotations
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import replace
+from multiprocessing.context import SpawnProcess
 
 import zenoh
 
@@ -46,53 +48,88 @@ def fly_embedded(
     that follows the plant state and publishes the outer samples the inner loop waits for."""
     endpoint = loopback_endpoint()
     name = f"embedded-{request.run_id}"
-    with open_session(BusConfig(listen=(endpoint,))) as session:
-        node = plant_session = child = None
-        ready = threading.Event()
-        try:
-            if separate_process:
-                child = mp.get_context("spawn").Process(
-                    target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True
-                )
-                child.start()
-                sentinel = child.sentinel
+    with (
+        open_session(BusConfig(listen=(endpoint,))) as session,
+        _embedded_plant(session, endpoint, name, factory, separate_process, start_timeout_s),
+    ):
+        return fly_on_session(
+            session,
+            request,
+            inner,
+            N,
+            outer=outer,
+            plant=name,
+            faults_at=faults_at,
+            on_state=on_state,
+            start_timeout_s=start_timeout_s,
+            outer_participant=outer_participant,
+            keep=keep,
+        )
 
-                def ready_on_exit() -> None:  # a child that dies early ends the wait for its plant
-                    if mp_connection.wait([sentinel], start_timeout_s):
-                        ready.set()
 
-                threading.Thread(target=ready_on_exit, daemon=True).start()
-            else:
-                plant_session = open_session(loopback_peer(endpoint))
-                node = PlantNode(plant_session, name, factory).start()
-            if not wait_for_plant(session, name, start_timeout_s, also=ready):
-                raise PlantUnavailable(
-                    f"the embedded plant node did not come up within {start_timeout_s} s"
-                    + (f" (exit code {child.exitcode})" if child is not None else "")
-                )
-            return fly_on_session(
-                session,
-                request,
-                inner,
-                N,
-                outer=outer,
-                plant=name,
-                faults_at=faults_at,
-                on_state=on_state,
-                start_timeout_s=start_timeout_s,
-                outer_participant=outer_participant,
-                keep=keep,
+@contextmanager
+def _embedded_plant(
+    session: zenoh.Session,
+    endpoint: str,
+    name: str,
+    factory: PlantFactory,
+    separate_process: bool,
+    start_timeout_s: float,
+) -> Iterator[None]:
+    """The plant node `name`, seen from `session` before the body runs and gone after it."""
+    ready = threading.Event()  # set early when a plant process dies before it is seen
+    plant: AbstractContextManager[SpawnProcess | None] = (
+        _plant_process(endpoint, name, factory, ready, start_timeout_s)
+        if separate_process
+        else _plant_thread(endpoint, name, factory)
+    )
+    with plant as child:
+        if not wait_for_plant(session, name, start_timeout_s, also=ready):
+            raise PlantUnavailable(
+                f"the embedded plant node did not come up within {start_timeout_s} s"
+                + (f" (exit code {child.exitcode})" if child is not None else "")
             )
-        finally:
-            if node is not None:
-                node.close()
-            if plant_session is not None:
-                plant_session.close()
-            if child is not None:
-                child.join(5.0)
-                if child.is_alive():
-                    child.kill()
-                    child.join()
+        yield
+
+
+@contextmanager
+def _plant_thread(endpoint: str, name: str, factory: PlantFactory) -> Iterator[None]:
+    """A PlantNode in a thread of this process, on a peer session of its own."""
+    plant_session = open_session(loopback_peer(endpoint))
+    node = None
+    try:
+        node = PlantNode(plant_session, name, factory).start()
+        yield None
+    finally:
+        if node is not None:
+            node.close()
+        plant_session.close()
+
+
+@contextmanager
+def _plant_process(
+    endpoint: str, name: str, factory: PlantFactory, ready: threading.Event, start_timeout_s: float
+) -> Iterator[SpawnProcess]:
+    """A plant node serving one run in a fresh interpreter; `ready` is set if it exits within
+    start_timeout_s, so a child that dies early ends the wait for its plant."""
+    child = mp.get_context("spawn").Process(
+        target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True
+    )
+    try:
+        child.start()
+        sentinel = child.sentinel
+
+        def ready_on_exit() -> None:
+            if mp_connection.wait([sentinel], start_timeout_s):
+                ready.set()
+
+        threading.Thread(target=ready_on_exit, daemon=True).start()
+        yield child
+    finally:
+        child.join(5.0)
+        if child.is_alive():
+            child.kill()
+            child.join()
 
 
 def fly_on_session(

@@ -277,62 +277,82 @@ class PlantRun:
         return self._stop.is_set()
 
     def run(self) -> msg.Phase:
-        req = self.request
         try:
             state = self.plant.state()
             if state.k != 0:
                 raise PlantError(f"a run starts at k = 0, the plant is at k = {state.k}")
-            if not self._wait_for_subscriber(req.start_timeout_s):
-                if self._stop.is_set():
-                    self._fail("stopped", "stop requested before the start")
-                else:
-                    self._fail(
-                        "no_subscriber", f"nobody subscribed to {keys.state(req.run_id)} within {req.start_timeout_s} s"
-                    )
-                return self.phase
-            self.phase = msg.Phase.running
-            wall_dt = req.step_wall_s()
-            t_sent = t0 = self._t_first = self._publish(state)
-            k = 0
-            while k < req.n_steps:
-                due_next = None if wall_dt is None else t0 + (k + 1) * wall_dt
-                rotors, how = self._await_command(k, t_sent, due_next)
-                if how == "stop":
-                    if self._stop.is_set():
-                        self._fail("stopped", "stop requested")
-                    else:
-                        self._fail("controller_lost", f"no command for {req.watchdog_s} s (watchdog, policy stop)")
-                    return self.phase
-                if how == "safety":
-                    self.stats.safety_steps += 1
-                self._apply_faults(k)
-                t_step = time.perf_counter()
-                state = self.plant.step(np.asarray(rotors, dtype=float))
-                self.stats.step.add((time.perf_counter() - t_step) * 1e6)
-                if state.k != k + 1:
-                    raise PlantError(f"plant stepped from k = {k} to k = {state.k}")
-                k = state.k
-                self.stats.steps = k
-                if wall_dt is not None:
-                    due = t0 + k * wall_dt
-                    if self._until(due):
-                        self._fail("stopped", "stop requested")
-                        return self.phase
-                    t_sent = self._publish(state)
-                    self.stats.jitter.add((t_sent - due) * 1e6)
-                else:
-                    t_sent = self._publish(state)
-                if k % req.status_every == 0 and k < req.n_steps:
-                    self._status()
-            self.phase = msg.Phase.done
-            self._event("run_done", n_steps=req.n_steps)
-            self._status(whole=True)
+            if self._started():
+                self._fly(state)
         except PlantError as exc:
             self._fail("plant_error", str(exc))
         except Exception as exc:  # a plant that breaks its protocol: the run fails, the node lives on
-            _log.exception("plant %s, run %s", self.name, req.run_id)
+            _log.exception("plant %s, run %s", self.name, self.request.run_id)
             self._fail("internal_error", f"{type(exc).__name__}: {exc}")
         return self.phase
+
+    def _started(self) -> bool:
+        """Wait for the controller to subscribe to the state; False (the run failed) if it does not."""
+        req = self.request
+        if self._wait_for_subscriber(req.start_timeout_s):
+            return True
+        if self._stop.is_set():
+            self._fail("stopped", "stop requested before the start")
+        else:
+            self._fail("no_subscriber", f"nobody subscribed to {keys.state(req.run_id)} within {req.start_timeout_s} s")
+        return False
+
+    def _fly(self, state: PlantState) -> None:
+        """Publish state 0, then fly each step on its command until n_steps (done) or a stop (failed)."""
+        req = self.request
+        self.phase = msg.Phase.running
+        wall_dt = req.step_wall_s()
+        t_sent = t0 = self._t_first = self._publish(state)
+        k = 0
+        while k < req.n_steps:
+            due_next = None if wall_dt is None else t0 + (k + 1) * wall_dt
+            rotors, how = self._await_command(k, t_sent, due_next)
+            if how == "stop":
+                if self._stop.is_set():
+                    self._fail("stopped", "stop requested")
+                else:
+                    self._fail("controller_lost", f"no command for {req.watchdog_s} s (watchdog, policy stop)")
+                return
+            if how == "safety":
+                self.stats.safety_steps += 1
+            state = self._step(k, rotors)
+            k = state.k
+            sent = self._send(state, None if wall_dt is None else t0 + k * wall_dt)
+            if sent is None:
+                self._fail("stopped", "stop requested")
+                return
+            t_sent = sent
+            if k % req.status_every == 0 and k < req.n_steps:
+                self._status()
+        self.phase = msg.Phase.done
+        self._event("run_done", n_steps=req.n_steps)
+        self._status(whole=True)
+
+    def _step(self, k: int, rotors: FloatArray | None) -> PlantState:
+        """Step k -> k + 1 on `rotors` (only a "stop" comes without them), with the faults due at k."""
+        self._apply_faults(k)
+        t_step = time.perf_counter()
+        state = self.plant.step(np.asarray(rotors, dtype=float))
+        self.stats.step.add((time.perf_counter() - t_step) * 1e6)
+        if state.k != k + 1:
+            raise PlantError(f"plant stepped from k = {k} to k = {state.k}")
+        self.stats.steps = state.k
+        return state
+
+    def _send(self, state: PlantState, due: float | None) -> float | None:
+        """Publish a stepped state, paced: not before `due`; the publish time, or None if a stop
+        came while waiting."""
+        if due is None:
+            return self._publish(state)
+        if self._until(due):
+            return None
+        t_sent = self._publish(state)
+        self.stats.jitter.add((t_sent - due) * 1e6)
+        return t_sent
 
     def _fail(self, reason: str, detail: str) -> None:
         self.phase, self.reason, self.detail = msg.Phase.failed, reason, detail
