@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -150,7 +150,7 @@ class Store:
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
         self.recovered: list[str] = []  # run ids marked failed at open
-        self._lock_file = None
+        self._lock_file: TextIO | None = None  # held from open() to close()
 
     # -- life cycle ---------------------------------------------------------------------------
 
@@ -188,18 +188,20 @@ class Store:
             for conn in self._readers:
                 conn.close()
             self._readers.clear()
-        self._lock_file.close()  # releases the lock
+        if self._lock_file is not None:
+            self._lock_file.close()  # releases the lock
 
     def _hold_lock(self) -> None:
         """One service per database: a second one would mark the first one's live runs failed."""
-        self._lock_file = open(self.path.with_suffix(".lock"), "a+")  # noqa: SIM115 - held while the store is open
+        lock_file = open(self.path.with_suffix(".lock"), "a+")  # noqa: SIM115 - held while the store is open
         try:
-            fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            self._lock_file.close()
+            lock_file.close()
             raise RuntimeError(
                 f"{self.path} is in use by another quadftc service (lock {self.path.with_suffix('.lock')})"
             ) from None
+        self._lock_file = lock_file
 
     @staticmethod
     def _recover(conn: sqlite3.Connection) -> list[str]:
