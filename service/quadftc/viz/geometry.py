@@ -125,4 +125,5 @@ def rotor_colour(effectiveness: float, bias_n: float) -> tuple[int, int, int]:
     if b > 0.0:
         target = BIAS_UP if bias_n > 0 else BIAS_DOWN
         base = base + (target - base) * (0.85 * b)
-    return tuple(int(c) for c in np.rint(np.clip(base, 0, 255)))
+    red, green, blue = (int(c) for c in np.rint(np.clip(base, 0, 255)))
+    return red, green, blue

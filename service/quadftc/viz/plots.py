@@ -56,7 +56,7 @@ def chart_data(
 
 
 def uplot_series(chart: Chart) -> tuple[dict, ...]:
-    series = [{"label": "t [s]"}]
+    series: list[dict[str, object]] = [{"label": "t [s]"}]
     for line in chart.lines:
         s = {"label": line.label, "stroke": line.colour, "width": 1.5, "scale": line.scale}
         if line.dashed:
@@ -77,7 +77,7 @@ def uplot_axes(chart: Chart) -> tuple[dict, ...] | None:
     scales = list(dict.fromkeys(line.scale for line in chart.lines))
     if scales == ["y"]:
         return None
-    axes = [{}]
+    axes: list[dict[str, object]] = [{}]
     for i, key in enumerate(scales):
         axes.append({"scale": key, "side": 3 if i == 0 else 1, "grid": {"show": i == 0}})
     return tuple(axes)

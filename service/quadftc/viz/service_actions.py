@@ -1,7 +1,6 @@
 """ViewerActions over the API's run manager (quadftc.api.runs.RunManager): the lifespan plugs the
 view in with `view.actions = RunManagerActions(manager)` (quadftc.viz.wiring).
 
-Duck-typed on the manager's methods (create, add_fault, list, telemetry, events).
 """
 
 from __future__ import annotations
@@ -9,17 +8,18 @@ from __future__ import annotations
 import numpy as np
 from pydantic import TypeAdapter
 
+from quadftc.api.runs import RunManager
 from quadftc.api.schemas import RunCreate
 from quadftc.sim.scenario import FaultSpec
 
-_FAULT = TypeAdapter(FaultSpec)
+_FAULT: TypeAdapter[FaultSpec] = TypeAdapter(FaultSpec)
 
 
 class RunManagerActions:
     """With a token configured (settings.auth_enabled) the view is read-only: viser has no
     authentication, so its GUI must not start runs or inject faults that the API guards."""
 
-    def __init__(self, manager):
+    def __init__(self, manager: RunManager) -> None:
         self.manager = manager
         settings = getattr(manager, "settings", None)
         self.read_only = bool(getattr(settings, "auth_enabled", False))
@@ -30,7 +30,9 @@ class RunManagerActions:
 
     def start_run(self, preset_name: str, mode: str = "realtime", speed: float = 1.0) -> str:
         self._writable()
-        record = self.manager.create(RunCreate(scenario=preset_name, mode=mode, speed=speed))
+        # The GUI's mode is any string: the request model validates it (an unknown one is shown as the error).
+        request = RunCreate.model_validate({"scenario": preset_name, "mode": mode, "speed": speed})
+        record = self.manager.create(request)
         return str(record["id"])
 
     def inject_fault(self, run_id: str, fault: dict) -> dict:
