@@ -11,9 +11,10 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
+from collections.abc import Sequence
 from contextlib import AsyncExitStack, asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, Response
 from fastapi.encoders import jsonable_encoder
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
@@ -81,7 +82,7 @@ def create_app(
     settings: Settings | None = None,
     engine_factory: EngineFactory | None = None,
     viewer: Viewer | None = None,
-    startup_runs: list[RunCreate] = (),
+    startup_runs: Sequence[RunCreate] = (),
     viewer_factory: ViewerFactory | None = None,
     viewer_actions: ViewerActionsFactory | None = None,
 ) -> FastAPI:
@@ -106,10 +107,13 @@ def create_app(
     app.include_router(plants.router, prefix="/api", max_body_size=upload_body)
     for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422)):
         app.add_exception_handler(error, _answer(code))
-    app.add_exception_handler(RequestValidationError, _invalid_request)
-    app.add_exception_handler(StarletteHTTPException, _http_error)
+    # Starlette types a handler as taking any Exception, though it calls each with the class it is
+    # registered for: a handler typed for its own class does not match that signature.
+    app.add_exception_handler(RequestValidationError, _invalid_request)  # type: ignore[arg-type]
+    app.add_exception_handler(StarletteHTTPException, _http_error)  # type: ignore[arg-type]
     generate = app.openapi
-    app.openapi = lambda: _openapi(app, generate)
+    # Replacing the method is how FastAPI has an app customise its schema; mypy forbids it on any method.
+    app.openapi = lambda: _openapi(app, generate)  # type: ignore[method-assign]
     _mount_dashboard(app)
     return app
 
@@ -126,7 +130,7 @@ async def _invalid_request(request: Request, exc: RequestValidationError) -> JSO
     return JSONResponse({"detail": finite_json(jsonable_encoder(exc.errors()))}, status_code=422)
 
 
-async def _http_error(request: Request, exc: StarletteHTTPException):
+async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:
     """FastAPI's answer, but a 405 lists in `Allow` the methods the API documents for the path
     (Starlette names those of one route only: GET and DELETE /api/runs/{id} are two routes, and the
     dashboard's mount at / answers GET, HEAD for any path)."""

@@ -36,9 +36,10 @@ def require_token(
     settings: AppSettings, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
 ) -> None:
     """With a token configured, a state-changing request must carry `Authorization: Bearer <token>`."""
-    if not settings.auth_enabled:
+    token = settings.token
+    if token is None or not settings.auth_enabled:
         return
-    expected = settings.token.get_secret_value().encode()
+    expected = token.get_secret_value().encode()
     given = b"" if credentials is None else credentials.credentials.encode()
     if not hmac.compare_digest(given, expected):
         raise HTTPException(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import builtins
 import hashlib
 import io
 import json
@@ -152,7 +153,8 @@ class PlantRegistry:
         uploaded = [{**r, "kind": "uploaded"} for r in self.store.list_plants()]
         return [BUILTIN, *uploaded, *self._remote()]
 
-    def _remote(self) -> list[dict]:
+    # builtins.list: in this class `list` names the method above
+    def _remote(self) -> builtins.list[dict]:
         return list(getattr(self.bus, "plants", lambda: [])())  # plant nodes seen over Zenoh
 
     def get(self, plant_id: str) -> dict:

@@ -13,6 +13,7 @@ Faults injected through the API reach the engine under the run's lock, between t
 
 from __future__ import annotations
 
+import builtins
 import logging
 import threading
 import time
@@ -173,7 +174,7 @@ class Run:
                 engine.add_fault(spec)
             except ValueError as exc:  # e.g. a fault in the past; the engine applied nothing
                 raise Invalid(str(exc)) from None
-            new = self._sync_events(source="api")
+            new = self._sync_events(engine, source="api")
         return new[-1]
 
     def request_stop(self, reason: str | None = None) -> None:
@@ -192,7 +193,7 @@ class Run:
             return
         with self.lock:
             self.engine, self.dt, self.n_steps = engine, engine.dt, engine.n_steps
-            self._sync_events(source="scenario")
+            self._sync_events(engine, source="scenario")
         self.ready.set()
         self.started_at = time.time()
         self.status = RunStatus.running
@@ -210,7 +211,7 @@ class Run:
         pending: list[np.ndarray] = []
         last_flush = last_metrics = time.perf_counter()
         k0 = engine.k
-        pace = self.dt / self.speed if self.mode == "realtime" else 0.0
+        pace = engine.dt / self.speed if self.mode == "realtime" else 0.0
         pacing = self.pacing = Pacing(pace) if pace else None
         clock = None  # real time: the wall time of the first row (starting the plant takes a while)
         try:
@@ -225,7 +226,7 @@ class Run:
                         engine.stop()
                         break
                     row = engine.step()
-                    self._sync_events(source="engine")
+                    self._sync_events(engine, source="engine")
                 if row is None:
                     break
                 if pacing is not None:
@@ -273,9 +274,8 @@ class Run:
             log.exception("run %s: engine close failed", self.id)
         return status, error
 
-    def _sync_events(self, source: str) -> list[dict]:
-        """Publish the engine's events not yet seen (call with the lock held)."""
-        engine = self.engine
+    def _sync_events(self, engine: RunEngine, source: str) -> list[dict]:
+        """Publish the engine's (self.engine's) events not yet seen (call with the lock held)."""
         fresh = engine.events[self._engine_events_seen :]
         self._engine_events_seen = len(engine.events)
         return [self._publish_event(e, source) for e in fresh]
@@ -465,7 +465,8 @@ class RunManager:
         record = self.get(run_id)
         return self.store.rows(run_id, record["columns"], start, stop), self.store.count_rows(run_id)
 
-    def events(self, run_id: str, start: int = 0, limit: int | None = None) -> list[dict]:
+    # builtins.list: in this class `list` names the method above
+    def events(self, run_id: str, start: int = 0, limit: int | None = None) -> builtins.list[dict]:
         run = self._live(run_id)
         if run is not None:
             events = list(run.events)

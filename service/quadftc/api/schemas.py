@@ -55,12 +55,12 @@ class RunCreate(_Body):
         """The spec this request flies: the preset or spec, with the overrides laid over it."""
         if (self.scenario is None) == (self.spec is None):
             raise ValueError("give exactly one of `scenario` (a preset name) and `spec` (a full scenario)")
-        if self.scenario is not None:
-            if self.scenario not in PRESETS:
-                raise ValueError(f"unknown scenario {self.scenario!r}; presets: {', '.join(PRESETS)}")
-            base = PRESETS[self.scenario]
-        else:
+        if self.spec is not None:
             base = self.spec
+        elif self.scenario not in PRESETS:
+            raise ValueError(f"unknown scenario {self.scenario!r}; presets: {', '.join(PRESETS)}")
+        else:
+            base = PRESETS[self.scenario]
         overrides = {name: getattr(self, name) for name in SPEC_OVERRIDES if getattr(self, name) is not None}
         if not overrides:
             return base

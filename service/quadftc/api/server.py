@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import logging
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import uvicorn
 from fastapi import FastAPI
@@ -21,7 +22,7 @@ from quadftc.api.settings import Settings
 log = logging.getLogger(__name__)
 
 DEMO_SCENARIO = "paper-fault"
-GRACEFUL_S = 5.0  # how long uvicorn waits for open requests at shutdown before cancelling them
+GRACEFUL_S = 5  # how long uvicorn waits for open requests at shutdown before cancelling them [s; uvicorn takes an int]
 
 
 class Server(uvicorn.Server):
@@ -54,7 +55,11 @@ class Server(uvicorn.Server):
 
 
 def make_server(
-    settings: Settings, startup_runs: list[RunCreate] = (), on_started=None, log_level: str = "info", **app_options
+    settings: Settings,
+    startup_runs: Sequence[RunCreate] = (),
+    on_started: Callable[[Server], None] | None = None,
+    log_level: str = "info",
+    **app_options: Any,
 ) -> Server:
     app = create_app(settings, startup_runs=startup_runs, **app_options)
     config = uvicorn.Config(
@@ -85,7 +90,7 @@ def _print_urls(server: Server) -> None:
     print(f"  data       {s.data_dir}" + ("  (token required for changes)" if s.auth_enabled else ""), flush=True)
 
 
-def serve(settings: Settings, demo: bool = False, **app_options) -> int:
+def serve(settings: Settings, demo: bool = False, **app_options: Any) -> int:
     """Serve until SIGINT/SIGTERM; app_options go to create_app (e.g. the view: viewer_factory,
     viewer_actions). The exit status."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")

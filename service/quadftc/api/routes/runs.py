@@ -28,7 +28,9 @@ async def get_run(run_id: str, manager: Manager) -> RunPublic:
     """Status, sim time and metrics (live while flying, final once ended)."""
     # A live run answers from memory on the event loop: no thread hop, which matters while a
     # lock-step run keeps the interpreter busy; an ended run is read from the database in a thread.
-    record = manager.get_live(run_id) or await run_in_threadpool(manager.get, run_id)
+    record = manager.get_live(run_id)
+    if record is None:
+        record = await run_in_threadpool(manager.get, run_id)
     return RunPublic.from_record(record)
 
 

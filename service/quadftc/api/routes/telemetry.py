@@ -8,7 +8,7 @@ import contextlib
 import io
 import json
 import math
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncGenerator, AsyncIterator, Iterator
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, WebSocket, WebSocketException, status
@@ -151,7 +151,7 @@ def mpc(run_id: str, manager: Manager) -> MpcStats:
 # -- live streams -------------------------------------------------------------------------------
 
 
-async def _messages(hub: StreamHub, manager: RunManager, run_id: str, every: int) -> AsyncIterator[dict]:
+async def _messages(hub: StreamHub, manager: RunManager, run_id: str, every: int) -> AsyncGenerator[dict, None]:
     """hello (the run now), then its rows, events and final status as they happen; ends with the run."""
     sub = hub.subscribe(run_id, every)  # before the snapshot: nothing between the two is missed
     try:
