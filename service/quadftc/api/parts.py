@@ -8,11 +8,14 @@ has one) after every run has ended.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Protocol, runtime_checkable
-
-import numpy as np
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from quadftc.api.settings import Settings
+from quadftc.types import FloatArray
+
+if TYPE_CHECKING:  # the run manager imports this module; the bus loads zenoh, wanted only when serving
+    from quadftc.api.runs import RunInfo, RunManager
+    from quadftc.bus.directory import PlantDirectory
 
 
 @runtime_checkable
@@ -20,12 +23,14 @@ class Viewer(Protocol):
     """Live view of the runs. Hooks are called from the runs' worker threads and must return quickly
     (queue the work); an exception is logged and counted, never allowed to end a run."""
 
-    url: str | None
+    @property
+    def url(self) -> str | None:
+        """Where a browser opens the view (printed at start-up), if it has an address."""
 
-    def on_run_started(self, run) -> None:
-        """`run` is a quadftc.api.runs.RunInfo (id, spec, mode, speed, dt, n_steps, plant)."""
+    def on_run_started(self, run: RunInfo) -> None:
+        """The run's id, spec, mode, speed, dt, n_steps and plant."""
 
-    def on_row(self, run_id: str, row: np.ndarray) -> None:
+    def on_row(self, run_id: str, row: FloatArray) -> None:
         """One telemetry row of step k, in quadftc.sim.telemetry.COLUMNS order."""
 
     def on_event(self, run_id: str, event: dict) -> None:
@@ -37,10 +42,11 @@ class Viewer(Protocol):
 
 # How the caller plugs a view in (create_app / serve options):
 ViewerFactory = Callable[[Settings], Viewer | None]  # built in the lifespan, so its port is held only while serving
-ViewerActionsFactory = Callable[[Any], Any]  # the run manager -> what the view's GUI calls back into
+# The run manager -> what the view's GUI calls back into (the view's own interface: the API does not know it).
+ViewerActionsFactory = Callable[["RunManager"], object]
 
 
-def make_bus(settings: Settings):
+def make_bus(settings: Settings) -> PlantDirectory:
     """The embedded Zenoh peer on settings.zenoh_listen / zenoh_connect, following remote plant nodes."""
     from quadftc.bus.directory import PlantDirectory
     from quadftc.bus.session import BusConfig

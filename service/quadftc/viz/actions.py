@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-import numpy as np
+from quadftc.types import FloatArray
 
 
 @runtime_checkable
@@ -34,7 +34,7 @@ class ViewerActions(Protocol):
         (optionally "scenario")."""
         ...
 
-    def telemetry(self, run_id: str) -> np.ndarray:
+    def telemetry(self, run_id: str) -> FloatArray:
         """All telemetry rows of a run, shape (n, len(quadftc.sim.telemetry.COLUMNS)), for replay."""
         ...
 

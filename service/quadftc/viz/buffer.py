@@ -23,6 +23,7 @@ import numpy as np
 from quadftc.api.charts import CHARTS
 from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import COLUMNS, INDEX
+from quadftc.types import FloatArray
 from quadftc.viz.events import event_key
 
 N_COLUMNS = len(COLUMNS)
@@ -38,7 +39,7 @@ _OUTER = INDEX["outer"]
 class RunBuffer:
     run_id: str
     spec: dict = field(default_factory=dict)
-    reference: np.ndarray | None = None  # (n, 3) desired path [m]
+    reference: FloatArray | None = None  # (n, 3) desired path [m]
     status: str = RunStatus.running.value
     n_steps: int | None = None  # rows the whole run will have, when known
     capacity: int = CAPACITY
@@ -52,7 +53,7 @@ class RunBuffer:
         self._n = 0
         self._seen = 0  # rows appended, kept or not
         self.stride = 1  # every stride-th row is kept
-        self._latest: np.ndarray | None = None
+        self._latest: FloatArray | None = None
         self._events: list[dict] = []
         self._event_keys: set[tuple] = set()
         self.version = 0  # bumped on every change other than a row (events, status), for the view
@@ -61,7 +62,7 @@ class RunBuffer:
     def from_telemetry(
         cls,
         run_id: str,
-        rows: np.ndarray,
+        rows: FloatArray,
         status: str = RunStatus.finished.value,
         spec: dict | None = None,
         events: list[dict] | None = None,
@@ -86,7 +87,7 @@ class RunBuffer:
         return buf
 
     # -- writers (any thread) ------------------------------------------------------------------
-    def append(self, row: np.ndarray) -> None:
+    def append(self, row: FloatArray) -> None:
         with self._lock:
             self._latest = np.array(row, dtype=float)
             if row[_OUTER] > 0.5:
@@ -130,12 +131,12 @@ class RunBuffer:
             self.version += 1
 
     # -- readers (the view's thread) -----------------------------------------------------------
-    def snapshot(self) -> tuple[np.ndarray, list[dict], str, int]:
+    def snapshot(self) -> tuple[FloatArray, list[dict], str, int]:
         """(kept rows (n, C), events, status, version), consistent with each other."""
         rows, _sums, events, status, version = self.snapshot_with_sums()
         return rows, events, status, version
 
-    def snapshot_with_sums(self) -> tuple[np.ndarray, dict[str, np.ndarray], list[dict], str, int]:
+    def snapshot_with_sums(self) -> tuple[FloatArray, dict[str, FloatArray], list[dict], str, int]:
         """As snapshot(), with the running sums of the SUMMED columns at each kept row."""
         with self._lock:
             n = self._n
@@ -151,7 +152,7 @@ class RunBuffer:
         """Rows appended (the run's rows so far), kept or not."""
         return self._seen
 
-    def latest(self) -> np.ndarray | None:
+    def latest(self) -> FloatArray | None:
         """The newest row (a copy), kept or not."""
         with self._lock:
             return None if self._latest is None else self._latest.copy()
@@ -161,7 +162,7 @@ class RunBuffer:
         d = self.spec.get("duration_s")
         return float(d) if d is not None else None
 
-    def reference_path(self) -> np.ndarray:
+    def reference_path(self) -> FloatArray:
         """The desired path: as given at start, else the pd columns of the telemetry."""
         if self.reference is not None and len(self.reference) >= 2:
             return self.reference

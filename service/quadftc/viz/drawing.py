@@ -11,6 +11,7 @@ import numpy as np
 from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import INDEX, span
 from quadftc.store.sqlite import LIVE_STATUSES
+from quadftc.types import FloatArray
 from quadftc.viz import plots
 from quadftc.viz.buffer import RunBuffer
 from quadftc.viz.controls import NO_RUN
@@ -108,7 +109,7 @@ class Drawing(ViewState):
                 self.gui_plots[chart.key].data = plots.chart_data(chart, rows[:target], sums=shown)
             self._last_plot, self._plotted_n = now, target
 
-    def _infer_status(self, buf: RunBuffer, rows: np.ndarray, events: list[dict], now: float) -> str:
+    def _infer_status(self, buf: RunBuffer, rows: FloatArray, events: list[dict], now: float) -> str:
         """A run's end when the service does not call on_run_ended: a run_failed event, all n_steps
         rows in, or (rows stalled for STALL_S) the status the service lists."""
         status = RunStatus.running.value
@@ -152,7 +153,7 @@ class Drawing(ViewState):
         if selected is not None and selected in options:
             self.gui_run.value = selected
 
-    def _place_markers(self, rows: np.ndarray, target: int, events: list[dict], k_now: int) -> None:
+    def _place_markers(self, rows: FloatArray, target: int, events: list[dict], k_now: int) -> None:
         ks = rows[:target, _K]
         for i, event in enumerate(events):
             if i in self.markers.handles:
@@ -163,7 +164,7 @@ class Drawing(ViewState):
                 self.markers.place(i, event, rows[idx, _P])
         self.markers.set_visible_until(events, k_now)
 
-    def _follow(self, p: np.ndarray) -> None:
+    def _follow(self, p: FloatArray) -> None:
         if not self.gui_follow.value:
             self._follow_offset.clear()
             return
@@ -179,7 +180,7 @@ class Drawing(ViewState):
                 cam.position = p + offset
                 cam.look_at = p
 
-    def _update_text(self, buf: RunBuffer, row: np.ndarray, events: list[dict], status: str, k_now: int) -> None:
+    def _update_text(self, buf: RunBuffer, row: FloatArray, events: list[dict], status: str, k_now: int) -> None:
         name = buf.spec.get("name", "")
         mode = "live" if self._replay_t is None else "replay"
         lines = [

@@ -17,6 +17,7 @@ from quadftc.api.event_text import describe, fault_spec
 from quadftc.plant.interface import Faults
 from quadftc.sim.faults import apply
 from quadftc.sim.scenario import Gust
+from quadftc.types import FloatArray
 
 __all__ = ["ActuatorState", "actuator_state", "describe", "event_key", "fault_spec", "label"]
 
@@ -25,12 +26,12 @@ __all__ = ["ActuatorState", "actuator_state", "describe", "event_key", "fault_sp
 class ActuatorState:
     """Per-rotor health and the wrench-level factors at one step (see Faults for the units)."""
 
-    effectiveness: np.ndarray  # (4,) in [0, 1]
-    bias: np.ndarray  # (4,) [N]
+    effectiveness: FloatArray  # (4,) in [0, 1]
+    bias: FloatArray  # (4,) [N]
     sigma_T: float
-    sigma_tau: np.ndarray  # (3,)
+    sigma_tau: FloatArray  # (3,)
     sigma_T0: float
-    sigma_tau0: np.ndarray  # (3,)
+    sigma_tau0: FloatArray  # (3,)
 
     @property
     def wrench_faulted(self) -> bool:

@@ -22,9 +22,12 @@ i.e. a "+" layout with rotor 1 at -x, rotor 2 at -y, rotor 3 at +x and rotor 4 a
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
+
+from quadftc.types import FloatArray
 
 
-def euler_zyx_to_wxyz(q: np.ndarray) -> np.ndarray:
+def euler_zyx_to_wxyz(q: FloatArray) -> FloatArray:
     """Body-to-world quaternions (w, x, y, z) of Z-Y-X Euler angles q = (phi, theta, psi) [rad].
 
     Accepts shape (3,) or (n, 3); returns (4,) or (n, 4), unit norm, w >= 0 not enforced.
@@ -45,7 +48,7 @@ def euler_zyx_to_wxyz(q: np.ndarray) -> np.ndarray:
     )
 
 
-def quat_rotate(wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+def quat_rotate(wxyz: FloatArray, v: FloatArray) -> FloatArray:
     """Rotate vector(s) v by unit quaternion(s) wxyz (broadcasting over leading axes)."""
     wxyz = np.asarray(wxyz, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -54,7 +57,7 @@ def quat_rotate(wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def thrust_direction(q: np.ndarray) -> np.ndarray:
+def thrust_direction(q: FloatArray) -> FloatArray:
     """r(q) of eq. (1): the body z axis in the world frame, for q = (phi, theta, psi)."""
     phi, th, psi = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
     return np.stack(
@@ -67,7 +70,7 @@ def thrust_direction(q: np.ndarray) -> np.ndarray:
     )
 
 
-def rotor_positions(allocation: np.ndarray) -> np.ndarray:
+def rotor_positions(allocation: FloatArray) -> FloatArray:
     """Body-frame rotor positions (4, 3) [m] read from the allocation M (4, 4) of eq. (2).
 
     tau_x = sum y_i T_i and tau_y = -sum x_i T_i (see the module docstring), so
@@ -79,12 +82,12 @@ def rotor_positions(allocation: np.ndarray) -> np.ndarray:
     return np.stack([-m[2], m[1], np.zeros(4)], axis=-1)
 
 
-def rotor_spin_signs(allocation: np.ndarray) -> np.ndarray:
+def rotor_spin_signs(allocation: FloatArray) -> FloatArray:
     """Sign of each rotor's reaction torque about body z (the yaw row of M): +1 or -1, shape (4,)."""
     return np.sign(np.asarray(allocation, dtype=float)[3])
 
 
-def polyline_segments(points: np.ndarray) -> np.ndarray:
+def polyline_segments(points: FloatArray) -> FloatArray:
     """Consecutive points (n, 3) as line segments (n - 1, 2, 3), viser's add_line_segments layout."""
     p = np.asarray(points, dtype=np.float32)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -92,7 +95,10 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
     return np.stack([p[:-1], p[1:]], axis=1)
 
 
-def decimate_index(n: int, max_points: int) -> np.ndarray:
+IndexArray = npt.NDArray[np.intp]  # row indices
+
+
+def decimate_index(n: int, max_points: int) -> IndexArray:
     """Indices of at most `max_points` samples out of n, evenly strided, always keeping the last."""
     if n <= max_points:
         return np.arange(n)

@@ -10,6 +10,7 @@ import numpy as np
 
 from quadftc.api.charts import CHARTS, Chart, Line
 from quadftc.sim.telemetry import INDEX
+from quadftc.types import FloatArray
 from quadftc.viz.geometry import decimate_index
 
 MAX_POINTS = 400  # a chart in the GUI panel is ~250 px wide
@@ -17,7 +18,7 @@ MAX_POINTS = 400  # a chart in the GUI panel is ~250 px wide
 __all__ = ["CHARTS", "MAX_POINTS", "Chart", "Line", "chart_data", "uplot_axes", "uplot_scales", "uplot_series"]
 
 
-def _fill_nan(y: np.ndarray) -> np.ndarray:
+def _fill_nan(y: FloatArray) -> FloatArray:
     """uPlot draws NaN as a broken scale: carry the last finite value forward (the first back)."""
     bad = ~np.isfinite(y)
     if not bad.any():
@@ -33,8 +34,8 @@ def _fill_nan(y: np.ndarray) -> np.ndarray:
 
 
 def chart_data(
-    chart: Chart, rows: np.ndarray, max_points: int = MAX_POINTS, sums: dict[str, np.ndarray] | None = None
-) -> tuple[np.ndarray, ...]:
+    chart: Chart, rows: FloatArray, max_points: int = MAX_POINTS, sums: dict[str, FloatArray] | None = None
+) -> tuple[FloatArray, ...]:
     """(t, y_1, ..., y_m) for one chart from telemetry rows (n, C); empty arrays if no rows. `sums`:
     the running sums of cumulative columns at each row, when the rows are a decimated record."""
     sums = dict(sums or {})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadftc.sim.telemetry import INDEX
+from quadftc.types import FloatArray
 from quadftc.viz.buffer import RunBuffer
 from quadftc.viz.view_state import ViewState
 
@@ -26,10 +27,10 @@ class Replay(ViewState):
         self._replay_t = None
         self.gui_play.value = False
 
-    def _replay_index(self, rows: np.ndarray, t: float) -> int:
+    def _replay_index(self, rows: FloatArray, t: float) -> int:
         return int(np.searchsorted(rows[:, _T], t, side="right"))
 
-    def _update_replay_controls(self, buf: RunBuffer, rows: np.ndarray, finished: bool) -> None:
+    def _update_replay_controls(self, buf: RunBuffer, rows: FloatArray, finished: bool) -> None:
         self.gui_replay.disabled = not finished
         self.gui_play.disabled = not finished
         if not finished or len(rows) == 0:

@@ -18,9 +18,11 @@ Node names (the tree is the contract the tests read):
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import viser
 
 from quadftc.params import QuadrotorParams
+from quadftc.types import FloatArray
 from quadftc.viz.events import ActuatorState, label
 from quadftc.viz.geometry import polyline_segments, rotor_colour, rotor_positions, rotor_spin_signs
 
@@ -56,7 +58,7 @@ class Trail:
         self._live_open = False  # whether the last handle is the live chunk (still growing)
         self.n_points = 0
 
-    def extend(self, points: np.ndarray) -> None:
+    def extend(self, points: FloatArray) -> None:
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         if len(points) == 0:
             return
@@ -69,7 +71,7 @@ class Trail:
         if len(live) >= 2:
             self._send(live, frozen=False)
 
-    def _send(self, pts: np.ndarray, frozen: bool) -> None:
+    def _send(self, pts: FloatArray, frozen: bool) -> None:
         segs = polyline_segments(pts)
         if self._live_open:  # re-shape the live chunk in place
             self._handles[-1].points = segs
@@ -160,17 +162,17 @@ class QuadBody:
             self.magnify = float(magnify)
             self._build()
 
-    def _thrust_points(self, cmd: np.ndarray) -> np.ndarray:
+    def _thrust_points(self, cmd: FloatArray) -> npt.NDArray[np.float32]:  # viser sends float32 points
         s = self.magnify
         base = self.rotor_body * s + np.array([0.0, 0.0, 0.05 * s])
         tip = base + np.outer(np.maximum(np.nan_to_num(cmd), 1e-3), [0.0, 0.0, THRUST_M_PER_N * s])
         return np.stack([base, tip], axis=1).astype(np.float32)
 
-    def set_pose(self, p: np.ndarray, wxyz: np.ndarray) -> None:
+    def set_pose(self, p: FloatArray, wxyz: FloatArray) -> None:
         self.frame.position = p
         self.frame.wxyz = wxyz
 
-    def set_thrust(self, rotor_cmd: np.ndarray) -> None:
+    def set_thrust(self, rotor_cmd: FloatArray) -> None:
         self._cmd = np.asarray(rotor_cmd, dtype=float)
         self.thrust.points = self._thrust_points(self._cmd)
 
@@ -198,7 +200,7 @@ class Markers:
         self.handles: dict[int, tuple] = {}  # event index -> (sphere, label)
         self._stack: dict[int, int] = {}  # step k -> markers already at that step
 
-    def place(self, index: int, event: dict, position: np.ndarray) -> None:
+    def place(self, index: int, event: dict, position: FloatArray) -> None:
         if index in self.handles:
             return
         k = int(event.get("k", -1))
@@ -241,7 +243,7 @@ def add_world(scene: viser.SceneApi, half_size: float = 20.0) -> None:
     scene.add_frame("/world/axes", show_axes=True, axes_length=2.0, axes_radius=0.05)
 
 
-def add_reference(scene: viser.SceneApi, path: np.ndarray, name: str = "/run/reference"):
+def add_reference(scene: viser.SceneApi, path: FloatArray, name: str = "/run/reference"):
     """The whole desired path as one line (sent once per run)."""
     path = np.asarray(path, dtype=float).reshape(-1, 3)
     if len(path) < 2:

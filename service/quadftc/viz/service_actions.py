@@ -11,6 +11,7 @@ from pydantic import TypeAdapter
 from quadftc.api.runs import RunManager
 from quadftc.api.schemas import RunCreate
 from quadftc.sim.scenario import FaultSpec
+from quadftc.types import FloatArray
 
 _FAULT: TypeAdapter[FaultSpec] = TypeAdapter(FaultSpec)
 
@@ -42,7 +43,7 @@ class RunManagerActions:
     def list_runs(self) -> list[dict]:
         return [{"id": r["id"], "status": r["status"], "scenario": r.get("name", "")} for r in self.manager.list()]
 
-    def telemetry(self, run_id: str) -> np.ndarray:
+    def telemetry(self, run_id: str) -> FloatArray:
         rows, _total = self.manager.telemetry(run_id, 0, None)
         return np.asarray(rows, dtype=float)
 

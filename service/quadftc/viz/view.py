@@ -19,13 +19,14 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from typing import Self
+from typing import TYPE_CHECKING, Self
 
 import numpy as np
 import viser
 
 from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.sim.core import RunStatus
+from quadftc.types import FloatArray
 from quadftc.viz.actions import ViewerActions
 from quadftc.viz.buffer import RunBuffer
 from quadftc.viz.controls import Controls
@@ -33,8 +34,11 @@ from quadftc.viz.drawing import Drawing
 from quadftc.viz.replay import Replay
 from quadftc.viz.scene import Markers, QuadBody, Trail, add_world
 
+if TYPE_CHECKING:  # the view runs without the API loaded (e.g. a replay on its own)
+    from quadftc.api.runs import RunInfo
 
-def reference_path_of(spec: dict, n: int = 600) -> np.ndarray | None:
+
+def reference_path_of(spec: dict, n: int = 600) -> FloatArray | None:
     """The desired path of a scenario spec sampled at n points over its duration, (n, 3) [m]."""
     from quadftc.sim.binding import make_reference
     from quadftc.sim.scenario import ScenarioSpec
@@ -116,7 +120,7 @@ class FlightView(Controls, Drawing, Replay):
         self._last_plot = 0.0
         self._plotted_n = -1  # rows the charts show
         self._last_text = 0.0
-        self._follow_offset: dict[int, np.ndarray] = {}
+        self._follow_offset: dict[int, FloatArray] = {}
         self._seen_n, self._seen_at, self._last_poll = 0, 0.0, 0.0
 
         self._stop = threading.Event()
@@ -156,7 +160,9 @@ class FlightView(Controls, Drawing, Replay):
         host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
         return f"http://{host}:{self.port}/"
 
-    def on_run_started(self, run, spec_dict: dict | None = None, reference_path: np.ndarray | None = None) -> None:
+    def on_run_started(
+        self, run: RunInfo | str, spec_dict: dict | None = None, reference_path: FloatArray | None = None
+    ) -> None:
         """A run starts: keep its spec and desired path (n, 3) [m]; show it if 'show newest run' is on.
 
         Called either as on_run_started(run_id, spec_dict, reference_path) or with the service's
@@ -190,7 +196,7 @@ class FlightView(Controls, Drawing, Replay):
             if self._follow_newest or self._selected is None:
                 self._select_locked(run_id)
 
-    def on_row(self, run_id: str, row: np.ndarray) -> None:
+    def on_row(self, run_id: str, row: FloatArray) -> None:
         """One telemetry row (COLUMNS order). Cheap: copies it into the run's buffer."""
         buf = self._runs.get(run_id)
         if buf is None:

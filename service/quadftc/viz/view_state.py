@@ -9,9 +9,9 @@ import threading
 from collections import OrderedDict
 from typing import Any
 
-import numpy as np
 import viser
 
+from quadftc.types import FloatArray
 from quadftc.viz.actions import ViewerActions
 from quadftc.viz.buffer import RunBuffer
 from quadftc.viz.scene import Markers, QuadBody, Trail
@@ -48,7 +48,7 @@ class ViewState:
     _last_plot: float
     _plotted_n: int
     _last_text: float
-    _follow_offset: dict[int, np.ndarray]
+    _follow_offset: dict[int, FloatArray]
     _seen_n: int
     _seen_at: float
     _last_poll: float
@@ -96,10 +96,10 @@ class ViewState:
     def _count_error(self, where: str, exc: BaseException) -> None:
         raise NotImplementedError
 
-    def _replay_index(self, rows: np.ndarray, t: float) -> int:
+    def _replay_index(self, rows: FloatArray, t: float) -> int:
         raise NotImplementedError
 
-    def _update_replay_controls(self, buf: RunBuffer, rows: np.ndarray, finished: bool) -> None:
+    def _update_replay_controls(self, buf: RunBuffer, rows: FloatArray, finished: bool) -> None:
         raise NotImplementedError
 
     def _on_replay_slider(self, event) -> None:

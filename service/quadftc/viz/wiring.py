@@ -3,10 +3,16 @@ settings.viser_port in the app's lifespan and give its GUI the run manager's act
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+from quadftc.api.parts import ViewerActionsFactory, ViewerFactory
 from quadftc.api.settings import Settings
 
+if TYPE_CHECKING:  # viser is loaded only when the view is on
+    from quadftc.viz.view import FlightView
 
-def make_view(settings: Settings):
+
+def make_view(settings: Settings) -> FlightView | None:
     """The viser view on settings.viser_port (the lifespan starts and stops it); None when it is off."""
     if settings.viser_port is None:
         return None
@@ -15,7 +21,7 @@ def make_view(settings: Settings):
     return FlightView(host=settings.host, port=settings.viser_port, start=False)
 
 
-def view_options(settings: Settings) -> dict:
+def view_options(settings: Settings) -> dict[str, ViewerFactory | ViewerActionsFactory]:
     """The app options of the view: none when it is off (settings.viser_port None)."""
     if settings.viser_port is None:
         return {}
