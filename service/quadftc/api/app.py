@@ -11,8 +11,9 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
-from collections.abc import Sequence
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator, Sequence
 from contextlib import AsyncExitStack, asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI, Request, Response
 from fastapi.encoders import jsonable_encoder
@@ -37,7 +38,7 @@ from quadftc.store.sqlite import finite_json
 log = logging.getLogger(__name__)
 
 
-def _started(stack: AsyncExitStack, part) -> None:
+def _started(stack: AsyncExitStack, part: object) -> None:
     """Start a part that has start(), and have the stack stop it."""
     if part is None:
         return
@@ -48,7 +49,7 @@ def _started(stack: AsyncExitStack, part) -> None:
 
 
 @asynccontextmanager
-async def lifespan(app: FastAPI):
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     s: Settings = app.state.settings
     async with AsyncExitStack() as stack:
         store = Store(s.db_path)
@@ -118,7 +119,7 @@ def create_app(
     return app
 
 
-def _answer(code: int):
+def _answer(code: int) -> Callable[[Request, Exception], Awaitable[JSONResponse]]:
     async def handler(request: Request, exc: Exception) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=code)
 
@@ -154,7 +155,7 @@ def _allowed_methods(app: FastAPI, path: str) -> list[str]:
     return sorted(methods)
 
 
-def _openapi(app: FastAPI, generate) -> dict:
+def _openapi(app: FastAPI, generate: Callable[[], dict[str, Any]]) -> dict[str, Any]:
     """FastAPI's OpenAPI document, patched once. A tagged union's tag (e.g. a fault's `kind`) is
     listed as required in each member: pydantic leaves it optional (it has a default, the member's
     own tag), but a body without it cannot be told apart and is refused. Errors are JSON, also on
@@ -180,7 +181,7 @@ def _openapi(app: FastAPI, generate) -> dict:
     return doc
 
 
-def _walk(node):
+def _walk(node: object) -> Iterator[dict]:
     if isinstance(node, dict):
         yield node
         for value in node.values():

@@ -8,6 +8,7 @@ shutdown, which stops every run, flushes its data and closes the database; the p
 from __future__ import annotations
 
 import logging
+import socket
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -42,12 +43,12 @@ class Server(uvicorn.Server):
         host = self.config.host
         return f"http://{f'[{host}]' if ':' in host else host}:{self.port}"
 
-    async def startup(self, sockets=None) -> None:
+    async def startup(self, sockets: list[socket.socket] | None = None) -> None:
         await super().startup(sockets)
         if self.started and self.on_started is not None:
             self.on_started(self)
 
-    async def shutdown(self, sockets=None) -> None:
+    async def shutdown(self, sockets: list[socket.socket] | None = None) -> None:
         hub = getattr(self.app.state, "hub", None)
         if hub is not None:
             hub.close()
