@@ -1,6 +1,5 @@
 """ViewerActions over the API's run manager (quadftc.api.runs.RunManager): the lifespan plugs the
 view in with `view.actions = RunManagerActions(manager)` (quadftc.viz.wiring).
-
 """
 
 from __future__ import annotations
