@@ -52,18 +52,9 @@ def fly_embedded(
         open_session(BusConfig(listen=(endpoint,))) as session,
         _embedded_plant(session, endpoint, name, factory, separate_process, start_timeout_s),
     ):
+        # the same run on this session, against the plant just started: every argument passes through
         return fly_on_session(
-            session,
-            request,
-            inner,
-            N,
-            outer=outer,
-            plant=name,
-            faults_at=faults_at,
-            on_state=on_state,
-            start_timeout_s=start_timeout_s,
-            outer_participant=outer_participant,
-            keep=keep,
+            session, request, inner, N, outer, name, faults_at, on_state, start_timeout_s, outer_participant, keep
         )
 
 
