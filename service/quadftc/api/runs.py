@@ -510,10 +510,10 @@ def _check_flyable(spec: ScenarioSpec) -> None:
     what the schema alone cannot say (a T_bar that the tightening (6) leaves no input set for, a
     duration shorter than one step) is refused at creation rather than failing, or hanging, the
     run in its worker."""
-    from quadftc.sim.binding import controller_config, make_reference
+    from quadftc.sim.binding import make_reference
 
     try:
-        cfg = controller_config(spec)
+        cfg = spec.controller_config
         make_reference(spec.reference)
     except ValueError as exc:
         raise Invalid(f"the scenario cannot be flown: {exc}") from None

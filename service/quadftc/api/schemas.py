@@ -7,10 +7,10 @@ Create schemas take what a client may send; Public schemas are what the service 
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
 
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import PRESETS
@@ -46,13 +46,20 @@ class RunCreate(_Body):
     faults: list[FaultSpec] | None = Field(None, description="override the scenario's scheduled faults")
     controller: ControllerOverrides | None = Field(None, description="override the controller (e.g. adapt: false)")
 
+    _resolved: ScenarioSpec | None = PrivateAttr(default=None)
+
     @model_validator(mode="after")
-    def _resolves(self):
-        self.scenario_spec()  # an unknown preset or an override that breaks the spec is a 422 here
+    def _resolves(self) -> Self:
+        # an unknown preset or an override that breaks the spec is a 422 here; the spec built for
+        # the check is the one the run flies
+        self._resolved = self._build_spec()
         return self
 
     def scenario_spec(self) -> ScenarioSpec:
         """The spec this request flies: the preset or spec, with the overrides laid over it."""
+        return self._resolved if self._resolved is not None else self._build_spec()
+
+    def _build_spec(self) -> ScenarioSpec:
         if (self.scenario is None) == (self.spec is None):
             raise ValueError("give exactly one of `scenario` (a preset name) and `spec` (a full scenario)")
         if self.spec is not None:

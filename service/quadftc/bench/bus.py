@@ -30,7 +30,7 @@ from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, ope
 from quadftc.params import QuadrotorParams
 from quadftc.plant.build import default_fmu
 from quadftc.plant.fmu_factory import FmuFactory
-from quadftc.sim.binding import build_controller, controller_config, make_reference
+from quadftc.sim.binding import build_controller, make_reference
 from quadftc.sim.core import initial_state
 from quadftc.sim.presets import preset
 
@@ -68,7 +68,7 @@ class ControllerLoops:
 
 
 def _loops(kind: str, spec):
-    cfg = controller_config(spec)
+    cfg = spec.controller_config
     controller = build_controller(cfg, make_reference(spec.reference))
     if kind == "controller":
         return ControllerLoops(controller), cfg
@@ -157,7 +157,7 @@ VARIANTS = {  # name: (loops, pinned)
 def run(quick: bool = False) -> dict:
     """Every variant; 5 s of flight with --quick, the scenario's 30 s otherwise."""
     spec = preset(SCENARIO)
-    dt = controller_config(spec).dt
+    dt = spec.controller_config.dt
     seconds = 5.0 if quick else spec.duration_s
     n_steps = int(round(seconds / dt))
     out: dict[str, object] = {"what": "lock-step over Zenoh, FMU plant node in its own process", "scenario": spec.name}

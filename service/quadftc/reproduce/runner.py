@@ -104,14 +104,13 @@ def post_fault_extras(data: FloatArray, t_fault: float | None, hover_thrust: flo
 def fly_one(run: Run, transport: str, fmu_path: str | None) -> Outcome:
     """Fly one run (in a worker). A flight that raises comes back as status 'error' with its
     traceback, counted and reported; it never takes the whole reproduction down."""
-    from quadftc.sim.binding import controller_config
 
     spec_dump = run.spec.model_dump()
     try:
         result = _fly_function(transport)(run.spec, fmu_path=fmu_path)
     except Exception:
         return Outcome(run.name, spec_dump, "error", traceback.format_exc(limit=8), {}, {}, 0.0)
-    cfg = controller_config(run.spec)
+    cfg = run.spec.controller_config
     data = result.telemetry.data
     extra = post_fault_extras(data, run.spec.first_fault_s, cfg.params.hover_thrust, cfg.bounds.uT_halfwidth)
     return Outcome(

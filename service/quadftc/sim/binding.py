@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from quadftc.codegen import SOLVERS
@@ -11,16 +9,7 @@ from quadftc.control import reference as ref
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller import DualRateController
 from quadftc.sim.metrics import ConstraintLimits
-from quadftc.sim.scenario import ReferenceSpec, ScenarioSpec
-
-
-def controller_config(spec: ScenarioSpec, base: ControllerConfig | None = None) -> ControllerConfig:
-    cfg = base or ControllerConfig.paper()
-    over = spec.controller
-    cfg = cfg.with_(adapt=over.adapt, anti_windup=over.anti_windup).with_solver(over.solver)
-    if over.T_bar is not None:
-        cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=over.T_bar))
-    return cfg
+from quadftc.sim.scenario import ReferenceSpec
 
 
 def make_reference(spec: ReferenceSpec) -> ref.Reference:

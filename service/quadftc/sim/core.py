@@ -16,7 +16,7 @@ import numpy as np
 
 from quadftc.control.config import ControllerConfig
 from quadftc.plant.interface import InitialState
-from quadftc.sim.binding import build_controller, constraint_limits, controller_config, make_reference
+from quadftc.sim.binding import build_controller, constraint_limits, make_reference
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import compute_metrics
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
@@ -99,7 +99,7 @@ class RunCore(ABC):
 
     def __init__(self, spec: ScenarioSpec):
         self.spec = spec
-        self.cfg = controller_config(spec)
+        self.cfg = spec.controller_config
         self.dt = self.cfg.dt
         self.n_steps = int(round(spec.duration_s / self.dt))
         self.reference = make_reference(spec.reference)

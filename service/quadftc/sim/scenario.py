@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from dataclasses import replace
+from functools import cached_property
 from typing import Annotated, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from quadftc.control.config import ControllerConfig
 from quadftc.params import FLIGHT_S
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -140,6 +143,13 @@ class ControllerOverrides(_Model):
         default=False, description="hold the estimates while the inputs saturate (not in the paper; helps far starts)"
     )
 
+    def applied_to(self, cfg: ControllerConfig) -> ControllerConfig:
+        """`cfg` with these settings laid over it (T_bar only when given)."""
+        cfg = cfg.with_(adapt=self.adapt, anti_windup=self.anti_windup).with_solver(self.solver)
+        if self.T_bar is not None:
+            cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=self.T_bar))
+        return cfg
+
 
 def _plain(value: object, only_set: bool = False) -> object:
     """Models as plain data (with only_set: only the fields that were set); other values as given."""
@@ -192,6 +202,13 @@ class ScenarioSpec(_Model):
             else:
                 data[name] = _plain(value)
         return ScenarioSpec.model_validate(data)
+
+    @cached_property
+    def controller_config(self) -> ControllerConfig:
+        """The controller's configuration for this spec: the paper's (Section 6) with the spec's
+        controller settings. Built once per spec, so the service's check that a run can be flown
+        and the run itself use one configuration. A ValueError if the settings leave no input set."""
+        return self.controller.applied_to(ControllerConfig.paper())
 
     @property
     def first_fault_s(self) -> float | None:
