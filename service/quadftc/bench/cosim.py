@@ -13,6 +13,7 @@ import statistics
 import time
 from typing import TYPE_CHECKING
 
+from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
 
 if TYPE_CHECKING:
@@ -26,7 +27,7 @@ def _wall(fn, repeats: int) -> list[float]:
         t0 = time.perf_counter()
         result = fn()
         out.append(time.perf_counter() - t0)
-        if result.status.value != "finished":
+        if result.status is not RunStatus.finished:
             raise RuntimeError(f"benchmark run did not finish: {result.status.value} {result.error}")
     return out
 
@@ -50,7 +51,7 @@ def _zenoh_flight(spec, fmu, options) -> tuple[float, float]:
     run = ZenohRun(spec, fmu_path=fmu, options=options)
     result = run.run()
     wall = time.perf_counter() - t0
-    if result.status.value != "finished":
+    if result.status is not RunStatus.finished:
         raise RuntimeError(f"benchmark run did not finish: {result.status.value} {result.error}")
     return wall, _outcome(run).stats["period"]["mean_us"] * run.n_steps / 1e6
 
@@ -108,7 +109,7 @@ def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
     t0 = time.perf_counter()
     result = run.run()
     wall = time.perf_counter() - t0
-    if result.status.value != "finished":
+    if result.status is not RunStatus.finished:
         raise RuntimeError(f"real-time run did not finish: {result.error}")
     outcome = _outcome(run)
     plant = dict(outcome.plant_status.stats) if outcome.plant_status else {}

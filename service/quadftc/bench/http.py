@@ -33,6 +33,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from quadftc.sim.core import RunStatus
 from quadftc.store.sqlite import LIVE_STATUSES
 
 if TYPE_CHECKING:  # imported where used: the module loads without httpx
@@ -150,7 +151,7 @@ def latency(url: str, n: int, lockstep: int, realtime: int) -> dict:
         "busy": busy,
         "median_ratio": ratio,
         "p99_ratio": ratio_p99,
-        "runs_still_flying": live.count("running"),
+        "runs_still_flying": live.count(RunStatus.running),
     }
 
 
@@ -166,13 +167,13 @@ def capacity(url: str, seconds: float, largest: int) -> dict:
             runs = [_wait(c, run_id, _ended, seconds + 120) for run_id in ids]
             pacing = [r.get("pacing") or {} for r in runs]
             missed = [p.get("missed") for p in pacing]
-            ok = all(r["status"] == "finished" for r in runs) and all(m == 0 for m in missed)
+            ok = all(r["status"] == RunStatus.finished for r in runs) and all(m == 0 for m in missed)
             steps.append(
                 {
                     "runs": n,
                     "missed": missed,
                     "first_missed": [p.get("first_missed") for p in pacing],
-                    "all_finished": all(r["status"] == "finished" for r in runs),
+                    "all_finished": all(r["status"] == RunStatus.finished for r in runs),
                     "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
                     "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing),
                 }
@@ -258,7 +259,7 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
         "errors": len(tally.errors),
         "error_kinds": sorted(set(tally.errors)),
         "latency": _ms(tally.latency_ms),
-        "runs_finished": sum(r["status"] == "finished" for r in runs),
+        "runs_finished": sum(r["status"] == RunStatus.finished for r in runs),
         "missed_deadlines": [p.get("missed") for p in pacing],
         "late_ms_p99": [p.get("late_ms_p99") for p in pacing],
     }

@@ -30,6 +30,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from quadftc.reproduce.pipeline import reproduce
+    from quadftc.sim.core import RunStatus
 
     if args.jobs is not None and args.jobs < 1:
         print("quadftc reproduce: --jobs must be at least 1", file=sys.stderr)
@@ -51,7 +52,7 @@ def main(args: argparse.Namespace) -> int:
         publish=args.publish,
         command=shlex.join(argv),
     )
-    failed = [n for n, r in doc["runs"].items() if r["status"] != "finished"]
+    failed = [n for n, r in doc["runs"].items() if r["status"] != RunStatus.finished]
     print(
         f"quadftc reproduce: {doc['meta']['n_runs']} flights ({doc['transport']['name']}), "
         f"{time.perf_counter() - start:.1f} s; wrote {args.out}/report.md, metrics.json and "

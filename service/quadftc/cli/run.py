@@ -39,6 +39,7 @@ def resolve_spec(args: argparse.Namespace):
 
 
 def main(args: argparse.Namespace) -> int:
+    from quadftc.sim.core import RunStatus
     from quadftc.sim.presets import PRESETS
 
     if args.list:
@@ -81,4 +82,4 @@ def main(args: argparse.Namespace) -> int:
             fh.write(text + "\n")
     if args.telemetry:
         result.telemetry.to_csv(args.telemetry)
-    return 0 if result.status.value == "finished" else 1
+    return 0 if result.status is RunStatus.finished else 1

@@ -25,6 +25,7 @@ from quadftc.reproduce.studies import (
     envelope_faults,
     envelope_run,
 )
+from quadftc.sim.core import RunStatus
 from quadftc.sim.faults import FaultSchedule
 from quadftc.types import FloatArray
 
@@ -53,7 +54,7 @@ class Tolerance:
 
     def judge(self, status: str, metrics: dict, extra: dict) -> tuple[bool, list[str]]:
         """(tolerated, the reasons it is not)."""
-        if status != "finished":
+        if status != RunStatus.finished:
             return False, [f"run {status}"]
         why = []
         if not extra.get("finite", False):

@@ -19,6 +19,7 @@ from typing import Self
 import numpy as np
 
 from quadftc.reproduce.studies import Run
+from quadftc.sim.core import RunStatus
 from quadftc.types import FloatArray
 
 TRANSPORTS = ("inproc", "zenoh")
@@ -72,7 +73,7 @@ class Outcome:
 
     @property
     def ok(self) -> bool:
-        return self.status == "finished"
+        return self.status == RunStatus.finished
 
 
 def post_fault_extras(data: FloatArray, t_fault: float | None, hover_thrust: float, uT_halfwidth: float) -> dict:
