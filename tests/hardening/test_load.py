@@ -75,8 +75,8 @@ def hammer(url: str, run_ids: list[str], until: float, seed: int, counts: dict, 
 
 def machine_stalls(seconds: float) -> subprocess.Popen:
     """The machine's own stalls while the runs fly, seen from a process of its own (a bare 1 ms
-    sleep loop, quadftc.bench.cosim.sleep_loop_stalls): this VM stalls 70-250 ms a few times every
-    20 s in any process, and no service can keep a deadline through that."""
+    sleep loop, quadftc.bench.cosim.sleep_loop_stalls): a virtual machine may stall every process
+    for tens to hundreds of milliseconds, and no service can keep a deadline through that."""
     code = (
         "import json; from quadftc.bench.cosim import sleep_loop_stalls; "
         f"print(json.dumps(sleep_loop_stalls({seconds})))"

@@ -1,5 +1,5 @@
-"""Live streams end cleanly: a client that goes away, or a service shut down under it (found by the
-view's browser tests: the stream's generator was closed while still running in a cancelled task)."""
+"""Live streams end cleanly: a client that goes away, or a service shut down under it (the stream's
+generator must not be closed while it still runs in a cancelled task)."""
 
 from __future__ import annotations
 

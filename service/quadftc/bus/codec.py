@@ -184,8 +184,8 @@ def _body(buf: Wire, n: int) -> FloatArray:
     return np.frombuffer(buf, dtype="<f8", count=n, offset=HEADER.size)
 
 
-# Checks on Python floats: for these short vectors, math.isfinite over a list is ~5x faster than
-# np.isfinite(...).all().
+# Checks on Python floats: for these short vectors, math.isfinite over a list avoids the array
+# creation that np.isfinite(...).all() pays on every sample.
 def _require_finite(values: list[float], what: str) -> None:
     if not all(map(math.isfinite, values)):
         raise CodecError(Reject.non_finite, f"{what} = {values}")
