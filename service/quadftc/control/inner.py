@@ -117,10 +117,9 @@ class InnerLoop:
 
     def f_q(self, omega: np.ndarray) -> np.ndarray:
         """f_q(omega) = -I^-1 (omega x I omega) of (23), with the nominal inertia of Table 1."""
-        w, h = (
-            omega,
-            self._inertia * omega,
-        )  # omega x (I omega), written out: np.cross's generality costs more than the product on this hot path
+        # omega x (I omega), written out: np.cross's generality costs more than the product itself
+        # on this path, which runs at every inner step
+        w, h = omega, self._inertia * omega
         cross = np.array([w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0]])
         f_q: np.ndarray = -cross / self._inertia
         return f_q
