@@ -16,20 +16,12 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 # re-exported: the outer sample is one of the messages, defined once by the controller
 from quadftc.control.mpc import MPCStats as MPCStats
 from quadftc.control.outer import OuterSample as OuterSample
 from quadftc.plant.interface import Faults, InitialState
-
-
-def _frozen_vec(value: ArrayLike, n: int, name: str) -> np.ndarray:
-    arr = np.array(value, dtype=float).reshape(-1)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have {n} elements, got shape {np.shape(value)}")
-    arr.flags.writeable = False
-    return arr
+from quadftc.types import readonly_vector
 
 
 def _frozen_map(value: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -45,7 +37,7 @@ class RotorCommand:
     rotors: np.ndarray  # (4,) [N]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "rotors", _frozen_vec(self.rotors, 4, "rotors"))
+        object.__setattr__(self, "rotors", readonly_vector(self.rotors, 4, "rotors"))
 
 
 @dataclass(frozen=True)
@@ -61,7 +53,7 @@ class Estimates:
 
     def __post_init__(self) -> None:
         for name in ("sigma_p0", "sigma_q", "sigma_q0"):
-            object.__setattr__(self, name, _frozen_vec(getattr(self, name), 3, name))
+            object.__setattr__(self, name, readonly_vector(getattr(self, name), 3, name))
 
 
 @dataclass(frozen=True)

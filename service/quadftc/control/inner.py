@@ -102,6 +102,7 @@ class InnerLoop:
         self.cfg = cfg
         self.mixer = Mixer(cfg.params)
         self._inertia = cfg.params.inertia
+        self._floor = cfg.estimate_floor * self._inertia  # CHOICE: sigma_q stays above it (positive)
         self.reset()
 
     def reset(self) -> None:
@@ -195,9 +196,8 @@ class InnerLoop:
         tau_max = self.cfg.bounds.tau_max
         n = math.sqrt(float(u_raw @ u_raw))
         saturated = n > tau_max
-        u_tau = (
-            u_raw * (tau_max / n) if saturated else u_raw
-        )  # (6b) CHOICE (docs/paper-notes.md): radial saturation onto Omega_tau
+        # (6b) CHOICE (docs/paper-notes.md): radial saturation onto Omega_tau
+        u_tau = u_raw * (tau_max / n) if saturated else u_raw
         return e_q, s_q, u_raw, u_tau, saturated
 
     def _adapted(
@@ -209,7 +209,6 @@ class InnerLoop:
         if cfg.anti_windup and saturated:  # CHOICE: hold the estimates while saturated
             kq = kq0 = 0.0
         rate_q, rate_q0 = inner_rates(s_q, u_tau, st.sigma_q, cfg.gains.eps, kq, kq0, cfg.inner_adapt_literal)  # (27)
-        floor = cfg.estimate_floor * self._inertia  # CHOICE: keep sigma_q positive
-        sigma_q_next = np.maximum(st.sigma_q + cfg.dt * rate_q, floor)
+        sigma_q_next = np.maximum(st.sigma_q + cfg.dt * rate_q, self._floor)
         sigma_q0_next = st.sigma_q0 + cfg.dt * rate_q0
         return sigma_q_next, sigma_q0_next

@@ -17,6 +17,7 @@ from quadftc.control.adaptive import outer_rates
 from quadftc.control.config import ControllerConfig
 from quadftc.control.mpc import LyapunovMPC, MPCProblem, MPCStats, Solvers, WarmStart
 from quadftc.control.reference import Reference
+from quadftc.types import readonly_vector
 
 
 def _vec(x: ArrayLike, name: str, n: int = 3) -> np.ndarray:
@@ -28,14 +29,6 @@ def _vec(x: ArrayLike, name: str, n: int = 3) -> np.ndarray:
 
 def _nan3() -> np.ndarray:
     return np.full(3, np.nan)
-
-
-def _frozen(x: ArrayLike, name: str) -> np.ndarray:
-    arr = np.array(x, dtype=float).reshape(-1)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have 3 elements, got shape {np.shape(x)}")
-    arr.flags.writeable = False
-    return arr
 
 
 @dataclass(frozen=True)
@@ -64,7 +57,7 @@ class OuterSample:
 
     def __post_init__(self) -> None:
         for name in ("q_r", "sigma_p0", "s_p", "pd", "pd_dot", "pd_ddot", "e_p", "e_v", "u_p"):
-            object.__setattr__(self, name, _frozen(getattr(self, name), name))
+            object.__setattr__(self, name, readonly_vector(getattr(self, name), 3, name))
 
 
 @dataclass(frozen=True)

@@ -70,27 +70,30 @@ class LyapunovMPC:
         key through the `solvers` backend."""
         return self._built
 
-    @property
-    def layout(self) -> Layout:
-        return self._lay
-
     # -- the auxiliary solution ------------------------------------------------------------
     def virtual_control(
         self, e_p: ArrayLike, e_v: ArrayLike, sigma_p: float, sigma_p0: ArrayLike, pdd0: ArrayLike
     ) -> np.ndarray:
         """u_p of (12), with s_p of (10)."""
+        s_p = self.cfg.gains.lambda_p * np.asarray(e_p) + np.asarray(e_v)
+        return self._u_p(s_p, np.asarray(e_v), sigma_p, sigma_p0, pdd0)
+
+    def _u_p(
+        self, s_p: np.ndarray, e_v: np.ndarray, sigma_p: float, sigma_p0: ArrayLike, pdd0: ArrayLike
+    ) -> np.ndarray:
+        """(12) for a given s_p."""
         gn = self.cfg.gains
-        s_p = gn.lambda_p * np.asarray(e_p) + np.asarray(e_v)
-        u_p: np.ndarray = sigma_p * (-gn.c_p * s_p - gn.lambda_p * np.asarray(e_v) + self._gvec - sigma_p0 + pdd0)
+        u_p: np.ndarray = sigma_p * (-gn.c_p * s_p - gn.lambda_p * e_v + self._gvec - sigma_p0 + pdd0)
         return u_p
 
     def lemma1(self, u_p: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, float]:
         """(21): the raw Lemma-1 point (q0, u0_T) and its projection onto Omega_q x Omega_T."""
         q0, u0T = lemma1_attitude(u_p, self.cfg.psi0)
-        b, mg = self.cfg.bounds, self.cfg.params.hover_thrust
+        q_bar = self.cfg.bounds.q_bar
         nq = math.sqrt(float(q0 @ q0))
-        q_proj = q0 * (b.q_bar / nq) if nq > b.q_bar else q0  # (4) CHOICE: radial projection onto Omega_q
-        u_proj = min(max(u0T, mg - b.uT_halfwidth), mg + b.uT_halfwidth)  # onto Omega_T
+        q_proj = q0 * (q_bar / nq) if nq > q_bar else q0  # (4) CHOICE: radial projection onto Omega_q
+        u_T_min, u_T_max, _ = self._bounds
+        u_proj = min(max(u0T, float(u_T_min)), float(u_T_max))  # onto Omega_T
         return q0, u0T, q_proj, u_proj
 
     def prepare(self, prob: MPCProblem) -> Prepared:
@@ -106,7 +109,7 @@ class LyapunovMPC:
         s_p = gn.lambda_p * e_p + e_v  # (10)
         ns = math.sqrt(float(s_p @ s_p))
         s_hat = s_p / ns if ns > 0.0 else np.zeros(3)
-        u_p = sigma_p * (-gn.c_p * s_p - gn.lambda_p * e_v + self._gvec - sigma_p0 + pdd[0])  # (12)
+        u_p = self._u_p(s_p, e_v, sigma_p, sigma_p0, pdd[0])  # (12)
         q0, u0T, q_proj, u_proj = self.lemma1(u_p)
         rhs = -gn.c_p * ns  # (18e), scaled by 1/||s_p||
         relaxed = (q_proj is not q0) or (u_proj != u0T)
@@ -230,7 +233,7 @@ class LyapunovMPC:
             + pvec[lay.sigma_p0]
             - pvec[self._pdd0]
         )
-        return float(float(pvec[lay.s_hat] @ (self.cfg.gains.lambda_p * pvec[lay.e_v] + a0)) - pvec[lay.rhs])
+        return float(pvec[lay.s_hat] @ (self.cfg.gains.lambda_p * pvec[lay.e_v] + a0) - pvec[lay.rhs])
 
     def violation(self, z: np.ndarray, pvec: np.ndarray) -> float:
         """Largest violation of (18d), (18e) at z: our own check, independent of the solver."""
