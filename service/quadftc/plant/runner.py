@@ -309,10 +309,12 @@ class FmuPlant:
             np.asarray(values, float), np.array([x.scale for x in group]), np.array([x.offset for x in group])
         )
         vr = (fmi2ValueReference * len(group))(*[x.vr for x in group])
-        self._call("fmi2SetReal", self._loaded().fmi2SetReal, self._c, vr, len(group), (fmi2Real * len(group))(*raw))
+        self._call(
+            "fmi2SetReal", self._require_open().fmi2SetReal, self._c, vr, len(group), (fmi2Real * len(group))(*raw)
+        )
 
     def _start(self, initial: InitialState) -> None:
-        fmu, c, b = self._loaded(), self._c, self.binding
+        fmu, c, b = self._require_open(), self._c, self.binding
         self._call("fmi2SetupExperiment", fmu.fmi2SetupExperiment, c, fmi2False, 0.0, 0.0, fmi2False, 0.0)
         if self._set_params:
             P = self.params
@@ -346,7 +348,7 @@ class FmuPlant:
         self._call("fmi2ExitInitializationMode", fmu.fmi2ExitInitializationMode, c)
         self.k = 0
         self._last_wrench = np.full(4, np.nan)
-        self._state = self._read_state()
+        self._state = self._read_state(fmu)
 
     # ------------------------------------------------------------------ faults
 
@@ -409,8 +411,8 @@ class FmuPlant:
 
     # ------------------------------------------------------------------ stepping
 
-    def _read_state(self) -> PlantState:
-        self._call("fmi2GetReal", self._loaded().fmi2GetReal, self._c, self._out_vr, self._n_out, self._out_buf)
+    def _read_state(self, fmu: FMU2Slave) -> PlantState:
+        self._call("fmi2GetReal", fmu.fmi2GetReal, self._c, self._out_vr, self._n_out, self._out_buf)
         y = self._out_np * self._out_scale + self._out_offset
         if self._i_wrench >= 0:
             w = y[self._i_wrench : self._i_wrench + 4]
@@ -435,7 +437,7 @@ class FmuPlant:
 
     def step(self, rotor_cmd: FloatArray) -> PlantState:
         """Hold rotor_cmd (T_1..T_4 [N], shape (4,)) over dt with one doStep; return the state at k+1."""
-        self._require_open()
+        fmu = self._require_open()
         cmd = np.asarray(rotor_cmd, dtype=float)
         if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
             raise ValueError(f"rotor_cmd must be 4 finite thrusts [N], got {rotor_cmd!r}")
@@ -446,13 +448,13 @@ class FmuPlant:
             if self._runner_wrench:
                 self._last_wrench = u
         self._cmd_np[:] = (u - self._cmd_offset) / self._cmd_scale
-        fmu, c = self._loaded(), self._c
+        c = self._c
         try:
             self._call("fmi2SetReal", fmu.fmi2SetReal, c, self._cmd_vr, 4, self._cmd_buf)
             # communication point from the integer step count, never accumulated
             self._call("fmi2DoStep", fmu.fmi2DoStep, c, self.k * self.dt, self.dt, fmi2True)
             self.k += 1
-            self._state = self._read_state()
+            self._state = self._read_state(fmu)
         except FMICallError as e:
             self._fail(e)
         return self._state
@@ -468,11 +470,11 @@ class FmuPlant:
 
     def reset(self, initial: InitialState | None = None) -> None:
         """Back to k = 0 with healthy faults and `initial` (default: the last initial state)."""
-        self._require_open()
+        fmu = self._require_open()
         initial = self._initial if initial is None else initial
         self._check_initial(initial)
         try:
-            self._call("fmi2Reset", self._loaded().fmi2Reset, self._c)
+            self._call("fmi2Reset", fmu.fmi2Reset, self._c)
             self._start(initial)
         except FMICallError as e:
             self._fail(e)
@@ -489,15 +491,11 @@ class FmuPlant:
         """The FMU's most recent log messages."""
         return tuple(self._log_buffer)
 
-    def _require_open(self) -> None:
-        if self._closed:
+    def _require_open(self) -> FMU2Slave:
+        """The FMU instance (there from its loading in __init__ until _release); a PlantError once closed."""
+        if self._closed or self._fmu is None:
             why = f": {self.failure}" if self.failure is not None else ""
             raise PlantError(f"plant {self.fmu_path.name} is closed{why}")
-
-    def _loaded(self) -> FMU2Slave:
-        """The FMU instance, there from its loading in __init__ until _release closes the plant."""
-        if self._fmu is None:
-            raise PlantError(f"plant {self.fmu_path.name} is closed")
         return self._fmu
 
     def _fail(self, error: FMICallError) -> NoReturn:
