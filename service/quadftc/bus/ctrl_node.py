@@ -384,14 +384,13 @@ class ControllerRun:
         result = self.inner(k, state.q, state.omega, rec.latest)
         cmd, est = split_inner(result, k, state.t)
         rec.inner_us.append((time.perf_counter() - t0) * 1e6)
-        if self.keep:
-            rec.inners.append(result)
         self._cmd_pub.put(codec.encode_command(cmd))
-        if self.keep:
-            rec.cmds.append(cmd)
         if est is not None:
             self._est_pub.put(codec.encode_estimates(est))
-            if self.keep:
+        if self.keep:
+            rec.inners.append(result)
+            rec.cmds.append(cmd)
+            if est is not None:
                 rec.ests.append(est)
 
     def _publish_failure(self, last: PlantState | None, reason: str) -> None:
