@@ -28,7 +28,7 @@ from quadftc.bus.affinity import pinned
 from quadftc.bus.ctrl_node import RunOutcome, wait_for_plant
 from quadftc.bus.embedded import fly_embedded, fly_on_session
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantUnavailable
-from quadftc.bus.messages import RunRequest
+from quadftc.bus.messages import Phase, RunRequest
 from quadftc.bus.session import BusConfig, open_session
 from quadftc.control.controller import compose
 from quadftc.control.inner import InnerSample
@@ -295,7 +295,7 @@ class ZenohRun(RunCore):
             self.fail(f"{type(outcome).__name__}: {outcome}")
         elif outcome is None:
             self.fail("the co-simulation ended without an outcome")
-        elif outcome.phase.value != "done" or self._k < self.n_steps:
+        elif outcome.phase is not Phase.done or self._k < self.n_steps:
             self.fail(outcome.reason or f"ended at step {self._k} of {self.n_steps}")
         else:
             self.status = RunStatus.finished
