@@ -7,6 +7,7 @@ flies and stop it; `fly(spec)` runs it to the end.
 
 from __future__ import annotations
 
+from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults, PlantError, PlantState
 from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state
 from quadftc.sim.rows import telemetry_row
@@ -14,18 +15,14 @@ from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.types import FloatArray
 
 
-def open_default_plant(spec: ScenarioSpec, dt: float, fmu_path=None, mapping=None):
-    from quadftc.plant.runner import FmuPlant  # I/O at the edge: fmpy loads only where an FMU is flown
-
-    return FmuPlant(fmu_path, mapping=mapping, dt=dt, initial=initial_state(spec))
-
-
 class InProcessRun(RunCore):
     """One run: `step()` advances one inner step Δ; `add_fault()` schedules a fault while it flies."""
 
     def __init__(self, spec: ScenarioSpec, plant=None, fmu_path=None, mapping=None):
         super().__init__(spec)
-        self.plant = plant if plant is not None else open_default_plant(spec, self.dt, fmu_path, mapping)
+        if plant is None:  # fmpy loads in open(): only where an FMU is flown
+            plant = FmuFactory(fmu_path, mapping).open(self.dt, initial_state(spec))
+        self.plant = plant
         self._state: PlantState = self.plant.state()
         self._faults_key = Faults().key()
         self._faults = Faults()
