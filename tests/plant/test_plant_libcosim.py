@@ -14,10 +14,9 @@ from libcosimpy.CosimManipulator import CosimManipulator  # noqa: E402
 from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 
+from quadftc.plant import mapping as sig  # noqa: E402
 from quadftc.plant.interface import Faults, InitialState  # noqa: E402
 from quadftc.plant.runner import FmuPlant  # noqa: E402
-
-STATE = ["p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "phi", "theta", "psi", "omega_x", "omega_y", "omega_z"]
 
 
 def test_libcosim_and_fmpy_agree(quadrotor_fmu):
@@ -45,7 +44,7 @@ def test_libcosim_and_fmpy_agree(quadrotor_fmu):
             )
         assert override.slave_real_values(idx, rotors, list(c))
         assert execution.step(1)
-        lc.append(observer.last_real_values(idx, [vr[n] for n in STATE]))
+        lc.append(observer.last_real_values(idx, [vr[n] for n in sig.STATE]))
     assert execution.status().current_time == 100 * 20_000_000
 
     initial = InitialState(p=np.array([11.0, 0.0, 20.0]), v=np.array([0.0, 2.0, 0.0]))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from quadftc.params import QuadrotorParams
+from quadftc.plant import mapping as sig
 from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError
 from quadftc.plant.mapping import Mapping
 from quadftc.plant.runner import FmuPlant
@@ -93,25 +94,7 @@ def test_mapping_problems_are_named(rigidbody_fmu):
 
 
 def test_a_partly_mapped_fault_group_is_refused(quadrotor_fmu):
-    subset = [
-        "T1",
-        "T2",
-        "T3",
-        "T4",
-        "p_x",
-        "p_y",
-        "p_z",
-        "v_x",
-        "v_y",
-        "v_z",
-        "phi",
-        "theta",
-        "psi",
-        "omega_x",
-        "omega_y",
-        "omega_z",
-        "eff_1",
-    ]
+    subset = [*sig.ROTOR_COMMANDS, *sig.STATE, "eff_1"]
     with pytest.raises(MappingError, match=r"rotor fault inputs partially mapped: missing eff_2, eff_3, eff_4, bias_1"):
         FmuPlant(quadrotor_fmu, mapping=Mapping.from_dict({"signals": {s: s for s in subset}}))
 
