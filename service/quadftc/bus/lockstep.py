@@ -10,9 +10,8 @@ reference model) and any controller can be plugged in.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, TypeVar, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
-import numpy as np
 import zenoh
 
 from quadftc.bus import codec
@@ -68,8 +67,8 @@ def split_inner(result: object, k: int, t: float) -> tuple[RotorCommand, Estimat
         if result.k != k:
             raise ValueError(f"inner loop returned a command for k={result.k} at step {k}")
         return result, est
-    # the array RotorCommand holds, from whatever the inner loop gave (it copies it read-only anyway)
-    rotors = np.asarray(getattr(result, "rotors", result), dtype=float)
+    # whatever the inner loop gave: RotorCommand checks it and keeps a read-only float copy
+    rotors: Any = getattr(result, "rotors", result)
     return RotorCommand(k=k, t=t, rotors=rotors), est
 
 
