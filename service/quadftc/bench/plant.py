@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from quadftc.params import INNER_PERIOD_S, QuadrotorParams
+from quadftc.plant import mapping as sig
 from quadftc.plant.interface import InitialState
 from quadftc.plant.reference import ReferencePlant
 from quadftc.plant.runner import FmuPlant
@@ -55,25 +56,7 @@ def _time_raw_fmi(fmu_path, cmds) -> list[int]:
 
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    outs = [
-        "p_x",
-        "p_y",
-        "p_z",
-        "v_x",
-        "v_y",
-        "v_z",
-        "phi",
-        "theta",
-        "psi",
-        "omega_x",
-        "omega_y",
-        "omega_z",
-        "thrust",
-        "torque_x",
-        "torque_y",
-        "torque_z",
-        "mass",
-    ]
+    outs = [*sig.STATE, *sig.APPLIED_WRENCH, *sig.MASS]
     unzipdir = extract(str(fmu_path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier)
     try:
@@ -81,7 +64,7 @@ def _time_raw_fmi(fmu_path, cmds) -> list[int]:
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        in_vr = (fmi2ValueReference * 4)(*[vr[f"T{i}"] for i in range(1, 5)])
+        in_vr = (fmi2ValueReference * 4)(*[vr[n] for n in sig.ROTOR_COMMANDS])
         out_vr = (fmi2ValueReference * len(outs))(*[vr[n] for n in outs])
         in_buf, out_buf = (fmi2Real * 4)(), (fmi2Real * len(outs))()
         c, times = fmu.component, []
