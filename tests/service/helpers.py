@@ -75,21 +75,14 @@ def short_spec(duration_s: float = 2.0, **changes) -> dict:
     return spec
 
 
+def serve_command(data_dir: Path, *extra: str) -> list[str]:
+    """The command line of `quadftc serve` on a free port, keeping its data in `data_dir`."""
+    return [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--data", str(data_dir), *extra]
+
+
 def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
     """`quadftc serve --port 0` in a child process; (process, base URL read from its start-up line)."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "quadftc.cli",
-        "serve",
-        "--port",
-        "0",
-        "--viser-port",
-        "0",
-        "--data",
-        str(data_dir),
-        *extra,
-    ]
+    cmd = serve_command(data_dir, "--viser-port", "0", *extra)
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []
     for line in proc.stdout:

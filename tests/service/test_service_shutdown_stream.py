@@ -5,31 +5,18 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import httpx
+from tests.service.helpers import REPO, serve_command
 from websockets.sync.client import connect
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 def test_clients_leaving_and_a_sigterm_with_streams_open_log_no_traceback(tmp_path):
     log = tmp_path / "serve.log"
     with log.open("w") as out:
         proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "quadftc.cli",
-                "serve",
-                "--port",
-                "0",
-                "--no-view",
-                "--data",
-                str(tmp_path / "data"),
-            ],
+            serve_command(tmp_path / "data", "--no-view"),
             cwd=REPO,
             stdout=out,
             stderr=subprocess.STDOUT,
