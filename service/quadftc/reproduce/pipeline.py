@@ -67,7 +67,6 @@ def draw(
 ) -> None:
     """Draw each figure once and save it to every (folder, dpi, keys, palette) target that wants it."""
     from quadftc.reproduce import figures as F
-    from quadftc.reproduce.stability_plots import plot_c1, plot_c2
 
     makers = _figure_makers(outcomes, sweeps, bounds, tolerance, far_starts, cfg)
     for key, make in makers.items():
@@ -78,19 +77,14 @@ def draw(
         for folder, dpi, palette in wanted:
             F.save(fig, folder / FIGURES[key], dpi, palette)
         F.close(fig)
-    for folder, dpi, keys, palette in targets:
-        for key, plot in (("c2", plot_c2), ("c1", plot_c1)):
-            if key in keys:
-                fig = plot(cfg)
-                F.save(fig, folder / FIGURES[key], dpi, palette)
-                F.close(fig)
 
 
 def _figure_makers(
     outcomes: dict, sweeps: list[env.Sweep], bounds: dict, tolerance: env.Tolerance, far_starts, cfg: ControllerConfig
 ) -> dict:
-    """Each telemetry figure's key and how to draw it (the stability plots need no flights)."""
+    """Each figure's key and how to draw it (the stability plots need no flights)."""
     from quadftc.reproduce import figures as F
+    from quadftc.reproduce.stability_plots import plot_c1, plot_c2
     from quadftc.sim.presets import preset
     from quadftc.sim.scenario import Gust
 
@@ -107,6 +101,8 @@ def _figure_makers(
         "fig10": lambda: F.fig10_gust(tels, gust.at_s, gust.duration_s),
         "fig11": lambda: F.fig11_mass(tels),
         "envelope": lambda: F.fig_envelope(sweeps, bounds, (tolerance.peak_m, tolerance.last5_m)),
+        "c2": lambda: plot_c2(cfg),
+        "c1": lambda: plot_c1(cfg),
     }
 
 
