@@ -23,6 +23,7 @@ from quadftc.reproduce.studies import (
     ENVELOPE_T_BARS,
     anchor,
     envelope_faults,
+    envelope_name,
     envelope_run,
 )
 from quadftc.sim.core import RunStatus
@@ -263,12 +264,12 @@ def sweep_runs(sweep: Sweep, magnitudes) -> list:
 
 def record(sweep: Sweep, magnitudes, outcomes: dict, tolerance: Tolerance) -> None:
     for m in magnitudes:
-        run = envelope_run(sweep.axis, m, sweep.combined, sweep.T_bar)
-        o = outcomes[run.name]
+        name = envelope_name(sweep.axis, m, sweep.combined, sweep.T_bar)
+        o = outcomes[name]
         tolerated, reasons = tolerance.judge(o.status, o.metrics, o.extra)
         sweep.points[m] = Point(
             m,
-            run.name,
+            name,
             tolerated,
             reasons,
             o.metrics.get("max_err_post_fault_m"),
