@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import sys
 import traceback
 
@@ -51,17 +50,6 @@ def _summary(name: str, module, res: dict) -> list[str]:
     return summary_lines(res) if summary_lines is not None else _generic_lines(name, res)
 
 
-def _clean(obj):
-    """JSON without NaN/Infinity (null instead), so any parser reads it."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def main(args: argparse.Namespace) -> int:
     what = args.what or "all"
     if what != "all" and what not in BENCHES:
@@ -84,8 +72,10 @@ def main(args: argparse.Namespace) -> int:
 
     doc = results[names[0]] if what != "all" else results
     if args.json:
+        from quadftc.store.sqlite import finite_json  # the NaN-free JSON the service stores (null instead)
+
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(_clean(doc), fh, indent=2)
+            json.dump(finite_json(doc), fh, indent=2)
             fh.write("\n")
         print(f"wrote {args.json}")
     return status
