@@ -122,22 +122,24 @@ def _start(c, n: int, duration_s: float, mode: str) -> list[str]:
     return ids
 
 
+def _reads(c, run_id: str, n: int) -> dict:
+    """Latencies of `n` reads of the run and of `n` telemetry pages (100 rows)."""
+    return {
+        "run": _ms(_timed(c, f"/api/runs/{run_id}", n)),
+        "telemetry": _ms(_timed(c, f"/api/runs/{run_id}/telemetry", n, start=0, limit=100)),
+    }
+
+
 def latency(url: str, n: int, lockstep: int, realtime: int) -> dict:
     import httpx
 
     with httpx.Client(base_url=url, timeout=60) as c:
         idle_id = c.post("/api/runs", json={"spec": _spec(2.0)}).json()["id"]
         _wait(c, idle_id, _ended)
-        idle = {
-            "run": _ms(_timed(c, f"/api/runs/{idle_id}", n)),
-            "telemetry": _ms(_timed(c, f"/api/runs/{idle_id}/telemetry", n, start=0, limit=100)),
-        }
+        idle = _reads(c, idle_id, n)
         flying = _start(c, lockstep, 3600.0, "lockstep") + _start(c, realtime, 3600.0, "realtime")
         target = flying[-1]
-        busy = {
-            "run": _ms(_timed(c, f"/api/runs/{target}", n)),
-            "telemetry": _ms(_timed(c, f"/api/runs/{target}/telemetry", n, start=0, limit=100)),
-        }
+        busy = _reads(c, target, n)
         live = [c.get(f"/api/runs/{r}").json()["status"] for r in flying]
         for run_id in flying:
             c.post(f"/api/runs/{run_id}/stop")
@@ -167,18 +169,18 @@ def capacity(url: str, seconds: float, largest: int) -> dict:
             runs = [_wait(c, run_id, _ended, seconds + 120) for run_id in ids]
             pacing = [r.get("pacing") or {} for r in runs]
             missed = [p.get("missed") for p in pacing]
-            ok = all(r["status"] == RunStatus.finished for r in runs) and all(m == 0 for m in missed)
+            finished = all(r["status"] == RunStatus.finished for r in runs)
             steps.append(
                 {
                     "runs": n,
                     "missed": missed,
                     "first_missed": [p.get("first_missed") for p in pacing],
-                    "all_finished": all(r["status"] == RunStatus.finished for r in runs),
+                    "all_finished": finished,
                     "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
                     "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing),
                 }
             )
-            if not ok:
+            if not (finished and all(m == 0 for m in missed)):
                 break
             best = n
             n *= 2
