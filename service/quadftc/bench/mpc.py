@@ -217,7 +217,7 @@ def _rel_diff(a, b) -> float:
     return float(np.max(np.abs(a[ok] - b[ok]) / np.maximum(np.abs(b[ok]), 1e-12)))
 
 
-def _fast_doc(ms, its, flight_cost, fails: int, fallbacks: int, build: dict) -> dict:
+def _fast_doc(ms, its, flight_cost, fails: int, fallbacks: int, fast: LyapunovMPC, build_s: float) -> dict:
     """The fast solver's timings, iterations, failures and how its solver was built."""
     return {
         **_summary(ms),
@@ -226,12 +226,9 @@ def _fast_doc(ms, its, flight_cost, fails: int, fallbacks: int, build: dict) -> 
         "failures": int(fails),
         "fallbacks": int(fallbacks),
         "failures_on_flight": int(sum(np.isnan(flight_cost))),
-        **build,
+        "compiled": bool(fast.build_info and fast.build_info.compiled),
+        "build_s": build_s,
     }
-
-
-def _build_doc(fast: LyapunovMPC, build_s: float) -> dict:
-    return {"compiled": bool(fast.build_info and fast.build_info.compiled), "build_s": build_s}
 
 
 def _machine() -> dict:
@@ -261,7 +258,7 @@ def run(quick: bool = False) -> dict:
         f_ms, f_its, f_cost, f_fail, f_fb = _time_fast(fast, chains, repeats)
         (o_ms, o_its, o_cost, o_fail), (n_ms, n_cost, n_fail) = _time_ipopt(fast, ipopt, opti, flight + sweep)
 
-    fast_res = _fast_doc(f_ms, f_its, f_cost[: len(flight)], f_fail, f_fb, _build_doc(fast, build_s))
+    fast_res = _fast_doc(f_ms, f_its, f_cost[: len(flight)], f_fail, f_fb, fast, build_s)
     opti_res = {**_summary(o_ms), "iterations_median": float(np.median(o_its)), "failures": int(o_fail)}
     nlpsol_res = {**_summary(n_ms), "failures": int(n_fail)}
     result = {
