@@ -141,6 +141,11 @@ class _TextBar:
     total: int = 0
     what: str = "reproduce"
 
+    def draw(self) -> None:
+        filled = int(30 * self.done / self.total) if self.total else 0
+        sys.stderr.write(f"\r{self.what}: [{'#' * filled}{'.' * (30 - filled)}] {self.done}/{self.total} runs")
+        sys.stderr.flush()
+
 
 class _Bar:
     """A progress bar on stderr when asked for (tqdm, or a plain text bar where tqdm is missing);
@@ -158,13 +163,6 @@ class _Bar:
         else:
             self._bar = tqdm(total=0, desc="reproduce", unit="run", file=sys.stderr, dynamic_ncols=True)
 
-    @staticmethod
-    def _draw(plain: _TextBar) -> None:
-        done, total, what = plain.done, plain.total, plain.what
-        filled = int(30 * done / total) if total else 0
-        sys.stderr.write(f"\r{what}: [{'#' * filled}{'.' * (30 - filled)}] {done}/{total} runs")
-        sys.stderr.flush()
-
     def grow(self, n: int, what: str) -> None:
         if self._bar is not None:
             self._bar.total += n
@@ -173,14 +171,14 @@ class _Bar:
         elif self._plain is not None:
             self._plain.total += n
             self._plain.what = what
-            self._draw(self._plain)
+            self._plain.draw()
 
     def tick(self) -> None:
         if self._bar is not None:
             self._bar.update(1)
         elif self._plain is not None:
             self._plain.done += 1
-            self._draw(self._plain)
+            self._plain.draw()
 
     def close(self) -> None:
         if self._bar is not None:
