@@ -111,8 +111,7 @@ class Run:
         self.n_steps: int | None = None
         self.events: list[dict] = []
         self._engine_events_seen = 0
-        self.pacing: Pacing | None = None  # real-time runs: lateness of each step against the wall clock
-        self.pacing_report: dict | None = None  # its report as of the last metrics update
+        self.pacing_report: dict | None = None  # real-time runs: lateness (Pacing) as of the last metrics update
         self.lock = threading.Lock()  # serialises step() and add_fault()
         self.ready = threading.Event()  # set once the engine is built (or failed to build)
         self.stop_requested = threading.Event()
@@ -212,7 +211,7 @@ class Run:
         last_flush = last_metrics = time.perf_counter()
         k0 = engine.k
         pace = engine.dt / self.speed if self.mode == "realtime" else 0.0
-        pacing = self.pacing = Pacing(pace) if pace else None
+        pacing = Pacing(pace) if pace else None
         clock = None  # real time: the wall time of the first row (starting the plant takes a while)
         try:
             while True:
