@@ -104,8 +104,8 @@ class Drawing(ViewState):
             self._update_text(buf, row, events, status, k_now)
             self._drawn_version, self._drawn_status, self._last_text = version, status, now
         if target != self._plotted_n and now - self._last_plot >= 1.0 / self.plot_hz:
+            shown = {c: s[:target] for c, s in sums.items()}
             for chart in plots.CHARTS:  # whole charts are re-sent: only when rows were added (or replayed)
-                shown = {c: s[:target] for c, s in sums.items()}
                 self.gui_plots[chart.key].data = plots.chart_data(chart, rows[:target], sums=shown)
             self._last_plot, self._plotted_n = now, target
 
