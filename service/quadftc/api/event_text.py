@@ -49,5 +49,5 @@ def describe(event: dict) -> str:
 
 
 def with_description(event: dict) -> dict:
-    """The event with its `description` (kept if it has one)."""
-    return event if "description" in event else {**event, "description": describe(event)}
+    """A copy of the event with its `description` (kept if it has one, described once otherwise)."""
+    return {**event, "description": event["description"] if "description" in event else describe(event)}

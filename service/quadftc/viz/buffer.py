@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc.api.charts import CHARTS
+from quadftc.api.event_text import with_description
 from quadftc.sim.core import RunStatus
 from quadftc.sim.telemetry import COLUMNS, INDEX
 from quadftc.types import FloatArray
@@ -115,13 +116,14 @@ class RunBuffer:
         self.stride *= 2
 
     def add_event(self, event: dict) -> bool:
-        """Record an event once (duplicates by kind, step and params are ignored); True if new."""
+        """Record an event once (duplicates by kind, step and params are ignored), with its
+        description (the service's, or made here once: the view shows it at every text refresh); True if new."""
         key = event_key(event)
         with self._lock:
             if key in self._event_keys:
                 return False
             self._event_keys.add(key)
-            self._events.append(dict(event))
+            self._events.append(with_description(event))
             self.version += 1
             return True
 

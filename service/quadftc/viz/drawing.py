@@ -15,7 +15,7 @@ from quadftc.types import FloatArray
 from quadftc.viz import plots
 from quadftc.viz.buffer import RunBuffer
 from quadftc.viz.controls import NO_RUN
-from quadftc.viz.events import actuator_state, describe
+from quadftc.viz.events import actuator_state
 from quadftc.viz.geometry import euler_zyx_to_wxyz
 from quadftc.viz.scene import add_reference
 from quadftc.viz.view_state import ViewState
@@ -195,5 +195,5 @@ class Drawing(ViewState):
         table = ["| # | t [s] | kind | what | |", "|---|---|---|---|---|"]
         for i, e in enumerate(events):
             state = "applied" if int(e.get("k", 0)) <= k_now else "pending"
-            table.append(f"| {i} | {float(e.get('t', 0)):.2f} | {e.get('kind')} | {describe(e)} | {state} |")
+            table.append(f"| {i} | {float(e.get('t', 0)):.2f} | {e.get('kind')} | {e['description']} | {state} |")
         self.gui_events.content = "\n".join(table)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadftc.api.event_text import describe, fault_spec
+from quadftc.api.event_text import describe, fault_spec, with_description
 from quadftc.plant.interface import Faults
 from quadftc.sim.faults import apply
 from quadftc.sim.scenario import Gust
@@ -75,7 +75,7 @@ def actuator_state(events: list[dict], k: int) -> ActuatorState:
 
 def label(event: dict) -> str:
     """The marker label: kind, rotor, magnitude and time, e.g. 'rotor_bias: rotor 1 bias +1.00 N @ 15.00 s'."""
-    return f"{event.get('kind')}: {describe(event)} @ {float(event.get('t', 0.0)):.2f} s"
+    return f"{event.get('kind')}: {with_description(event)['description']} @ {float(event.get('t', 0.0)):.2f} s"
 
 
 def event_key(event: dict) -> tuple:
