@@ -15,7 +15,6 @@ Threads and hand-over:
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
 from collections import OrderedDict
@@ -51,11 +50,6 @@ def reference_path_of(spec: dict, n: int = 600) -> FloatArray | None:
     return make_reference(s.reference).eval_many(ts)[0]
 
 
-log = logging.getLogger(__name__)
-
-INNER_DT_S = INNER_PERIOD_S  # Δ of the paper (Section 6): only to guess n_steps from a duration
-
-
 class FlightView(Controls, Drawing, Replay):
     """The live 3D view of quadftc runs (viser). See the module docstring for the threading.
 
@@ -85,7 +79,7 @@ class FlightView(Controls, Drawing, Replay):
         self.fps, self.plot_hz, self.max_runs = float(fps), float(plot_hz), int(max_runs)
         self.host = host
         self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
-        self._lock = threading.Lock()  # guards _runs, _order and the selection
+        self._lock = threading.Lock()  # guards _runs and the selection
         self._runs: OrderedDict[str, RunBuffer] = OrderedDict()
         self._selected: str | None = None
         self._select_gen = 0  # bumped on every selection: the drawing thread resets the run's nodes
@@ -179,8 +173,8 @@ class FlightView(Controls, Drawing, Replay):
         if reference_path is None and spec:
             reference_path = reference_path_of(spec)
         ref = None if reference_path is None else np.asarray(reference_path, dtype=float).reshape(-1, 3)
-        if n_steps is None and spec.get("duration_s"):
-            n_steps = round(float(spec["duration_s"]) / INNER_DT_S)
+        if n_steps is None and spec.get("duration_s"):  # a guess from the paper's inner period Δ
+            n_steps = round(float(spec["duration_s"]) / INNER_PERIOD_S)
         with self._lock:
             buf = self._runs.get(run_id)
             if buf is None:
