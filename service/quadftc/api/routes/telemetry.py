@@ -7,7 +7,6 @@ import asyncio
 import contextlib
 import io
 import json
-import math
 from collections.abc import AsyncGenerator, AsyncIterator, Iterator
 from typing import Annotated, Literal
 
@@ -31,7 +30,7 @@ from quadftc.api.schemas import (
 )
 from quadftc.api.streams import StreamHub
 from quadftc.sim.telemetry import COLUMNS, INDEX, Telemetry
-from quadftc.store.sqlite import LIVE_STATUSES
+from quadftc.store.sqlite import LIVE_STATUSES, finite_json
 
 router = APIRouter(prefix="/runs/{run_id}", tags=["telemetry"], responses=problems(404, 422))
 
@@ -45,10 +44,6 @@ Limit = Annotated[
     Query(ge=1, le=MAX_STEP, description=f"rows (JSON: default {DEFAULT_PAGE}, at most {MAX_PAGE}; CSV: default all)"),
 ]
 Every = Annotated[int, Query(ge=1, le=1000, description="stream every n-th inner step only")]
-
-
-def _cell(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 @router.get(
@@ -133,11 +128,11 @@ def mpc(run_id: str, manager: Manager) -> MpcStats:
                 k=int(r[c["k"]]),
                 t=r[c["t"]],
                 success=bool(r[c["mpc_success"]]),
-                iterations=_cell(r[c["mpc_iterations"]]),
-                solve_ms=_cell(r[c["mpc_solve_ms"]]),
+                iterations=finite_json(r[c["mpc_iterations"]]),
+                solve_ms=finite_json(r[c["mpc_solve_ms"]]),
                 fallback=bool(r[c["mpc_fallback"]]),
                 relaxed=bool(r[c["mpc_relaxed"]]),
-                cost=_cell(r[c["mpc_cost"]]),
+                cost=finite_json(r[c["mpc_cost"]]),
             )
             for r in rows[rows[:, c["outer"]] == 1].tolist()
         ]
