@@ -131,7 +131,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(guarded, tmp
     # (exactly one of `scenario` and `spec`, a preset's name, valid base64 of a real FMU, a JSON
     # page of at most 10 000 rows while CSV has no such bound), so schema-valid bodies may get a
     # 422. negative_data_rejection: pydantic's lax mode takes 0 for false and "1.5" for 1.5.
-    # The coverage phase (~7 000 cases, ~90 s here) is run by hand, not in the suite.
+    # The coverage phase (~7 000 cases, too long for the suite) is run by hand.
     cmd = [
         sys.executable,
         "-m",
