@@ -168,7 +168,7 @@ class Run:
         with self.lock:
             engine = self.engine
             if engine is None or engine.done or not self.live or self.stop_requested.is_set():
-                raise Conflict(f"run {self.id} is {self.status}: no faults can be added")
+                raise Conflict(f"run {self.id} is {self.status.value}: no faults can be added")
             try:
                 engine.add_fault(spec)
             except ValueError as exc:  # e.g. a fault in the past; the engine applied nothing
