@@ -30,11 +30,11 @@ from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
 from quadftc.engine import EngineFactory, PlantRef, RunEngine
-from quadftc.sim.core import RunStatus
+from quadftc.sim.core import LIVE_STATUSES, RunStatus
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import COLUMNS
 from quadftc.store import Store
-from quadftc.store.sqlite import LIVE_STATUSES, finite_json
+from quadftc.store.sqlite import finite_json
 
 log = logging.getLogger(__name__)
 

@@ -33,8 +33,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from quadftc.sim.core import RunStatus
-from quadftc.store.sqlite import LIVE_STATUSES
+from quadftc.sim.core import LIVE_STATUSES, RunStatus
 
 if TYPE_CHECKING:  # imported where used: the module loads without httpx
     import httpx

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -24,12 +24,17 @@ from quadftc.sim.telemetry import Telemetry
 from quadftc.types import FloatArray
 
 
-class RunStatus(str, Enum):
+class RunStatus(StrEnum):
+    """How a run stands. A StrEnum, so a status reads as its value wherever it is formatted."""
+
     created = "created"
     running = "running"
     finished = "finished"
     stopped = "stopped"
     failed = "failed"
+
+
+LIVE_STATUSES = (RunStatus.created.value, RunStatus.running.value)  # a run not yet ended
 
 
 @dataclass
@@ -126,7 +131,7 @@ class RunCore(ABC):
 
     @property
     def done(self) -> bool:
-        return self.status in (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
+        return self.status not in LIVE_STATUSES
 
     def metrics(self) -> dict[str, Any]:
         return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)

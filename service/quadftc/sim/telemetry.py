@@ -81,9 +81,6 @@ class Telemetry:
     def vec(self, name: str, n: int = 3) -> FloatArray:
         return self.data[:, span(name, n)]
 
-    def rows(self, start: int = 0, stop: int | None = None) -> list[dict[str, float | None]]:
-        return [dict(zip(COLUMNS, map(_json_float, r))) for r in self.data[start:stop]]
-
     def to_csv(self, target: str | Path | io.TextIOBase) -> None:
         if isinstance(target, (str, Path)):
             with open(target, "w", newline="") as fh:
@@ -93,10 +90,6 @@ class Telemetry:
         writer.writerow(COLUMNS)
         for r in self.data:
             writer.writerow(_csv_cells(r))
-
-
-def _json_float(x: float) -> float | None:
-    return None if np.isnan(x) else float(x)
 
 
 def _csv_cells(row: FloatArray) -> list[str]:

@@ -27,14 +27,13 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from quadftc.sim.core import RunStatus
+from quadftc.sim.core import LIVE_STATUSES, RunStatus
 from quadftc.sim.telemetry import COLUMNS
 
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
 RESTART_REASON = "service restarted"
-LIVE_STATUSES = (RunStatus.created.value, RunStatus.running.value)  # a run not yet ended
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (

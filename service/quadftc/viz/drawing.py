@@ -8,9 +8,8 @@ import time
 
 import numpy as np
 
-from quadftc.sim.core import RunStatus
+from quadftc.sim.core import LIVE_STATUSES, RunStatus
 from quadftc.sim.telemetry import INDEX, span
-from quadftc.store.sqlite import LIVE_STATUSES
 from quadftc.types import FloatArray
 from quadftc.viz import plots
 from quadftc.viz.buffer import RunBuffer

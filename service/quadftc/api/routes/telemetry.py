@@ -29,8 +29,9 @@ from quadftc.api.schemas import (
     row_json,
 )
 from quadftc.api.streams import StreamHub
+from quadftc.sim.core import LIVE_STATUSES
 from quadftc.sim.telemetry import COLUMNS, INDEX, Telemetry
-from quadftc.store.sqlite import LIVE_STATUSES, finite_json
+from quadftc.store.sqlite import finite_json
 
 router = APIRouter(prefix="/runs/{run_id}", tags=["telemetry"], responses=problems(404, 422))
 
