@@ -16,6 +16,7 @@ from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict, TomlConfigSettingsSource
 
 MIB = 1024 * 1024
+MAX_LIVE_RUNS_RANGE = (1, 256)  # the bounds of max_live_runs (also checked by `quadftc serve --max-live-runs`)
 
 
 def default_data_dir() -> Path:
@@ -48,7 +49,13 @@ class Settings(BaseSettings):
     engine: Literal["process", "inproc"] = Field(
         "process", description="process: each run's plant node in its own process over Zenoh; inproc: in a thread"
     )
-    max_live_runs: int = Field(8, ge=1, le=256, description="runs flying at once")
+    max_live_runs: int = Field(
+        20,
+        ge=MAX_LIVE_RUNS_RANGE[0],
+        le=MAX_LIVE_RUNS_RANGE[1],
+        description="runs flying at once; a POST /api/runs beyond it is a 409 (each live run is a plant "
+        "process and the run's loops in the service)",
+    )
     max_body_bytes: int = Field(1 * MIB, ge=1024, description="largest JSON request body")
     max_upload_bytes: int = Field(64 * MIB, ge=1024, description="largest FMU upload (base64 body)")
     max_unpacked_bytes: int = Field(512 * MIB, ge=1024, description="largest total size an uploaded FMU unpacks to")

@@ -14,12 +14,35 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-view", action="store_true", help="serve without the 3D view")
     parser.add_argument(
+        "--max-live-runs",
+        type=_live_runs,
+        default=None,
+        metavar="N",
+        help="runs flying at once, 1 to 256 (default 20, $QUADFTC_MAX_LIVE_RUNS); a new run beyond it is "
+        "refused with 409 until one ends",
+    )
+    parser.add_argument(
         "--config",
         default=None,
         help="TOML settings file (default $QUADFTC_CONFIG or "
         "~/.config/quadftc/settings.toml); the token goes there or in "
         "$QUADFTC_TOKEN",
     )
+
+
+def _live_runs(text: str) -> int:
+    """--max-live-runs: checked here, so a wrong count is a one-line usage error (the bounds are
+    the setting's own, read when the flag is given: `quadftc --help` imports no settings)."""
+    from quadftc.api.settings import MAX_LIVE_RUNS_RANGE
+
+    lo, hi = MAX_LIVE_RUNS_RANGE
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not lo <= n <= hi:
+        raise argparse.ArgumentTypeError(f"{n} runs: give {lo} to {hi}")
+    return n
 
 
 def settings(args: argparse.Namespace):
@@ -30,7 +53,13 @@ def settings(args: argparse.Namespace):
         os.environ["QUADFTC_CONFIG"] = args.config  # read by the settings' file source
     from quadftc.api.settings import Settings
 
-    given = {"host": args.host, "port": args.port, "data_dir": args.data, "viser_port": args.viser_port}
+    given = {
+        "host": args.host,
+        "port": args.port,
+        "data_dir": args.data,
+        "viser_port": args.viser_port,
+        "max_live_runs": args.max_live_runs,
+    }
     result = Settings(**{k: v for k, v in given.items() if v is not None})
     return result.model_copy(update={"viser_port": None}) if args.no_view else result
 
