@@ -24,6 +24,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.guard import add_guards
 from quadftc.api.parts import Viewer, ViewerActionsFactory, ViewerFactory, make_bus
 from quadftc.api.plants import PlantRegistry
 from quadftc.api.routes import charts, faults, plants, runs, scenarios, system, telemetry
@@ -116,6 +117,7 @@ def create_app(
     # Replacing the method is how FastAPI has an app customise its schema; mypy forbids it on any method.
     app.openapi = lambda: _openapi(app, generate)  # type: ignore[method-assign]
     _mount_dashboard(app)
+    add_guards(app, settings)
     return app
 
 

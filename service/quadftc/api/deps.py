@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import hmac
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from quadftc.api.guard import TOKEN_REQUIRED, UPLOADS_DISABLED, valid_token
 from quadftc.api.plants import PlantRegistry
 from quadftc.api.runs import RunManager
 from quadftc.api.settings import Settings
@@ -36,17 +36,8 @@ def require_token(
     settings: AppSettings, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
 ) -> None:
     """With a token configured, a state-changing request must carry `Authorization: Bearer <token>`."""
-    token = settings.token
-    if token is None or not settings.auth_enabled:
-        return
-    expected = token.get_secret_value().encode()
-    given = b"" if credentials is None else credentials.credentials.encode()
-    if not hmac.compare_digest(given, expected):
-        raise HTTPException(
-            401,
-            "a valid bearer token is required (Authorization: Bearer <token>)",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
+    if not valid_token(settings, None if credentials is None else credentials.credentials):
+        raise HTTPException(401, TOKEN_REQUIRED, headers={"WWW-Authenticate": "Bearer"})
 
 
 Authorized = Depends(require_token)
@@ -55,7 +46,7 @@ Authorized = Depends(require_token)
 def require_uploads(settings: AppSettings) -> None:
     """Uploads bring native code: refused outright while no token guards them."""
     if not settings.auth_enabled:
-        raise HTTPException(403, "FMU upload is disabled while no token is configured (set QUADFTC_TOKEN)")
+        raise HTTPException(403, UPLOADS_DISABLED)
 
 
 UploadsEnabled = Depends(require_uploads)

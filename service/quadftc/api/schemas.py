@@ -222,7 +222,7 @@ MAX_STEP = 2**31 - 1
 
 class ServiceInfo(BaseModel):
     version: str
-    data_dir: str
+    data_dir: str | None = Field(description="the data directory; null unless the request carries the token")
     auth: bool = Field(description="whether state-changing endpoints need a bearer token")
     live_runs: int
     max_live_runs: int

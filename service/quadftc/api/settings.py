@@ -32,6 +32,16 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="QUADFTC_", extra="ignore", validate_by_name=True)
 
     host: str = Field("127.0.0.1", description="address the HTTP API binds to")
+    allowed_hosts: list[str] = Field(
+        default_factory=list,
+        description="names the service is reached by, besides the loopback names and `host` (the Host "
+        "header of every request must be one of them; '*.example.com' patterns allowed)",
+    )
+    allowed_origins: list[str] = Field(
+        default_factory=list,
+        description="web origins (e.g. https://ops.example.com) allowed besides the service's own to call the "
+        "API, open its streams and the 3D view from a browser",
+    )
     port: int = Field(8000, ge=0, le=65535, description="HTTP port (0: any free port, reported at start-up)")
     data_dir: Path = Field(
         default_factory=default_data_dir,
