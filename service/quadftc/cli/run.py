@@ -6,11 +6,21 @@ import argparse
 import json
 import sys
 
+# quadftc.control.config.CONTROLLER_KINDS, spelled out so that the parser does not load the
+# controller (CasADi) to print its help; a test holds the two equal
+CONTROLLER_CHOICES = ("lmpc", "pid")
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper-fault", help="preset name (see --list)")
     parser.add_argument("--list", action="store_true", help="list the scenario presets and exit")
     parser.add_argument("--no-adapt", action="store_true", help="adaptation off (the paper's comparison)")
+    parser.add_argument(
+        "--controller",
+        choices=CONTROLLER_CHOICES,
+        default=None,
+        help="lmpc: the paper's adaptive MPC (default); pid: the cascaded PID baseline",
+    )
     parser.add_argument("--json", default=None, help="write the metrics JSON to this file")
     parser.add_argument("--telemetry", default=None, help="write every inner-step sample to this CSV")
     parser.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
@@ -35,6 +45,8 @@ def resolve_spec(args: argparse.Namespace):
     controller = {"adapt": False} if args.no_adapt else {}
     if args.solver:
         controller["solver"] = args.solver
+    if args.controller:
+        controller["kind"] = args.controller
     return preset(args.scenario).with_overrides(controller=controller, duration_s=args.duration)
 
 

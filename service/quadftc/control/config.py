@@ -165,6 +165,41 @@ class InitialEstimates:
 
 
 @dataclass(frozen=True)
+class PIDGains:
+    """The cascaded PID baseline (quadftc.control.pid), in the structure PX4 flies: position P ->
+    velocity PID -> attitude P -> rate PID. Tuned for the paper spiral; no fault knowledge."""
+
+    # tuned on the paper spiral and its fault (the rate loop at 1/Delta = 50 Hz, the velocity
+    # loop at 1/(N Delta) = 10 Hz, each well below its sampling rate)
+    pos_p: float = 2.0  # position error -> velocity setpoint [1/s]
+    vel_p: float = 4.0  # velocity error -> acceleration [1/s]
+    vel_i: float = 3.0  # [1/s^2]
+    vel_d: float = 0.0  # [-]
+    att_p: float = 10.0  # attitude error -> rate setpoint [1/s]
+    rate_p: float = 30.0  # rate error -> angular acceleration [1/s]
+    rate_i: float = 150.0  # [1/s^2]
+    rate_d: float = 0.0  # [-]
+    vel_i_max: float = 3.0  # bound of the velocity integrator's acceleration [m/s^2]
+    rate_i_max: float = 40.0  # bound of the rate integrator's angular acceleration [rad/s^2]
+
+    def __post_init__(self) -> None:
+        _check_positive("PIDGains", pos_p=self.pos_p, vel_p=self.vel_p, att_p=self.att_p, rate_p=self.rate_p)
+        _check_nonnegative(
+            "PIDGains",
+            vel_i=self.vel_i,
+            vel_d=self.vel_d,
+            rate_i=self.rate_i,
+            rate_d=self.rate_d,
+            vel_i_max=self.vel_i_max,
+            rate_i_max=self.rate_i_max,
+        )
+
+
+ControllerKind = Literal["lmpc", "pid"]
+CONTROLLER_KINDS: tuple[ControllerKind, ...] = ("lmpc", "pid")
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """The whole controller. `ControllerConfig.paper()` is Section 6 with the CHOICEs of docs/paper-notes.md."""
 
@@ -173,6 +208,10 @@ class ControllerConfig:
     bounds: Bounds = field(default_factory=Bounds)
     mpc: MPCConfig = field(default_factory=MPCConfig)
     init: InitialEstimates = field(default_factory=InitialEstimates)
+    # "lmpc": the paper's dual-rate adaptive MPC; "pid": the cascaded PID baseline, flown through
+    # the same mixer, input saturation and sampling periods (it ignores gains, mpc and init)
+    kind: ControllerKind = "lmpc"
+    pid: PIDGains = field(default_factory=PIDGains)
     dt: float = INNER_PERIOD_S  # inner sampling period Delta [s]
     N: int = OUTER_EVERY  # outer period = N Delta
     adapt: bool = True  # False: all kappa = 0, the comparison controller of Section 6
@@ -195,6 +234,8 @@ class ControllerConfig:
             raise ValueError(f"ControllerConfig.N must be a positive integer, got {self.N!r}")
         if not math.isfinite(self.psi0):
             raise ValueError("ControllerConfig.psi0 must be finite")
+        if self.kind not in CONTROLLER_KINDS:
+            raise ValueError(f"ControllerConfig.kind must be one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}")
 
     @classmethod
     def paper(cls) -> ControllerConfig:

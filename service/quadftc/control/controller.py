@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -71,19 +72,31 @@ def compose(outer: OuterSample, inner: InnerSample, outer_updated: bool) -> Cont
     )
 
 
-class DualRateController:
-    """`step(k, p, v, q, omega)` at every inner step k = 0, 1, 2, ...: runs the outer loop when
-    k % N == 0 and the inner loop always."""
+class OuterLaw(Protocol):
+    """The slow loop of a dual-rate controller: every N Delta, from p and v."""
 
-    def __init__(
-        self, cfg: ControllerConfig | None = None, reference: Reference | None = None, solvers: Solvers | None = None
-    ):
-        self.cfg = cfg if cfg is not None else ControllerConfig.paper()
-        self.reference = reference if reference is not None else PaperSpiral()
-        # solvers: how the MPC's solver is built and run (quadftc.control.mpc.Solvers); None is
-        # the pure default (built for this controller, interpreted)
-        self.outer = OuterLoop(self.cfg, self.reference, solvers)
-        self.inner = InnerLoop(self.cfg)
+    def reset(self) -> None: ...
+
+    def step(self, k: int, p: ArrayLike, v: ArrayLike) -> OuterSample: ...
+
+
+class InnerLaw(Protocol):
+    """The fast loop: every Delta, from q, omega and the latest outer sample."""
+
+    def reset(self) -> None: ...
+
+    def step(self, k: int, q: ArrayLike, omega: ArrayLike, outer: OuterSample) -> InnerSample: ...
+
+
+class DualRate:
+    """`step(k, p, v, q, omega)` at every inner step k = 0, 1, 2, ...: runs the outer loop when
+    k % N == 0 and the inner loop always. The loops are given; `DualRateController` is the paper's."""
+
+    def __init__(self, cfg: ControllerConfig, reference: Reference, outer: OuterLaw, inner: InnerLaw):
+        self.cfg = cfg
+        self.reference = reference
+        self.outer = outer
+        self.inner = inner
         self._latest: OuterSample | None = None
 
     def reset(self) -> None:
@@ -99,15 +112,32 @@ class DualRateController:
         self, k: int, p: ArrayLike, v: ArrayLike, q: ArrayLike, omega: ArrayLike, t: float | None = None
     ) -> ControlStep:
         """One inner step. `t`, if given, must equal k Delta (a check, never used to schedule)."""
+        name = type(self).__name__
         if not isinstance(k, (int, np.integer)) or k < 0:
-            raise ValueError(f"DualRateController.step: k must be a non-negative integer, got {k!r}")
+            raise ValueError(f"{name}.step: k must be a non-negative integer, got {k!r}")
         k = int(k)
         if t is not None and not math.isclose(t, k * self.cfg.dt, rel_tol=1e-9, abs_tol=1e-9):
-            raise ValueError(f"DualRateController.step: t={t} is not k*dt={k * self.cfg.dt} (scheduling is by k)")
+            raise ValueError(f"{name}.step: t={t} is not k*dt={k * self.cfg.dt} (scheduling is by k)")
         outer_updated = k % self.cfg.N == 0
         if outer_updated:
             self._latest = self.outer.step(k, p, v)
         elif self._latest is None:
-            raise ValueError(f"DualRateController.step: the first step must be an outer step (k % N == 0), got k={k}")
+            raise ValueError(f"{name}.step: the first step must be an outer step (k % N == 0), got k={k}")
         inner = self.inner.step(k, q, omega, self._latest)
         return compose(self._latest, inner, outer_updated)
+
+
+class DualRateController(DualRate):
+    """The paper's controller: the MPC outer loop (Section 4.2) and the adaptive inner loop (4.3)."""
+
+    outer: OuterLoop
+    inner: InnerLoop
+
+    def __init__(
+        self, cfg: ControllerConfig | None = None, reference: Reference | None = None, solvers: Solvers | None = None
+    ):
+        cfg = cfg if cfg is not None else ControllerConfig.paper()
+        reference = reference if reference is not None else PaperSpiral()
+        # solvers: how the MPC's solver is built and run (quadftc.control.mpc.Solvers); None is
+        # the pure default (built for this controller, interpreted)
+        super().__init__(cfg, reference, OuterLoop(cfg, reference, solvers), InnerLoop(cfg))

@@ -7,7 +7,8 @@ import numpy as np
 from quadftc.codegen import SOLVERS
 from quadftc.control import reference as ref
 from quadftc.control.config import ControllerConfig
-from quadftc.control.controller import DualRateController
+from quadftc.control.controller import DualRate, DualRateController
+from quadftc.control.pid import CascadedPID
 from quadftc.sim.metrics import ConstraintLimits
 from quadftc.sim.scenario import ReferenceSpec
 
@@ -33,8 +34,11 @@ def make_reference(spec: ReferenceSpec) -> ref.Reference:
     raise ValueError(f"unknown reference kind {spec.kind!r}")
 
 
-def build_controller(cfg: ControllerConfig, reference: ref.Reference) -> DualRateController:
-    """The dual-rate controller with the process's compiled, shared MPC solvers."""
+def build_controller(cfg: ControllerConfig, reference: ref.Reference) -> DualRate:
+    """The controller `cfg.kind` names: the paper's dual-rate MPC with the process's compiled,
+    shared solvers, or the cascaded PID baseline."""
+    if cfg.kind == "pid":
+        return CascadedPID(cfg, reference)
     return DualRateController(cfg, reference, solvers=SOLVERS)
 
 

@@ -62,7 +62,8 @@ def fault_event(spec: FaultSpec, k: int, dt: float) -> dict[str, Any]:
 
 def telemetry_metrics(tel: Telemetry, cfg: ControllerConfig, t_fault: float | None) -> dict[str, Any]:
     """The run metrics over the rows flown so far; MPC statistics from the outer-step rows."""
-    outer = tel.col("outer") == 1.0
+    # the rows of MPC solves: the outer steps, none for a controller without an MPC
+    outer = (tel.col("outer") == 1.0) & (cfg.kind == "lmpc")
     return compute_metrics(
         t=tel.col("t"),
         p=tel.vec("p"),

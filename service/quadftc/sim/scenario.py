@@ -15,7 +15,7 @@ from typing import Annotated, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from quadftc.control.config import ControllerConfig
+from quadftc.control.config import ControllerConfig, ControllerKind
 from quadftc.params import FLIGHT_S
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -136,6 +136,10 @@ FaultSpec = Annotated[RotorLoE | RotorBias | WrenchFault | Gust | MassRate | Cle
 
 
 class ControllerOverrides(_Model):
+    kind: ControllerKind = Field(
+        default="lmpc",
+        description="lmpc: the paper's adaptive MPC; pid: the cascaded PID baseline (no fault knowledge)",
+    )
     adapt: bool = True
     solver: Literal["fast", "ipopt"] = "fast"
     T_bar: float | None = Field(default=None, gt=0, description="thrust bound T-bar of (3a) [N]; paper: 2")
@@ -145,7 +149,7 @@ class ControllerOverrides(_Model):
 
     def applied_to(self, cfg: ControllerConfig) -> ControllerConfig:
         """`cfg` with these settings laid over it (T_bar only when given)."""
-        cfg = cfg.with_(adapt=self.adapt, anti_windup=self.anti_windup).with_solver(self.solver)
+        cfg = cfg.with_(kind=self.kind, adapt=self.adapt, anti_windup=self.anti_windup).with_solver(self.solver)
         if self.T_bar is not None:
             cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=self.T_bar))
         return cfg
