@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from quadftc.sim.faults import FaultSchedule, gust_force
-from quadftc.sim.metrics import ConstraintLimits, constraint_violations, recovery_time
+from quadftc.sim.metrics import AppliedFault, ConstraintLimits, constraint_violations, fault_windows, recovery_time
 from quadftc.sim.presets import PRESETS, preset
 from quadftc.sim.scenario import ClearFaults, Gust, RotorLoE, ScenarioSpec
 
@@ -79,3 +79,19 @@ def test_constraint_check_names_what_was_violated():
 def test_every_preset_is_a_valid_spec():
     for name, spec in PRESETS.items():
         assert ScenarioSpec.model_validate(spec.model_dump()) == spec, name
+
+
+def test_fault_windows_close_at_the_next_later_event():
+    t = np.arange(10.0)
+    err = np.array([0.0, 0.0, 0.3, 0.2, 0.0, 0.0, 0.4, 0.1, 0.0, 0.0])
+    faults = [AppliedFault(6.0, "clear"), AppliedFault(2.0, "rotor_loe"), AppliedFault(2.0, "rotor_bias")]
+    first, second, third = fault_windows(t, err, faults)
+    # the two at 2 s share the window [2, 6): peak 0.3, back in the band at 4 s, mean of 2..5
+    assert (first["kind"], second["kind"], third["kind"]) == ("rotor_loe", "rotor_bias", "clear")
+    assert first == {**second, "kind": "rotor_loe"}
+    assert (first["until_s"], first["peak_err_m"], first["recovery_time_s"]) == (6.0, 0.3, 2.0)
+    assert first["mean_err_last_5s_m"] == pytest.approx(0.125)
+    # the last window runs to the end of the run: [6, 9], last 5 s = all of it
+    assert (third["until_s"], third["peak_err_m"], third["recovery_time_s"]) == (9.0, 0.4, 2.0)
+    assert third["mean_err_last_5s_m"] == pytest.approx(0.125)
+    assert fault_windows(t, np.full(10, 0.1), [AppliedFault(1.0, "gust")])[0]["recovery_time_s"] is None

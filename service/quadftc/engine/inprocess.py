@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults, PlantError, PlantState
-from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state
+from quadftc.sim.core import RunCore, RunResult, RunStatus, initial_state
 from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.types import FloatArray
@@ -34,9 +34,7 @@ class InProcessRun(RunCore):
     def add_fault(self, spec: FaultSpec) -> dict:
         """Schedule a fault (now if at_s is None); returns its event record."""
         k = self.schedule.add(spec, now_k=self.k)
-        event = fault_event(spec, k, self.dt)
-        self.events.append(event)
-        return event
+        return self.record_fault(spec, k)
 
     def step(self) -> FloatArray | None:
         """Advance one inner step; returns the telemetry row of step k (None once done)."""

@@ -35,7 +35,7 @@ from quadftc.control.inner import InnerSample
 from quadftc.control.outer import OuterSample
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults, PlantState
-from quadftc.sim.core import RunCore, RunResult, RunStatus, fault_event, initial_state, run_to_end
+from quadftc.sim.core import RunCore, RunResult, RunStatus, initial_state, run_to_end
 from quadftc.sim.rows import telemetry_row
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.types import FloatArray
@@ -149,9 +149,7 @@ class ZenohRun(RunCore):
     def add_fault(self, spec: FaultSpec) -> dict[str, Any]:
         with self._lock:
             k = self.schedule.add(spec, now_k=self._next_fault_k)
-        event = fault_event(spec, k, self.dt)
-        self.events.append(event)
-        return event
+        return self.record_fault(spec, k)
 
     def stop(self) -> None:
         self._stop.set()

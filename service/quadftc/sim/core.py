@@ -18,7 +18,7 @@ from quadftc.control.config import ControllerConfig
 from quadftc.plant.interface import InitialState
 from quadftc.sim.binding import build_controller, constraint_limits, make_reference
 from quadftc.sim.faults import FaultSchedule
-from quadftc.sim.metrics import compute_metrics
+from quadftc.sim.metrics import AppliedFault, compute_metrics
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import Telemetry
 from quadftc.types import FloatArray
@@ -60,7 +60,9 @@ def fault_event(spec: FaultSpec, k: int, dt: float) -> dict[str, Any]:
     return {"kind": spec.kind, "k": k, "t": k * dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
 
 
-def telemetry_metrics(tel: Telemetry, cfg: ControllerConfig, t_fault: float | None) -> dict[str, Any]:
+def telemetry_metrics(
+    tel: Telemetry, cfg: ControllerConfig, t_fault: float | None, faults: list[AppliedFault] | None = None
+) -> dict[str, Any]:
     """The run metrics over the rows flown so far; MPC statistics from the outer-step rows."""
     # the rows of MPC solves: the outer steps, none for a controller without an MPC
     outer = (tel.col("outer") == 1.0) & (cfg.kind == "lmpc")
@@ -76,6 +78,7 @@ def telemetry_metrics(tel: Telemetry, cfg: ControllerConfig, t_fault: float | No
         relaxed=tel.col("mpc_relaxed")[outer],
         limits=constraint_limits(cfg),
         t_fault=t_fault,
+        faults=faults,
     )
 
 
@@ -112,9 +115,12 @@ class RunCore(ABC):
         self.controller = build_controller(self.cfg, self.reference)
         self.schedule = FaultSchedule(spec.faults, self.dt)
         self.telemetry = Telemetry(self.n_steps + 1)
-        self.events: list[dict[str, Any]] = [
-            fault_event(f, k, self.dt) for f, k in zip(spec.faults, self.schedule.steps())
-        ]
+        self.events: list[dict[str, Any]] = []
+        # every fault event with its step and time, scheduled or added while flying; the metrics
+        # count those whose step was flown
+        self._fault_log: list[tuple[int, AppliedFault]] = []
+        for f, k in zip(spec.faults, self.schedule.steps()):
+            self.record_fault(f, k)
         self.status = RunStatus.created
         self.error: str | None = None
 
@@ -134,8 +140,24 @@ class RunCore(ABC):
     def done(self) -> bool:
         return self.status not in LIVE_STATUSES
 
+    def record_fault(self, spec: FaultSpec, k: int) -> dict[str, Any]:
+        """Log a fault scheduled at step k (by the spec or while flying); its event record."""
+        event = fault_event(spec, k, self.dt)
+        self.events.append(event)
+        # a scheduled time stays as given (the window opens where the spec says); a fault "now"
+        # opens at its step's time
+        self._fault_log.append((k, AppliedFault(spec.at_s if spec.at_s is not None else k * self.dt, spec.kind)))
+        return event
+
+    def applied_faults(self) -> list[AppliedFault]:
+        """The fault events whose step has been flown, in time order."""
+        flown = self.telemetry.n
+        return sorted((f for k, f in self._fault_log if k < flown), key=lambda f: f.at_s)
+
     def metrics(self) -> dict[str, Any]:
-        return telemetry_metrics(self.telemetry, self.cfg, self.spec.first_fault_s)
+        applied = self.applied_faults()
+        first = next((f.at_s for f in applied if f.kind != "clear"), None)
+        return telemetry_metrics(self.telemetry, self.cfg, first, applied)
 
     def fail(self, reason: str) -> None:
         self.status, self.error = RunStatus.failed, reason

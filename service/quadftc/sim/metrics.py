@@ -4,6 +4,9 @@
 Keys: rmse_m, rmse_pre_fault_m, rmse_post_fault_m, max_err_post_fault_m, recovery_time_s,
 final_err_m, mpc_solves, mpc_fallbacks, mpc_solve_ms_median, mpc_solve_ms_p99,
 constraints_violated (a list of names, empty when none), plus a few extras.
+
+The "post fault" keys and `fault_time_s` are about the first fault that took effect; `faults` has
+one window per applied fault event: from its time to the next event's (or the run's end).
 """
 
 from __future__ import annotations
@@ -50,6 +53,39 @@ def recovery_time(t: np.ndarray, err: np.ndarray, t_fault: float, band: float = 
     return float(t[last + 1] - t_fault)
 
 
+@dataclass(frozen=True)
+class AppliedFault:
+    """A fault event that took effect: its time [s] and kind (a FaultSpec kind, e.g. rotor_loe)."""
+
+    at_s: float
+    kind: str
+
+
+def fault_windows(t: np.ndarray, err: np.ndarray, faults: list[AppliedFault]) -> list[dict[str, Any]]:
+    """One window per applied fault, in time order: from its time to the next later event's time
+    (events at the same time share a window) or to the end of the run. Per window the peak error,
+    the recovery time (None: still outside the band when the window closes) and the mean error
+    over the window's last 5 s (all of it when shorter)."""
+    ordered = sorted(faults, key=lambda f: f.at_s)
+    times = sorted({f.at_s for f in ordered})
+    windows = []
+    for f in ordered:
+        later = [x for x in times if x > f.at_s]
+        inside = (t >= f.at_s) & (t < later[0]) if later else t >= f.at_s
+        tw, ew = t[inside], err[inside]
+        windows.append(
+            {
+                "at_s": f.at_s,
+                "kind": f.kind,
+                "until_s": later[0] if later else (float(t[-1]) if t.size else f.at_s),
+                "peak_err_m": float(ew.max()) if ew.size else None,
+                "recovery_time_s": recovery_time(tw, ew, f.at_s) if ew.size else None,
+                "mean_err_last_5s_m": float(ew[tw >= tw[-1] - 5.0].mean()) if ew.size else None,
+            }
+        )
+    return windows
+
+
 def constraint_violations(uT: np.ndarray, u_tau: np.ndarray, q: np.ndarray, limits: ConstraintLimits) -> list[str]:
     violated = []
     if np.any(np.abs(uT - limits.hover_thrust) > limits.thrust + CONSTRAINT_TOL):
@@ -73,9 +109,11 @@ def compute_metrics(
     relaxed: np.ndarray,
     limits: ConstraintLimits,
     t_fault: float | None,
+    faults: list[AppliedFault] | None = None,
 ) -> dict[str, Any]:
     """t [s] (n,), p/pd [m] (n,3), uT [N] (n,), u_tau [N m] (n,3), q [rad] (n,3); solve_ms,
-    fallbacks, relaxed: one entry per MPC solve."""
+    fallbacks, relaxed: one entry per MPC solve; t_fault: the first applied fault's time [s];
+    faults: every applied fault event (windows in `faults`)."""
     err = np.linalg.norm(p - pd, axis=1)
     pre = err if t_fault is None else err[t < t_fault]
     post = np.empty(0) if t_fault is None else err[t >= t_fault]
@@ -96,5 +134,6 @@ def compute_metrics(
         "mpc_solve_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms.size else None,
         "constraints_violated": constraint_violations(uT, u_tau, q, limits),
         "fault_time_s": t_fault,
+        "faults": fault_windows(t, err, faults or []),
         "sim_time_s": float(t[-1]) if t.size else 0.0,
     }
