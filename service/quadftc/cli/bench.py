@@ -1,4 +1,4 @@
-"""`quadftc bench [all|mpc|plant|cosim|http|bus] [--json FILE] [--quick]`: run the benchmarks,
+"""`quadftc bench [all|mpc|plant|cosim|http|bus|export] [--json FILE] [--quick]`: run the benchmarks,
 print a readable summary and write all results as one JSON document.
 
 Each benchmark is a module with `run(quick) -> dict`, and optionally `summary_lines(result)` for
@@ -18,6 +18,7 @@ BENCHES = {  # name: module, in the order `quadftc bench all` runs them
     "cosim": "quadftc.bench.cosim",
     "http": "quadftc.bench.http",
     "bus": "quadftc.bench.bus",
+    "export": "quadftc.bench.export",
 }
 
 

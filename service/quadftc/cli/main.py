@@ -10,11 +10,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from quadftc.cli import bench, demo, fmu, plant, reproduce, router, run, serve
+from quadftc.cli import bench, demo, export, fmu, plant, reproduce, router, run, serve
 
 SUBCOMMANDS = (  # (name, module, help), in the order `quadftc --help` lists them
     ("fmu", fmu, "the built-in quadrotor FMU"),
     ("run", run, "fly a scenario and print its metrics as JSON"),
+    ("export", export, "one stored run as MCAP (Foxglove), CSV or JSON"),
     ("bench", bench, "benchmarks (median, p99 and ratios against a baseline)"),
     ("plant", plant, "host one FMU as a Zenoh plant node"),
     ("router", router, "a Zenoh router for distributed set-ups"),

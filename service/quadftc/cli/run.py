@@ -23,6 +23,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", default=None, help="write the metrics JSON to this file")
     parser.add_argument("--telemetry", default=None, help="write every inner-step sample to this CSV")
+    parser.add_argument("--mcap", default=None, help="write the run as MCAP (opens in Foxglove) to this file")
     parser.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
     parser.add_argument("--solver", choices=["fast", "ipopt"], default=None, help="MPC solver")
     parser.add_argument("--duration", type=float, default=None, help="override the scenario's duration [s]")
@@ -94,4 +95,23 @@ def main(args: argparse.Namespace) -> int:
             fh.write(text + "\n")
     if args.telemetry:
         result.telemetry.to_csv(args.telemetry)
+    if args.mcap:
+        _write_mcap(result, args.mcap)
     return 0 if result.status is RunStatus.finished else 1
+
+
+def _write_mcap(result, path: str) -> None:
+    """The flight as MCAP through the one export module (events described as the service does)."""
+    from quadftc.api.event_text import with_description
+    from quadftc.export import RunLog, write_run
+
+    log = RunLog(
+        run_id=result.spec.name,
+        rows=result.telemetry.data,
+        events=[with_description({"source": "scenario", **e}) for e in result.events],
+        name=result.spec.name,
+        status=result.status.value,
+        metrics=result.metrics,
+    )
+    with open(path, "wb") as fh:
+        write_run(log, "mcap", fh)

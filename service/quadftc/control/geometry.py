@@ -1,5 +1,5 @@
-"""Small numpy helpers shared by the loops: the thrust direction r(q) of eq. (1) and the
-Lemma-1 attitude (21)."""
+"""Small numpy helpers shared by the loops: the thrust direction r(q) of eq. (1), the attitude as
+a quaternion (for the 3D view and the MCAP export) and the Lemma-1 attitude (21)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,27 @@ def thrust_direction(q: np.ndarray) -> np.ndarray:
     st, ct = math.sin(th), math.cos(th)
     sp, cp = math.sin(psi), math.cos(psi)
     return np.array([st * cp * cf + sp * sf, st * sp * cf - cp * sf, ct * cf])
+
+
+def euler_zyx_to_wxyz(q: np.ndarray) -> np.ndarray:
+    """Body-to-world quaternions (w, x, y, z) of Z-Y-X Euler angles q = (phi, theta, psi) [rad].
+
+    Accepts shape (3,) or (n, 3); returns (4,) or (n, 4), unit norm, w >= 0 not enforced.
+    """
+    q = np.asarray(q, dtype=float)
+    half = 0.5 * q
+    c, s = np.cos(half), np.sin(half)
+    cr, cp, cy = c[..., 0], c[..., 1], c[..., 2]
+    sr, sp, sy = s[..., 0], s[..., 1], s[..., 2]
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
 
 
 def lemma1_attitude(u_p: np.ndarray, psi0: float) -> tuple[np.ndarray, float]:

@@ -131,8 +131,10 @@ def _dumps(value: Any) -> str:
     return json.dumps(finite_json(value), allow_nan=False)
 
 
-def _connect(path: Path) -> sqlite3.Connection:
-    conn = sqlite3.connect(path, timeout=30.0, check_same_thread=False, isolation_level=None)
+def _connect(path: Path | str) -> sqlite3.Connection:
+    """A connection to a file path, or to a `file:` URI (the read-only mode)."""
+    uri = isinstance(path, str) and path.startswith("file:")
+    conn = sqlite3.connect(path, timeout=30.0, check_same_thread=False, isolation_level=None, uri=uri)
     conn.row_factory = sqlite3.Row
     conn.execute("PRAGMA foreign_keys = ON")
     conn.execute("PRAGMA busy_timeout = 30000")
@@ -140,8 +142,12 @@ def _connect(path: Path) -> sqlite3.Connection:
 
 
 class Store:
-    def __init__(self, path: str | Path):
+    """The service's database. `read_only` opens one a running service may hold (for exports):
+    no lock, no writer, no schema changes, and a missing file is an error rather than a new one."""
+
+    def __init__(self, path: str | Path, read_only: bool = False):
         self.path = Path(path)
+        self.read_only = read_only
         self._queue: queue.Queue = queue.Queue()
         self._writer: threading.Thread | None = None
         self._closed = threading.Event()
@@ -154,6 +160,10 @@ class Store:
     # -- life cycle ---------------------------------------------------------------------------
 
     def open(self) -> None:
+        if self.read_only:
+            if not self.path.is_file():
+                raise FileNotFoundError(f"no quadftc database in {self.path.parent}")
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._hold_lock()
         conn = _connect(self.path)
@@ -178,11 +188,12 @@ class Store:
 
     def close(self) -> None:
         """Write everything submitted so far, then close every connection."""
-        if self._writer is None or self._closed.is_set():
+        if self._closed.is_set() or (self._writer is None and not self.read_only):
             return
         self._closed.set()
-        self._queue.put(None)
-        self._writer.join()
+        if self._writer is not None:
+            self._queue.put(None)
+            self._writer.join()
         with self._readers_lock:
             for conn in self._readers:
                 conn.close()
@@ -255,8 +266,8 @@ class Store:
             conn.close()
 
     def _submit(self, op: Callable[[sqlite3.Connection], Any]) -> Future:
-        if self._closed.is_set():
-            raise StoreClosed(f"store {self.path} is closed")
+        if self._closed.is_set() or self.read_only:
+            raise StoreClosed(f"store {self.path} is closed" if self._closed.is_set() else "store opened read-only")
         future: Future = Future()
         self._queue.put((op, future))
         return future
@@ -324,7 +335,7 @@ class Store:
         if conn is None:
             if self._closed.is_set():
                 raise StoreClosed(f"store {self.path} is closed")
-            conn = _connect(self.path)
+            conn = _connect(self.path.resolve().as_uri() + "?mode=ro" if self.read_only else self.path)
             conn.execute("PRAGMA query_only = ON")
             self._local.conn = conn
             with self._readers_lock:

@@ -6,7 +6,8 @@ quaternions in (w, x, y, z) order, body-to-world.
 The simulation's attitude q = (phi, theta, psi) [rad] is a Z-Y-X Euler sequence: the body-to-world
 rotation is R = Rz(psi) Ry(theta) Rx(phi), whose third column is the thrust direction r(q) of eq. (1)
 (`[s(th)c(psi)c(phi) + s(psi)s(phi), s(th)s(psi)c(phi) - c(psi)s(phi), c(th)c(phi)]`). The telemetry's
-`q_*` columns are converted here and nowhere else.
+`q_*` columns reach viser's quaternions through euler_zyx_to_wxyz (quadftc.control.geometry, shared
+with the MCAP export) and nowhere else.
 
 Rotor positions come from the allocation M of eq. (2), [T, tau_x, tau_y, tau_z] = M [T1..T4]: a rotor
 at body position r_i = (x_i, y_i, 0) pushing with force (0, 0, T_i) exerts the torque
@@ -24,28 +25,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from quadftc.control.geometry import euler_zyx_to_wxyz as euler_zyx_to_wxyz  # the one conversion, re-exported
 from quadftc.types import FloatArray
-
-
-def euler_zyx_to_wxyz(q: FloatArray) -> FloatArray:
-    """Body-to-world quaternions (w, x, y, z) of Z-Y-X Euler angles q = (phi, theta, psi) [rad].
-
-    Accepts shape (3,) or (n, 3); returns (4,) or (n, 4), unit norm, w >= 0 not enforced.
-    """
-    q = np.asarray(q, dtype=float)
-    half = 0.5 * q
-    c, s = np.cos(half), np.sin(half)
-    cr, cp, cy = c[..., 0], c[..., 1], c[..., 2]
-    sr, sp, sy = s[..., 0], s[..., 1], s[..., 2]
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        axis=-1,
-    )
 
 
 def quat_rotate(wxyz: FloatArray, v: FloatArray) -> FloatArray:

@@ -1,5 +1,5 @@
-"""A run's data: every inner-step sample (JSON pages or CSV), its events, its MPC solves, and the
-live stream of all three (WebSocket or server-sent events)."""
+"""A run's data: every inner-step sample (JSON pages, CSV or MCAP), its events, its MPC solves, and
+the live stream of all three (WebSocket or server-sent events)."""
 
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ from quadftc.api.schemas import (
     row_json,
 )
 from quadftc.api.streams import StreamHub
+from quadftc.export import MEDIA_TYPES, RunLog, write_run
 from quadftc.sim.core import LIVE_STATUSES
 from quadftc.sim.telemetry import COLUMNS, INDEX, Telemetry
 from quadftc.store.sqlite import finite_json
@@ -52,16 +53,26 @@ Every = Annotated[int, Query(ge=1, le=1000, description="stream every n-th inner
     response_model=TelemetryPage,
     responses={
         200: {
-            "content": {"text/csv": {"schema": {"type": "string"}}},
-            "description": "a JSON page, or CSV with one header line (the column names)",
+            "content": {
+                "text/csv": {"schema": {"type": "string"}},
+                MEDIA_TYPES["mcap"]: {"schema": {"type": "string", "format": "binary"}},
+            },
+            "description": "a JSON page, CSV with one header line (the column names), or an MCAP file "
+            "(Foxglove: the 3D path, every column as plots, events as log messages)",
         }
     },
 )
 def telemetry(
-    run_id: str, manager: Manager, start: Start = 0, limit: Limit = None, format: Literal["json", "csv"] = "json"
+    run_id: str,
+    manager: Manager,
+    start: Start = 0,
+    limit: Limit = None,
+    format: Literal["json", "csv", "mcap"] = "json",
 ) -> Response:
     """Every inner-step sample of the run (COLUMNS of quadftc.sim.telemetry), from step `start` on."""
     record = manager.get(run_id)  # 404 before any byte is sent
+    if format == "mcap":
+        return _mcap(manager, record, start, limit)
     if format == "csv":
         return StreamingResponse(
             _csv(manager, run_id, start, limit),
@@ -83,6 +94,29 @@ def telemetry(
         "rows": [row_json(r) for r in rows],
     }
     return Response(json.dumps(page, allow_nan=False), media_type="application/json")
+
+
+def _mcap(manager: RunManager, record: dict, start: int, limit: int | None) -> Response:
+    """The rows asked for, with the events of the same steps, as one MCAP file."""
+    run_id = record["id"]
+    stop = None if limit is None else start + limit
+    rows, _ = manager.telemetry(run_id, start, stop)
+    events = [e for e in manager.events(run_id) if e["k"] >= start and (stop is None or e["k"] < stop)]
+    log = RunLog(
+        run_id=run_id,
+        rows=rows,
+        events=events,
+        name=record["name"],
+        status=str(record["status"]),
+        metrics=record.get("metrics") or {},
+    )
+    out = io.BytesIO()
+    write_run(log, "mcap", out)
+    return Response(
+        out.getvalue(),
+        media_type=MEDIA_TYPES["mcap"],
+        headers={"Content-Disposition": f'attachment; filename="{run_id}.mcap"'},
+    )
 
 
 def _csv(manager: RunManager, run_id: str, start: int, limit: int | None) -> Iterator[str]:
