@@ -119,6 +119,40 @@ def test_pacing_does_not_change_the_flight(pair):
     assert jitter["n"] == 25
 
 
+def _paced_wait_cpu_s(a, b, spin_s: float, run_id: str) -> tuple[float, dict]:
+    """CPU seconds the plant node's own thread spent outside the plant's steps (waiting, receiving,
+    publishing) over one paced 1 s run, and its publish lateness."""
+    with plant_node(a, spin_s=spin_s) as node:
+        assert wait_for_plant(b, "toy", 5.0)
+        assert node._thread is not None and node._thread.ident is not None
+        clock = time.pthread_getcpuclockid(node._thread.ident)
+        cpu0 = time.clock_gettime(clock)
+        request = RunRequest(run_id=run_id, dt=0.02, n_steps=50, initial=INITIAL, speed=1.0)
+        assert fly(b, request).phase is Phase.done
+        assert node.wait_finished(1, 5.0)
+        cpu = time.clock_gettime(clock) - cpu0
+    stats = node.finished[0].stats
+    return cpu - sum(stats.step.all) / 1e6, stats.jitter.report(whole=True)
+
+
+@pytest.mark.realtime
+def test_a_paced_plant_sleeps_to_its_due_time_instead_of_spinning(pair):
+    a, b = pair
+    sleep_cpu, late = _paced_wait_cpu_s(a, b, 0.0, "sleeps")
+    spin_cpu, _ = _paced_wait_cpu_s(a, b, 0.002, "spins")  # the old busy wait, as the measure's check
+    assert late["n"] == 50 and late["min_us"] >= 0.0  # never published before it was due
+    # Besides the toy's steps, the node's thread receives a command and publishes a state per step
+    # (about 20 ms of CPU in the 1 s run, measured); the busy wait adds up to 2 ms of every 20 ms
+    # step (100 ms), less only while the machine's load takes its core away. The bound of 40 ms
+    # (4 %) leaves room for a slower machine and still fails a spin.
+    assert sleep_cpu < 0.04, (sleep_cpu, spin_cpu)
+    assert spin_cpu > sleep_cpu, (sleep_cpu, spin_cpu)
+    # A timed sleep wakes within the kernel's timer slack (~50 us) on an idle core; here the node
+    # shares the interpreter with the controller (one GIL), and the bound of 2 ms leaves room for
+    # that and for a machine shared with other work.
+    assert late["median_us"] < 2000.0, late
+
+
 def test_a_separate_outer_node_gives_the_same_flight(pair):
     a, b = pair
     request = RunRequest(run_id="split", dt=0.02, n_steps=300, initial=INITIAL)

@@ -5,11 +5,7 @@ itself. (`quadftc bench http` has the bigger version.)"""
 
 from __future__ import annotations
 
-import json
-import math
 import random
-import subprocess
-import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -17,6 +13,8 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import pytest
 from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
+
+from quadftc.bench.stalls import StallMonitor, excused_steps
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
@@ -73,30 +71,15 @@ def hammer(url: str, run_ids: list[str], until: float, seed: int, counts: dict, 
     return problems
 
 
-def machine_stalls(seconds: float) -> subprocess.Popen:
-    """The machine's own stalls while the runs fly, seen from a process of its own (a bare 1 ms
-    sleep loop, quadftc.bench.cosim.sleep_loop_stalls): a virtual machine may stall every process
-    for tens to hundreds of milliseconds, and no service can keep a deadline through that."""
-    code = (
-        "import json; from quadftc.bench.cosim import sleep_loop_stalls; "
-        f"print(json.dumps(sleep_loop_stalls({seconds})))"
-    )
-    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-
-
-def excused_steps(gaps_ms: list[float], dt_ms: float = 20.0) -> int:
-    """Steps a paced run may miss because of the machine's stalls: the ones due during each stall
-    and the one after it."""
-    return sum(math.ceil(g / dt_ms) + 1 for g in gaps_ms if g > dt_ms)
-
-
 def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_path):
     with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH, timeout=60) as c:
         run_ids = [
             c.post("/api/runs", json={"spec": short_spec(FLIGHT_S), "mode": "realtime"}).json()["id"]
             for _ in range(RUNS)
         ]
-        monitor = machine_stalls(FLIGHT_S + 2.0)  # covers the flights from (about) their start
+        # the machine's own stalls, from a process of its own (normal priority: on a machine shared
+        # with other work it sees that work's load too, which the runs suffer alike)
+        monitor = StallMonitor(FLIGHT_S + 2.0, first_in_line=False)  # covers the flights from (about) their start
         for run_id in run_ids:
             wait_for(c, run_id, lambda r: r["k"] > 0, timeout=60)  # flying (plant processes started)
         counts: dict[str, int] = {}
@@ -108,7 +91,7 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
         hammered_s = time.monotonic() - t0
         runs = [wait_for(c, run_id, ended, timeout=60) for run_id in run_ids]
         totals = [c.get(f"/api/runs/{run_id}/telemetry").json()["total"] for run_id in run_ids]
-    stalls = json.loads(monitor.communicate(timeout=60)[0])
+    stalls = monitor.result()
     excused = excused_steps(stalls["gaps_ms"])
 
     problems = [p for r in results for p in r]

@@ -13,6 +13,7 @@ import statistics
 import time
 from typing import TYPE_CHECKING
 
+from quadftc.bench.stalls import sleep_loop_stalls
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
 
@@ -126,29 +127,6 @@ def realtime(duration_s: float = 60.0, speed: float = 1.0) -> dict:
         "late_arrivals": int(plant.get("late_arrivals", -1)),
         "controller_period_p99_ms": period.get("p99_us", float("nan")) / 1e3,
         "steps": int(plant.get("steps", 0)),
-    }
-
-
-def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
-    """The machine's own baseline for real-time figures: a bare 1 ms sleep loop in this process,
-    nothing else running. Every gap above `threshold_ms` is a stall no controller could avoid, so a
-    real-time figure is read against it."""
-    gaps = []
-    last = time.perf_counter()
-    end = last + seconds
-    while last < end:
-        time.sleep(0.001)
-        now = time.perf_counter()
-        if now - last > threshold_ms / 1e3:
-            gaps.append((now - last) * 1e3)
-        last = now
-    return {
-        "seconds": seconds,
-        "threshold_ms": threshold_ms,
-        "stalls": len(gaps),
-        "stall_max_ms": max(gaps, default=0.0),
-        "stalls_over_20ms": sum(g > 20.0 for g in gaps),
-        "gaps_ms": gaps,
     }
 
 

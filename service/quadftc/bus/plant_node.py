@@ -67,9 +67,12 @@ class PlantRunStats:
         }
 
 
-# Paced runs sleep until this long before a step is due, then spin: a timed sleep can wake up
-# milliseconds late, a short spin keeps the publish time within microseconds of the due time.
-SPIN_S = 0.002
+# Paced runs wait on the stop event until this long before a step is due, then sleep the rest in
+# one timed sleep: time.sleep is an absolute CLOCK_MONOTONIC sleep (clock_nanosleep) on Linux, so
+# it ends within the kernel's timer slack (~50 us) of the due time without holding a core. The
+# stop event's own timed wait wakes a little later (it is a condition wait); the rest is a
+# millisecond at most, so a stop during it costs no more than that.
+FINAL_SLEEP_S = 0.001
 
 
 class PlantRun:
@@ -84,8 +87,10 @@ class PlantRun:
         waker: Waker,
         hover_thrust_n: float | None,
         chaos: ChaosConfig | None,
+        spin_s: float = 0.0,
     ):
         self.request = request
+        self._spin_s = spin_s  # paced: > 0 busy-waits the last spin_s of every step (a baseline only)
         self.plant = plant
         self.name = name
         self.rejects = RejectCounter()
@@ -269,11 +274,17 @@ class PlantRun:
 
     def _until(self, due: float) -> bool:
         """Wait until time.monotonic() reaches `due`; True if a stop was requested meanwhile."""
-        wait = due - time.monotonic() - SPIN_S
+        spin = self._spin_s
+        wait = due - time.monotonic() - (spin if spin > 0 else FINAL_SLEEP_S)
         if wait > 0 and self._stop.wait(wait):
             return True
-        while time.monotonic() < due:
-            pass
+        if spin > 0:  # the busy wait `quadftc bench pacing` measures the timed sleep against
+            while time.monotonic() < due:
+                pass
+        else:
+            rest = due - time.monotonic()
+            if rest > 0:
+                time.sleep(rest)
         return self._stop.is_set()
 
     def run(self) -> msg.Phase:
@@ -384,8 +395,10 @@ class PlantNode:
         hover_thrust_n: float | None = None,
         close_after_run: bool = True,
         chaos: ChaosConfig | None = None,
+        spin_s: float = 0.0,
     ):
         self.session = session
+        self.spin_s = spin_s  # > 0: paced runs busy-wait their last spin_s per step (benchmark baseline)
         self.chaos = chaos  # applied to every run's incoming commands (tests of fault tolerance)
         self.name = keys.check_chunk(name, "plant name")
         self.factory = factory
@@ -434,7 +447,9 @@ class PlantNode:
             self._refuse(query, request.run_id, f"plant_error: {type(exc).__name__}: {exc}")
             return
         try:
-            run = PlantRun(self.session, request, plant, self.name, self._waker, self.hover_thrust_n, self.chaos)
+            run = PlantRun(
+                self.session, request, plant, self.name, self._waker, self.hover_thrust_n, self.chaos, self.spin_s
+            )
         except zenoh.ZError as exc:
             self._refuse(query, request.run_id, f"bus_error: {exc}")
             return
@@ -503,12 +518,13 @@ def serve_plant(
     timeout: float = 3600.0,
     close_after_run: bool = True,
     chaos: ChaosConfig | None = None,
+    spin_s: float = 0.0,
 ) -> int:
     """Host `factory`'s plant as `name` on a session of `cfg` until `runs` runs have finished (or
     timeout); returns the number finished. A process entry point (multiprocessing spawn): the
     factory must be picklable, e.g. a module-level function or quadftc.plant.fmu_factory.FmuFactory."""
     with open_session(cfg) as session:
-        node = PlantNode(session, name, factory, close_after_run=close_after_run, chaos=chaos).start()
+        node = PlantNode(session, name, factory, close_after_run=close_after_run, chaos=chaos, spin_s=spin_s).start()
         try:
             node.wait_finished(runs, timeout)
             return len(node.finished)

@@ -1,4 +1,4 @@
-"""`quadftc bench [all|mpc|plant|cosim|http|bus|export] [--json FILE] [--quick]`: run the benchmarks,
+"""`quadftc bench [all|mpc|plant|cosim|pacing|http|bus|export] [--json FILE] [--quick]`: run the benchmarks,
 print a readable summary and write all results as one JSON document.
 
 Each benchmark is a module with `run(quick) -> dict`, and optionally `summary_lines(result)` for
@@ -16,6 +16,7 @@ BENCHES = {  # name: module, in the order `quadftc bench all` runs them
     "mpc": "quadftc.bench.mpc",
     "plant": "quadftc.bench.plant",
     "cosim": "quadftc.bench.cosim",
+    "pacing": "quadftc.bench.pacing",
     "http": "quadftc.bench.http",
     "bus": "quadftc.bench.bus",
     "export": "quadftc.bench.export",
