@@ -63,7 +63,10 @@ def fly(session, request, plant="toy", controller=None, **kw):
     run = ControllerRun(session, request, ctl.inner, N_DEFAULT, outer=kw.pop("outer", ctl.outer), plant=plant, **kw)
     try:
         run.start(timeout=5.0)
-        return run.run()
+        outcome = run.run()
+        if outcome.phase is Phase.done:  # the plant's run is over too: the node takes the next request
+            run.wait_plant_final(2.0)
+        return outcome
     finally:
         run.close()
 

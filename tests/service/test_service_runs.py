@@ -159,6 +159,21 @@ def test_stop_then_delete(client):
     assert client.delete(f"/api/runs/{run_id}").status_code == 404
 
 
+def test_stop_and_delete_of_a_flying_run_answer_within_half_a_second(client):
+    # The plant process ends as soon as the controller stops following its state; before, it flew
+    # on its watchdog's safety command and the stop waited 5 s for that process to be reaped.
+    for request in ("stop", "delete"):
+        run_id = client.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime"}).json()["id"]
+        wait_for(client, run_id, lambda run: run["k"] > 50)
+        t0 = time.perf_counter()
+        answer = client.post(f"/api/runs/{run_id}/stop") if request == "stop" else client.delete(f"/api/runs/{run_id}")
+        took = time.perf_counter() - t0
+        assert answer.status_code == (200 if request == "stop" else 204), answer.text
+        assert took < 0.5, f"{request} took {took:.2f} s"  # the contract; about 0.1 s here
+        if request == "stop":
+            assert client.delete(f"/api/runs/{run_id}").status_code == 204
+
+
 def fly_metrics_keys() -> list[str]:
     return list(fly(preset("hover").model_copy(update={"duration_s": 0.1})).metrics)
 

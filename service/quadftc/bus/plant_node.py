@@ -114,6 +114,8 @@ class PlantRun:
         self._pending: list[msg.FaultCommand] = list(request.faults)
         self._stop = threading.Event()
         self._go = threading.Event()  # a subscriber of the state is there, or stop()
+        self._left = threading.Event()  # nobody follows the state any more: the controller is gone
+        self._leave_listener: zenoh.MatchingListener[None] | None = None
         self._last: msg.RotorCommand | None = None  # the newest command received (what "hold" holds)
         self._last_cmd_wall = 0.0
         self._tripped = False
@@ -259,6 +261,23 @@ class PlantRun:
         self._go.set()
         self._cmd_in.interrupt()
 
+    def _watch_for_leaving(self) -> None:
+        """End the run once nobody follows the state (the controller stopped or died): flying on a
+        safety command for nobody would hold this node (and its process) until the watchdog's
+        policy or the last step, long after the run is over for everyone else."""
+
+        def left() -> None:
+            self._left.set()
+            self.stop()
+
+        def on_status(status: zenoh.MatchingStatus) -> None:
+            if not status.matching:
+                left()
+
+        self._leave_listener = self._state_pub.declare_matching_listener(on_status)
+        if not has_subscriber(self._state_pub):  # it left between the start and the listener
+            left()
+
     def _wait_for_subscriber(self, timeout: float) -> bool:
         def on_status(status: zenoh.MatchingStatus) -> None:
             if status.matching:
@@ -305,6 +324,7 @@ class PlantRun:
         """Wait for the controller to subscribe to the state; False (the run failed) if it does not."""
         req = self.request
         if self._wait_for_subscriber(req.start_timeout_s):
+            self._watch_for_leaving()
             return True
         if self._stop.is_set():
             self._fail("stopped", "stop requested before the start")
@@ -324,7 +344,7 @@ class PlantRun:
             rotors, how = self._await_command(k, t_sent, due_next)
             if how == "stop":
                 if self._stop.is_set():
-                    self._fail("stopped", "stop requested")
+                    self._fail_stopped()
                 else:
                     self._fail("controller_lost", f"no command for {req.watchdog_s} s (watchdog, policy stop)")
                 return
@@ -334,7 +354,7 @@ class PlantRun:
             k = state.k
             sent = self._send(state, None if wall_dt is None else t0 + k * wall_dt)
             if sent is None:
-                self._fail("stopped", "stop requested")
+                self._fail_stopped()
                 return
             t_sent = sent
             if k % req.status_every == 0 and k < req.n_steps:
@@ -365,12 +385,20 @@ class PlantRun:
         self.stats.jitter.add((t_sent - due) * 1e6)
         return t_sent
 
+    def _fail_stopped(self) -> None:
+        if self._left.is_set():
+            self._fail("controller_left", "nobody follows the state any more (the controller stopped)")
+        else:
+            self._fail("stopped", "stop requested")
+
     def _fail(self, reason: str, detail: str) -> None:
         self.phase, self.reason, self.detail = msg.Phase.failed, reason, detail
         self._event("run_failed", reason=reason, detail=detail)
         self._status(whole=True)
 
     def close(self) -> None:
+        if self._leave_listener is not None:
+            self._leave_listener.undeclare()
         self._cmd_in.close()
         self._fault_in.close()
         for pub in (self._state_pub, self._event_pub, self._status_pub):
