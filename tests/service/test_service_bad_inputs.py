@@ -19,7 +19,7 @@ BAD_RUNS = [
     ({}, "exactly one of"),
     ({"scenario": "hover", "spec": short_spec()}, "exactly one of"),
     ({"scenario": "hover", "mode": "fast"}, "mode"),
-    ({"scenario": "hover", "speed": 0}, "greater than 0"),
+    ({"scenario": "hover", "speed": 0}, "greater than or equal to 0.01"),
     ({"scenario": "hover", "speed": "inf"}, "speed"),
     ({"scenario": "hover", "duration_s": -1}, "duration_s"),
     ({"scenario": "hover", "plant": "no-such-plant"}, "unknown plant"),

@@ -6,16 +6,19 @@ Create schemas take what a client may send; Public schemas are what the service 
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
+from pydantic import BaseModel, Field, PrivateAttr, ValidationError, model_validator
 
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import PRESETS
-from quadftc.sim.scenario import ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
+from quadftc.sim.scenario import INPUT_CONFIG, ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
 from quadftc.sim.telemetry import COLUMNS
+
+log = logging.getLogger(__name__)
 
 RunMode = Literal["lockstep", "realtime"]
 BUILTIN_PLANT = "builtin"
@@ -25,7 +28,7 @@ SPEC_OVERRIDES = ("duration_s", "reference", "initial", "faults", "controller")
 
 
 class _Body(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = INPUT_CONFIG
 
 
 class RunCreate(_Body):
@@ -36,11 +39,10 @@ class RunCreate(_Body):
     mode: RunMode = Field(
         "lockstep", description="lockstep: as fast as possible; realtime: paced to wall clock x speed"
     )
-    speed: float = Field(
-        1.0, gt=0.0, le=1000.0, allow_inf_nan=False, description="real-time factor (realtime mode only)"
-    )
+    # At least 1/100: the pacing waits dt / speed per step, and a vanishing speed overflows that wait.
+    speed: float = Field(1.0, ge=0.01, le=1000.0, description="real-time factor (realtime mode only), 0.01..1000")
     plant: str = Field(BUILTIN_PLANT, description="`builtin` or the id of an uploaded plant (GET /api/plants)")
-    duration_s: float | None = Field(None, allow_inf_nan=False, description="override the scenario's duration [s]")
+    duration_s: float | None = Field(None, description="override the scenario's duration [s]")
     reference: ReferenceSpec | None = Field(None, description="override the scenario's reference")
     initial: InitialSpec | None = Field(None, description="override the scenario's initial state")
     faults: list[FaultSpec] | None = Field(None, description="override the scenario's scheduled faults")
@@ -98,11 +100,20 @@ class RunPublic(BaseModel):
         description="real-time runs: steps, missed deadlines, lateness median/p99/max [ms] against the "
         "wall clock (a step misses its deadline when its row comes after the next step was due)",
     )
-    spec: ScenarioSpec
+    spec: ScenarioSpec | None = Field(description="the spec flown; null when its stored record no longer validates")
 
     @classmethod
     def from_record(cls, r: dict) -> RunPublic:
-        """From a run record of the store (or of a live run, same shape)."""
+        """From a run record of the store (or of a live run, same shape). A stored record this version
+        no longer reads (a spec written before a bound was added) is answered as it is stored, with the
+        reason in `error`: one such run never makes the list of every other run fail."""
+        try:
+            return cls._from_valid(r)
+        except (ValidationError, KeyError, TypeError, ValueError) as exc:
+            return cls._unreadable(r, exc)
+
+    @classmethod
+    def _from_valid(cls, r: dict) -> RunPublic:
         spec = ScenarioSpec.model_validate(r["spec"])
         k, n = r["k"], r["n_steps"]
         return cls(
@@ -125,6 +136,41 @@ class RunPublic(BaseModel):
             spec=spec,
             pacing=r.get("pacing"),
         )
+
+    @classmethod
+    def _unreadable(cls, r: dict, exc: Exception) -> RunPublic:
+        log.warning("run %s: its stored record no longer validates: %s", r.get("id"), _reason(exc))
+        status = r.get("status") if r.get("status") in tuple(RunStatus) else RunStatus.failed
+        mode = r.get("mode") if r.get("mode") in ("lockstep", "realtime") else "lockstep"
+        times = {name: _finite_or(r.get(name), None) for name in ("started_at", "ended_at")}
+        return cls(
+            id=str(r.get("id")),
+            name=str(r.get("name")),
+            plant=str(r.get("plant_id")),
+            k=r["k"] if isinstance(r.get("k"), int) else 0,
+            sim_time_s=0.0,
+            duration_s=0.0,
+            progress=0.0,
+            error=f"the stored record no longer validates ({_reason(exc)})"
+            + (f"; the run's own error: {r['error']}" if r.get("error") else ""),
+            spec=None,
+            status=status,
+            mode=mode,
+            speed=_finite_or(r.get("speed"), 1.0),
+            created_at=_finite_or(r.get("created_at"), 0.0),
+            **times,
+        )
+
+
+def _finite_or(value: object, default: float | None) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else default
+
+
+def _reason(exc: Exception) -> str:
+    """What is wrong, in the user's terms: field paths and pydantic's messages, not the values."""
+    if isinstance(exc, ValidationError):
+        return "; ".join(f"{'.'.join(map(str, e['loc'])) or 'spec'}: {e['msg']}" for e in exc.errors()[:5])
+    return f"{type(exc).__name__}: {exc}"
 
 
 class EventPublic(BaseModel):

@@ -7,11 +7,10 @@ Units are SI throughout: positions [m], velocities [m/s], angles [rad], forces [
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import replace
 from functools import cached_property
-from typing import Annotated, Literal, Self, TypeVar
+from typing import Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -21,19 +20,14 @@ from quadftc.params import FLIGHT_S
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
-_T = TypeVar("_T")
-
-
-def _finite(values: _T) -> _T:
-    seq = values if isinstance(values, (list, tuple)) else [values]
-    for x in seq:
-        if isinstance(x, (int, float)) and not math.isfinite(x):
-            raise ValueError("must be finite (no NaN or infinity)")
-    return values
+# The one configuration of every model a client sends (specs, faults, the API's request bodies): no
+# unknown field, and no float that is NaN or infinite anywhere in it (a NaN compares false with every
+# bound, an infinity passes a lower bound; either would be stored, and JSON has neither to give back).
+INPUT_CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(**INPUT_CONFIG, frozen=True)
 
 
 class ReferenceSpec(_Model):
@@ -41,14 +35,14 @@ class ReferenceSpec(_Model):
 
     kind: Literal["paper-spiral", "hover", "step", "circle", "figure-eight", "waypoints"] = "paper-spiral"
     center: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0], description="hover point / circle centre [m]")
-    radius: float = Field(default=1.0, gt=0, description="circle / figure-eight size [m]")
-    period: float = Field(default=10.0, gt=0, description="circle / figure-eight period [s]")
+    # Bounded so that the path's acceleration (radius (2 pi / period)^2) stays a finite number the
+    # controller can work with: a far smaller period overflows, a far larger radius ends in NaN commands.
+    radius: float = Field(default=1.0, gt=0, le=10_000.0, description="circle / figure-eight size [m]")
+    period: float = Field(default=10.0, ge=0.1, description="circle / figure-eight period [s]")
     step: Vec3 = Field(default_factory=lambda: [1.0, 0.0, 0.0], description="step size [m]")
     step_time: float = Field(default=1.0, ge=0, description="time of the step [s]")
     waypoints: list[Vec3] = Field(default_factory=list, description="waypoints [m], flown at constant speed")
     speed: float = Field(default=1.0, gt=0, description="waypoint speed [m/s]")
-
-    _check = field_validator("center", "step", "radius", "period", "speed")(lambda cls, v: _finite(v))
 
     @model_validator(mode="after")
     def _waypoints_needed(self) -> Self:
@@ -63,13 +57,9 @@ class InitialSpec(_Model):
     q: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     omega: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
-    _check = field_validator("p", "v", "q", "omega")(lambda cls, v: _finite(v))
-
 
 class _FaultBase(_Model):
     at_s: float | None = Field(default=None, ge=0, description="sim time the fault takes effect [s]; null = now")
-
-    _check_at = field_validator("at_s")(lambda cls, v: v if v is None else _finite(v))
 
 
 class RotorLoE(_FaultBase):
@@ -77,7 +67,8 @@ class RotorLoE(_FaultBase):
 
     kind: Literal["rotor_loe"] = "rotor_loe"
     rotor: int = Field(ge=1, le=4)
-    effectiveness: float = Field(ge=0.0, le=1.0)
+    # Above 0: four rotors at 0 leave no thrust, and the true sigma_p (m / sigma_T) has no value.
+    effectiveness: float = Field(gt=0.0, le=1.0, description="fraction of the commanded thrust delivered, (0, 1]")
 
 
 class RotorBias(_FaultBase):
@@ -92,7 +83,8 @@ class WrenchFault(_FaultBase):
     """Wrench-level fault of eq. (5): T = sigma_T u_T + sigma_T0, tau = sigma_tau u_tau + sigma_tau0."""
 
     kind: Literal["wrench"] = "wrench"
-    sigma_T: float = Field(default=1.0, ge=0.0, le=1.0)
+    # Above 0, like a rotor's effectiveness: the true sigma_p is m / sigma_T.
+    sigma_T: float = Field(default=1.0, gt=0.0, le=1.0, description="thrust effectiveness, (0, 1]")
     sigma_tau: Vec3 = Field(default_factory=lambda: [1.0, 1.0, 1.0])
     sigma_T0: float = Field(default=0.0, ge=-20.0, le=20.0)
     sigma_tau0: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -100,12 +92,9 @@ class WrenchFault(_FaultBase):
     @field_validator("sigma_tau")
     @classmethod
     def _unit_interval(cls, v: list[float]) -> list[float]:
-        _finite(v)
         if any(not 0.0 <= x <= 1.0 for x in v):
             raise ValueError("each sigma_tau must lie in [0, 1]")
         return v
-
-    _check = field_validator("sigma_tau0")(lambda cls, v: _finite(v))
 
 
 class Gust(_FaultBase):
@@ -115,8 +104,6 @@ class Gust(_FaultBase):
     peak_n: Vec3 = Field(default_factory=lambda: [2.0, 0.0, 0.0])
     duration_s: float = Field(default=5.0, gt=0.0, le=600.0)
     profile: Literal["one-minus-cos", "step"] = "one-minus-cos"
-
-    _check = field_validator("peak_n")(lambda cls, v: _finite(v))
 
 
 class MassRate(_FaultBase):
