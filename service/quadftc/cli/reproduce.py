@@ -18,6 +18,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default="zenoh",
         help="zenoh lock-step (default) or the in-process driver: the same numbers, another wall time",
     )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="fly on a running Dask scheduler's workers, e.g. tcp://host:8786 (default: a local cluster of --jobs)",
+    )
     parser.add_argument("--fmu", default=None, help="the quadrotor FMU to fly (default: the built-in one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument(
@@ -51,6 +57,7 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         publish=args.publish,
         command=shlex.join(argv),
+        scheduler=args.scheduler,
     )
     failed = [n for n, r in doc["runs"].items() if r["status"] != RunStatus.finished]
     print(

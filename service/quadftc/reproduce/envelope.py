@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadftc.campaign.verdict import Tolerance
 from quadftc.control.config import ControllerConfig
 from quadftc.reproduce.studies import (
     AXES,
@@ -26,64 +27,8 @@ from quadftc.reproduce.studies import (
     envelope_name,
     envelope_run,
 )
-from quadftc.sim.core import RunStatus
 from quadftc.sim.faults import FaultSchedule
 from quadftc.types import FloatArray
-
-# --------------------------------------------------------------------------------------------
-# "Tolerated"
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Tolerance:
-    """A run tolerates its fault when all of these hold (CHOICE: the paper states no criterion):
-
-    - it flew to the end with a finite state (no plant failure, no divergence);
-    - peak position error after the fault <= peak_m (the paper's fault: about 0.1 m);
-    - mean position error over the last 5 s <= last5_m (the paper's fault without adaptation
-      settles at about 0.19 m, which the paper calls a deterioration, so it must fail);
-    - MPC fallbacks to the Lemma-1 solution after the fault <= fallback_frac of the solves
-      after it (no fallback storm);
-    - no constraint violated: the command sets Omega_T, Omega_tau of (6) and the attitude set (4)
-      ||q|| <= q_bar (quadftc.sim.metrics.constraint_violations).
-    """
-
-    peak_m: float = 0.5
-    last5_m: float = 0.10
-    fallback_frac: float = 0.05
-
-    def judge(self, status: str, metrics: dict, extra: dict) -> tuple[bool, list[str]]:
-        """(tolerated, the reasons it is not)."""
-        if status != RunStatus.finished:
-            return False, [f"run {status}"]
-        why = []
-        if not extra.get("finite", False):
-            why.append("state not finite")
-        peak, last5 = metrics.get("max_err_post_fault_m"), metrics.get("mean_err_last_5s_m")
-        if peak is None or not math.isfinite(peak) or peak > self.peak_m:
-            why.append(f"peak error after the fault {_m(peak)} > {self.peak_m:g} m")
-        if last5 is None or not math.isfinite(last5) or last5 > self.last5_m:
-            why.append(f"mean error over the last 5 s {_m(last5)} > {self.last5_m:g} m")
-        solves, fallbacks = extra.get("solves_after", 0), extra.get("fallbacks_after", 0)
-        if fallbacks > self.fallback_frac * max(solves, 1):
-            why.append(f"{fallbacks} of {solves} MPC solves fell back")
-        if metrics.get("constraints_violated"):
-            why.append("violated: " + ", ".join(metrics["constraints_violated"]))
-        return not why, why
-
-    def describe(self) -> str:
-        return (
-            f"finished with a finite state; peak error after the fault ≤ {self.peak_m:g} m; mean error over "
-            f"the last 5 s ≤ {self.last5_m:g} m; MPC fallbacks after the fault ≤ {100 * self.fallback_frac:g} % "
-            "of the solves after it; no constraint violated (command sets Ω_T, Ω_τ of (6) and the "
-            "attitude set ‖q‖ ≤ q̄ of (4))"
-        )
-
-
-def _m(x) -> str:
-    return "n/a" if x is None else f"{x:.3g} m"
-
 
 # --------------------------------------------------------------------------------------------
 # Hover feasibility: a bound no controller can beat

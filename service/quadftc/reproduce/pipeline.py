@@ -116,10 +116,12 @@ def reproduce(
     publish: str | Path | None = None,
     tolerance: env.Tolerance | None = None,
     command: str | None = None,
+    scheduler: str | None = None,
 ) -> dict:
     """Fly every Section 6 study and write figures, report.md and metrics.json into `out`.
     With `publish` (a checkout's root): also the small README figures under web/figures/ and the
-    README section between its markers. Returns the metrics document."""
+    README section between its markers. The flights fly on the Dask engine: an embedded local
+    cluster of `jobs` workers, or the workers of a running `scheduler`. Returns the metrics document."""
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -131,7 +133,7 @@ def reproduce(
         from quadftc.plant.build import default_fmu
 
         fmu_path = str(default_fmu())
-    with Pool(jobs, tr, fmu_path, progress) as pool:
+    with Pool(jobs, tr, fmu_path, progress, scheduler) as pool:
         outcomes, sweeps, rounds = fly_studies(pool, quick, tolerance)
         n_runs = pool.flown
     t_flights = time.perf_counter() - t0
