@@ -23,11 +23,12 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from quadftc.api.campaigns import CampaignManager
 from quadftc.api.errors import Conflict, Invalid, NotFound
 from quadftc.api.guard import add_guards
 from quadftc.api.parts import Viewer, ViewerActionsFactory, ViewerFactory, make_bus
 from quadftc.api.plants import PlantRegistry
-from quadftc.api.routes import charts, faults, plants, runs, scenarios, system, telemetry
+from quadftc.api.routes import campaigns, charts, faults, plants, runs, scenarios, system, telemetry
 from quadftc.api.runs import RunManager
 from quadftc.api.schemas import RunCreate
 from quadftc.api.settings import Settings
@@ -67,6 +68,10 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if viewer is not None and hasattr(viewer, "actions") and app.state.viewer_actions is not None:
             viewer.actions = app.state.viewer_actions(manager)
         stack.push_async_callback(asyncio.to_thread, manager.shutdown)
+        campaign_manager = CampaignManager(s, plant_registry)
+        campaign_manager.start()
+        stack.push_async_callback(asyncio.to_thread, campaign_manager.stop)
+        app.state.campaigns = campaign_manager
         app.state.store, app.state.hub, app.state.viewer = store, hub, viewer
         app.state.plants, app.state.manager = plant_registry, manager
         app.state.startup_run_ids = [manager.create(r)["id"] for r in app.state.startup_runs]
@@ -103,7 +108,8 @@ def create_app(
     app.state.viewer_factory = viewer_factory
     app.state.viewer_actions = viewer_actions
     app.state.startup_runs = list(startup_runs)
-    for router in (runs.router, faults.router, telemetry.router, scenarios.router, charts.router, system.router):
+    routers = (runs.router, faults.router, telemetry.router, scenarios.router, charts.router, system.router)
+    for router in (*routers, campaigns.router):
         app.include_router(router, prefix="/api")
     upload_body = settings.max_upload_bytes * 4 // 3 + 64 * 1024  # base64 plus the JSON around it
     app.include_router(plants.router, prefix="/api", max_body_size=upload_body)

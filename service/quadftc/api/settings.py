@@ -73,6 +73,11 @@ class Settings(BaseSettings):
     flush_interval_s: float = Field(1.0, gt=0, description="longest wall time between database batches [s]")
     metrics_interval_s: float = Field(1.0, gt=0, description="how often live metrics are recomputed [s]")
     fmu_check_timeout_s: float = Field(120.0, gt=0, description="time allowed to load an uploaded FMU [s]")
+    campaign_scheduler: str | None = Field(
+        None, description="Dask scheduler the campaigns fly on, e.g. tcp://host:8786 (None: a local cluster)"
+    )
+    campaign_workers: int | None = Field(None, ge=1, le=256, description="local campaign workers (None: the cores)")
+    max_campaign_flights: int = Field(10_000, ge=1, le=100_000, description="largest campaign the service accepts")
     shutdown_timeout_s: float = Field(30.0, gt=0, description="time a run's worker gets to end at shutdown [s]")
 
     @classmethod

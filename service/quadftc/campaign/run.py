@@ -71,15 +71,18 @@ def run_campaign(
     workers: int | None = None,
     progress: bool = True,
     on_progress: Progress | None = None,
+    plant: PlantPaths | None = None,
 ) -> dict[str, Any]:
     """Fly the campaign into `out` (resuming what a previous run there finished); its summary.
-    With `engine`, flies on it (and leaves it open); else starts one (scheduler, workers)."""
+    With `engine`, flies on it (and leaves it open); else starts one (scheduler, workers). `plant`
+    replaces the campaign's own plant files (the service's uploaded plants); `on_progress` may
+    raise to stop the campaign (the flights finished so far stay in flights.jsonl)."""
     t0 = time.perf_counter()
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / CAMPAIGN_COPY).write_text(c.model_dump_json(indent=2) + "\n", encoding="utf-8")
     all_flights = flights(c)
-    plant = plant_paths(c, Path(base_dir))
+    plant = plant or plant_paths(c, Path(base_dir))
     all_tasks = tasks(c, all_flights, plant)
     log = results.ResultLog(folder)
     kept = log.finished(t.key for t in all_tasks)
