@@ -10,7 +10,15 @@ def test_a_controller_override_keeps_the_presets_other_settings(client):
     body = {"scenario": "paper-fault-noadapt", "controller": {"T_bar": 6}, "faults": [], "duration_s": 0.5}
     r = client.post("/api/runs", json=body)
     assert r.status_code == 201, r.text
-    assert r.json()["spec"]["controller"] == {"adapt": False, "solver": "fast", "T_bar": 6.0, "anti_windup": False}
+    assert r.json()["spec"]["controller"] == {
+        "kind": "lmpc",
+        "profile": "paper",
+        "adapt": False,
+        "solver": "fast",
+        "T_bar": 6.0,
+        "anti_windup": None,  # the profile's (off for the paper's)
+        "gains": None,
+    }
     run = wait_for(client, r.json()["id"], ended)
     assert run["status"] == "finished", run["error"]
     assert run["spec"]["controller"]["adapt"] is False and run["spec"]["controller"]["T_bar"] == 6.0

@@ -9,6 +9,7 @@ import sys
 # quadftc.control.config.CONTROLLER_KINDS, spelled out so that the parser does not load the
 # controller (CasADi) to print its help; a test holds the two equal
 CONTROLLER_CHOICES = ("lmpc", "pid")
+PROFILE_CHOICES = ("paper", "tuned")  # quadftc.control.config.PROFILES, likewise
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -20,6 +21,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         choices=CONTROLLER_CHOICES,
         default=None,
         help="lmpc: the paper's adaptive MPC (default); pid: the cascaded PID baseline",
+    )
+    parser.add_argument(
+        "--profile",
+        choices=PROFILE_CHOICES,
+        default=None,
+        help="paper: the Section 6 gains (the scenario's default); tuned: the same laws with other gains",
     )
     parser.add_argument("--json", default=None, help="write the metrics JSON to this file")
     parser.add_argument("--telemetry", default=None, help="write every inner-step sample to this CSV")
@@ -48,6 +55,8 @@ def resolve_spec(args: argparse.Namespace):
         controller["solver"] = args.solver
     if args.controller:
         controller["kind"] = args.controller
+    if args.profile:
+        controller["profile"] = args.profile
     return preset(args.scenario).with_overrides(controller=controller, duration_s=args.duration)
 
 

@@ -197,6 +197,8 @@ class PIDGains:
 
 ControllerKind = Literal["lmpc", "pid"]
 CONTROLLER_KINDS: tuple[ControllerKind, ...] = ("lmpc", "pid")
+Profile = Literal["paper", "tuned"]
+PROFILES: tuple[Profile, ...] = ("paper", "tuned")
 
 
 @dataclass(frozen=True)
@@ -242,6 +244,20 @@ class ControllerConfig:
         """Section 6 of the paper with the CHOICEs of docs/paper-notes.md."""
         return cls()
 
+    @classmethod
+    def tuned(cls) -> ControllerConfig:
+        """The paper's laws, constraints and CHOICEs with other gains (TUNED_GAINS) and the
+        anti-windup CHOICE on, found by sweeping the Section 6 studies (the reproduction's report
+        shows the sweep, the frontier without anti-windup, and (C1), (C2))."""
+        return cls(gains=TUNED_GAINS, anti_windup=True)
+
+    @classmethod
+    def profile(cls, name: Profile) -> ControllerConfig:
+        """`paper()` or `tuned()` by name."""
+        if name not in PROFILES:
+            raise ValueError(f"unknown controller profile {name!r}; profiles: {', '.join(PROFILES)}")
+        return cls.tuned() if name == "tuned" else cls.paper()
+
     def with_(self, **changes: Any) -> ControllerConfig:
         """A variant: `cfg.with_(adapt=False)`; nested parts through dataclasses.replace."""
         return replace(self, **changes)
@@ -270,3 +286,12 @@ class ControllerConfig:
     @property
     def sigma_q_init(self) -> np.ndarray:
         return self.params.inertia if self.init.sigma_q is None else np.array(self.init.sigma_q, dtype=float)
+
+
+# The tuned profile's gains (the others as Section 6.2's). Why each differs: the fault's thrust
+# bias is taken up by sigma_p0 twenty times faster (kappa_p0), its torque bias through a stiffer
+# rotation loop (lambda_q) with a faster (27d) (kappa_q0), and a larger lambda_p weighs the
+# position error more in s_p (10). With kappa_p0 = 20, (17b) winds sigma_p0 up while the inputs
+# saturate on a far start (tens of m/s^2, then divergence), so the tuned profile holds the
+# estimates while saturated (anti_windup): without it, the far start diverges.
+TUNED_GAINS = Gains(lambda_p=1.0, lambda_q=3.0, kappa_p0=20.0, kappa_q0=100.0)

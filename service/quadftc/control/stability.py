@@ -15,7 +15,7 @@ the singular-perturbation parameter. With Section 6's constants (C2) reads 3.155
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from quadftc.control.config import ControllerConfig
 
@@ -35,6 +35,15 @@ class StabilityConstants:
 
 
 SECTION6 = StabilityConstants()
+SECTION6_LAMBDA_Q = 1.0  # the lambda_q at which Section 6.1 computed alpha
+
+
+def constants_for(cfg: ControllerConfig, base: StabilityConstants = SECTION6) -> StabilityConstants:
+    """The constants of Theorem 1 for another configuration, as far as the paper lets one say:
+    alpha of (37) has lambda_q alone in its denominator (its numerator holds T_bar and m g), so it
+    scales as 1/lambda_q; the others come from the regions rho and Lipschitz constants of
+    Section 6.1, whose formulas the paper does not print, and are kept."""
+    return replace(base, alpha=base.alpha * SECTION6_LAMBDA_Q / cfg.gains.lambda_q)
 
 
 @dataclass(frozen=True)
@@ -147,7 +156,9 @@ def stability_conditions(
     )
 
 
-def check_config(cfg: ControllerConfig, constants: StabilityConstants = SECTION6) -> StabilityResult:
-    """(C1), (C2) for a controller configuration (its Delta, N, eps, c_p, c_q)."""
+def check_config(cfg: ControllerConfig, constants: StabilityConstants | None = None) -> StabilityResult:
+    """(C1), (C2) for a controller configuration (its Delta, N, eps, c_p, c_q), with the given
+    constants or, by default, `constants_for(cfg)` (Section 6.1's at the paper's lambda_q)."""
     g = cfg.gains
-    return stability_conditions(cfg.dt, cfg.N, g.eps, g.c_p, g.c_q, constants)
+    k = constants if constants is not None else constants_for(cfg)
+    return stability_conditions(cfg.dt, cfg.N, g.eps, g.c_p, g.c_q, k)

@@ -51,6 +51,17 @@ def _presets() -> dict[str, ScenarioSpec]:
             controller=ControllerOverrides(adapt=False),
         ),
         ScenarioSpec(
+            name="paper-fault-tuned",
+            description="Section 6.2.1's fault flown by the tuned profile (the paper's laws, other gains)",
+            faults=paper_fault_events(),
+            controller=ControllerOverrides(profile="tuned"),
+        ),
+        ScenarioSpec(
+            name="paper-nominal-tuned",
+            description="The fault-free spiral flown by the tuned profile",
+            controller=ControllerOverrides(profile="tuned"),
+        ),
+        ScenarioSpec(
             name="far-start",
             description="Section 6.2.2: start far from the path (region of convergence)",
             initial=InitialSpec(p=[14.0, -3.0, 17.0], v=[0.0, 0.0, 0.0]),

@@ -10,11 +10,11 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import replace
 from functools import cached_property
-from typing import Annotated, Literal, Self
+from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from quadftc.control.config import ControllerConfig, ControllerKind
+from quadftc.control.config import ControllerConfig, ControllerKind, Profile
 from quadftc.params import FLIGHT_S
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -122,21 +122,79 @@ class ClearFaults(_FaultBase):
 FaultSpec = Annotated[RotorLoE | RotorBias | WrenchFault | Gust | MassRate | ClearFaults, Field(discriminator="kind")]
 
 
+_GAIN_FIELDS = ("lambda_p", "lambda_q", "c_p", "c_q", "kappa_p", "kappa_p0", "kappa_q", "kappa_q0", "eps")
+_MPC_FIELDS = ("Np", "RT")
+_Pos = Annotated[float, Field(gt=0)]
+_NonNeg = Annotated[float, Field(ge=0)]
+_PosVec3 = Annotated[list[_Pos], Field(min_length=3, max_length=3)]
+
+
+class GainOverrides(_Model):
+    """Gains, horizons and the discretisation of the adaptive laws, laid over the profile's; a
+    field left out (null) keeps the profile's value. The laws and constraints stay the paper's."""
+
+    lambda_p: _Pos | None = Field(default=None, description="(10) lambda_p [1/s]")
+    lambda_q: _Pos | None = Field(default=None, description="(28) lambda_q")
+    c_p: _Pos | None = Field(default=None, description="(12), (18e) c_p [1/s]")
+    c_q: _Pos | None = Field(default=None, description="(29) c_q")
+    kappa_p: _NonNeg | None = Field(default=None, description="(17a) kappa_p")
+    kappa_p0: _NonNeg | None = Field(default=None, description="(17b) kappa_p0")
+    kappa_q: _NonNeg | None = Field(default=None, description="(27a-c) kappa_q")
+    kappa_q0: _NonNeg | None = Field(default=None, description="(27d) kappa_q0")
+    eps: float | None = Field(default=None, gt=0, le=1, description="(8) singular-perturbation epsilon")
+    Np: int | None = Field(default=None, ge=1, le=20, description="MPC prediction horizon [outer intervals]")
+    N: int | None = Field(default=None, ge=1, le=20, description="inner steps per outer step")
+    Q: _PosVec3 | None = Field(default=None, description="(18a) diagonal of Q")
+    Rq: _PosVec3 | None = Field(default=None, description="(18a) diagonal of R_q")
+    RT: _Pos | None = Field(default=None, description="(18a) R_T")
+    inner_adapt_literal: bool | None = Field(
+        default=None, description="(27) read with eps^2 (true, the default reading) or eps^1 on s_q"
+    )
+
+    def applied_to(self, cfg: ControllerConfig) -> ControllerConfig:
+        """`cfg` with the given fields replaced (ValueError if the result is not a valid config)."""
+        gains = {k: getattr(self, k) for k in _GAIN_FIELDS if getattr(self, k) is not None}
+        mpc: dict[str, Any] = {k: getattr(self, k) for k in _MPC_FIELDS if getattr(self, k) is not None}
+        for name in ("Q", "Rq"):
+            value = getattr(self, name)
+            if value is not None:
+                mpc[name] = tuple(float(x) for x in value)
+        cfg = cfg.with_(gains=replace(cfg.gains, **gains), mpc=replace(cfg.mpc, **mpc))
+        if self.N is not None:
+            cfg = cfg.with_(N=self.N)
+        if self.inner_adapt_literal is not None:
+            cfg = cfg.with_(inner_adapt_literal=self.inner_adapt_literal)
+        return cfg
+
+
 class ControllerOverrides(_Model):
     kind: ControllerKind = Field(
         default="lmpc",
         description="lmpc: the paper's adaptive MPC; pid: the cascaded PID baseline (no fault knowledge)",
     )
+    profile: Profile = Field(
+        default="paper",
+        description="paper: the Section 6 gains; tuned: the same laws and constraints with other gains",
+    )
     adapt: bool = True
     solver: Literal["fast", "ipopt"] = "fast"
     T_bar: float | None = Field(default=None, gt=0, description="thrust bound T-bar of (3a) [N]; paper: 2")
-    anti_windup: bool = Field(
-        default=False, description="hold the estimates while the inputs saturate (not in the paper; helps far starts)"
+    anti_windup: bool | None = Field(
+        default=None,
+        description="hold the estimates while the inputs saturate (not in the paper; helps far starts); "
+        "null: the profile's (off for paper, on for tuned)",
+    )
+    gains: GainOverrides | None = Field(
+        default=None, description="gains, horizons and discretisation over the profile's (the laws stay the paper's)"
     )
 
     def applied_to(self, cfg: ControllerConfig) -> ControllerConfig:
-        """`cfg` with these settings laid over it (T_bar only when given)."""
-        cfg = cfg.with_(kind=self.kind, adapt=self.adapt, anti_windup=self.anti_windup).with_solver(self.solver)
+        """`cfg` with these settings laid over it (anti_windup, T_bar and gains only when given)."""
+        cfg = cfg.with_(kind=self.kind, adapt=self.adapt).with_solver(self.solver)
+        if self.anti_windup is not None:
+            cfg = cfg.with_(anti_windup=self.anti_windup)
+        if self.gains is not None:
+            cfg = self.gains.applied_to(cfg)
         if self.T_bar is not None:
             cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=self.T_bar))
         return cfg
@@ -196,10 +254,10 @@ class ScenarioSpec(_Model):
 
     @cached_property
     def controller_config(self) -> ControllerConfig:
-        """The controller's configuration for this spec: the paper's (Section 6) with the spec's
-        controller settings. Built once per spec, so the service's check that a run can be flown
+        """The controller's configuration for this spec: its profile's (Section 6 or tuned) with
+        the spec's other controller settings. Built once per spec, so the service's check that a run can be flown
         and the run itself use one configuration. A ValueError if the settings leave no input set."""
-        return self.controller.applied_to(ControllerConfig.paper())
+        return self.controller.applied_to(ControllerConfig.profile(self.controller.profile))
 
     @property
     def first_fault_s(self) -> float | None:
