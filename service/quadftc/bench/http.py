@@ -9,9 +9,15 @@ the idle baseline measured in the same run (the machine's load moves both alike)
 
 - latency: GET /api/runs/{id} and a telemetry page (100 rows), idle, then while `lockstep` lock-step
   runs and `realtime` real-time runs fly; median and p99 [ms].
-- capacity: 1, 2, 4, ... real-time runs at speed 1, a few seconds each, all at once; each run's
-  pacing (RunPublic.pacing: a step misses its deadline when its row comes after the next step was
-  due) says whether it kept the wall clock. The answer is the largest count with none missed.
+- capacity: 1, 2, 4, 8, 16, 20, 24, 32 real-time runs at speed 1, all at once, each count flown
+  `seconds` once all of them fly, then stopped. Each run's pacing (RunPublic.pacing: a step misses
+  its deadline when its row comes after the next step was due) says whether it kept the wall
+  clock; a sleep loop in a process of its own at FIFO priority (quadftc.bench.stalls) measures the
+  machine's own stalls beside them, and the steps those make late are excused: what is left is the
+  service's own misses. `largest_without_missed_deadline` is the largest count with none of its
+  own, every smaller count clean too. `realtime_cpu_percent` {"1": ..., "20": ...}: the CPU of one
+  real-time run, the service process and the plant processes together, in percent of one core,
+  over the window in which all runs flew (at 1 and at 20 concurrent runs).
 - load: real-time runs fly while client threads send reads and fault injections as fast as they
   are answered, for a bounded time and number of requests: requests/s, errors, latency, deadlines.
 """
@@ -28,11 +34,14 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from quadftc.bench.stalls import StallMonitor, excused_steps, within
 from quadftc.sim.core import LIVE_STATUSES, RunStatus
 
 if TYPE_CHECKING:  # imported where used: the module loads without httpx
@@ -49,9 +58,17 @@ def _spec(duration_s: float) -> dict:
     return {**HOVER, "duration_s": duration_s}
 
 
+@dataclass(frozen=True)
+class Served:
+    """A running `quadftc serve`: its base URL and its process id (its plant processes are its children)."""
+
+    url: str
+    pid: int
+
+
 @contextmanager
-def serving(max_live_runs: int = 64):
-    """`quadftc serve` in a child process; yields its base URL."""
+def service(max_live_runs: int = 64) -> Iterator[Served]:
+    """`quadftc serve` in a child process, fresh data directory, no view."""
     with tempfile.TemporaryDirectory(prefix="quadftc-bench-http-") as data:
         env = {k: v for k, v in os.environ.items() if not k.startswith("QUADFTC_") or k == "QUADFTC_CACHE"}
         env.update(QUADFTC_CONFIG=str(Path(data) / "none.toml"), QUADFTC_MAX_LIVE_RUNS=str(max_live_runs))
@@ -69,7 +86,7 @@ def serving(max_live_runs: int = 64):
             if url is None:
                 raise RuntimeError("quadftc serve ended without reporting its address")
             threading.Thread(target=stdout.read, daemon=True).start()  # keep the pipe from filling
-            yield url
+            yield Served(url, proc.pid)
         finally:
             proc.send_signal(signal.SIGTERM)
             try:
@@ -77,6 +94,13 @@ def serving(max_live_runs: int = 64):
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@contextmanager
+def serving(max_live_runs: int = 64) -> Iterator[str]:
+    """`quadftc serve` in a child process; yields its base URL."""
+    with service(max_live_runs) as served:
+        yield served.url
 
 
 def _ms(samples: list[float]) -> dict:
@@ -142,6 +166,8 @@ def latency(url: str, n: int, lockstep: int, realtime: int) -> dict:
         live = [c.get(f"/api/runs/{r}").json()["status"] for r in flying]
         for run_id in flying:
             c.post(f"/api/runs/{run_id}/stop")
+        for run_id in flying:  # ended before what comes next is measured
+            _wait(c, run_id, _ended)
     ratio = {what: busy[what]["median_ms"] / idle[what]["median_ms"] for what in idle}
     ratio_p99 = {what: busy[what]["p99_ms"] / idle[what]["p99_ms"] for what in idle}
     return {
@@ -156,34 +182,127 @@ def latency(url: str, n: int, lockstep: int, realtime: int) -> dict:
     }
 
 
-def capacity(url: str, seconds: float, largest: int) -> dict:
+RAMP = (1, 2, 4, 8, 16, 20, 24, 32)  # concurrent real-time runs tried; 20 is what one service should hold
+CPU_AT = (1, 20)  # the counts realtime_cpu_percent is given at
+FLIGHT_CAP_S = 600.0  # a ramp run's duration: it is stopped once measured, this only bounds a runaway
+
+
+def _cpu_seconds(procs: dict) -> dict[int, float]:
+    """CPU seconds (user + system) so far of each psutil.Process; a process that ended is left out."""
+    import psutil  # type: ignore[import-untyped]  # no stubs; read for CPU times only
+
+    out = {}
+    for pid, proc in procs.items():
+        try:
+            t = proc.cpu_times()
+        except psutil.Error:
+            continue
+        out[pid] = t.user + t.system
+    return out
+
+
+class _CpuWindow:
+    """CPU of the service process and of its children (the plant processes) over a window, and the
+    whole machine's busy share (every process, ours and others')."""
+
+    def __init__(self, pid: int):
+        import psutil
+
+        service = psutil.Process(pid)
+        self._service = pid
+        self._procs = {pid: service, **{c.pid: c for c in service.children(recursive=True)}}
+        psutil.cpu_percent(None)  # starts the machine-wide count
+        self._t0 = time.perf_counter()
+        self._cpu0 = _cpu_seconds(self._procs)
+
+    def close(self, runs: int) -> dict:
+        import psutil
+
+        wall = time.perf_counter() - self._t0
+        cpu1 = _cpu_seconds(self._procs)
+        spent = {pid: cpu1[pid] - self._cpu0[pid] for pid in cpu1 if pid in self._cpu0}
+        service = spent.get(self._service, 0.0)
+        plants = sum(v for pid, v in spent.items() if pid != self._service)
+        return {
+            "window_s": wall,
+            "plant_processes": len(self._procs) - 1,
+            "service_cpu_percent_per_run": 100.0 * service / wall / runs,
+            "plants_cpu_percent_per_run": 100.0 * plants / wall / runs,
+            "cpu_percent_per_run": 100.0 * (service + plants) / wall / runs,
+            "machine_cpu_percent": psutil.cpu_percent(None),  # of all cores, the window's
+        }
+
+
+def _ramp_step(c, n: int, seconds: float, pid: int | None) -> dict:
+    """`n` real-time runs at once: started, flown `seconds` more once all fly, stopped; their
+    pacing, the machine's stalls beside them, and the CPU they took."""
+    monitor = StallMonitor()  # from before the first run is asked for to after the last ended
+    t_start = time.time()
+    try:
+        ids = _start(c, n, FLIGHT_CAP_S, "realtime")
+        cpu = _CpuWindow(pid) if pid is not None else None
+        time.sleep(seconds)
+        used = cpu.close(n) if cpu is not None else None
+        for run_id in ids:
+            c.post(f"/api/runs/{run_id}/stop")
+        runs = [_wait(c, run_id, _ended, 120) for run_id in ids]
+        stalls = monitor.stop()
+    finally:
+        monitor.close()
+    gaps = within(stalls, t_start, time.time())
+    excused = excused_steps(gaps)
+    pacing = [r.get("pacing") or {} for r in runs]
+    missed = [p.get("missed") for p in pacing]
+    own = [None if m is None else max(0, m - excused) for m in missed]
+    flew = all(r["status"] == RunStatus.stopped and r["error"] in (None, "") for r in runs) and all(
+        m is not None for m in missed
+    )
+    return {
+        "runs": n,
+        "all_flew": flew,  # every run flew paced until it was stopped, none failed
+        "missed": missed,
+        "excused_by_stalls": excused,
+        "own_missed": own,
+        "first_missed": [p.get("first_missed") for p in pacing],
+        "steps": [p.get("steps") for p in pacing],
+        "late_ms_median": statistics.median(p.get("late_ms_median") or 0.0 for p in pacing),
+        "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
+        "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing),
+        "machine_stalls": {"priority": stalls["priority"], "gaps_ms": gaps},
+        "cpu": used,
+    }
+
+
+def capacity(url: str, seconds: float, largest: int, pid: int | None = None, cpu_at: tuple[int, ...] = CPU_AT) -> dict:
+    """The ramp: RAMP's counts up to `largest`, each flown at once for `seconds` after all fly. A
+    step is clean when every run flew and none missed a deadline of its own: its misses, less the
+    steps the machine's stalls beside it excuse (quadftc.bench.stalls.excused_steps). The ramp
+    goes on through the counts of `cpu_at` whatever happens (they are measured anyway), beyond them
+    only while clean. With the service's `pid`, each step has its CPU (service and plant processes)."""
     import httpx
 
-    steps = []
-    best = 0
-    n = 1
+    steps: list[dict] = []
+    best, clean_so_far = 0, True
     with httpx.Client(base_url=url, timeout=60) as c:
-        while n <= largest:
-            ids = _start(c, n, seconds, "realtime")
-            runs = [_wait(c, run_id, _ended, seconds + 120) for run_id in ids]
-            pacing = [r.get("pacing") or {} for r in runs]
-            missed = [p.get("missed") for p in pacing]
-            finished = all(r["status"] == RunStatus.finished for r in runs)
-            steps.append(
-                {
-                    "runs": n,
-                    "missed": missed,
-                    "first_missed": [p.get("first_missed") for p in pacing],
-                    "all_finished": finished,
-                    "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
-                    "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing),
-                }
-            )
-            if not (finished and all(m == 0 for m in missed)):
+        for n in (k for k in RAMP if k <= largest):
+            if not clean_so_far and n > max(cpu_at):
                 break
-            best = n
-            n *= 2
-    return {"seconds_each": seconds, "largest_without_missed_deadline": best, "ramp": steps}
+            step = _ramp_step(c, n, seconds, pid)
+            steps.append(step)
+            clean = step["all_flew"] and all(m == 0 for m in step["own_missed"])
+            clean_so_far = clean_so_far and clean
+            if clean_so_far:
+                best = n
+    cpu = {str(s["runs"]): s["cpu"]["cpu_percent_per_run"] for s in steps if s["cpu"] and s["runs"] in cpu_at}
+    return {
+        "seconds_each": seconds,
+        "largest_without_missed_deadline": best,
+        "realtime_cpu_percent": cpu,
+        "ramp": steps,
+        "note": "misses are the service's own: a run's missed deadlines less the steps the machine's own "
+        "stalls (a FIFO-priority sleep loop beside the runs) excuse; cpu: percent of one core per run, the "
+        "service process and the plant processes together, over the window in which all runs flew",
+    }
 
 
 class _Tally:
@@ -268,9 +387,16 @@ def load(url: str, seconds: float, realtime: int, clients: int, max_requests: in
 
 def run(quick: bool = False) -> dict:
     load_avg = os.getloadavg()
-    with serving() as url:
+    with service() as served:
+        url = served.url
         lat = latency(url, n=200 if quick else 1000, lockstep=1 if quick else 2, realtime=1 if quick else 2)
-        cap = capacity(url, seconds=3.0 if quick else 6.0, largest=4 if quick else 32)
+        cap = capacity(
+            url,
+            seconds=3.0 if quick else 10.0,
+            largest=2 if quick else 32,
+            pid=served.pid,
+            cpu_at=(1, 2) if quick else CPU_AT,
+        )
         big = load(
             url,
             seconds=5.0 if quick else 20.0,
@@ -279,7 +405,8 @@ def run(quick: bool = False) -> dict:
             max_requests=2000 if quick else 20000,
         )
     return {
-        "what": "HTTP latency while runs fly (ratio to idle), real-time runs held without a missed deadline, load",
+        "what": "HTTP latency while runs fly (ratio to idle), real-time runs held without a missed deadline "
+        "of the service's own, CPU per real-time run, load",
         "get_run_busy_median_ms": lat["busy"]["run"]["median_ms"],
         "get_run_busy_p99_ms": lat["busy"]["run"]["p99_ms"],
         "get_run_median_ratio": lat["median_ratio"]["run"],
@@ -287,6 +414,7 @@ def run(quick: bool = False) -> dict:
         "telemetry_busy_p99_ms": lat["busy"]["telemetry"]["p99_ms"],
         "telemetry_median_ratio": lat["median_ratio"]["telemetry"],
         "realtime_runs_without_missed_deadline": cap["largest_without_missed_deadline"],
+        "realtime_cpu_percent": cap["realtime_cpu_percent"],
         "load_requests_per_s": big["requests_per_s"],
         "load_errors": big["errors"],
         "latency": lat,

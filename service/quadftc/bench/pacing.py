@@ -131,7 +131,7 @@ def batch(n: int, spin_s: float, seconds: float) -> dict:
     endpoints = [loopback_endpoint() for _ in range(n)]
     names = [f"bench-pacing-{i}" for i in range(n)]
     children = [_plant(ep, name, spin_s) for ep, name in zip(endpoints, names)]
-    monitor = StallMonitor(seconds + 30.0)
+    monitor = StallMonitor()
     b = _Batch(n)
     finished: list[ZenohRun] = []
     threads = [
@@ -150,12 +150,13 @@ def batch(n: int, spin_s: float, seconds: float) -> dict:
         plant_cpu, my_cpu = _cpu_s(plants) - plant0, _cpu_s([me]) - me0
         for t in threads:
             t.join(seconds + 120.0)
+        stalls = monitor.stop()
     finally:
+        monitor.close()
         for c in children:
             c.join(10.0)
             if c.is_alive():
                 c.kill()
-    stalls = monitor.result()
     bad = [r for r in finished if r.status is not RunStatus.finished]
     if bad or len(finished) != n:
         raise RuntimeError(f"{len(bad)} of {n} flights failed: {bad[0].error if bad else 'not all ended'}")
