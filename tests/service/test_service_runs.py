@@ -143,7 +143,8 @@ def test_several_runs_fly_at_once_and_list(client):
 
 def test_stop_then_delete(client):
     run_id = client.post("/api/runs", json={"spec": short_spec(30.0), "mode": "realtime"}).json()["id"]
-    live = wait_for(client, run_id, lambda run: run["metrics"] is not None)  # live metrics: every second
+    # live metrics: every second (the first may come with the first row, when the plant took that long to start)
+    live = wait_for(client, run_id, lambda run: run["metrics"] is not None and run["metrics"]["sim_time_s"] > 0)
     assert live["status"] == "running" and set(live["metrics"]) == set(fly_metrics_keys())
     assert 0 < live["metrics"]["sim_time_s"] < live["sim_time_s"] + 1e-9
     stopped = client.post(f"/api/runs/{run_id}/stop")
