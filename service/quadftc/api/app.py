@@ -1,5 +1,8 @@
 """The FastAPI application: routers under /api, OpenAPI at /docs, the dashboard at /.
 
+/docs (Swagger UI) and /redoc load their scripts and styles from the service itself
+(fastapi-offline ships them), so the API's documentation works on a machine without internet.
+
 Long-lived parts are built and ended in the lifespan, each with one owner, ended in reverse order:
 the store (database writer), the Zenoh peer and the viewer (quadftc.api.parts; the caller plugs the
 viewer in), the stream hub, and the run manager, whose shutdown stops every live run (they end as
@@ -21,6 +24,7 @@ from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from quadftc.api.campaigns import CampaignManager
@@ -96,7 +100,7 @@ def create_app(
     """The app. A view is plugged in either built (`viewer`) or built in the lifespan from the
     settings (`viewer_factory`); `viewer_actions(manager)` gives it what its GUI calls back into."""
     settings = settings or Settings()
-    app = FastAPI(
+    app = FastAPIOffline(
         title="quadftc",
         summary="Co-simulation of fault-tolerant quadrotor control",
         lifespan=lifespan,
