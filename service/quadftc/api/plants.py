@@ -13,13 +13,14 @@ import base64
 import binascii
 import builtins
 import hashlib
-import io
 import json
 import logging
+import os
 import shutil
 import stat
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
 import zipfile
@@ -63,10 +64,12 @@ def decode_upload(data: str, limit: int) -> bytes:
     return raw
 
 
-def check_archive(raw: bytes, max_unpacked: int) -> list[str]:
-    """Refuse what is not a plain, bounded zip of relative paths; the member names when accepted."""
+def check_archive(fmu: Path, max_unpacked: int) -> list[str]:
+    """Refuse what is not a plain, bounded zip of relative paths; the member names when accepted.
+    The budget holds the sizes the archive declares; extraction (zipfile) never writes a member
+    past its declared size, so a member that lies about it fails instead of unpacking further."""
     try:
-        archive = zipfile.ZipFile(io.BytesIO(raw))
+        archive = zipfile.ZipFile(fmu)
     except (zipfile.BadZipFile, ValueError) as exc:
         raise Invalid(f"not an FMU: not a zip archive ({exc})") from None
     with archive:
@@ -97,7 +100,10 @@ def check_archive(raw: bytes, max_unpacked: int) -> list[str]:
             names.add(key)
             total += info.file_size
             if total > max_unpacked:
-                raise Invalid(f"the archive unpacks to more than {max_unpacked} bytes")
+                raise Invalid(
+                    f"the archive unpacks to more than {max_unpacked} bytes, the service's budget "
+                    "(settings: max_unpacked_bytes)"
+                )
         if "modelDescription.xml" not in names:
             raise Invalid("not an FMU: no modelDescription.xml at the archive root")
         try:
@@ -123,12 +129,19 @@ def check_mapping(mapping: dict | None) -> None:
 
 
 def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
-    """Validate and load the FMU in a child process; its verdict (refusals raise Invalid)."""
-    cmd = [sys.executable, "-m", "quadftc.api.fmu_check", str(fmu)] + ([str(mapping)] if mapping else [])
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        raise Invalid(f"the FMU did not load within {timeout_s:.0f} s") from None
+    """Validate and load the FMU in a child process; its verdict (refusals raise Invalid).
+
+    The child is isolated from what the service's environment could slip into it: `python -I`
+    (no PYTHONPATH, no user site, neither the working directory nor the script's folder on
+    sys.path), started in a fresh private folder that is also its TMPDIR, so the copy of the FMU it
+    unpacks there is removed with the folder even when the FMU crashes the child."""
+    with tempfile.TemporaryDirectory(prefix="quadftc-check-") as work:
+        env = {**os.environ, "TMPDIR": work, "TEMP": work, "TMP": work}
+        cmd = [sys.executable, "-I", "-m", "quadftc.api.fmu_check", str(fmu)] + ([str(mapping)] if mapping else [])
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=work, env=env)
+        except subprocess.TimeoutExpired:
+            raise Invalid(f"the FMU did not load within {timeout_s:.0f} s") from None
     if done.returncode < 0:
         raise Invalid(f"loading the FMU crashed its checker process (signal {-done.returncode})")
     try:
@@ -141,6 +154,21 @@ def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
     if not verdict.get("ok"):
         raise Invalid("FMU refused: " + "; ".join(verdict.get("problems") or ["no reason given"]))
     return verdict.get("info", {})
+
+
+def write_private(path: Path, data: bytes) -> None:
+    """Write a file only the service's user can read (0600)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        while chunk := f.read(1 << 20):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 class PlantRegistry:
@@ -168,27 +196,41 @@ class PlantRegistry:
             raise NotFound(f"unknown plant {plant_id!r}")
         return {**record, "kind": "uploaded"}
 
-    def create(self, body: PlantCreate) -> dict:
-        raw = decode_upload(body.fmu_base64, self.settings.max_upload_bytes)
-        check_archive(raw, self.settings.max_unpacked_bytes)
-        check_mapping(body.mapping)
+    def new_folder(self) -> tuple[str, Path]:
+        """A fresh plant id and its private folder, where an upload is written before it is checked."""
         plant_id = uuid.uuid4().hex[:12]
         folder = self.settings.plants_dir / plant_id
-        folder.mkdir(parents=True)
+        folder.mkdir(parents=True, mode=0o700)
+        return plant_id, folder
+
+    def create(self, body: PlantCreate) -> dict:
+        """An upload in the JSON form (the FMU in base64)."""
+        raw = decode_upload(body.fmu_base64, self.settings.max_upload_bytes)
+        plant_id, folder = self.new_folder()
+        try:
+            write_private(folder / FMU_FILE, raw)
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        return self.accept(plant_id, folder, body.name, body.mapping)
+
+    def accept(self, plant_id: str, folder: Path, name: str, mapping: dict | None) -> dict:
+        """Check the FMU written to `folder` and record it; the folder is removed if it is refused."""
         try:
             fmu = folder / FMU_FILE
-            fmu.write_bytes(raw)
+            check_archive(fmu, self.settings.max_unpacked_bytes)
+            check_mapping(mapping)
             mapping_file = None
-            if body.mapping is not None:
+            if mapping is not None:
                 mapping_file = folder / MAPPING_FILE
-                mapping_file.write_text(json.dumps(body.mapping, indent=2), encoding="utf-8")
+                write_private(mapping_file, json.dumps(mapping, indent=2).encode())
             info = check_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s)
-            info.update(sha256=hashlib.sha256(raw).hexdigest(), size=len(raw))
+            info.update(sha256=_sha256(fmu), size=fmu.stat().st_size)
             record = {
                 "id": plant_id,
-                "name": body.name,
+                "name": name,
                 "filename": str(fmu.relative_to(self.settings.data_dir)),
-                "mapping": body.mapping,
+                "mapping": mapping,
                 "info": info,
                 "created_at": time.time(),
             }

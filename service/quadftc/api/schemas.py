@@ -222,14 +222,19 @@ class ScenarioPublic(BaseModel):
     spec: ScenarioSpec
 
 
-class PlantCreate(_Body):
-    """An FMI 2.0 co-simulation FMU, base64-encoded, with the variable mapping it needs."""
+class PlantMeta(_Body):
+    """What an FMU upload says besides the file: its name and the variable mapping it needs."""
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
-    fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
     mapping: dict[str, Any] | None = Field(
         None, description='{"signals": {standard signal: FMU variable}} (quadftc.plant.mapping); null: standard names'
     )
+
+
+class PlantCreate(PlantMeta):
+    """An FMI 2.0 co-simulation FMU, base64-encoded, with the variable mapping it needs."""
+
+    fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
 
 
 class PlantPublic(BaseModel):
@@ -256,6 +261,7 @@ def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
         404: "an unknown run, plant or scenario in the path",
         409: "the request does not fit the resource's state",
         413: "the request body is too large",
+        415: "the request body is of a media type the endpoint does not take",
         422: "a malformed request, or one that cannot be applied",
     }
     return {code: {"model": Problem, "description": what[code]} for code in codes}

@@ -67,8 +67,10 @@ class Settings(BaseSettings):
         "process and the run's loops in the service)",
     )
     max_body_bytes: int = Field(1 * MIB, ge=1024, description="largest JSON request body")
-    max_upload_bytes: int = Field(64 * MIB, ge=1024, description="largest FMU upload (base64 body)")
-    max_unpacked_bytes: int = Field(512 * MIB, ge=1024, description="largest total size an uploaded FMU unpacks to")
+    max_upload_bytes: int = Field(64 * MIB, ge=1024, description="largest FMU upload (the file; base64 is 4/3 of it)")
+    max_unpacked_bytes: int = Field(
+        64 * MIB, ge=1024, description="largest total size an uploaded FMU unpacks to (each run unpacks its own copy)"
+    )
     flush_rows: int = Field(50, ge=1, description="telemetry rows per database batch")
     flush_interval_s: float = Field(1.0, gt=0, description="longest wall time between database batches [s]")
     metrics_interval_s: float = Field(1.0, gt=0, description="how often live metrics are recomputed [s]")

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+import json
+import os
+import shutil
+from pathlib import Path
 
-from quadftc.api.deps import Authorized, Manager, Plants, UploadsEnabled
-from quadftc.api.schemas import PlantCreate, PlantPublic, problems
+from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
 
-router = APIRouter(prefix="/plants", tags=["plants"], responses=problems(400, 401, 403, 404, 409, 413, 422))
+from quadftc.api.deps import AppSettings, Authorized, Manager, Plants, UploadsEnabled
+from quadftc.api.plants import FMU_FILE
+from quadftc.api.schemas import PlantCreate, PlantMeta, PlantPublic, problems
+
+router = APIRouter(prefix="/plants", tags=["plants"], responses=problems(400, 401, 403, 404, 409, 413, 415, 422))
 
 
 @router.get("")
@@ -20,12 +29,81 @@ def get_plant(plant_id: str, plants: Plants) -> PlantPublic:
     return PlantPublic.model_validate(plants.get(plant_id))
 
 
-@router.post("", status_code=201, dependencies=[UploadsEnabled, Authorized])
-def upload_plant(body: PlantCreate, plants: Plants) -> PlantPublic:
-    """Upload an FMI 2.0 co-simulation FMU (base64) with its mapping. It is accepted only once its archive
-    is sound, its model description validates and the plant runner loads it with the mapping (422 with the
-    reasons otherwise). Refused unless the service has a token: an FMU is native code."""
-    return PlantPublic.model_validate(plants.create(body))
+_UPLOAD_FORMS = {
+    "application/json": {"schema": PlantCreate.model_json_schema()},
+    "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+}
+_STREAM_PARAMS = [
+    {"name": "name", "in": "query", "required": False, "schema": PlantMeta.model_json_schema()["properties"]["name"]},
+    {
+        "name": "mapping",
+        "in": "query",
+        "required": False,
+        "description": "the mapping as JSON text (application/octet-stream uploads)",
+        "schema": {"type": "string"},
+    },
+]
+
+
+@router.post(
+    "",
+    status_code=201,
+    dependencies=[UploadsEnabled, Authorized],
+    openapi_extra={"requestBody": {"required": True, "content": _UPLOAD_FORMS}, "parameters": _STREAM_PARAMS},
+)
+async def upload_plant(request: Request, plants: Plants, settings: AppSettings) -> PlantPublic:
+    """Upload an FMI 2.0 co-simulation FMU with its mapping, either as the file itself
+    (`Content-Type: application/octet-stream`, `?name=...&mapping=<JSON>`), streamed to disk, or as JSON
+    with the file in base64 (`fmu_base64`). It is accepted only once its archive is sound and within the
+    unpacked budget, its model description validates and the plant runner loads it with the mapping (422
+    with the reasons otherwise). Refused unless the service has a token: an FMU is native code."""
+    kind = request.headers.get("content-type", "").partition(";")[0].strip().lower()
+    if kind == "application/octet-stream":
+        meta = _stream_meta(request)
+        plant_id, folder = plants.new_folder()
+        try:
+            await receive_file(request, folder / FMU_FILE, settings.max_upload_bytes)
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        record = await run_in_threadpool(plants.accept, plant_id, folder, meta.name, meta.mapping)
+    elif kind in ("application/json", ""):
+        body = _json_body(await request.body())
+        record = await run_in_threadpool(plants.create, body)
+    else:
+        raise HTTPException(415, f"an FMU upload is application/octet-stream or application/json, not {kind!r}")
+    return PlantPublic.model_validate(record)
+
+
+def _stream_meta(request: Request) -> PlantMeta:
+    raw = request.query_params.get("mapping")
+    try:
+        mapping = None if raw is None else json.loads(raw)
+        return PlantMeta.model_validate({"name": request.query_params.get("name"), "mapping": mapping})
+    except ValueError as exc:  # a ValidationError is a ValueError, as is bad JSON
+        errors = exc.errors() if isinstance(exc, ValidationError) else [{"loc": ["query", "mapping"], "msg": str(exc)}]
+        raise RequestValidationError(errors) from None
+
+
+def _json_body(raw: bytes) -> PlantCreate:
+    try:
+        return PlantCreate.model_validate_json(raw)
+    except ValidationError as exc:
+        raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
+
+
+async def receive_file(request: Request, path: Path, limit: int) -> None:
+    """The request body written to `path` (0600) as it arrives, chunk by chunk; 413 past `limit` bytes."""
+    size = 0
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > limit:
+                raise HTTPException(413, f"the FMU is larger than the {limit} byte upload limit")
+            f.write(chunk)
+    if size == 0:
+        raise HTTPException(422, "the upload is empty: the body must be the .fmu file")
 
 
 @router.delete("/{plant_id}", status_code=204, dependencies=[Authorized])
