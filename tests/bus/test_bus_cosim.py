@@ -15,6 +15,7 @@ import uuid
 import numpy as np
 import pytest
 
+from quadftc.bus.security import BusAuth, Credentials, TlsFiles, self_signed
 from quadftc.bus.session import free_tcp_port
 from quadftc.engine.inprocess import fly
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun, fly_zenoh
@@ -40,8 +41,9 @@ def _short_spec(duration: float = 16.0, faults: bool = True) -> ScenarioSpec:
     return ScenarioSpec.model_validate(data)
 
 
-def _start_plant_node(fmu, name, endpoint, netns=None):
+def _start_plant_node(fmu, name, endpoint, netns=None, extra=()):
     cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(fmu), "--name", name, "--listen", endpoint]
+    cmd += list(extra)
     if netns:
         cmd = ["ip", "netns", "exec", netns] + cmd
     proc = subprocess.Popen(
@@ -148,12 +150,30 @@ def netns():
         subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
-def test_plant_in_another_network_namespace_reproduces_the_flight(quadrotor_fmu, netns):
-    name, endpoint = "nsplant", "tcp/10.213.7.2:7447"
-    node = _start_plant_node(quadrotor_fmu, name, endpoint, netns=netns)
+def test_plant_in_another_network_namespace_reproduces_the_flight(quadrotor_fmu, netns, tmp_path):
+    # Across hosts the bus runs over TLS with a credentials file: a plain tcp/ listener there is refused.
+    name, endpoint = "nsplant", "tls/10.213.7.2:7447"
+    tls = self_signed(tmp_path / "tls", ["10.213.7.2"])
+    creds = Credentials.generate("plant").write(tmp_path / "credentials")
+    extra = ["--credentials", str(creds), "--tls-certificate", str(tls.certificate), "--tls-key", str(tls.key)]
+    refused = subprocess.run(
+        [sys.executable, "-m", "quadftc.cli", "plant", "--listen", "tcp/10.213.7.2:7447", "--credentials", str(creds)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert refused.returncode == 2 and "unencrypted" in refused.stderr
+    node = _start_plant_node(quadrotor_fmu, name, endpoint, netns=netns, extra=extra)
     try:
         spec = _short_spec(6.0, faults=False)
-        remote = fly_zenoh(spec, fmu_path=quadrotor_fmu, connect=[endpoint], plant=name)
+        remote = fly_zenoh(
+            spec,
+            fmu_path=quadrotor_fmu,
+            connect=[endpoint],
+            plant=name,
+            auth=BusAuth.from_file(creds),
+            tls=TlsFiles(ca=tls.ca),
+        )
         assert remote.status is RunStatus.finished, remote.error
         assert _same_flight(fly(spec, fmu_path=quadrotor_fmu).telemetry.data, remote.telemetry.data)
     finally:

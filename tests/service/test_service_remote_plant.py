@@ -33,6 +33,8 @@ def test_remote_plant_node_is_listed_and_flies_like_the_built_in_one(tmp_path, q
                 "rig",
                 "--connect",
                 zenoh_ep,
+                "--credentials",  # the bus accepts only plants that authenticate: the service's file
+                str(tmp_path / "data" / "bus" / "credentials"),
             ],
             cwd=ROOT,
             stdout=subprocess.PIPE,

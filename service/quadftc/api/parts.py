@@ -47,8 +47,17 @@ ViewerActionsFactory = Callable[["RunManager"], object]
 
 
 def make_bus(settings: Settings) -> PlantDirectory:
-    """The embedded Zenoh peer on settings.zenoh_listen / zenoh_connect, following remote plant nodes."""
-    from quadftc.bus.directory import PlantDirectory
-    from quadftc.bus.session import BusConfig
+    """The embedded Zenoh peer on settings.zenoh_listen / zenoh_connect, following remote plant
+    nodes that authenticate with the service's bus credentials (quadftc.bus.directory.service_bus)."""
+    from quadftc.bus.directory import PlantDirectory, service_bus
 
-    return PlantDirectory(BusConfig(listen=tuple(settings.zenoh_listen), connect=tuple(settings.zenoh_connect)))
+    cfg, credentials = service_bus(
+        settings.zenoh_listen,
+        settings.zenoh_connect,
+        settings.bus_dir,
+        credentials=settings.zenoh_credentials,
+        tls_certificate=settings.zenoh_tls_certificate,
+        tls_key=settings.zenoh_tls_key,
+        tls_ca=settings.zenoh_tls_ca,
+    )
+    return PlantDirectory(cfg, credentials)

@@ -74,6 +74,29 @@ def make_server(
     return Server(config, app, on_started=on_started)
 
 
+def _bus_problem(settings: Settings) -> str | None:
+    """Why the service's Zenoh session could not start as configured (a refused endpoint, a taken
+    port), said before serving rather than as a failed start-up."""
+    from quadftc.api.parts import make_bus
+    from quadftc.bus.directory import BusUnavailable, taken_port_problem
+
+    try:
+        bus = make_bus(settings)
+    except BusUnavailable as exc:
+        return str(exc)
+    return taken_port_problem(bus.endpoints)
+
+
+def _print_bus(app: FastAPI) -> None:
+    bus = getattr(getattr(app.state, "plants", None), "bus", None)
+    if bus is None or not bus.endpoints:
+        return
+    print(f"  zenoh      {', '.join(bus.endpoints)}", flush=True)
+    if bus.credentials_file is not None:  # the path, never the secret in it
+        hint = f"quadftc plant --connect {bus.endpoints[0]} --credentials {bus.credentials_file}"
+        print(f"  plants     {hint}", flush=True)
+
+
 def _print_urls(server: Server) -> None:
     app, url = server.app, server.url
     ws = "ws" + url[len("http") :]
@@ -83,6 +106,7 @@ def _print_urls(server: Server) -> None:
     viewer_url = getattr(app.state.viewer, "url", None)
     if viewer_url:
         print(f"  3D view    {viewer_url}", flush=True)
+    _print_bus(app)
     for run_id in getattr(app.state, "startup_run_ids", []):
         print(f"  run        {url}/api/runs/{run_id}", flush=True)
         print(f"  telemetry  {url}/api/runs/{run_id}/telemetry?format=csv", flush=True)
@@ -100,6 +124,10 @@ def serve(settings: Settings, demo: bool = False, **app_options: Any) -> int:
             "listening on %s without a token: anyone who reaches it can start and stop runs (set QUADFTC_TOKEN)",
             settings.host,
         )
+    problem = _bus_problem(settings)
+    if problem is not None:
+        print(f"quadftc: {problem}", file=sys.stderr)
+        return 2
     runs = [RunCreate(scenario=DEMO_SCENARIO, mode="realtime")] if demo else []
     server = make_server(settings, startup_runs=runs, on_started=_print_urls, **app_options)
     try:

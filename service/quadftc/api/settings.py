@@ -51,11 +51,23 @@ class Settings(BaseSettings):
     token: SecretStr | None = Field(None, description="bearer token required by every state-changing endpoint")
     viser_port: int | None = Field(8080, ge=0, le=65535, description="port of the 3D view (None: no view)")
     zenoh_listen: list[str] = Field(
-        default_factory=lambda: ["tcp/127.0.0.1:7447"],
-        description="endpoints of the embedded Zenoh peer (remote plant nodes connect here; a taken port "
-        "falls back to a free loopback one)",
+        default_factory=lambda: ["tcp/127.0.0.1:0"],
+        description="endpoints of the embedded Zenoh peer, where plant nodes connect (port 0: a free port, "
+        "printed at start-up; a taken port is an error; beyond loopback only tls/...)",
     )
     zenoh_connect: list[str] = Field(default_factory=list, description="Zenoh endpoints to connect to")
+    zenoh_credentials: Path | None = Field(
+        None,
+        description="bus credentials file (one line user:password) that plant nodes present; default: "
+        "bus/credentials in the data directory, made (0600) on first start",
+    )
+    zenoh_tls_certificate: Path | None = Field(
+        None, description="certificate a tls/ listener presents (default: made in the data directory's bus/tls)"
+    )
+    zenoh_tls_key: Path | None = Field(None, description="private key of zenoh_tls_certificate")
+    zenoh_tls_ca: Path | None = Field(
+        None, description="certificate tls/ connect endpoints are checked against (default: bus/tls/ca.pem)"
+    )
     engine: Literal["process", "inproc"] = Field(
         "process", description="process: each run's plant node in its own process over Zenoh; inproc: in a thread"
     )
@@ -91,6 +103,11 @@ class Settings(BaseSettings):
     @property
     def db_path(self) -> Path:
         return self.data_dir / "quadftc.sqlite3"
+
+    @property
+    def bus_dir(self) -> Path:
+        """The bus credentials and certificates the service makes itself."""
+        return self.data_dir / "bus"
 
     @property
     def plants_dir(self) -> Path:

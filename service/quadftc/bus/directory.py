@@ -5,19 +5,124 @@ serve; the directory follows those tokens (with history, so nodes that came up b
 service count) and lends its session to the runs that fly a remote plant. A node reaches the
 service by connecting to its listen endpoint, or the service reaches a node through
 `connect` endpoints.
+
+Only plants that authenticate join (`service_bus`): the session accepts the user of one
+credentials file (made, 0600, on first start), its access control lets that user put nothing but
+what a plant puts, and it listens on the network only with TLS. A port it cannot listen on is an
+error (BusUnavailable) with a hint, never a quiet move to another port that remote plants do not
+know; port 0 asks for a free one, and `endpoints` says which it got (the service prints it).
 """
 
 from __future__ import annotations
 
 import logging
+import socket
 import threading
+from collections.abc import Iterable
+from dataclasses import replace
+from pathlib import Path
 
 import zenoh
 
 from quadftc.bus import keys
-from quadftc.bus.session import BusConfig, open_session
+from quadftc.bus.security import (
+    BusAuth,
+    TlsFiles,
+    endpoint_host,
+    ensure_credentials,
+    network_listen_problem,
+    plant_acl,
+    self_signed,
+)
+from quadftc.bus.session import BusConfig, free_tcp_port, open_session
 
 log = logging.getLogger(__name__)
+
+PLANT_USER = "plant"  # the user of a credentials file the service makes
+_PORT_TRIES = 3  # port 0: free ports tried in turn (another process may take one first)
+
+
+class BusUnavailable(RuntimeError):
+    """The service's Zenoh session cannot be set up as configured (the message says why, and what to do)."""
+
+
+def service_bus(
+    listen: Iterable[str],
+    connect: Iterable[str],
+    folder: Path,
+    credentials: Path | None = None,
+    tls_certificate: Path | None = None,
+    tls_key: Path | None = None,
+    tls_ca: Path | None = None,
+) -> tuple[BusConfig, Path]:
+    """The service's session config and the credentials file its plants present.
+
+    `folder` holds what the service makes itself (0700): `credentials` unless one is given, and
+    for tls/ endpoints a certificate, its key and the ca.pem remote plants trust, unless given."""
+    listen, connect = tuple(listen), tuple(connect)
+    for ep in listen:
+        problem = network_listen_problem(ep)
+        if problem is not None:
+            raise BusUnavailable(problem)
+    cred_file = (credentials or folder / "credentials").resolve()
+    try:
+        creds = ensure_credentials(cred_file, PLANT_USER)
+    except (OSError, ValueError) as exc:
+        raise BusUnavailable(str(exc)) from None
+    tls = None
+    if any(ep.startswith("tls/") for ep in listen + connect):
+        made = self_signed(folder / "tls", [endpoint_host(ep)[1] for ep in listen])
+        tls = TlsFiles(ca=tls_ca or made.ca, certificate=tls_certificate or made.certificate, key=tls_key or made.key)
+    cfg = BusConfig(
+        listen=listen,
+        connect=connect,
+        auth=BusAuth(credentials=creds, dictionary=cred_file),
+        tls=tls,
+        access_control=plant_acl([creds.user]),
+    )
+    return cfg, cred_file
+
+
+def taken_port_problem(endpoints: Iterable[str]) -> str | None:
+    """Why listening on one of `endpoints` (tcp/tls, a port given) would fail now, or None: a
+    check before the service starts, so a taken port is one line, not a failed start-up."""
+    for ep in endpoints:
+        proto, host, port = endpoint_host(ep)
+        if proto not in ("tcp", "tls") or port in ("", "0"):
+            continue
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as Zenoh binds: TIME_WAIT is no conflict
+            try:
+                probe.bind((host.strip("[]"), int(port)))
+            except OSError as exc:
+                return _why(exc, (ep,))
+    return None
+
+
+def _with_ports(endpoints: tuple[str, ...]) -> tuple[str, ...]:
+    """tcp/tls endpoints on port 0 with a free port chosen here, so the port in use is known."""
+    out = []
+    for ep in endpoints:
+        proto, host, port = endpoint_host(ep)
+        if proto in ("tcp", "tls") and port == "0":
+            ep = f"{proto}/{host}:{free_tcp_port(host.strip('[]'))}"
+        out.append(ep)
+    return tuple(out)
+
+
+def _why(exc: Exception, endpoints: tuple[str, ...]) -> str:
+    text = str(exc)
+    where = ", ".join(endpoints)
+    if "Address already in use" in text:
+        return (
+            f"cannot listen on {where}: the port is taken (another quadftc serve, or a zenohd?). "
+            "Stop it, or choose another endpoint (--zenoh-listen, QUADFTC_ZENOH_LISTEN; port 0 picks a free "
+            "one, printed at start-up); remote plants connect to the endpoint the service prints."
+        )
+    first = text.split(" at ", 1)[0]  # Zenoh appends the source location of its error
+    return f"cannot open the Zenoh session on {where}: {first}"
+
 
 REMOTE_PREFIX = "remote:"  # plant ids of remote nodes in the service's plant list
 
@@ -27,25 +132,41 @@ def remote_plant_id(name: str) -> str:
 
 
 class PlantDirectory:
-    def __init__(self, cfg: BusConfig):
+    def __init__(self, cfg: BusConfig, credentials_file: Path | None = None):
         self.cfg = cfg
+        self.credentials_file = credentials_file  # what a plant presents (--credentials), if any
         self.session: zenoh.Session | None = None
         self._names: set[str] = set()
         self._lock = threading.Lock()
         self._sub: zenoh.Subscriber[None] | None = None
 
+    @property
+    def endpoints(self) -> tuple[str, ...]:
+        """Where it listens (after start: with the ports it got)."""
+        return self.cfg.listen
+
     def start(self) -> None:
+        """Open the session; BusUnavailable (one line, with a hint) when it cannot listen as configured."""
+        session, self.cfg = self._open()
+        self.session = session
+        log.info("zenoh: listening on %s", ", ".join(self.cfg.listen) or "(no endpoint)")
+        self._sub = session.liveliness().declare_subscriber(keys.ALL_PLANTS, self._on_token, history=True)
+
+    def _open(self) -> tuple[zenoh.Session, BusConfig]:
+        """The session and the config it opened with (port 0 replaced by the port it got). Only a
+        port chosen here that someone took in the meantime is tried again, with another."""
+        for _ in range(_PORT_TRIES - 1):
+            cfg = replace(self.cfg, listen=_with_ports(self.cfg.listen))
+            try:
+                return open_session(cfg), cfg
+            except Exception as exc:  # Zenoh raises one error type for every cause: read its words
+                if cfg.listen == self.cfg.listen or "Address already in use" not in str(exc):
+                    raise BusUnavailable(_why(exc, cfg.listen)) from None
+        cfg = replace(self.cfg, listen=_with_ports(self.cfg.listen))
         try:
-            self.session = open_session(self.cfg)
-        except Exception as exc:  # e.g. the port is taken by another service: fall back, say so
-            fallback = BusConfig(listen=("tcp/127.0.0.1:0",), connect=self.cfg.connect)
-            log.warning(
-                "zenoh: cannot listen on %s (%s); listening on a free loopback port instead",
-                ", ".join(self.cfg.listen),
-                exc,
-            )
-            self.session = open_session(fallback)
-        self._sub = self.session.liveliness().declare_subscriber(keys.ALL_PLANTS, self._on_token, history=True)
+            return open_session(cfg), cfg
+        except Exception as exc:
+            raise BusUnavailable(_why(exc, cfg.listen)) from None
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]

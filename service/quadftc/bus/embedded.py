@@ -1,6 +1,12 @@
 """The embedded default: plant node and controller on this machine, one Zenoh peer session each on
 loopback (explicit tcp endpoint on a free port, multicast scouting off, no router).
 
+Each run has its own secret: a fresh password for its plant's user, handed to the plant node (as
+an argument, never on a command line or in the environment) and in a 0600 dictionary file that
+exists for the run. The controller's session accepts only that user, and its access control lets
+the plant put nothing but what a plant of this run puts (quadftc.bus.security.plant_acl): another
+session on the machine can neither join the run nor forge its faults or commands.
+
     outcome = fly_embedded(request, factory, inner, N, outer=outer)
 
 The plant node runs in a thread of this process, or with separate_process=True in a fresh
@@ -25,6 +31,7 @@ from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
 from quadftc.bus.messages import RunRequest
 from quadftc.bus.plant_node import PlantNode, serve_plant
+from quadftc.bus.security import plant_acl, run_secrets
 from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
 from quadftc.plant.interface import PlantState
 
@@ -48,31 +55,38 @@ def fly_embedded(
     that follows the plant state and publishes the outer samples the inner loop waits for."""
     endpoint = loopback_endpoint()
     name = f"embedded-{request.run_id}"
-    with (
-        open_session(BusConfig(listen=(endpoint,))) as session,
-        _embedded_plant(session, endpoint, name, factory, separate_process, start_timeout_s),
-    ):
-        # the same run on this session, against the plant just started: every argument passes through
-        return fly_on_session(
-            session, request, inner, N, outer, name, faults_at, on_state, start_timeout_s, outer_participant, keep
+    with run_secrets() as secrets:
+        listener = BusConfig(
+            listen=(endpoint,),
+            auth=secrets.listener(),
+            access_control=plant_acl([secrets.plant.user], run_id=request.run_id, plant=name),
         )
+        plant_cfg = loopback_peer(endpoint, auth=secrets.plant_side())
+        with (
+            open_session(listener) as session,
+            _embedded_plant(session, plant_cfg, name, factory, separate_process, start_timeout_s),
+        ):
+            # the same run on this session, against the plant just started: every argument passes through
+            return fly_on_session(
+                session, request, inner, N, outer, name, faults_at, on_state, start_timeout_s, outer_participant, keep
+            )
 
 
 @contextmanager
 def _embedded_plant(
     session: zenoh.Session,
-    endpoint: str,
+    plant_cfg: BusConfig,
     name: str,
     factory: PlantFactory,
     separate_process: bool,
     start_timeout_s: float,
 ) -> Iterator[None]:
-    """The plant node `name`, seen from `session` before the body runs and gone after it."""
+    """The plant node `name` on `plant_cfg`, seen from `session` before the body runs and gone after it."""
     ready = threading.Event()  # set early when a plant process dies before it is seen
     plant: AbstractContextManager[SpawnProcess | None] = (
-        _plant_process(endpoint, name, factory, ready, start_timeout_s)
+        _plant_process(plant_cfg, name, factory, ready, start_timeout_s)
         if separate_process
-        else _plant_thread(endpoint, name, factory)
+        else _plant_thread(plant_cfg, name, factory)
     )
     with plant as child:
         if not wait_for_plant(session, name, start_timeout_s, also=ready):
@@ -84,9 +98,9 @@ def _embedded_plant(
 
 
 @contextmanager
-def _plant_thread(endpoint: str, name: str, factory: PlantFactory) -> Iterator[None]:
+def _plant_thread(plant_cfg: BusConfig, name: str, factory: PlantFactory) -> Iterator[None]:
     """A PlantNode in a thread of this process, on a peer session of its own."""
-    plant_session = open_session(loopback_peer(endpoint))
+    plant_session = open_session(plant_cfg)
     node = None
     try:
         node = PlantNode(plant_session, name, factory).start()
@@ -99,13 +113,11 @@ def _plant_thread(endpoint: str, name: str, factory: PlantFactory) -> Iterator[N
 
 @contextmanager
 def _plant_process(
-    endpoint: str, name: str, factory: PlantFactory, ready: threading.Event, start_timeout_s: float
+    plant_cfg: BusConfig, name: str, factory: PlantFactory, ready: threading.Event, start_timeout_s: float
 ) -> Iterator[SpawnProcess]:
     """A plant node serving one run in a fresh interpreter; `ready` is set if it exits within
     start_timeout_s, so a child that dies early ends the wait for its plant."""
-    child = mp.get_context("spawn").Process(
-        target=serve_plant, args=(loopback_peer(endpoint), name, factory, 1), daemon=True
-    )
+    child = mp.get_context("spawn").Process(target=serve_plant, args=(plant_cfg, name, factory, 1), daemon=True)
     try:
         child.start()
         sentinel = child.sentinel

@@ -29,6 +29,8 @@ from typing import Literal, cast
 
 import zenoh
 
+from quadftc.bus.security import BusAuth, TlsFiles
+
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"  # zenohd's usual port
 DEFAULT_PLANT_ENDPOINT = "tcp/127.0.0.1:7448"  # `quadftc plant` listens here unless told otherwise
 
@@ -42,6 +44,9 @@ class BusConfig:
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     low_latency: bool = True
+    auth: BusAuth | None = None  # user/password: what it presents, whom its listeners accept
+    tls: TlsFiles | None = None  # for tls/... endpoints
+    access_control: str | None = None  # Zenoh access_control as JSON (quadftc.bus.security.plant_acl)
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client", "router"):
@@ -63,7 +68,15 @@ class BusConfig:
         if self.low_latency:
             conf.insert_json5("transport/unicast/lowlatency", "true")
             conf.insert_json5("transport/unicast/qos/enabled", "false")
+        for path, value in self._security_items().items():
+            conf.insert_json5(path, json.dumps(value))
+        if self.access_control is not None:
+            conf.insert_json5("access_control", self.access_control)
         return conf
+
+    def _security_items(self) -> dict[str, object]:
+        items = self.auth.zenoh_items() if self.auth is not None else {}
+        return items | (self.tls.zenoh_items() if self.tls is not None else {})
 
 
 def block_termination_signals() -> Callable[[], int]:
@@ -96,9 +109,10 @@ def loopback_endpoint(port: int | None = None) -> str:
 LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 
 
-def loopback_peer(connect: str) -> BusConfig:
-    """A loopback peer that connects to `connect` and is itself reachable (for the mesh)."""
-    return BusConfig(listen=(LOOPBACK_ANY_PORT,), connect=(connect,))
+def loopback_peer(connect: str, auth: BusAuth | None = None) -> BusConfig:
+    """A loopback peer that connects to `connect` and is itself reachable (for the mesh), with
+    `auth` on both: what it presents, and whom its own listener accepts."""
+    return BusConfig(listen=(LOOPBACK_ANY_PORT,), connect=(connect,), auth=auth)
 
 
 def wait_matching(publisher: zenoh.Publisher, timeout: float) -> bool:

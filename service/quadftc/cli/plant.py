@@ -5,13 +5,30 @@ from __future__ import annotations
 import argparse
 import sys
 
+from quadftc.cli import bus_options
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fmu", default=None, help="FMU path (default: the built-in quadrotor)")
-    parser.add_argument("--mapping", default=None)
-    parser.add_argument("--name", default="quadrotor")
-    parser.add_argument("--connect", action="append", default=[])
-    parser.add_argument("--listen", action="append", default=[])
+    parser.add_argument("--mapping", default=None, help="variable mapping (TOML/JSON) for --fmu")
+    parser.add_argument("--name", default="quadrotor", help="the plant's name on the bus (a service lists remote:NAME)")
+    parser.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to, e.g. the one `quadftc serve` prints (tls/HOST:PORT across machines, "
+        "with --credentials and --tls-ca)",
+    )
+    parser.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to listen on (default tcp/127.0.0.1:7448 without --connect; beyond loopback only "
+        "tls/..., with --credentials, --tls-certificate and --tls-key)",
+    )
+    bus_options.configure(parser)
     parser.add_argument("--chaos-drop", type=float, default=0.0, help="drop each command with this probability")
     parser.add_argument("--chaos-delay-ms", type=float, default=0.0, help="deliver the other commands this late")
     parser.add_argument("--chaos-seed", type=int, default=0, help="seed of the chaos RNG")
@@ -19,6 +36,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
+    [--credentials FILE] [--tls-ca FILE | --tls-certificate FILE --tls-key FILE]
     [--chaos-drop P --chaos-delay-ms D --chaos-seed S]`.
 
     Without endpoints it listens on DEFAULT_PLANT_ENDPOINT (loopback). Runs until SIGINT/SIGTERM.
@@ -33,7 +51,12 @@ def main(args: argparse.Namespace) -> int:
     from quadftc.plant.interface import InitialState
 
     listen = tuple(args.listen) or (() if args.connect else (DEFAULT_PLANT_ENDPOINT,))
-    cfg = BusConfig(listen=listen, connect=tuple(args.connect))
+    try:
+        auth, tls = bus_options.security(args, listen, tuple(args.connect))
+    except ValueError as exc:
+        print(f"quadftc plant: {exc}", file=sys.stderr)
+        return 2
+    cfg = BusConfig(listen=listen, connect=tuple(args.connect), auth=auth, tls=tls)
     factory = FmuFactory(args.fmu, args.mapping)
     try:
         chaos = ChaosConfig(drop=args.chaos_drop, delay_ms=args.chaos_delay_ms, seed=args.chaos_seed)

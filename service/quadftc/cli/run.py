@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from quadftc.cli import bus_options
+
 # quadftc.control.config.CONTROLLER_KINDS, spelled out so that the parser does not load the
 # controller (CasADi) to print its help; a test holds the two equal
 CONTROLLER_CHOICES = ("lmpc", "pid")
@@ -44,6 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="zenoh: do not pin the lock-step run to one CPU (pinning saves cross-CPU wake-ups)",
     )
+    bus_options.configure(parser)
 
 
 def resolve_spec(args: argparse.Namespace):
@@ -77,6 +80,11 @@ def main(args: argparse.Namespace) -> int:
         from quadftc.bus.affinity import default_cpu
         from quadftc.engine.zenoh import fly_zenoh
 
+        try:
+            auth, tls = bus_options.security(args, tuple(args.listen), tuple(args.connect))
+        except ValueError as exc:
+            print(f"quadftc run: {exc}", file=sys.stderr)
+            return 2
         result = fly_zenoh(
             spec,
             fmu_path=args.fmu,
@@ -85,6 +93,8 @@ def main(args: argparse.Namespace) -> int:
             listen=args.listen,
             plant=args.plant,
             pin_cpu=None if args.no_pin else default_cpu(),
+            auth=auth,
+            tls=tls,
         )
     else:
         from quadftc.engine.inprocess import fly

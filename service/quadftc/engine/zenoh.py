@@ -29,6 +29,7 @@ from quadftc.bus.ctrl_node import RunOutcome, wait_for_plant
 from quadftc.bus.embedded import fly_embedded, fly_on_session
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantUnavailable
 from quadftc.bus.messages import Phase, RunRequest
+from quadftc.bus.security import BusAuth, TlsFiles
 from quadftc.bus.session import BusConfig, open_session
 from quadftc.control.controller import compose
 from quadftc.control.inner import InnerSample
@@ -74,6 +75,9 @@ class ZenohOptions:
     realtime: bool = False
     speed: float | None = None
     session: zenoh.Session | None = None  # an open session to fly a remote plant through (not closed here)
+    # With connect endpoints: the credentials the session presents (and its listeners accept), TLS files.
+    auth: BusAuth | None = None
+    tls: TlsFiles | None = None
     # True: the outer loop as a participant of its own (Fig. 2): it follows the plant state every
     # N-th sample and publishes q^r, u_T; the inner loop waits for that sample at outer instants.
     # False (default): the outer loop runs in the controller's loop and still publishes its sample
@@ -234,7 +238,8 @@ class ZenohRun(RunCore):
         return self._fly_remote(request, loops)
 
     def _fly_remote(self, request: RunRequest, loops: _Loops) -> RunOutcome:
-        cfg = BusConfig(connect=tuple(self.options.connect), listen=tuple(self.options.listen))
+        opt = self.options
+        cfg = BusConfig(connect=tuple(opt.connect), listen=tuple(opt.listen), auth=opt.auth, tls=opt.tls)
         with open_session(cfg) as session:
             return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
 
@@ -308,9 +313,17 @@ def fly_zenoh(
     plant: str = "quadrotor",
     separate_process: bool = True,
     pin_cpu: int | None = None,
+    auth: BusAuth | None = None,
+    tls: TlsFiles | None = None,
 ) -> RunResult:
     """Fly `spec` to the end with the loops and the plant as Zenoh participants."""
     options = ZenohOptions(
-        connect=tuple(connect), listen=tuple(listen), plant=plant, separate_process=separate_process, pin_cpu=pin_cpu
+        connect=tuple(connect),
+        listen=tuple(listen),
+        plant=plant,
+        separate_process=separate_process,
+        pin_cpu=pin_cpu,
+        auth=auth,
+        tls=tls,
     )
     return ZenohRun(spec, fmu_path=fmu_path, mapping=mapping, options=options).run()
