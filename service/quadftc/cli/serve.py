@@ -22,6 +22,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "refused with 409 until one ends",
     )
     parser.add_argument(
+        "--zenoh-listen",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help="where plant nodes connect (repeatable; default tcp/127.0.0.1:0, a free port printed at start-up; "
+        "beyond loopback only tls/HOST:PORT); a taken port is an error",
+    )
+    parser.add_argument(
         "--config",
         default=None,
         help="TOML settings file (default $QUADFTC_CONFIG or "
@@ -59,6 +67,7 @@ def settings(args: argparse.Namespace):
         "data_dir": args.data,
         "viser_port": args.viser_port,
         "max_live_runs": args.max_live_runs,
+        "zenoh_listen": args.zenoh_listen,
     }
     result = Settings(**{k: v for k, v in given.items() if v is not None})
     return result.model_copy(update={"viser_port": None}) if args.no_view else result

@@ -1,0 +1,253 @@
+"""The bus lets in only a run's participants: a foreign Zenoh session hears nothing and forges
+nothing, a fake plant is not listed, an authenticated plant cannot forge faults or commands, a
+taken port is an error, and a remote plant with credentials over TLS flies as before."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from contextlib import ExitStack
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from tests.service.helpers import REPO, ended, running_server, serve_command, short_spec, wait_for
+
+from quadftc.bus import codec, keys
+from quadftc.bus.directory import BusUnavailable, PlantDirectory, service_bus
+from quadftc.bus.messages import FaultCommand, RotorCommand
+from quadftc.bus.plant_node import PlantNode
+from quadftc.bus.security import BusAuth, Credentials
+from quadftc.bus.session import BusConfig, free_tcp_port, open_session
+from quadftc.engine import zenoh as zenoh_engine
+from quadftc.engine.inprocess import fly
+from quadftc.engine.zenoh import ZenohRun
+from quadftc.plant.fmu_factory import FmuFactory
+from quadftc.plant.interface import Faults
+from quadftc.sim.core import RunStatus
+from quadftc.sim.scenario import ScenarioSpec
+
+DEAD_ROTORS = Faults(effectiveness=np.zeros(4))  # the forged fault that once failed a run
+
+
+def _own_listening_ports() -> set[int]:
+    """TCP ports this process and its children listen on, read from /proc as `ss -ltnp` does."""
+    pids, todo = set(), [os.getpid()]
+    while todo:
+        pid = todo.pop()
+        pids.add(pid)
+        for task in Path(f"/proc/{pid}/task").glob("*/children"):
+            todo += [int(c) for c in task.read_text().split()]
+    inodes = set()
+    for pid in pids:
+        for fd in Path(f"/proc/{pid}/fd").glob("*"):
+            try:
+                target = os.readlink(fd)
+            except OSError:  # closed meanwhile
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    ports = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            cols = line.split()
+            if cols[3] == "0A" and cols[9] in inodes:  # 0A: LISTEN
+                ports.add(int(cols[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
+def _eavesdrop(session, heard: list[str]) -> list:
+    """Subscribe to everything quadftc says, samples and liveliness tokens alike."""
+    return [
+        session.declare_subscriber(f"{keys.PREFIX}/**", lambda s: heard.append(str(s.key_expr))),
+        session.liveliness().declare_subscriber(
+            f"{keys.PREFIX}/**", lambda s: heard.append(str(s.key_expr)), history=True
+        ),
+    ]
+
+
+def _forge(session, run_id: str, k: int) -> None:
+    """A fault that kills every rotor, a command and a state of run `run_id`, as an attacker puts them."""
+    session.put(keys.fault(run_id), codec.encode_fault(FaultCommand(at_k=k, faults=DEAD_ROTORS)))
+    session.put(keys.cmd(run_id), codec.encode_command(RotorCommand(k=k, t=0.0, rotors=np.zeros(4))))
+
+
+def test_a_foreign_session_hears_nothing_of_a_run_and_the_run_flies_on(quadrotor_fmu, monkeypatch):
+    spec = ScenarioSpec.model_validate(short_spec(3.0))
+    reference = fly(spec, fmu_path=quadrotor_fmu)
+    run_ids: list[str] = []
+    real = zenoh_engine.fly_embedded
+
+    def seen(request, *args, **kwargs):  # the attacker would read the run id off the bus; the test is told it
+        run_ids.append(request.run_id)
+        return real(request, *args, **kwargs)
+
+    monkeypatch.setattr(zenoh_engine, "fly_embedded", seen)
+    before = _own_listening_ports()
+    run = ZenohRun(spec, fmu_path=quadrotor_fmu)  # the service's default: the plant in its own process
+    for _ in range(20):
+        assert run.step() is not None
+    endpoints = tuple(f"tcp/127.0.0.1:{p}" for p in sorted(_own_listening_ports() - before))
+    assert endpoints, "the run listens somewhere: the controller's endpoint and the plant's"
+    heard: list[str] = []
+    wrong = BusAuth(credentials=Credentials("plant", "not-the-password"))
+    # two listen in, two forge (a session hears its own puts: those are not the run's)
+    configs = [BusConfig(connect=endpoints), BusConfig(connect=endpoints, auth=wrong)] * 2
+    with ExitStack() as stack:
+        sessions = [stack.enter_context(open_session(cfg)) for cfg in configs]
+        subs = _eavesdrop(sessions[0], heard) + _eavesdrop(sessions[1], heard)
+        for k in range(run.k, run.k + 40):
+            for s in sessions[2:]:
+                _forge(s, run_ids[0], k)
+            assert run.step() is not None  # the run flies on while they try
+        result = run.run()
+        assert not any(list(s.info.peers_zid()) for s in sessions)  # no transport was accepted
+        for sub in subs:
+            sub.undeclare()
+    assert heard == [], f"a foreign session heard the bus: {heard[:3]}"
+    assert result.status is RunStatus.finished, result.error
+    # bit for bit: the forged fault and commands never reached the plant
+    assert result.metrics["rmse_m"] == reference.metrics["rmse_m"]
+    assert result.metrics["max_err_m"] == reference.metrics["max_err_m"]
+
+
+class _Plant:
+    """A plant node on its own session (the built-in FMU) connected to `endpoint` with `auth`."""
+
+    def __init__(self, endpoint: str, name: str, fmu: Path, auth: BusAuth | None):
+        self.session = open_session(BusConfig(connect=(endpoint,), auth=auth))
+        self.node = PlantNode(self.session, name, FmuFactory(fmu), close_after_run=False).start()
+
+    def close(self) -> None:
+        self.node.close()
+        self.session.close()
+
+
+def _listed(client: httpx.Client) -> list[str]:
+    return [p["id"] for p in client.get("/api/plants").json()]
+
+
+def _wait_listed(client: httpx.Client, plant_id: str, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout  # liveliness reaches the service within moments
+    while plant_id not in _listed(client):
+        assert time.monotonic() < deadline, f"{plant_id} never showed up"
+        time.sleep(0.05)
+
+
+def test_a_fake_plant_is_not_listed_and_an_authenticated_plant_cannot_forge_faults(tmp_path, quadrotor_fmu):
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    data = tmp_path / "data"
+    spec = short_spec(3.0)
+    reference = fly(ScenarioSpec.model_validate(spec), fmu_path=quadrotor_fmu)
+    with running_server(data, zenoh_listen=[ep]) as (url, _), httpx.Client(base_url=url, timeout=60) as client:
+        creds = BusAuth.from_file(data / "bus" / "credentials")
+        assert (data / "bus" / "credentials").stat().st_mode & 0o777 == 0o600
+        with open_session(BusConfig(connect=(ep,))) as fake:  # no credentials: announces itself as "rig"
+            token = fake.liveliness().declare_token(keys.plant_token("rig"))
+            real = _Plant(ep, "real", quadrotor_fmu, creds)
+            try:
+                _wait_listed(client, "remote:real")
+                assert "remote:rig" not in _listed(client)
+                refused = client.post("/api/runs", json={"spec": spec, "plant": "remote:rig"})
+                assert refused.status_code == 422 and "rig" in refused.text
+                # A session holding the plants' credentials learns the run from its commands and
+                # forges a fault and commands: the service's access control drops them.
+                with open_session(BusConfig(connect=(ep,), auth=creds)) as rogue:
+                    learnt: list[str] = []
+                    sub = rogue.declare_subscriber(
+                        f"{keys.PREFIX}/*/ctrl/cmd", lambda s: learnt.append(str(s.key_expr))
+                    )
+                    stop = threading.Event()
+
+                    def forge() -> None:
+                        while not stop.is_set():
+                            for key in set(learnt[-5:]):
+                                _forge(rogue, key.split("/")[2], 0)
+                            stop.wait(0.01)
+
+                    forger = threading.Thread(target=forge, daemon=True)
+                    forger.start()
+                    made = client.post("/api/runs", json={"spec": spec, "mode": "lockstep", "plant": "remote:real"})
+                    assert made.status_code == 201, made.text
+                    run = wait_for(client, made.json()["id"], ended)
+                    stop.set()
+                    forger.join(5)
+                    sub.undeclare()
+                assert learnt, "the rogue session saw the run's commands, so it did try to forge"
+                assert run["status"] == "finished", run
+                assert run["metrics"]["rmse_m"] == reference.metrics["rmse_m"]  # nothing forged reached the plant
+            finally:
+                token.undeclare()
+                real.close()
+
+
+def test_a_taken_zenoh_port_is_an_error_with_a_hint(tmp_path):
+    with socket.socket() as squatter:
+        squatter.bind(("127.0.0.1", 0))
+        squatter.listen()
+        ep = f"tcp/127.0.0.1:{squatter.getsockname()[1]}"
+        cmd = serve_command(tmp_path / "data", "--no-view", "--zenoh-listen", ep)
+        proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2, proc.stdout + proc.stderr
+        assert "port is taken" in proc.stderr and "--zenoh-listen" in proc.stderr
+        assert "Traceback" not in proc.stderr and "serving on" not in proc.stdout
+        # the same when the port goes between the check and the start: no quiet move elsewhere
+        cfg, creds = service_bus([ep], [], tmp_path / "bus")
+        with pytest.raises(BusUnavailable, match="port is taken"):
+            PlantDirectory(cfg, creds).start()
+
+
+def test_the_bus_does_not_listen_on_the_network_unencrypted(tmp_path):
+    cmd = serve_command(tmp_path / "data", "--no-view", "--zenoh-listen", f"tcp/0.0.0.0:{free_tcp_port()}")
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "unencrypted" in proc.stderr and "tls/" in proc.stderr
+
+
+@pytest.mark.slow
+def test_a_remote_plant_with_credentials_flies_over_tls(tmp_path, quadrotor_fmu):
+    ep = f"tls/127.0.0.1:{free_tcp_port()}"
+    data = tmp_path / "data"
+    spec = short_spec(3.0)
+    with running_server(data, zenoh_listen=[ep]) as (url, _), httpx.Client(base_url=url, timeout=60) as client:
+        bus = data / "bus"
+        node = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "quadftc.cli",
+                "plant",
+                "--fmu",
+                str(quadrotor_fmu),
+                "--name",
+                "rig",
+                "--connect",
+                ep,
+                "--credentials",
+                str(bus / "credentials"),
+                "--tls-ca",
+                str(bus / "tls" / "ca.pem"),
+            ],
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert "quadftc plant" in node.stdout.readline()
+            assert (bus / "tls" / "key.pem").stat().st_mode & 0o777 == 0o600
+            _wait_listed(client, "remote:rig")
+            made = client.post("/api/runs", json={"spec": spec, "mode": "lockstep", "plant": "remote:rig"})
+            assert made.status_code == 201, made.text
+            run = wait_for(client, made.json()["id"], ended)
+            assert run["status"] == "finished", run
+            expected = fly(ScenarioSpec.model_validate(spec), fmu_path=quadrotor_fmu).metrics
+            assert run["metrics"]["rmse_m"] == expected["rmse_m"]  # the same flight, bit for bit
+        finally:
+            node.send_signal(signal.SIGTERM)
+            node.wait(timeout=10)
