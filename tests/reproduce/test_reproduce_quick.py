@@ -99,7 +99,7 @@ def test_envelope_table_and_verdicts_come_from_the_stored_runs(quick):
         for p in sweep["points"]:
             run = doc["runs"][p["run"]]
             assert p["peak_m"] == run["metrics"]["max_err_post_fault_m"]
-            assert p["tolerated"] == tol.judge(run["status"], run["metrics"], run["extra"])[0], p["run"]
+            assert p["tolerated"] == tol.judge(run["status"], run["metrics"])[0], p["run"]
         # the table cell is the interval recomputed from the stored points
         from quadftc.reproduce.envelope import Point, Sweep
 

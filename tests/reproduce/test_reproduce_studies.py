@@ -15,6 +15,7 @@ from quadftc.reproduce.report import README_END, README_START, update_readme
 from quadftc.reproduce.studies import AXES, anchor, envelope_faults, envelope_run, envelope_spec, figure_runs
 from quadftc.sim.presets import paper_fault_events, preset
 from quadftc.sim.scenario import RotorBias, WrenchFault
+from quadftc.sim.verdict import verdict
 
 P = QuadrotorParams()
 MG = P.m * P.g
@@ -80,31 +81,56 @@ def test_hover_bounds_of_the_thrust_and_of_the_paper_fault():
     assert u_tau == pytest.approx([-P.l / 0.9, -P.l / 0.9, 0.0])  # the bias torque [l, l, 0] of rotors 1, 4
 
 
-def _metrics(peak=0.1, last5=0.02, violated=()):
-    return {"max_err_post_fault_m": peak, "mean_err_last_5s_m": last5, "constraints_violated": list(violated)}
-
-
-def _extra(solves=150, fallbacks=0, finite=True):
-    return {"solves_after": solves, "fallbacks_after": fallbacks, "finite": finite}
+def _metrics(peak=0.1, last5=0.02, violated=(), solves=150, fallbacks=0, fault_time=15.0):
+    return {
+        "fault_time_s": fault_time,
+        "max_err_post_fault_m": peak,
+        "mean_err_last_5s_m": last5,
+        "constraints_violated": list(violated),
+        "mpc_solves_after_fault": solves,
+        "mpc_fallbacks_after_fault": fallbacks,
+    }
 
 
 @pytest.mark.parametrize(
-    "status, metrics, extra, ok, why",
+    "status, metrics, ok, why",
     [
-        ("finished", _metrics(), _extra(), True, ""),
-        ("failed", _metrics(), _extra(), False, "run failed"),
-        ("finished", _metrics(peak=0.51), _extra(), False, "peak error"),
-        ("finished", _metrics(last5=0.19), _extra(), False, "last 5 s"),  # the paper fault without adaptation
-        ("finished", _metrics(), _extra(fallbacks=8), False, "fell back"),
-        ("finished", _metrics(), _extra(fallbacks=7), True, ""),  # 7 <= 5 % of 150
-        ("finished", _metrics(violated=["attitude"]), _extra(), False, "attitude"),
-        ("finished", _metrics(peak=None), _extra(finite=False), False, "not finite"),
+        ("finished", _metrics(), True, ""),
+        ("failed", _metrics(), False, "run failed"),
+        (
+            "lost",
+            {**_metrics(peak=None), "outcome_reason": "lost at 3 s: the state is no longer finite"},
+            False,
+            "no longer finite",
+        ),
+        ("finished", _metrics(peak=0.51), False, "peak error"),
+        ("finished", _metrics(last5=0.19), False, "last 5 s"),  # the paper fault without adaptation
+        ("finished", _metrics(fallbacks=8), False, "fell back"),
+        ("finished", _metrics(fallbacks=7), True, ""),  # 7 <= 5 % of 150
+        ("finished", _metrics(violated=["attitude"]), False, "attitude"),
     ],
 )
-def test_tolerance_criterion(status, metrics, extra, ok, why):
-    tolerated, reasons = Tolerance().judge(status, metrics, extra)
+def test_tolerance_criterion(status, metrics, ok, why):
+    tolerated, reasons = Tolerance().judge(status, metrics)
     assert tolerated is ok
     assert (not why and not reasons) or any(why in r for r in reasons)
+
+
+@pytest.mark.parametrize(
+    "status, metrics, outcome, why",
+    [
+        ("finished", _metrics(), "recovered", "recovered from the fault at 15.00 s"),
+        ("finished", _metrics(last5=0.19), "degraded", "mean error over the last 5 s 0.19 m > 0.1 m"),
+        # without a fault the start's peak does not count, the rest does
+        ("finished", _metrics(peak=None, fault_time=None, solves=None, fallbacks=None), "tracked", "no fault"),
+        ("finished", _metrics(peak=None, last5=0.3, fault_time=None), "degraded", "no fault; mean error"),
+        ("stopped", _metrics(), "recovered", "stopped at"),
+        ("failed", _metrics(), None, "the run failed"),
+    ],
+)
+def test_verdict_is_the_tolerance_of_the_flight(status, metrics, outcome, why):
+    got, reason = verdict(status, {**metrics, "mpc_solves": 150, "mpc_fallbacks": 0, "sim_time_s": 20.0})
+    assert got == outcome and why in reason
 
 
 def _sweep(flags: dict[float, bool], axis="thrust", combined=False) -> Sweep:

@@ -60,7 +60,7 @@ def wait_for(client: httpx.Client, run_id: str, done, timeout: float = 120.0) ->
 
 
 def ended(run: dict) -> bool:
-    return run["status"] in ("finished", "stopped", "failed")
+    return run["status"] in ("finished", "stopped", "failed", "lost")
 
 
 def short_spec(duration_s: float = 2.0, **changes) -> dict:

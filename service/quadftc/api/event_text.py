@@ -45,6 +45,13 @@ def describe(event: dict) -> str:
         return "clear all faults"
     if kind == "run_failed":
         return f"run failed: {p.get('reason', '')}"
+    if kind == "run_lost":
+        return f"vehicle {p.get('reason', 'lost')}"
+    if kind == "saturation_start":
+        return f"{p.get('input')} command on its bound ({float(p.get('bound', 0.0)):g} {p.get('unit', '')})"
+    if kind == "saturation_end":
+        share, span_s = 100.0 * float(p.get("on_bound_frac", 0.0)), float(p.get("duration_s", 0.0))
+        return f"{p.get('input')} command off its bound (on it {share:.0f} % of {span_s:.2f} s)"
     return f"{kind} {p}"
 
 

@@ -72,8 +72,8 @@ def _loops(kind: str, spec):
     controller = build_controller(cfg, make_reference(spec.reference))
     if kind == "controller":
         return ControllerLoops(controller), cfg
-    i = spec.initial
-    sample = controller.outer.step(0, np.array(i.p, float), np.array(i.v, float))
+    i = initial_state(spec)
+    sample = controller.outer.step(0, i.p, i.v)
     return HoverLoops(sample), cfg
 
 

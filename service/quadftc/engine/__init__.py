@@ -34,7 +34,7 @@ class RunEngine(Protocol):
     telemetry: Telemetry  # the rows flown so far (only appended: the service reads it while it flies)
 
     @property
-    def status(self) -> Any: ...  # a RunStatus (or its value): created, running, finished, stopped, failed
+    def status(self) -> Any: ...  # a RunStatus (or its value): created, running, finished, stopped, failed, lost
 
     @property
     def k(self) -> int: ...  # the next step to fly

@@ -42,6 +42,8 @@ class InProcessRun(RunCore):
             return None
         self.status = RunStatus.running
         k, state = self.k, self._state
+        if self.state_lost(k, state.p, state.v, state.q, state.omega):
+            return None
         faults = self.schedule.faults_at(k)
         key = faults.key()
         if key != self._faults_key:
@@ -50,6 +52,8 @@ class InProcessRun(RunCore):
         ctrl = self.controller.step(k, state.p, state.v, state.q, state.omega)
         row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
         self.telemetry.append(row)
+        if self.observe(row):  # lost: the run ends at this row
+            return row
         try:
             self._state = self.plant.step(ctrl.rotors)
         except PlantError as exc:  # the data so far is kept; the run ends as failed

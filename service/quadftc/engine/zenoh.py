@@ -145,6 +145,9 @@ class ZenohRun(RunCore):
             return None
         self.telemetry.append(item)
         self._k = int(item[0]) + 1
+        if self.observe(item):  # lost: the run ends at this row, the loops are told to stop
+            self._stop.set()
+            return item
         if self._k >= self.n_steps:
             self._wait_thread()
             self._conclude()
@@ -254,7 +257,7 @@ class ZenohRun(RunCore):
         return fly_on_session(session, request, plant=name, **loops)
 
     def _on_state(self, state: PlantState) -> None:
-        if self._stop.is_set():
+        if self._stop.is_set() or self.state_lost(state.k, state.p, state.v, state.q, state.omega):
             raise _Stopped()
         self._state = state
 
@@ -276,6 +279,8 @@ class ZenohRun(RunCore):
         if self._direct:
             self.telemetry.append(row)
             self._k = k + 1
+            if self.observe(row):  # lost: the next state ends the loops
+                self._stop.set()
             return inner
         while True:
             try:
@@ -291,7 +296,7 @@ class ZenohRun(RunCore):
             self._thread.join(timeout=10.0)
 
     def _conclude(self) -> None:
-        if self.status is RunStatus.stopped:
+        if self.status in (RunStatus.stopped, RunStatus.lost):
             return
         outcome = self.outcome
         if isinstance(outcome, Exception):

@@ -28,6 +28,7 @@ from quadftc.reproduce.studies import (
     envelope_run,
 )
 from quadftc.sim.faults import FaultSchedule
+from quadftc.sim.verdict import Tolerance  # what "tolerated" means: the runs' own verdict
 from quadftc.types import FloatArray
 
 # --------------------------------------------------------------------------------------------
@@ -211,7 +212,7 @@ def record(sweep: Sweep, magnitudes, outcomes: dict, tolerance: Tolerance) -> No
     for m in magnitudes:
         name = envelope_name(sweep.axis, m, sweep.combined, sweep.T_bar)
         o = outcomes[name]
-        tolerated, reasons = tolerance.judge(o.status, o.metrics, o.extra)
+        tolerated, reasons = tolerance.judge(o.status, o.metrics)
         sweep.points[m] = Point(
             m,
             name,

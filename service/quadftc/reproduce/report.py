@@ -236,9 +236,10 @@ def envelope_table(sweeps: list[Sweep], bounds: dict) -> list[str]:
 
 def convergence_summary(outcomes: dict, far_starts, band_m: float = 0.05, anti_windup: bool = False) -> str:
     """One sentence on the far starts: how many end within `band_m` (mean over the last 5 s)."""
+    from quadftc.sim.core import initial_state
     from quadftc.sim.presets import preset
 
-    p_paper = np.array(preset("paper-nominal").initial.p)
+    p_paper = initial_state(preset("paper-nominal")).p
     dist = [float(np.linalg.norm(np.array(p) - p_paper)) for p in far_starts]
     names = [far_start_name(p, anti_windup) for p in far_starts]
     last5: dict[str, float | None] = {

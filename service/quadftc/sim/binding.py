@@ -34,6 +34,20 @@ def make_reference(spec: ReferenceSpec) -> ref.Reference:
     raise ValueError(f"unknown reference kind {spec.kind!r}")
 
 
+def path_duration(reference: ref.Reference) -> float:
+    """How long the reference takes to show its whole path [s]: to its end (spiral, waypoints,
+    step) or over one period (circle, figure-eight); 0 for a hover."""
+    if isinstance(reference, ref.PaperSpiral):
+        return reference.T
+    if isinstance(reference, ref.Waypoints):
+        return reference.times[-1]
+    if isinstance(reference, ref.Step):
+        return reference.t_step
+    if isinstance(reference, (ref.Circle, ref.FigureEight)):
+        return 2 * np.pi / reference.omega
+    return 0.0
+
+
 def build_controller(cfg: ControllerConfig, reference: ref.Reference) -> DualRate:
     """The controller `cfg.kind` names: the paper's dual-rate MPC with the process's compiled,
     shared solvers, or the cascaded PID baseline."""

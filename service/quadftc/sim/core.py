@@ -1,6 +1,6 @@
 """What every run engine holds alike: the controller built from the spec, the fault schedule, the
-telemetry, the events and the status (one `RunStatus` for the engines, the store, the API and the
-view); how a run fails and how it is scored. The engines themselves (in-process, Zenoh) live in
+telemetry, the events and the status (`RunStatus`, from quadftc.sim.status); how a run fails,
+is lost and is scored. The engines themselves (in-process, Zenoh) live in
 quadftc.engine.
 """
 
@@ -9,32 +9,22 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
 from quadftc.control.config import ControllerConfig
 from quadftc.plant.interface import InitialState
-from quadftc.sim.binding import build_controller, constraint_limits, make_reference
+from quadftc.sim.binding import build_controller, constraint_limits, make_reference, path_duration
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import AppliedFault, compute_metrics
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.status import LIVE_STATUSES as LIVE_STATUSES  # re-exported: the engines' and API's import
+from quadftc.sim.status import RunStatus as RunStatus
 from quadftc.sim.telemetry import Telemetry
+from quadftc.sim.verdict import verdict
+from quadftc.sim.watch import RunWatch, ground_height, state_finite
 from quadftc.types import FloatArray
-
-
-class RunStatus(StrEnum):
-    """How a run stands. A StrEnum, so a status reads as its value wherever it is formatted."""
-
-    created = "created"
-    running = "running"
-    finished = "finished"
-    stopped = "stopped"
-    failed = "failed"
-
-
-LIVE_STATUSES = (RunStatus.created.value, RunStatus.running.value)  # a run not yet ended
 
 
 @dataclass
@@ -49,7 +39,11 @@ class RunResult:
 
 
 def initial_state(spec: ScenarioSpec) -> InitialState:
+    """The spec's start; without one, on its reference at t = 0: p_d(0), its velocity, level, no rotation."""
     i = spec.initial
+    if i is None:
+        p, v, _ = make_reference(spec.reference).eval(0.0)
+        return InitialState(p=np.array(p, float), v=np.array(v, float), q=np.zeros(3), omega=np.zeros(3))
     return InitialState(
         p=np.array(i.p, float), v=np.array(i.v, float), q=np.array(i.q, float), omega=np.array(i.omega, float)
     )
@@ -65,7 +59,8 @@ def telemetry_metrics(
 ) -> dict[str, Any]:
     """The run metrics over the rows flown so far; MPC statistics from the outer-step rows."""
     # the rows of MPC solves: the outer steps, none for a controller without an MPC
-    outer = (tel.col("outer") == 1.0) & (cfg.kind == "lmpc")
+    outer_sample = tel.col("outer") == 1.0
+    outer = outer_sample & (cfg.kind == "lmpc")
     return compute_metrics(
         t=tel.col("t"),
         p=tel.vec("p"),
@@ -79,6 +74,8 @@ def telemetry_metrics(
         limits=constraint_limits(cfg),
         t_fault=t_fault,
         faults=faults,
+        solve_t=tel.col("t")[outer],
+        outer_uT=tel.col("uT")[outer_sample],
     )
 
 
@@ -123,6 +120,10 @@ class RunCore(ABC):
             self.record_fault(f, k)
         self.status = RunStatus.created
         self.error: str | None = None
+        whole_path = max(spec.duration_s, path_duration(self.reference))
+        ground = ground_height(spec.lost_when, self.reference, whole_path, self.dt)
+        self.watch = RunWatch(spec.lost_when, ground, self.cfg)
+        self.lost_reason: str | None = None
 
     @property
     @abstractmethod
@@ -155,9 +156,33 @@ class RunCore(ABC):
         return sorted((f for k, f in self._fault_log if k < flown), key=lambda f: f.at_s)
 
     def metrics(self) -> dict[str, Any]:
+        """The metrics of the rows flown so far, with the verdict as the run stands."""
         applied = self.applied_faults()
         first = next((f.at_s for f in applied if f.kind != "clear"), None)
-        return telemetry_metrics(self.telemetry, self.cfg, first, applied)
+        m = telemetry_metrics(self.telemetry, self.cfg, first, applied)
+        m["outcome"], m["outcome_reason"] = verdict(self.status, m, self.lost_reason)
+        return m
+
+    def observe(self, row: FloatArray) -> bool:
+        """Watch a row just added to the telemetry: its saturation events; True (and the run
+        lost) when the vehicle is lost at it."""
+        self.events.extend(self.watch.saturation(row))
+        reason = self.watch.lost(row)
+        if reason is not None:
+            self.lose(int(row[0]), reason)
+        return reason is not None
+
+    def state_lost(self, k: int, p: FloatArray, v: FloatArray, q: FloatArray, omega: FloatArray) -> bool:
+        """Before the controller reads the state of step k: True (and the run lost) if it is not finite."""
+        if state_finite(p, v, q, omega):
+            return False
+        self.lose(k, f"lost at {k * self.dt:.2f} s: the state is no longer finite")
+        return True
+
+    def lose(self, k: int, reason: str) -> None:
+        """The vehicle is lost: the run ends here, its status and its error say why."""
+        self.status, self.error, self.lost_reason = RunStatus.lost, reason, reason
+        self.events.append({"kind": "run_lost", "k": k, "t": k * self.dt, "params": {"reason": reason}})
 
     def fail(self, reason: str) -> None:
         self.status, self.error = RunStatus.failed, reason

@@ -21,6 +21,13 @@ import numpy as np
 RECOVERY_BAND_M = 0.05
 # Constraint checks allow for round-off of the solvers' own feasibility tolerance.
 CONSTRAINT_TOL = 1e-6
+# An input is "on its bound" within this fraction of the bound (the solvers land on it to round-off).
+ON_BOUND_REL = 1e-9
+
+
+def on_bound(magnitude: np.ndarray | float, bound: float) -> np.ndarray:
+    """Where an input's magnitude (|u_T - m g| [N], ||u_tau|| [N m]) sits on its bound."""
+    return np.asarray(magnitude) >= bound * (1.0 - ON_BOUND_REL)
 
 
 @dataclass(frozen=True)
@@ -110,14 +117,22 @@ def compute_metrics(
     limits: ConstraintLimits,
     t_fault: float | None,
     faults: list[AppliedFault] | None = None,
+    solve_t: np.ndarray | None = None,
+    outer_uT: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """t [s] (n,), p/pd [m] (n,3), uT [N] (n,), u_tau [N m] (n,3), q [rad] (n,3); solve_ms,
     fallbacks, relaxed: one entry per MPC solve; t_fault: the first applied fault's time [s];
-    faults: every applied fault event (windows in `faults`)."""
+    faults: every applied fault event (windows in `faults`); solve_t [s]: the time of each MPC
+    solve; outer_uT [N]: u_T at every outer sample (the rate it is set at)."""
     err = np.linalg.norm(p - pd, axis=1)
     pre = err if t_fault is None else err[t < t_fault]
     post = np.empty(0) if t_fault is None else err[t >= t_fault]
     solve_ms = np.asarray(solve_ms, float)
+    solve_t = np.asarray(solve_t if solve_t is not None else np.full(solve_ms.size, np.inf), float)
+    after = solve_t >= (np.inf if t_fault is None else t_fault)
+    outer_uT = np.asarray(outer_uT if outer_uT is not None else np.empty(0), float)
+    thrust_sat = on_bound(np.abs(outer_uT - limits.hover_thrust), limits.thrust)
+    torque_sat = on_bound(np.linalg.norm(u_tau, axis=1), limits.torque) if u_tau.size else np.empty(0, bool)
     return {
         "rmse_m": _rms(err),
         "rmse_pre_fault_m": _rms(pre),
@@ -132,6 +147,10 @@ def compute_metrics(
         "mpc_relaxed": int(np.sum(relaxed)),
         "mpc_solve_ms_median": float(np.median(solve_ms)) if solve_ms.size else None,
         "mpc_solve_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms.size else None,
+        "mpc_solves_after_fault": None if t_fault is None else int(after.sum()),
+        "mpc_fallbacks_after_fault": None if t_fault is None else int(np.sum(np.asarray(fallbacks)[after])),
+        "thrust_on_bound_frac": float(thrust_sat.mean()) if thrust_sat.size else None,
+        "torque_on_bound_frac": float(torque_sat.mean()) if torque_sat.size else None,
         "constraints_violated": constraint_violations(uT, u_tau, q, limits),
         "fault_time_s": t_fault,
         "faults": fault_windows(t, err, faults or []),

@@ -29,6 +29,7 @@ def paper_fault_events(at_s: float = PAPER_FAULT_S) -> list[FaultSpec]:
 
 def _presets() -> dict[str, ScenarioSpec]:
     m = QuadrotorParams().m
+    start = InitialSpec()  # the paper's start (Section 6.2), as printed: its presets keep it
     waypoints = [
         [11.0, 0.0, 20.0],
         [6.0, 6.0, 15.0],
@@ -38,17 +39,19 @@ def _presets() -> dict[str, ScenarioSpec]:
         [0.0, 0.0, 0.0],
     ]
     specs = [
-        ScenarioSpec(name="paper-nominal", description="Section 6.2: the spiral, fault-free"),
+        ScenarioSpec(name="paper-nominal", description="Section 6.2: the spiral, fault-free", initial=start),
         ScenarioSpec(
             name="paper-fault",
             description="Section 6.2.1: fault at 15 s (+1 N on rotors 1 and 4, 10 % loss of effectiveness)",
             faults=paper_fault_events(),
+            initial=start,
         ),
         ScenarioSpec(
             name="paper-fault-noadapt",
             description="Section 6.2.1 comparison: the same fault, adaptation off",
             faults=paper_fault_events(),
             controller=ControllerOverrides(adapt=False),
+            initial=start,
         ),
         ScenarioSpec(
             name="paper-fault-tuned",
@@ -77,11 +80,13 @@ def _presets() -> dict[str, ScenarioSpec]:
             name="gust",
             description="Section 6.2.3: a 2 N wind gust (1 - cos pulse) over 15-20 s",
             faults=[Gust(peak_n=[2.0, 0.0, 0.0], duration_s=5.0, at_s=15.0)],
+            initial=start,
         ),
         ScenarioSpec(
             name="mass-drop",
             description="Section 6.2.4: mass falling by 5 % over the 30 s flight, inertia scaled",
             faults=[MassRate(rate_kg_s=-0.05 * m / 30.0, at_s=0.0)],
+            initial=start,
         ),
         ScenarioSpec(
             name="hover",

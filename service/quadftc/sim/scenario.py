@@ -58,6 +58,20 @@ class InitialSpec(_Model):
     omega: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
+class LostWhen(_Model):
+    """When a vehicle counts as lost and its run ends early (a state that is no longer finite is
+    always lost). The error bound holds once the vehicle has been inside it, so a start farther
+    than the bound (a convergence study) is not a loss while it closes in."""
+
+    err_above_m: float = Field(default=5.0, gt=0, description="position error past which the vehicle is lost [m]")
+    z_below_m: float | None = Field(
+        default=None,
+        description="height under which the vehicle is lost [m]; null: 0.5 m under the reference's whole path",
+    )
+
+    _check = field_validator("err_above_m", "z_below_m")(lambda cls, v: v if v is None else _finite(v))
+
+
 class _FaultBase(_Model):
     at_s: float | None = Field(default=None, ge=0, description="sim time the fault takes effect [s]; null = now")
 
@@ -222,9 +236,13 @@ class ScenarioSpec(_Model):
     description: str = ""
     duration_s: float = Field(default=FLIGHT_S, gt=0.0, le=3600.0)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
-    initial: InitialSpec = Field(default_factory=InitialSpec)
+    initial: InitialSpec | None = Field(
+        default=None,
+        description="the start; null: on the reference at t = 0 (p_d(0), its velocity, level, no rotation)",
+    )
     faults: list[FaultSpec] = Field(default_factory=list)
     controller: ControllerOverrides = Field(default_factory=ControllerOverrides)
+    lost_when: LostWhen = Field(default_factory=LostWhen)
 
     @model_validator(mode="after")
     def _faults_inside_run(self) -> Self:
