@@ -246,13 +246,15 @@ def _flight_spec(
     tables = {key: dict(plain) for key, plain in fixed.items()}
     for d in dims:
         tables[(d.section, d.index)][d.field] = values[d.name]
+    start = tables[("initial", 0)]
     try:
         faults = [_fault(tables[("fault", i)]) for i in range(len(c.fault))]
         return base.with_overrides(
             name=f"{c.name}-{index:05d}",
             faults=list(base.faults) + faults,
             controller=tables[("controller", 0)],
-            initial={**base.initial.model_dump(), **tables[("initial", 0)]},
+            # a base without a start starts on its reference, unless the campaign sets one
+            initial={**base.initial.model_dump(), **start} if base.initial is not None else (start or None),
             reference={**base.reference.model_dump(), **tables[("reference", 0)]},
             duration_s=tables[("top", 0)].get("duration_s"),
         )

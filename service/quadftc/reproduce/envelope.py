@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadftc.campaign.verdict import Tolerance
 from quadftc.control.config import ControllerConfig
 from quadftc.reproduce.studies import (
     AXES,

@@ -69,8 +69,6 @@ class LostWhen(_Model):
         description="height under which the vehicle is lost [m]; null: 0.5 m under the reference's whole path",
     )
 
-    _check = field_validator("err_above_m", "z_below_m")(lambda cls, v: v if v is None else _finite(v))
-
 
 class _FaultBase(_Model):
     at_s: float | None = Field(default=None, ge=0, description="sim time the fault takes effect [s]; null = now")

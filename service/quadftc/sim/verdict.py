@@ -90,7 +90,9 @@ class Tolerance:
 TOLERANCE = Tolerance()
 
 
-def verdict(status: str, metrics: dict[str, Any], lost_reason: str | None = None) -> tuple[str | None, str]:
+def verdict(
+    status: str, metrics: dict[str, Any], lost_reason: str | None = None, tolerance: Tolerance = TOLERANCE
+) -> tuple[str | None, str]:
     """(outcome, outcome_reason) of a run with these metrics that stands at `status`. A failed run
     (the plant or the service broke, not the flight) has no outcome; a live or stopped run's
     verdict is of the part flown so far."""
@@ -98,7 +100,7 @@ def verdict(status: str, metrics: dict[str, Any], lost_reason: str | None = None
         return "lost", lost_reason or "the vehicle was lost"
     if status == RunStatus.failed:
         return None, "no verdict: the run failed before its end"
-    why = TOLERANCE.shortfalls(metrics)
+    why = tolerance.shortfalls(metrics)
     t_fault = metrics.get("fault_time_s")
     if t_fault is None:
         outcome, text = ("tracked", "no fault; tracked the reference") if not why else ("degraded", "no fault; ")
