@@ -38,6 +38,14 @@ def test_bad_gain_overrides_are_refused_with_a_reason(gains, what):
         preset("paper-fault").with_overrides(controller={"gains": gains})
 
 
+def test_the_tuned_profile_flies_the_papers_compiled_solver():
+    from quadftc.control.mpc.build import build_key
+
+    # only the loops' gains differ: the NLP (lambda_p, N Delta, Np, Q, R) is the paper's, so no
+    # second solver is compiled (a compile takes minutes)
+    assert build_key(ControllerConfig.tuned()) == build_key(ControllerConfig.paper())
+
+
 def test_c1_and_c2_still_hold_for_the_tuned_profile():
     r = check_config(ControllerConfig.tuned())
     assert r.c1 and r.c2  # alpha scaled by 1/lambda_q; the other constants Section 6.1's
@@ -61,7 +69,7 @@ def test_the_tuned_profile_never_leaves_3_cm_after_the_fault(tuned_runs):
     r = tuned_runs["paper-fault-tuned"]
     assert r.status is RunStatus.finished
     m = r.metrics
-    # targets: peak <= 0.03 m after the fault (measured 0.0104 m), RMSE <= 8 mm (measured 1.90 mm)
+    # targets: peak <= 0.03 m after the fault (measured 0.0103 m), RMSE <= 8 mm (measured 2.08 mm)
     assert m["max_err_post_fault_m"] <= 0.03
     assert m["recovery_time_s"] == 0.0  # never outside the 5 cm band
     assert m["rmse_m"] <= 0.008
@@ -70,14 +78,14 @@ def test_the_tuned_profile_never_leaves_3_cm_after_the_fault(tuned_runs):
 
 def test_the_tuned_profile_tracks_the_fault_free_spiral_below_1_mm(tuned_runs):
     m = tuned_runs["paper-nominal-tuned"].metrics
-    assert m["rmse_m"] <= 0.001  # target 1.0 mm; measured 0.41 mm
+    assert m["rmse_m"] <= 0.001  # target 1.0 mm; measured 0.43 mm
     _clean(m)
 
 
 def test_the_tuned_profile_meets_the_gust_and_mass_drop_targets(tuned_runs):
     gust, mass = tuned_runs["gust"].metrics, tuned_runs["mass-drop"].metrics
-    assert gust["max_err_post_fault_m"] <= 0.03  # target; measured 0.0166 m
-    assert mass["rmse_m"] <= 0.002  # target; measured 0.90 mm
+    assert gust["max_err_post_fault_m"] <= 0.03  # target; measured 0.0159 m
+    assert mass["rmse_m"] <= 0.002  # target; measured 1.28 mm
     _clean(gust)
     _clean(mass)
 
@@ -87,8 +95,8 @@ def test_the_tuned_profile_meets_the_gust_and_mass_drop_targets(tuned_runs):
 def test_the_tuned_profile_is_no_worse_than_the_paper_off_the_spiral(name, quadrotor_fmu):
     paper = fly(preset(name), fmu_path=quadrotor_fmu).metrics
     tuned = fly(preset(name).with_overrides(controller={"profile": "tuned"}), fmu_path=quadrotor_fmu).metrics
-    # measured: far start RMSE 1.512 against 1.625 m, peak 5.54 against 5.61 m; waypoints RMSE
-    # 0.188 against 0.250 m, peak 0.60 against 0.64 m
+    # measured: far start RMSE 1.517 against 1.625 m, peak 5.55 against 5.61 m; waypoints RMSE
+    # 0.193 against 0.250 m, peak 0.60 against 0.64 m (and no attitude violation, the paper's has one)
     assert tuned["rmse_m"] <= paper["rmse_m"] and tuned["max_err_m"] <= paper["max_err_m"]
     assert tuned["mpc_fallbacks"] <= paper["mpc_fallbacks"]
     assert set(tuned["constraints_violated"]) <= set(paper["constraints_violated"])
@@ -106,5 +114,5 @@ def test_quadftc_run_profile_tuned(tmp_path, quadrotor_fmu):
     )
     assert proc.returncode == 0, proc.stderr
     m = json.loads(out.read_text())
-    # the same flight as the paper-fault-tuned preset: peak 0.0104 m, RMSE 1.90 mm
+    # the same flight as the paper-fault-tuned preset: peak 0.0103 m, RMSE 2.08 mm
     assert m["max_err_post_fault_m"] <= 0.03 and m["recovery_time_s"] == 0.0 and m["rmse_m"] <= 0.008

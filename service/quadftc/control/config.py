@@ -289,9 +289,9 @@ class ControllerConfig:
 
 
 # The tuned profile's gains (the others as Section 6.2's). Why each differs: the fault's thrust
-# bias is taken up by sigma_p0 twenty times faster (kappa_p0), its torque bias through a stiffer
-# rotation loop (lambda_q) with a faster (27d) (kappa_q0), and a larger lambda_p weighs the
-# position error more in s_p (10). With kappa_p0 = 20, (17b) winds sigma_p0 up while the inputs
-# saturate on a far start (tens of m/s^2, then divergence), so the tuned profile holds the
-# estimates while saturated (anti_windup): without it, the far start diverges.
-TUNED_GAINS = Gains(lambda_p=1.0, lambda_q=3.0, kappa_p0=20.0, kappa_q0=100.0)
+# bias is taken up by sigma_p0 thirty times faster (kappa_p0), its torque bias through a stiffer
+# rotation loop (lambda_q) with a faster (27d) (kappa_q0). With kappa_p0 = 30, (17b) winds sigma_p0
+# up while the inputs saturate on a far start (tens of m/s^2, then divergence), so the tuned
+# profile holds the estimates while saturated (anti_windup). lambda_p, Q, R_q, R_T, N_p and N stay
+# the paper's: the MPC's NLP is then the paper's, and so is its compiled solver.
+TUNED_GAINS = Gains(lambda_q=3.0, kappa_p0=30.0, kappa_q0=100.0)
