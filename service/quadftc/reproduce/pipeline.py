@@ -174,7 +174,7 @@ def _figure_targets(out: Path, publish: str | Path | None) -> list[tuple[Path, i
 def hover_loe_bound(cfg: ControllerConfig) -> float:
     """The largest loss of effectiveness at which a level hover is possible with T-bar = 2 N."""
     # the fault-free anchor hovers, so the interval exists
-    hover_loe = env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, (0.0, 1.0), cfg)
+    hover_loe = env.hover_interval("loe", False, 2.0, cfg.bounds.tau_bar, env.HOVER_SEARCH["loe"], cfg)
     if hover_loe is None:
         raise RuntimeError("the fault-free quadrotor cannot hover at T-bar = 2 N")
     return hover_loe[1]
