@@ -146,10 +146,29 @@ def test_native_sigmas_without_native_rotor_faults_keep_the_order(quadrotor_fmu)
     assert got[-1].thrust == pytest.approx(expected[-1].thrust, abs=1e-12)  # same wrench, other operation order
 
 
+def test_wrench_faults_reach_a_rotor_input_fmu_through_the_allocation(quadrotor_fmu):
+    """An FMU that takes rotor thrusts only is commanded M^-1 (the faulty wrench of M T): the
+    flight is the one of the FMU applying the same faults natively."""
+    f = Faults(
+        effectiveness=np.array([0.9, 1.0, 1.0, 0.95]),
+        bias=np.array([1.0, 0, 0, 1.0]),
+        sigma_T=0.9,
+        sigma_tau=np.array([0.9, 0.8, 0.7]),
+        sigma_T0=0.1,
+        sigma_tau0=np.array([0.01, -0.02, 0.005]),
+    )
+    with FmuPlant(quadrotor_fmu, initial=INITIAL) as native:
+        expected = flight(native, f)
+    with FmuPlant(quadrotor_fmu, initial=INITIAL, mapping=only(sig.ROTOR_COMMANDS, sig.STATE, sig.INITIAL_STATE)) as p:
+        got = flight(p, f)
+    # M^-1 in numpy then M in C, vs the faults formed in C: rounding only
+    np.testing.assert_allclose(xs(got), xs(expected), atol=1e-9)
+    np.testing.assert_allclose(got[-1].sigma_tau, expected[-1].sigma_tau, atol=1e-13)  # numpy inv vs C: rounding
+
+
 def test_unsupported_faults_are_refused_clearly(quadrotor_fmu):
     with FmuPlant(quadrotor_fmu, mapping=only(sig.ROTOR_COMMANDS, sig.STATE)) as p:
-        with pytest.raises(PlantError, match="wrench-level sigma"):
-            p.set_faults(PAPER_FAULT)
+        p.set_faults(PAPER_FAULT)  # wrench-level: applied through M (test above)
         with pytest.raises(PlantError, match="wind"):
             p.set_faults(Faults(wind=np.array([1.0, 0, 0])))
         with pytest.raises(PlantError, match="mass_rate"):

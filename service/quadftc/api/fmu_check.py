@@ -42,6 +42,7 @@ def check(fmu: str, mapping: str | None) -> dict:
         return {"ok": False, "problems": [f"mapping: {exc}"], "info": info}
     except PlantError as exc:
         return {"ok": False, "problems": [f"the FMU could not be loaded: {exc}"], "info": info}
+    info["missing_inputs"] = list(plant.binding.missing_disturbance_inputs())
     close = getattr(plant, "close", None)
     if close:
         close()

@@ -248,12 +248,18 @@ class PlantRegistry:
             name = plant_id[len(REMOTE_PREFIX) :]
             if self.bus is None or not self.bus.has(name):
                 raise Invalid(f"no remote plant node {name!r} is announced (see GET /api/plants)")
-            return PlantRef(plant_id, remote=name, session=self.bus.session)
+            return PlantRef(plant_id, remote=name, session=self.bus.session, name=f"{name!r} (remote node)")
         record = self.store.get_plant(plant_id)
         if record is None:
             raise Invalid(f"unknown plant {plant_id!r} (see GET /api/plants)")
         fmu = self.settings.data_dir / record["filename"]
-        return PlantRef(plant_id, fmu, None if record["mapping"] is None else fmu.parent / MAPPING_FILE)
+        return PlantRef(
+            plant_id,
+            fmu,
+            None if record["mapping"] is None else fmu.parent / MAPPING_FILE,
+            name=f"{record['name']!r} ({plant_id})",
+            missing_inputs=tuple((record.get("info") or {}).get("missing_inputs", ())),
+        )
 
     def delete(self, plant_id: str, in_use: bool) -> None:
         if plant_id == BUILTIN_PLANT:

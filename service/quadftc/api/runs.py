@@ -31,6 +31,7 @@ from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
 from quadftc.engine import EngineFactory, PlantRef, RunEngine
 from quadftc.sim.core import LIVE_STATUSES, RunStatus
+from quadftc.sim.faults import refusal
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import COLUMNS
 from quadftc.store import Store
@@ -383,6 +384,8 @@ class RunManager:
         spec = request.scenario_spec()
         _check_flyable(spec)
         plant = self.plant_ref(request.plant)
+        for fault in spec.faults:
+            _check_applicable(fault, plant)
         with self._lock:
             if self._closing:
                 raise Conflict("the service is shutting down")
@@ -437,6 +440,7 @@ class RunManager:
         if run is None:
             record = self.get(run_id)  # NotFound for an unknown run
             raise Conflict(f"run {run_id} is {record['status']}: no faults can be added")
+        _check_applicable(spec, run.plant)
         return run.add_fault(spec, wait_s=self.settings.shutdown_timeout_s)
 
     def stop(self, run_id: str, reason: str | None = None) -> dict:
@@ -521,6 +525,13 @@ def _check_flyable(spec: ScenarioSpec) -> None:
             f"the scenario cannot be flown: duration_s = {spec.duration_s} s is shorter than one "
             f"inner step ({cfg.dt} s)"
         )
+
+
+def _check_applicable(fault: FaultSpec, plant: PlantRef) -> None:
+    """A fault the plant has no inputs for is refused (a 422) before it can fail a run."""
+    why = refusal(fault, plant.missing_inputs, plant.name)
+    if why is not None:
+        raise Invalid(why)
 
 
 def _join(run: Run, timeout: float) -> None:

@@ -66,6 +66,10 @@ class PlantRef:
     mapping: Path | None = None
     remote: str | None = None  # name of a remote plant node (fmu_path unused)
     session: Any = None  # the service's Zenoh session that sees the remote node
+    name: str = "built-in Quadrotor"  # how the user knows it, for messages
+    # the disturbances it has no inputs for (quadftc.plant.mapping.Binding.missing_disturbance_inputs);
+    # empty also when not known (a remote node, an upload checked before this was recorded)
+    missing_inputs: tuple[str, ...] = ()
 
 
 EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]

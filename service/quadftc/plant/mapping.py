@@ -176,6 +176,12 @@ class Binding:
     initial: tuple[Bound | None, ...]  # INITIAL_STATE order, each optional
     parameters: tuple[Bound | None, ...]  # PARAMETERS (Table 1) order, each optional
 
+    def missing_disturbance_inputs(self) -> tuple[str, ...]:
+        """The disturbances (Faults fields "wind", "mass_rate") this FMU has no inputs for: the
+        runner can form rotor and wrench faults itself, but an external force or a changing mass
+        only the model can take."""
+        return tuple(name for name, group in (("wind", self.wind), ("mass_rate", self.mass_rate)) if group is None)
+
 
 def _fits(signal: str, var: ModelVariable) -> bool:
     return var.type == "Real" and var.causality in _ALLOWED_CAUSALITY[signal]

@@ -10,8 +10,11 @@ Actuator-side fault injection (for FMUs without native fault inputs; see Faults 
   * rotor effectiveness and bias: applied by the runner to the rotor commands
     (rotor_i = eff_i T_i + bias_i; an FMU that takes rotor thrusts then applies M itself);
   * wrench-level sigma_T, sigma_tau, sigma_T0, sigma_tau0: applied by the runner through
-    M = params.allocation when the FMU takes a wrench; for an FMU that takes rotor thrusts they
-    are refused by set_faults with a PlantError (the runner cannot know that FMU's rotor layout);
+    M = params.allocation: to the wrench when the FMU takes one; when it takes rotor thrusts,
+    the rotors are commanded M^-1 (the faulty wrench of M times the commands), i.e.
+    rotor = M^-1 (diag(sigma) M (eff T_cmd) + sigma0) + bias, which gives the FMU (whose rotors
+    must be laid out as M says) the wrench of eq. (5). Without wrench faults the rotors get
+    eff T_cmd + bias as before, with no round trip through M;
   * if the FMU has native wrench-fault inputs but no rotor-fault inputs, the runner scales the
     rotor commands by eff and folds M bias into the native sigma0 inputs (keeps the exact order);
   * wind and mass_rate need native inputs; non-zero values are refused otherwise.
@@ -288,6 +291,8 @@ class FmuPlant:
         self._bias = np.zeros(4)
         self._sigma = np.ones(4)
         self._add = np.zeros(4)  # M bias + sigma0 when the runner forms the wrench
+        self._sigma0 = np.zeros(4)
+        self._through_M = False
         self._eq = equivalent_faults(Faults(), self._M)
         self._runner_wrench = b.mode == "wrench" and b.wrench_faults is None
         self._last_wrench = np.full(4, np.nan)
@@ -364,12 +369,6 @@ class FmuPlant:
         if not all(np.all(np.isfinite(a)) for a in (eff, bias, sigma, sigma0, wind)) or not math.isfinite(f.mass_rate):
             raise ValueError("Faults must be finite")
         unsupported = []
-        wrench_faulty = np.any(sigma != 1.0) or np.any(sigma0 != 0.0)
-        if b.wrench_faults is None and b.mode == "rotor" and wrench_faulty:
-            unsupported.append(
-                "wrench-level sigma_T/sigma_tau/sigma_T0/sigma_tau0 (the FMU takes rotor thrusts "
-                "and has no sigma inputs)"
-            )
         if b.wind is None and np.any(wind != 0.0):
             unsupported.append("wind (no wind inputs)")
         if b.mass_rate is None and f.mass_rate != 0.0:
@@ -394,6 +393,8 @@ class FmuPlant:
             self._set(b.mass_rate, [f.mass_rate])
         self._eff, self._bias, self._sigma = run_eff, run_bias, run_sigma
         self._add = self._M @ run_bias + run_sigma0
+        self._sigma0 = run_sigma0
+        self._through_M = b.mode == "rotor" and bool(np.any(run_sigma != 1.0) or np.any(run_sigma0 != 0.0))
         self._eq = equivalent_faults(f, self._M)
         self._faults = f
 
@@ -441,7 +442,9 @@ class FmuPlant:
         cmd = np.asarray(rotor_cmd, dtype=float)
         if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
             raise ValueError(f"rotor_cmd must be 4 finite thrusts [N], got {rotor_cmd!r}")
-        if self.binding.mode == "rotor":
+        if self._through_M:  # rotor thrusts that make the faulty wrench (see the module docstring)
+            u = np.linalg.solve(self._M, self._sigma * (self._M @ (self._eff * cmd)) + self._sigma0) + self._bias
+        elif self.binding.mode == "rotor":
             u = self._eff * cmd + self._bias
         else:
             u = self._sigma * (self._M @ (self._eff * cmd)) + self._add

@@ -17,6 +17,21 @@ from quadftc.plant.interface import Faults
 from quadftc.sim.scenario import ClearFaults, FaultSpec, Gust, MassRate, RotorBias, RotorLoE, WrenchFault
 from quadftc.types import FloatArray
 
+# The fault kinds that only a plant with the matching inputs can take (see
+# quadftc.plant.mapping.Binding.missing_disturbance_inputs), and how a user reads that input.
+NEEDS_INPUT: dict[str, tuple[str, str]] = {
+    "gust": ("wind", "wind inputs (wind_x, wind_y, wind_z)"),
+    "mass_rate": ("mass_rate", "a mass rate input (mass_rate)"),
+}
+
+
+def refusal(spec: FaultSpec, missing_inputs: Iterable[str], plant: str) -> str | None:
+    """Why `spec` cannot be applied to a plant that lacks `missing_inputs`, or None if it can."""
+    need = NEEDS_INPUT.get(spec.kind)
+    if need is None or need[0] not in set(missing_inputs):
+        return None
+    return f"a {spec.kind} fault cannot be applied to plant {plant}: it has no {need[1]}"
+
 
 def step_of(t: float, dt: float) -> int:
     """The integer step at which something scheduled at sim time t [s] happens."""
