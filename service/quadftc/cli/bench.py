@@ -1,4 +1,4 @@
-"""`quadftc bench [all|mpc|plant|cosim|pacing|http|bus|export] [--json FILE] [--quick]`: run the benchmarks,
+"""`quadftc bench [all|mpc|plant|cosim|pacing|http|bus|campaign|export] [--json FILE] [--quick]`: run the benchmarks,
 print a readable summary and write all results as one JSON document.
 
 Each benchmark is a module with `run(quick) -> dict`, and optionally `summary_lines(result)` for
@@ -19,6 +19,7 @@ BENCHES = {  # name: module, in the order `quadftc bench all` runs them
     "pacing": "quadftc.bench.pacing",
     "http": "quadftc.bench.http",
     "bus": "quadftc.bench.bus",
+    "campaign": "quadftc.bench.campaign",
     "export": "quadftc.bench.export",
 }
 

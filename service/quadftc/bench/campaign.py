@@ -1,0 +1,99 @@
+"""Campaign throughput on the Dask engine: flights per second with 1 and with 2 workers (the same
+flights, in the same run), the scaling between them, and the engine's overhead per flight.
+
+The flights are paper flights: the paper's fault scenario (30 s) with a loss of effectiveness on
+a drawn rotor at a drawn size laid over it at 15 s. Each cluster is warmed up first (every worker
+imports the code and builds its solver on one flight, not counted). Then:
+
+  * flights_per_s_W: flights / wall time of the batch on W local workers;
+  * scaling: flights_per_s_2 / flights_per_s_1 (2 cores: at most 2);
+  * overhead_frac: on 1 worker, (batch wall time - the sum of the flights' own wall times, as each
+    worker measured its flight) / that sum: what scheduling, shipping and results cost per flight;
+  * full run only: paper_1000_wall_s, 1,000 such flights on 2 workers.
+Run: quadftc bench campaign [--quick]
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from quadftc.campaign.cluster import DaskEngine
+from quadftc.campaign.flight import FlightTask, fly_task
+from quadftc.campaign.run import plant_paths, tasks
+from quadftc.campaign.shipping import plugin_for
+from quadftc.campaign.spec import Campaign, flights, parse
+from quadftc.sim.presets import preset
+
+FLIGHTS_QUICK, FLIGHTS_FULL, FLIGHTS_1000 = 6, 40, 1000
+
+
+def paper_campaign(n: int, quick: bool = False, seed: int = 0) -> Campaign:
+    """n paper flights (quick: 10 s, every fault at 5 s instead of 15 s)."""
+    at_s = 5.0 if quick else 15.0
+    spec = preset("paper-fault")
+    if quick:
+        spec = spec.with_overrides(duration_s=10.0, faults=[f.model_copy(update={"at_s": at_s}) for f in spec.faults])
+    loe = {"kind": "rotor_loe", "rotor": {"choice": [1, 2, 3, 4]}, "effectiveness": {"random": [0.85, 1.0]}}
+    return parse(
+        {"name": "bench-paper", "spec": spec.model_dump(), "samples": n, "seed": seed, "fault": [{**loe, "at_s": at_s}]}
+    )
+
+
+def _batch(engine: DaskEngine, todo: list[FlightTask]) -> tuple[float, list[dict[str, Any]]]:
+    t0 = time.perf_counter()
+    rows = [got for _, got in engine.map_unordered(fly_task, todo)]
+    wall = time.perf_counter() - t0
+    bad = [r for r in rows if not isinstance(r, dict) or r["status"] != "finished"]
+    if bad:
+        raise RuntimeError(f"{len(bad)} bench flight(s) did not finish: {bad[0]}")
+    return wall, rows
+
+
+def _on_workers(workers: int, c: Campaign, warm: Campaign) -> dict[str, Any]:
+    plant = plant_paths(c, Path("."))
+    todo, warm_up = tasks(c, flights(c), plant), tasks(warm, flights(warm), plant)
+    with DaskEngine(workers=workers) as engine:
+        engine.ship(plugin_for(plant.files(), [flights(c)[0].spec]))
+        _batch(engine, warm_up)
+        wall, rows = _batch(engine, todo)
+    own = sum(r["wall_s"] for r in rows)
+    return {
+        "workers": workers,
+        "flights": len(rows),
+        "wall_s": wall,
+        "flights_per_s": len(rows) / wall,
+        "flight_wall_s_mean": own / len(rows),
+        "overhead_frac": (wall * workers - own) / own,
+    }
+
+
+def run(quick: bool = False) -> dict:
+    n = FLIGHTS_QUICK if quick else FLIGHTS_FULL
+    c, warm = paper_campaign(n, quick), paper_campaign(2, quick, seed=1)
+    one, two = _on_workers(1, c, warm), _on_workers(2, c, warm)
+    out: dict[str, Any] = {
+        "what": f"{n} paper flights{' (10 s)' if quick else ''} on the Dask engine, 1 vs 2 local workers",
+        "flights_per_s_1": one["flights_per_s"],
+        "flights_per_s_2": two["flights_per_s"],
+        "scaling": two["flights_per_s"] / one["flights_per_s"],
+        "overhead_frac": one["overhead_frac"],
+        "one_worker": one,
+        "two_workers": two,
+    }
+    if not quick:
+        out["paper_1000_wall_s"] = _on_workers(2, paper_campaign(FLIGHTS_1000), warm)["wall_s"]
+    return out
+
+
+def summary_lines(res: dict) -> list[str]:
+    lines = [
+        f"campaign: {res['what']}",
+        f"  1 worker : {res['flights_per_s_1']:.2f} flights/s",
+        f"  2 workers: {res['flights_per_s_2']:.2f} flights/s  (scaling {res['scaling']:.2f}x)",
+        f"  engine overhead per flight: {100 * res['overhead_frac']:.1f} % of the flight's own wall time",
+    ]
+    if "paper_1000_wall_s" in res:
+        lines.append(f"  1,000 paper flights on 2 workers: {res['paper_1000_wall_s']:.0f} s")
+    return lines
