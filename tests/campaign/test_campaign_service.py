@@ -17,7 +17,7 @@ SMALL = {
     "name": "api-small",
     "scenario": "paper-nominal",
     "duration_s": 4.0,
-    "fault": [{"kind": "rotor_loe", "rotor": 2, "effectiveness": [0.9, 1.0], "at_s": 2.0}],
+    "fault": [{"kind": "rotor_loe", "rotor": [1, 2], "effectiveness": [0.9, 1.0], "at_s": 2.0}],
 }
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
@@ -38,16 +38,16 @@ def finished(tmp_path_factory):
         with httpx.Client(base_url=url, timeout=30) as client:
             made = client.post("/api/campaigns", json=SMALL, headers=AUTH)
             assert made.status_code == 202, made.text
-            assert made.json()["progress"]["total"] == 2
+            assert made.json()["progress"]["total"] == 4
             yield client, wait_campaign(client, made.json()["id"])
 
 
 def test_a_posted_campaign_flies_to_its_summary(finished):
     client, got = finished
     assert got["status"] == "finished", got
-    assert got["progress"] == {"done": 2, "total": 2}
+    assert got["progress"] == {"done": 4, "total": 4}
     summary = got["summary"]
-    assert summary["flights"] == 2 and summary["failed"] == 0 and summary["engine"]["name"] == "dask"
+    assert summary["flights"] == 4 and summary["failed"] == 0 and summary["engine"]["name"] == "dask"
     assert [c["id"] for c in client.get("/api/campaigns").json()] == [got["id"]]
 
 
@@ -58,8 +58,17 @@ def test_results_and_figures_download(finished):
     res = client.get(got["results_url"])
     assert res.status_code == 200 and res.headers["content-type"] == "application/vnd.apache.parquet"
     rows = pq.read_table(io.BytesIO(res.content)).to_pylist()
-    assert sorted(r["fault.effectiveness"] for r in rows) == [0.9, 1.0]
+    assert sorted((r["fault.rotor"], r["fault.effectiveness"]) for r in rows) == [
+        (1, 0.9),
+        (1, 1.0),
+        (2, 0.9),
+        (2, 1.0),
+    ]
     assert all(r["status"] == "finished" and r["rmse_m"] > 0 for r in rows)
+    assert [link.rsplit("/", 1)[-1] for link in got["figures"]] == [
+        "outcomes.png",
+        "map_fault.rotor__fault.effectiveness.png",
+    ]
     for link in got["figures"]:
         png = client.get(link)
         assert png.status_code == 200 and png.content[:4] == b"\x89PNG"

@@ -44,7 +44,8 @@ class DaskEngine:
                 n_workers=workers or default_workers(),
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                host="127.0.0.1",  # the embedded cluster takes no connections from other hosts
+                dashboard_address="127.0.0.1:0",  # any free port: two clusters on one host do not collide
                 silence_logs=logging.ERROR,
             )
             self.client = Client(self.cluster)
