@@ -27,7 +27,7 @@ from quadftc.bus.security import BusAuth, Credentials
 from quadftc.bus.session import BusConfig, free_tcp_port, open_session
 from quadftc.engine import zenoh as zenoh_engine
 from quadftc.engine.inprocess import fly
-from quadftc.engine.zenoh import ZenohRun
+from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import Faults
 from quadftc.sim.core import RunStatus
@@ -251,3 +251,34 @@ def test_a_remote_plant_with_credentials_flies_over_tls(tmp_path, quadrotor_fmu)
         finally:
             node.send_signal(signal.SIGTERM)
             node.wait(timeout=10)
+
+
+def test_a_fault_the_run_did_not_command_is_in_its_events_with_the_bus_as_source(tmp_path, quadrotor_fmu):
+    # A plant that listens accepts whoever holds its credentials file, with no access control of
+    # its own: a holder can put a fault straight to it. The run cannot refuse that fault, but it
+    # is told (the plant reports every fault it applies) and lists it.
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    creds = BusAuth.from_file(Credentials.generate("plant").write(tmp_path / "credentials"))
+    weak_rotor = codec.encode_fault(FaultCommand(at_k=0, faults=Faults(effectiveness=np.array([0.8, 1.0, 1.0, 1.0]))))
+    with open_session(BusConfig(listen=(ep,), auth=creds)) as plant_side:
+        node = PlantNode(plant_side, "rig", FmuFactory(quadrotor_fmu), close_after_run=False).start()
+        try:
+            spec = ScenarioSpec.model_validate(short_spec(3.0))
+            run = ZenohRun(spec, options=ZenohOptions(connect=(ep,), plant="rig", auth=creds))
+            with open_session(BusConfig(connect=(ep,), auth=creds)) as holder:
+                learnt: list[str] = []
+                sub = holder.declare_subscriber(
+                    f"{keys.PREFIX}/*/plant/state", lambda s: learnt.append(str(s.key_expr))
+                )
+                while not learnt:
+                    assert run.step() is not None
+                holder.put(keys.fault(learnt[0].split("/")[2]), weak_rotor)
+                result = run.run()
+                sub.undeclare()
+        finally:
+            node.close()
+    foreign = [e for e in result.events if e["kind"] == "foreign_fault"]
+    assert len(foreign) == 1, result.events
+    assert foreign[0]["source"] == "bus"
+    assert foreign[0]["params"]["faults"]["effectiveness"] == [0.8, 1.0, 1.0, 1.0]
+    assert result.status is RunStatus.finished, result.error

@@ -52,6 +52,8 @@ def describe(event: dict) -> str:
     if kind == "saturation_end":
         share, span_s = 100.0 * float(p.get("on_bound_frac", 0.0)), float(p.get("duration_s", 0.0))
         return f"{p.get('input')} command off its bound (on it {share:.0f} % of {span_s:.2f} s)"
+    if kind == "foreign_fault":
+        return f"a fault this run did not command reached the plant (applied at step {p.get('applied_k')})"
     return f"{kind} {p}"
 
 

@@ -287,7 +287,7 @@ class Run:
             "k": int(raw["k"]),
             "t": float(raw["t"]),
             "params": finite_json(dict(raw.get("params", {}))),
-            "source": source,
+            "source": raw.get("source", source),  # an engine may name it (e.g. "bus": a fault from outside the run)
             "created_at": time.time(),
         }
         event["description"] = describe(event)

@@ -175,12 +175,17 @@ def _reason(exc: Exception) -> str:
 
 class EventPublic(BaseModel):
     id: int = Field(description="position in the run's event list")
-    kind: str = Field(description="a fault kind, or run_failed")
+    kind: str = Field(
+        description="a fault kind, run_failed, or foreign_fault (the plant applied a fault this run did not command)"
+    )
     k: int = Field(description="inner step at which it takes effect")
     t: float = Field(description="sim time at which it takes effect [s] (k * dt)")
     params: dict[str, Any]
     description: str = Field(description="what it does, in words, e.g. 'rotor 1 bias +1.00 N'")
-    source: Literal["scenario", "api", "engine", "service"]
+    source: Literal["scenario", "api", "engine", "service", "bus"] = Field(
+        description="who applied it: the scenario, an API request, the engine, the service, or the bus "
+        "(someone outside the run)"
+    )
     created_at: float
 
 

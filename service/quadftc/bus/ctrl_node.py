@@ -107,6 +107,7 @@ class _PlantWatch:
         self.status: Status | None = None
         self.rejects = RejectCounter()
         self._on_problem = on_problem
+        self.on_event: Callable[[Event], None] | None = None  # called with every plant event as it comes
         self._lock = threading.Lock()
         self._final = threading.Event()
         self._subs = [
@@ -148,6 +149,8 @@ class _PlantWatch:
         ev = decode_sample(sample, codec.decode_event, self.rejects)
         if ev is not None:
             self.events.append(ev)
+            if self.on_event is not None:
+                self.on_event(ev)
 
     def close(self) -> None:
         for sub in self._subs:
@@ -230,7 +233,8 @@ class ControllerRun:
     state; the plant's liveliness token usually reports a lost plant much sooner.
     `faults_at(k)`, if given, is the fault schedule: whenever it changes, a fault command for
     at_k = k is published before the command of step k (so it acts exactly at k).
-    `on_state(state)` is called for every state received (e.g. for live telemetry).
+    `on_state(state)` is called for every state received (e.g. for live telemetry);
+    `on_plant_event(event)` for every event the plant publishes (from a Zenoh callback thread).
     """
 
     def __init__(
@@ -246,6 +250,7 @@ class ControllerRun:
         outer_timeout_s: float = 1.0,
         on_state: Callable[[PlantState], None] | None = None,
         keep: bool = True,
+        on_plant_event: Callable[[Event], None] | None = None,
     ):
         if not (isinstance(N, int) and N >= 1):
             raise ValueError(f"N must be a positive integer, got {N!r}")
@@ -264,6 +269,7 @@ class ControllerRun:
         if state_timeout_s is None:
             state_timeout_s = max(1.0, 3 * (request.step_wall_s() or 0.0))
         self.follower = _StateFollower(session, rid, plant, self._waker, state_timeout_s)
+        self.follower.watch.on_event = on_plant_event
         self.rejects = self.follower.rejects
         self._outer_in: Inbox | None = None
         if outer is None:

@@ -29,7 +29,7 @@ import zenoh
 
 from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
-from quadftc.bus.messages import RunRequest
+from quadftc.bus.messages import Event, RunRequest
 from quadftc.bus.plant_node import PlantNode, serve_plant
 from quadftc.bus.security import plant_acl, run_secrets
 from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
@@ -48,6 +48,7 @@ def fly_embedded(
     start_timeout_s: float = 30.0,
     outer_participant: OuterFn | None = None,
     keep: bool = True,
+    on_plant_event: Callable[[Event], None] | None = None,
 ) -> RunOutcome:
     """Fly one run over Zenoh on loopback and return the controller's outcome (its
     plant_status is the plant's final status when it arrived in time). With `outer_participant`
@@ -68,7 +69,18 @@ def fly_embedded(
         ):
             # the same run on this session, against the plant just started: every argument passes through
             return fly_on_session(
-                session, request, inner, N, outer, name, faults_at, on_state, start_timeout_s, outer_participant, keep
+                session,
+                request,
+                inner,
+                N,
+                outer,
+                name,
+                faults_at,
+                on_state,
+                start_timeout_s,
+                outer_participant,
+                keep,
+                on_plant_event,
             )
 
 
@@ -147,6 +159,7 @@ def fly_on_session(
     start_timeout_s: float = 30.0,
     outer_participant: OuterFn | None = None,
     keep: bool = True,
+    on_plant_event: Callable[[Event], None] | None = None,
 ) -> RunOutcome:
     """Fly one run on an open session against the plant node `plant` (already seen): the
     controller (and, with `outer_participant`, an outer-loop participant beside it)."""
@@ -157,7 +170,16 @@ def fly_on_session(
         node = OuterNode(session, request.run_id, request.n_steps, outer_participant, N, plant=plant)
         participant = node, threading.Thread(target=node.run, name=f"quadftc-outer-{request.run_id}", daemon=True)
     run = ControllerRun(
-        session, request, inner, N, outer=outer, plant=plant, faults_at=faults_at, on_state=on_state, keep=keep
+        session,
+        request,
+        inner,
+        N,
+        outer=outer,
+        plant=plant,
+        faults_at=faults_at,
+        on_state=on_state,
+        keep=keep,
+        on_plant_event=on_plant_event,
     )
     try:
         if participant is not None:

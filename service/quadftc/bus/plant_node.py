@@ -253,6 +253,9 @@ class PlantRun:
                 self._event("fault_late", at_k=fc.at_k, applied_k=k)
         self.plant.set_faults(due[-1].faults)
         self.stats.faults_applied += len(due)
+        # what the plant now flies with, whoever sent it: the controller compares it with its own
+        # schedule, so a fault it did not command shows in the run's events
+        self._event("fault_applied", at_k=due[-1].at_k, faults=codec.faults_to_json(due[-1].faults))
 
     # -- the loop -------------------------------------------------------------------------------
     def stop(self) -> None:

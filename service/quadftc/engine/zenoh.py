@@ -25,10 +25,11 @@ from typing import Any, Final, TypedDict
 import zenoh
 
 from quadftc.bus.affinity import pinned
+from quadftc.bus.codec import faults_from_json, faults_to_json
 from quadftc.bus.ctrl_node import RunOutcome, wait_for_plant
 from quadftc.bus.embedded import fly_embedded, fly_on_session
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantUnavailable
-from quadftc.bus.messages import Phase, RunRequest
+from quadftc.bus.messages import Event, Phase, RunRequest
 from quadftc.bus.security import BusAuth, TlsFiles
 from quadftc.bus.session import BusConfig, open_session
 from quadftc.control.controller import compose
@@ -89,6 +90,19 @@ class ZenohOptions:
     pin_cpu: int | None = None
 
 
+def foreign_fault_event(applied: Faults | None, at_k: int, applied_k: int, dt: float) -> dict[str, Any]:
+    """The event record of a fault the plant applied (at step applied_k, meant for at_k) that the
+    run did not command; None: the plant's report of it did not decode."""
+    faults = None if applied is None else faults_to_json(applied)
+    return {
+        "kind": "foreign_fault",
+        "k": at_k,
+        "t": at_k * dt,
+        "params": {"faults": faults, "applied_k": applied_k},
+        "source": "bus",
+    }
+
+
 class _Loops(TypedDict):
     """The controller's side of a run, as fly_embedded and fly_on_session take it."""
 
@@ -100,6 +114,7 @@ class _Loops(TypedDict):
     on_state: Callable[[PlantState], None] | None
     start_timeout_s: float
     keep: bool
+    on_plant_event: Callable[[Event], None] | None
 
 
 class ZenohRun(RunCore):
@@ -228,6 +243,7 @@ class ZenohRun(RunCore):
             on_state=self._on_state,
             start_timeout_s=self.options.start_timeout_s,
             keep=False,  # the rows go into self.telemetry: the outcome need not hold every sample too
+            on_plant_event=self._on_plant_event,
         )
         if self.options.session is not None:
             return self._fly_on(self.options.session, request, loops)
@@ -260,6 +276,21 @@ class ZenohRun(RunCore):
         if self._stop.is_set() or self.state_lost(state.k, state.p, state.v, state.q, state.omega):
             raise _Stopped()
         self._state = state
+
+    def _on_plant_event(self, event: Event) -> None:
+        """A fault the plant applied that this run's schedule does not hold came from someone else
+        on the bus: it goes into the run's events, with the bus as its source (a Zenoh callback)."""
+        if event.kind != "fault_applied":
+            return
+        try:
+            at_k = int(event.detail["at_k"])
+            applied = faults_from_json(event.detail["faults"])
+        except (KeyError, TypeError, ValueError):
+            applied, at_k = None, event.k
+        with self._lock:
+            if applied is not None and applied.key() == self.schedule.faults_at(at_k).key():
+                return
+            self.events.append(foreign_fault_event(applied, at_k, event.k, self.dt))
 
     def _faults_at(self, k: int) -> Faults:
         with self._lock:
