@@ -176,7 +176,8 @@ def _reason(exc: Exception) -> str:
 class EventPublic(BaseModel):
     id: int = Field(description="position in the run's event list")
     kind: str = Field(
-        description="a fault kind, run_failed, or foreign_fault (the plant applied a fault this run did not command)"
+        description="a fault kind, or what happened: run_failed, run_lost, saturation_start, saturation_end, "
+        "foreign_fault (the plant applied a fault this run did not command)"
     )
     k: int = Field(description="inner step at which it takes effect")
     t: float = Field(description="sim time at which it takes effect [s] (k * dt)")
