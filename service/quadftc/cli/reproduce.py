@@ -9,6 +9,8 @@ import time
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from quadftc.reproduce import FIGURE_FORMATS  # the package's own module only: no matplotlib, no flights
+
     parser.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     parser.add_argument("--quick", action="store_true", help="a small version: coarse sweep, fewer initial positions")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: the usable cores)")
@@ -25,6 +27,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="fly on a running Dask scheduler's workers, e.g. tcp://host:8786 (default: a local cluster of --jobs)",
     )
     parser.add_argument("--fmu", default=None, help="the quadrotor FMU to fly (default: the built-in one)")
+    parser.add_argument(
+        "--format",
+        choices=FIGURE_FORMATS,
+        default=FIGURE_FORMATS[0],
+        help="figure files: png (default), svg or pdf (vector, for papers)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument(
         "--publish",
@@ -47,6 +55,7 @@ def main(args: argparse.Namespace) -> int:
         + (["--quick"] if args.quick else [])
         + (["--jobs", str(args.jobs)] if args.jobs else [])
         + ["--transport", args.transport]
+        + (["--format", args.format] if args.format != "png" else [])
     )
     doc = reproduce(
         args.out,
@@ -58,6 +67,7 @@ def main(args: argparse.Namespace) -> int:
         publish=args.publish,
         command=shlex.join(argv),
         scheduler=args.scheduler,
+        figure_format=args.format,
     )
     failed = [n for n, r in doc["runs"].items() if r["status"] != RunStatus.finished]
     print(

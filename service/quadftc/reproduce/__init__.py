@@ -1,5 +1,5 @@
 """`quadftc reproduce`: every Section 6 study of the paper, flown through the co-simulation path,
-as PNG figures, a report.md and a metrics.json.
+as figures (PNG, SVG or PDF), a report.md and a metrics.json.
 
     studies.py         the runs to fly (pure: scenario specs, sweep grids, the tolerance criterion)
     runner.py          the transport (zenoh lock-step or in-process) and the parallel pool
@@ -9,3 +9,5 @@ as PNG figures, a report.md and a metrics.json.
     report.py          report.md, metrics.json and the README section
     pipeline.py        reproduce(): every study, then the figures and the report
 """
+
+FIGURE_FORMATS = ("png", "svg", "pdf")  # `quadftc reproduce --format`; the first is the default

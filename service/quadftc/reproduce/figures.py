@@ -1,10 +1,18 @@
 """The Fig. 5-11 analogues of Section 6 and the fault-tolerance envelope, drawn with matplotlib
 (Agg backend, no display needed) from the flown telemetry. Every figure function builds a
-matplotlib Figure; `save` writes it (the report at full size, the README at a small size)."""
+matplotlib Figure; `print_ready` makes any figure fit for a page and `save` writes it as PNG,
+SVG or PDF (the report at full size, the README at a small size).
+
+Print size: a figure is taken to be printed across a two-column page's full text width
+(PRINT_WIDTH_IN); at that width no text may be smaller than PRINT_MIN_PT, and every title is
+wrapped to the width it has (the figure's for the overall title, its panel's for a panel title).
+"""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 
@@ -13,6 +21,7 @@ matplotlib.use("Agg")  # headless: before pyplot is imported anywhere in this pr
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 from quadftc.control.config import ControllerConfig
 from quadftc.reproduce.envelope import Sweep
@@ -53,13 +62,74 @@ class Tel:
         return self.col("err")
 
 
+PRINT_WIDTH_IN = 7.0  # a two-column journal page's full text width [in]
+PRINT_MIN_PT = 6.0  # the smallest text at that width [pt]
+# PDF text as TrueType (Type 42), which journals' checks accept (Type 3 fonts they often refuse)
+matplotlib.rcParams["pdf.fonttype"] = 42
+# No creation date in SVG or PDF, and SVG's element ids from a fixed salt: the same figure gives
+# the same bytes
+matplotlib.rcParams["svg.hashsalt"] = "quadftc"
+_NO_DATE = {".svg": {"Date": None}, ".pdf": {"CreationDate": None}}
+
+
+def min_font_pt(fig: Figure) -> float:
+    """The smallest font size [pt] in `fig` that prints at PRINT_MIN_PT when the figure is scaled
+    to PRINT_WIDTH_IN (a figure narrower than that is printed at its own size)."""
+    return PRINT_MIN_PT * max(1.0, fig.get_figwidth() / PRINT_WIDTH_IN)
+
+
+def print_ready(fig: Figure) -> Figure:
+    """`fig` with every text at least min_font_pt and every title wrapped to its width."""
+    floor = min_font_pt(fig)
+    for ax in fig.axes:
+        for axis in ("x", "y", "z"):
+            labels = getattr(ax, f"get_{axis}ticklabels", None)
+            if labels is not None and any(float(t.get_fontsize()) < floor for t in labels()):
+                ax.tick_params(axis=cast(Any, axis), labelsize=floor)  # "z": a 3D panel's third axis
+    for text in fig.findobj(Text):
+        if text.get_text() and float(text.get_fontsize()) < floor:
+            text.set_fontsize(floor)
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
+    fig.canvas.draw()  # lays the panels out, so the titles are measured against their real widths
+    _wrap_titles(fig)
+    return fig
+
+
+def _titles(fig: Figure) -> list[tuple[Text, float]]:
+    """Every title, and every x-axis label, with the width it may take [px]: the figure's for the
+    overall title, its panel's for a panel's title and x label."""
+    out = []
+    suptitle = getattr(fig, "_suptitle", None)  # matplotlib keeps the artist only under this name
+    if suptitle is not None:
+        out.append((suptitle, 0.98 * fig.bbox.width))
+    for ax in fig.axes:
+        for title in (ax.title, getattr(ax, "_left_title", None), getattr(ax, "_right_title", None), ax.xaxis.label):
+            if title is not None and title.get_text():
+                out.append((title, 1.05 * ax.bbox.width))
+    return out
+
+
+def _wrap_titles(fig: Figure) -> None:
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    for title, room in _titles(fig):
+        original = title.get_text()
+        width = max(len(line) for line in original.splitlines())
+        while title.get_window_extent(renderer).width > room and width > 20:
+            width = int(width * 0.9)
+            lines = [textwrap.fill(line, width, break_long_words=False) for line in original.splitlines()]
+            title.set_text("\n".join(lines))
+    fig.canvas.draw()  # the layout again, around the wrapped titles
+
+
 def save(fig: Figure, path: Path, dpi: int, palette: bool = False) -> Path:
-    """Write `fig` as PNG; `palette`: 256 adaptive colours (a third of the bytes, for the
-    committed README figures; line plots have few colours, so nothing visible is lost)."""
+    """Write `fig` in the format its file name ends with (.png, .svg, .pdf); `palette` (PNG only):
+    256 adaptive colours (a third of the bytes, for the committed README figures; line plots have
+    few colours, so nothing visible is lost)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not palette:
-        fig.savefig(path, dpi=dpi)
+    if not palette or path.suffix != ".png":
+        fig.savefig(path, dpi=dpi, metadata=_NO_DATE.get(path.suffix))
         return path
     import io
 
@@ -81,9 +151,10 @@ def _finish(
     fig: Figure, title: str, fontsize: float = 11, rect: tuple[float, float, float, float] | None = None
 ) -> Figure:
     """`fig` with its title over all panels, the panels laid out around it (inside `rect`, when
-    a legend below the panels needs room)."""
+    a legend below the panels needs room) each time it is drawn, so later changes to its texts
+    (print_ready) are laid out too."""
     fig.suptitle(title, fontsize=fontsize)
-    fig.tight_layout(rect=rect)
+    fig.set_layout_engine("tight", rect=rect or (0, 0, 1, 1))
     return fig
 
 
@@ -112,6 +183,9 @@ def _label3d(ax) -> None:
     for setter, name in ((ax.set_xlabel, "x [m]"), (ax.set_ylabel, "y [m]"), (ax.set_zlabel, "z [m]")):
         setter(name, fontsize=8, labelpad=2)
     ax.tick_params(labelsize=7, pad=0)
+    # the box drawn a little smaller inside its panel: the layout does not see a 3D panel's
+    # tick labels, which would otherwise reach into the next panel at print-size fonts
+    ax.set_box_aspect(None, zoom=0.8)
 
 
 # --------------------------------------------------------------------------------------------
@@ -135,10 +209,13 @@ def fig5_translation(tels: dict[str, FloatArray]) -> Figure:
     ax3.set_title("3D path", fontsize=9)
     _tracking_error_panel(fig.add_subplot(gs[1, 1]), cases)
     _after_fault_panel(fig.add_subplot(gs[1, 2]), cases)
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
     return _finish(
         fig,
         "Fig. 5 analogue — translational motion (paper spiral; fault: +1 N on rotors 1, 4 and 10 % "
         "loss of effectiveness at 15 s)",
+        rect=(0, 0.05, 1, 1),
     )
 
 
@@ -151,8 +228,6 @@ def _position_panel(ax, ref: Tel, cases: list[tuple[str, str, str, Tel]], i: int
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"{axis} [m]")
     ax.grid(alpha=0.3)
-    if i == 0:
-        ax.legend(fontsize=8)
 
 
 def _tracking_error_panel(ax, cases: list[tuple[str, str, str, Tel]]) -> None:
@@ -177,7 +252,6 @@ def _after_fault_panel(ax, cases: list[tuple[str, str, str, Tel]]) -> None:
     ax.set_ylabel("‖p − p_d‖ [cm]")
     ax.set_title("after the fault", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
 
 
 def fig6_rotation(tels: dict[str, FloatArray]) -> Figure:
@@ -222,15 +296,17 @@ def fig7_estimates(tels: dict[str, FloatArray]) -> Figure:
         ax.plot(tel.t, tel.col("sigma_p_true"), color=color, ls="--", lw=1.0, alpha=0.8, label=f"true ({label})")
     _fault_line(ax)
     ax.set_title("σ_p = m / σ_T [kg]", fontsize=10)
+    ax.set_ylabel("σ_p [kg]")
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7.5, loc="upper left")
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, frameon=False)
     groups = (
-        ("sigma_p0", "σ_p0 = (r(q)σ_T0 + wind)/m [m/s²]"),
-        ("sigma_q", "σ_q = I / σ_τ [kg m²]"),
-        ("sigma_q0", "σ_q0 = σ_τ0 / I [rad/s²]"),
+        ("sigma_p0", "σ_p0 = (r(q)σ_T0 + wind)/m [m/s²]", "σ_p0", "m/s²"),
+        ("sigma_q", "σ_q = I / σ_τ [kg m²]", "σ_q", "kg m²"),
+        ("sigma_q0", "σ_q0 = σ_τ0 / I [rad/s²]", "σ_q0", "rad/s²"),
     )
-    for c, (key, title) in enumerate(groups, start=1):
+    for c, (key, title, symbol, unit) in enumerate(groups, start=1):
         for i in range(3):
             ax = fig.add_subplot(gs[i, c])
             for _, _label, color, tel in cases:
@@ -238,17 +314,20 @@ def fig7_estimates(tels: dict[str, FloatArray]) -> Figure:
             for _, _label, color, tel in cases[:2]:
                 ax.plot(tel.t, tel.vec(f"{key}_true")[:, i], color=color, ls="--", lw=0.9, alpha=0.8)
             _fault_line(ax)
-            ax.set_ylabel(XYZ[i])
+            ax.set_ylabel(f"{symbol},{XYZ[i]} [{unit}]")
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=8)
             if i == 0:
                 ax.set_title(title, fontsize=10)
             if i == 2:
                 ax.set_xlabel("t [s]")
+            else:  # one time axis per column, labelled at its foot
+                ax.tick_params(labelbottom=False)
     return _finish(
         fig,
         "Fig. 7 analogue — online estimates (solid) against the true values (dashed); without "
         "adaptation the estimates stay at their initial values",
+        rect=(0, 0.08, 1, 1),
     )
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from quadftc.control.config import ControllerConfig
+from quadftc.reproduce import FIGURE_FORMATS
 from quadftc.reproduce import envelope as env
 from quadftc.reproduce.runner import Pool, default_jobs, resolve_transport
 from quadftc.reproduce.studies import FAR_STARTS_FULL, FAR_STARTS_QUICK, figure_runs
@@ -29,8 +30,13 @@ FIGURES = {
     "c2": "fig3_c2.png",
     "c1": "fig4_c1.png",
 }
-README_FIGURES = ("fig5", "fig7", "envelope", "c2")
+README_FIGURES = ("fig5", "fig7", "envelope", "c2")  # always PNG: the README shows them inline
 REPORT_DPI, README_DPI = 100, 80
+
+
+def figure_files(fmt: str = "png") -> dict[str, str]:
+    """Each figure's file name in format `fmt` (FIGURES holds the PNG names)."""
+    return {key: str(Path(name).with_suffix(f".{fmt}")) for key, name in FIGURES.items()}
 
 
 def fly_studies(pool: Pool, quick: bool, tolerance: env.Tolerance) -> tuple[dict, list[env.Sweep], int]:
@@ -62,20 +68,21 @@ def draw(
     bounds: dict,
     tolerance: env.Tolerance,
     far_starts,
-    targets: list[tuple[Path, int, tuple[str, ...], bool]],
+    targets: list[tuple[Path, int, tuple[str, ...], bool, str]],
     cfg: ControllerConfig,
 ) -> None:
-    """Draw each figure once and save it to every (folder, dpi, keys, palette) target that wants it."""
+    """Draw each figure once, made ready for print, and save it to every (folder, dpi, keys,
+    palette, format) target that wants it."""
     from quadftc.reproduce import figures as F
 
     makers = _figure_makers(outcomes, sweeps, bounds, tolerance, far_starts, cfg)
     for key, make in makers.items():
-        wanted = [(folder, dpi, palette) for folder, dpi, keys, palette in targets if key in keys]
+        wanted = [(folder, dpi, palette, fmt) for folder, dpi, keys, palette, fmt in targets if key in keys]
         if not wanted:
             continue
-        fig = make()
-        for folder, dpi, palette in wanted:
-            F.save(fig, folder / FIGURES[key], dpi, palette)
+        fig = F.print_ready(make())
+        for folder, dpi, palette, fmt in wanted:
+            F.save(fig, folder / figure_files(fmt)[key], dpi, palette)
         F.close(fig)
 
 
@@ -117,11 +124,15 @@ def reproduce(
     tolerance: env.Tolerance | None = None,
     command: str | None = None,
     scheduler: str | None = None,
+    figure_format: str = "png",
 ) -> dict:
-    """Fly every Section 6 study and write figures, report.md and metrics.json into `out`.
-    With `publish` (a checkout's root): also the small README figures under web/figures/ and the
-    README section between its markers. The flights fly on the Dask engine: an embedded local
-    cluster of `jobs` workers, or the workers of a running `scheduler`. Returns the metrics document."""
+    """Fly every Section 6 study and write figures (in `figure_format`), report.md and metrics.json
+    into `out`. With `publish` (a checkout's root): also the small README figures (PNG) under
+    web/figures/ and the README section between its markers. The flights fly on the Dask engine: an
+    embedded local cluster of `jobs` workers, or the workers of a running `scheduler`. Returns the
+    metrics document."""
+    if figure_format not in FIGURE_FORMATS:
+        raise ValueError(f"figure format {figure_format!r}: one of {', '.join(FIGURE_FORMATS)}")
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -140,10 +151,10 @@ def reproduce(
 
     bounds = {s.key: env.bounds_for(s, cfg) for s in sweeps}
     far_starts = FAR_STARTS_QUICK if quick else FAR_STARTS_FULL
-    draw(outcomes, sweeps, bounds, tolerance, far_starts, _figure_targets(out, publish), cfg)
+    draw(outcomes, sweeps, bounds, tolerance, far_starts, _figure_targets(out, publish, figure_format), cfg)
 
     meta = _meta(command, quick, jobs, n_runs, t_flights, fmu_path)
-    doc = metrics_doc(meta, tr, tolerance, outcomes, sweeps, bounds, rounds, cfg)
+    doc = metrics_doc(meta, tr, tolerance, outcomes, sweeps, bounds, rounds, cfg, figure_format)
     doc["meta"]["wall_s"] = time.perf_counter() - t0  # the report's own writing is milliseconds
     write_outputs(out, publish, doc, outcomes, sweeps, bounds, tolerance, far_starts, cfg)
     return doc
@@ -163,11 +174,13 @@ def _meta(command: str | None, quick: bool, jobs: int, n_runs: int, t_flights: f
     }
 
 
-def _figure_targets(out: Path, publish: str | Path | None) -> list[tuple[Path, int, tuple[str, ...], bool]]:
-    """Every figure into `out`; with `publish`, the README's few, smaller, under web/figures/."""
-    targets = [(out, REPORT_DPI, tuple(FIGURES), False)]
+def _figure_targets(
+    out: Path, publish: str | Path | None, fmt: str = "png"
+) -> list[tuple[Path, int, tuple[str, ...], bool, str]]:
+    """Every figure into `out` in `fmt`; with `publish`, the README's few, smaller PNGs under web/figures/."""
+    targets = [(out, REPORT_DPI, tuple(FIGURES), False, fmt)]
     if publish is not None:
-        targets.append((Path(publish) / "web" / "figures", README_DPI, README_FIGURES, True))
+        targets.append((Path(publish) / "web" / "figures", README_DPI, README_FIGURES, True, "png"))
     return targets
 
 
@@ -181,7 +194,15 @@ def hover_loe_bound(cfg: ControllerConfig) -> float:
 
 
 def metrics_doc(
-    meta: dict, tr, tolerance: env.Tolerance, outcomes: dict, sweeps: list[env.Sweep], bounds: dict, rounds: int, cfg
+    meta: dict,
+    tr,
+    tolerance: env.Tolerance,
+    outcomes: dict,
+    sweeps: list[env.Sweep],
+    bounds: dict,
+    rounds: int,
+    cfg,
+    figure_format: str = "png",
 ) -> dict[str, Any]:
     """metrics.json: how the runs were made, the analyses, and every run's spec and results."""
     from quadftc.reproduce import report as R
@@ -202,7 +223,7 @@ def metrics_doc(
         "envelope_meta": {"bisection_rounds": rounds, "fault_time_s": 15.0},
         "envelope": {s.key: R.sweep_doc(s, bounds[s.key]) for s in sweeps},
         "claims": R.claims(sweeps, bounds, cfg),
-        "figures": {k: FIGURES[k] for k in FIGURES},
+        "figures": figure_files(figure_format),
         "runs": {n: _run_doc(o) for n, o in outcomes.items()},
     }
 
@@ -232,7 +253,7 @@ def write_outputs(
     """report.md and metrics.json into `out`; with `publish`, the README section too."""
     from quadftc.reproduce import report as R
 
-    report = R.report_md(doc, outcomes, sweeps, bounds, tolerance, FIGURES, far_starts, cfg)
+    report = R.report_md(doc, outcomes, sweeps, bounds, tolerance, doc["figures"], far_starts, cfg)
     (out / "report.md").write_text(report)
     R.write_json(out / "metrics.json", doc)
     if publish is not None:
