@@ -28,7 +28,7 @@ from fastapi_offline import FastAPIOffline
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from quadftc.api.campaigns import CampaignManager
-from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.errors import Conflict, Invalid, NoRoom, NotFound
 from quadftc.api.guard import add_guards
 from quadftc.api.parts import Viewer, ViewerActionsFactory, ViewerFactory, make_bus
 from quadftc.api.plants import PlantRegistry
@@ -65,7 +65,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         _started(stack, bus)
         viewer = _viewer(app, s)
         _started(stack, viewer)
-        hub = StreamHub(asyncio.get_running_loop())
+        hub = StreamHub(asyncio.get_running_loop(), max_per_run=s.max_stream_subscribers)
         stack.callback(hub.close)
         plant_registry = PlantRegistry(s, store, bus)
         manager = RunManager(s, store, hub, app.state.engine_factory, plant_registry.ref, viewer)
@@ -117,7 +117,7 @@ def create_app(
         app.include_router(router, prefix="/api")
     upload_body = settings.max_upload_bytes * 4 // 3 + 64 * 1024  # base64 plus the JSON around it
     app.include_router(plants.router, prefix="/api", max_body_size=upload_body)
-    for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422)):
+    for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422), (NoRoom, 507)):
         app.add_exception_handler(error, _answer(code))
     # Starlette types a handler as taking any Exception, though it calls each with the class it is
     # registered for: a handler typed for its own class does not match that signature.

@@ -13,3 +13,7 @@ class Conflict(RuntimeError):
 
 class Invalid(ValueError):
     """A well-formed request that cannot be applied, e.g. a fault in the past (422)."""
+
+
+class NoRoom(RuntimeError):
+    """A storage limit is reached and nothing may be pruned to make room (507)."""

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadftc.api.errors import Conflict, Invalid, NotFound
+from quadftc.api.errors import Conflict, Invalid, NoRoom, NotFound
 from quadftc.api.event_text import describe, with_description
 from quadftc.api.parts import Viewer
 from quadftc.api.schemas import RunCreate, row_json
@@ -386,6 +386,7 @@ class RunManager:
         plant = self.plant_ref(request.plant)
         for fault in spec.faults:
             _check_applicable(fault, plant)
+        self._make_room()
         with self._lock:
             if self._closing:
                 raise Conflict("the service is shutting down")
@@ -408,6 +409,30 @@ class RunManager:
                 raise Conflict("the service is shutting down")
             run.thread.start()
         return run.record()
+
+    def _make_room(self) -> None:
+        """Keep the store within its limits before a run is added: the oldest ended runs are deleted
+        (unless pruning is off), and a run that would pass a limit nothing can be pruned for is a 507."""
+        s = self.settings
+        while (over := self._over_limit()) is not None:
+            candidates = self.store.oldest_ended_runs(8) if s.prune_oldest_runs else []
+            victim = next((run_id for run_id in candidates if self._live(run_id) is None), None)
+            if victim is None:
+                hint = "" if s.prune_oldest_runs else ", or allow pruning (settings: prune_oldest_runs)"
+                raise NoRoom(f"{over}: delete ended runs (DELETE /api/runs/{{id}}) or raise the limit{hint}")
+            self.store.delete_run(victim).result()
+            log.info("pruned the oldest ended run %s to make room (%s)", victim, over)
+
+    def _over_limit(self) -> str | None:
+        s = self.settings
+        count = self.store.count_runs()
+        if count >= s.max_stored_runs:
+            return f"the service stores {count} runs, its limit (settings: max_stored_runs)"
+        used = self.store.used_bytes()
+        if used >= s.max_stored_bytes:
+            limit = s.max_stored_bytes
+            return f"the runs use {used} bytes of the database, its limit is {limit} (settings: max_stored_bytes)"
+        return None
 
     def _live(self, run_id: str) -> Run | None:
         with self._lock:

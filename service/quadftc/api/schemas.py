@@ -269,6 +269,8 @@ def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
         413: "the request body is too large",
         415: "the request body is of a media type the endpoint does not take",
         422: "a malformed request, or one that cannot be applied",
+        429: "too many live streams are open on the run (settings: max_stream_subscribers)",
+        507: "a storage limit is reached and no ended run may be pruned (settings: max_stored_runs, max_stored_bytes)",
     }
     return {code: {"model": Problem, "description": what[code]} for code in codes}
 

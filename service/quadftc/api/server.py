@@ -69,6 +69,7 @@ def make_server(
         port=settings.port,
         lifespan="on",
         timeout_graceful_shutdown=GRACEFUL_S,
+        limit_concurrency=settings.max_concurrency,
         log_level=log_level,
     )
     return Server(config, app, on_started=on_started)

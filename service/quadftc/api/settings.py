@@ -83,6 +83,19 @@ class Settings(BaseSettings):
     max_unpacked_bytes: int = Field(
         64 * MIB, ge=1024, description="largest total size an uploaded FMU unpacks to (each run unpacks its own copy)"
     )
+    max_stored_runs: int = Field(1000, ge=1, description="runs kept in the database, live or ended")
+    max_stored_bytes: int = Field(
+        4096 * MIB, ge=64 * 1024, description="database space the runs may use (its pages in use, not its file size)"
+    )
+    prune_oldest_runs: bool = Field(
+        True,
+        description="at a storage limit, a new run deletes the oldest ended runs to make room (false: it is "
+        "refused with a 507 instead)",
+    )
+    max_stream_subscribers: int = Field(16, ge=1, description="live streams (WebSocket or SSE) open on one run")
+    max_concurrency: int = Field(
+        256, ge=8, description="connections and requests in flight at once; more are answered 503 (uvicorn)"
+    )
     flush_rows: int = Field(50, ge=1, description="telemetry rows per database batch")
     flush_interval_s: float = Field(1.0, gt=0, description="longest wall time between database batches [s]")
     metrics_interval_s: float = Field(1.0, gt=0, description="how often live metrics are recomputed [s]")

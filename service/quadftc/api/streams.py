@@ -15,6 +15,10 @@ from dataclasses import dataclass, field
 _CLOSE = object()
 
 
+class TooManyStreams(RuntimeError):
+    """The run has as many live streams open as the service allows one run."""
+
+
 @dataclass(eq=False)
 class Subscription:
     run_id: str
@@ -45,6 +49,7 @@ class Subscription:
 class StreamHub:
     loop: asyncio.AbstractEventLoop
     maxsize: int = 4096
+    max_per_run: int = 16  # streams open on one run: each costs the run's worker a message per row
     _subs: dict[str, set[Subscription]] = field(default_factory=lambda: defaultdict(set))
     _ended: set[str] = field(default_factory=set)
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -53,10 +58,16 @@ class StreamHub:
     # -- event-loop side ----------------------------------------------------------------------
 
     def subscribe(self, run_id: str, every: int = 1) -> Subscription:
+        """A new stream of the run; TooManyStreams when it has max_per_run open already."""
         sub = Subscription(run_id, asyncio.Queue(self.maxsize), every=every)
         with self._lock:
             if self._closed or run_id in self._ended:
                 sub.offer(_CLOSE)
+            elif len(self._subs.get(run_id, ())) >= self.max_per_run:
+                raise TooManyStreams(
+                    f"run {run_id} has {self.max_per_run} live streams open, the most the service serves one run "
+                    "(settings: max_stream_subscribers); close one or page GET /telemetry instead"
+                )
             else:
                 self._subs[run_id].add(sub)
         return sub

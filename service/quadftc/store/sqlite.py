@@ -16,6 +16,7 @@ import fcntl
 import json
 import logging
 import math
+import os
 import queue
 import sqlite3
 import threading
@@ -131,6 +132,16 @@ def _dumps(value: Any) -> str:
     return json.dumps(finite_json(value), allow_nan=False)
 
 
+def _private_folder(folder: Path) -> None:
+    """The data folder, made readable by the service's user only (0700) when it is made here; an
+    existing one open to others is only warned about (it may be a folder the user shares on purpose)."""
+    if not folder.exists():
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(mode=0o700, exist_ok=True)
+    elif folder.stat().st_mode & 0o077:
+        log.warning("the data folder %s can be read by other users (chmod 700 it to keep runs private)", folder)
+
+
 def _connect(path: Path | str) -> sqlite3.Connection:
     """A connection to a file path, or to a `file:` URI (the read-only mode)."""
     uri = isinstance(path, str) and path.startswith("file:")
@@ -164,8 +175,10 @@ class Store:
             if not self.path.is_file():
                 raise FileNotFoundError(f"no quadftc database in {self.path.parent}")
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        _private_folder(self.path.parent)
         self._hold_lock()
+        if not self.path.exists():  # SQLite gives its -wal and -shm files the database file's mode
+            os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o600))
         conn = _connect(self.path)
         mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
         if mode.lower() != "wal":
@@ -203,7 +216,8 @@ class Store:
 
     def _hold_lock(self) -> None:
         """One service per database: a second one would mark the first one's live runs failed."""
-        lock_file = open(self.path.with_suffix(".lock"), "a+")  # noqa: SIM115 - held while the store is open
+        fd = os.open(self.path.with_suffix(".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+        lock_file = os.fdopen(fd, "a+")  # held while the store is open
         try:
             fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -357,6 +371,25 @@ class Store:
     def list_runs(self) -> list[dict]:
         rows = self._reader().execute("SELECT * FROM runs ORDER BY created_at, id").fetchall()
         return [self._run_record(r) for r in rows]
+
+    def count_runs(self) -> int:
+        return self._reader().execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+
+    def used_bytes(self) -> int:
+        """Database space in use: its pages less the free ones (a deleted run's pages are reused, so the
+        file itself does not shrink)."""
+        conn = self._reader()
+        pages = conn.execute("PRAGMA page_count").fetchone()[0] - conn.execute("PRAGMA freelist_count").fetchone()[0]
+        return pages * conn.execute("PRAGMA page_size").fetchone()[0]
+
+    def oldest_ended_runs(self, limit: int) -> list[str]:
+        """The ids of the `limit` runs that ended first (oldest created first)."""
+        rows = self._reader().execute(
+            f"SELECT id FROM runs WHERE status NOT IN ({', '.join('?' for _ in LIVE_STATUSES)}) "
+            "ORDER BY created_at, id LIMIT ?",
+            (*LIVE_STATUSES, limit),
+        )
+        return [r[0] for r in rows]
 
     def count_rows(self, run_id: str) -> int:
         return self._reader().execute("SELECT COUNT(*) FROM telemetry WHERE run_id = ?", (run_id,)).fetchone()[0]

@@ -81,7 +81,11 @@ def _stream_meta(request: Request) -> PlantMeta:
         mapping = None if raw is None else json.loads(raw)
         return PlantMeta.model_validate({"name": request.query_params.get("name"), "mapping": mapping})
     except ValueError as exc:  # a ValidationError is a ValueError, as is bad JSON
-        errors = exc.errors() if isinstance(exc, ValidationError) else [{"loc": ["query", "mapping"], "msg": str(exc)}]
+        errors = (
+            _errors(exc, "query")
+            if isinstance(exc, ValidationError)
+            else [{"loc": ("query", "mapping"), "msg": str(exc)}]
+        )
         raise RequestValidationError(errors) from None
 
 
@@ -89,7 +93,13 @@ def _json_body(raw: bytes) -> PlantCreate:
     try:
         return PlantCreate.model_validate_json(raw)
     except ValidationError as exc:
-        raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
+        raise RequestValidationError(_errors(exc, "body")) from None
+
+
+def _errors(exc: ValidationError, where: str) -> list[dict]:
+    """pydantic's errors where FastAPI would put them, without the input (it may be the whole upload,
+    and bytes that are not text)."""
+    return [{"type": e["type"], "loc": (where, *e["loc"]), "msg": e["msg"]} for e in exc.errors()]
 
 
 async def receive_file(request: Request, path: Path, limit: int) -> None:

@@ -10,8 +10,10 @@ from quadftc.api.schemas import RunCreate, RunPublic, problems
 
 router = APIRouter(prefix="/runs", tags=["runs"], responses=problems(400, 401, 404, 409, 413, 422))
 
+_CREATE_PROBLEMS = problems(507)
 
-@router.post("", status_code=201, dependencies=[Authorized])
+
+@router.post("", status_code=201, dependencies=[Authorized], responses=_CREATE_PROBLEMS)
 def create_run(body: RunCreate, manager: Manager) -> RunPublic:
     """Start a run: a preset (`{"scenario": "paper-fault"}`) or a full `spec`, with optional overrides."""
     return RunPublic.from_record(manager.create(body))

@@ -28,7 +28,7 @@ from quadftc.api.schemas import (
     problems,
     row_json,
 )
-from quadftc.api.streams import StreamHub
+from quadftc.api.streams import StreamHub, Subscription, TooManyStreams
 from quadftc.export import MEDIA_TYPES, RunLog, write_run
 from quadftc.sim.core import LIVE_STATUSES
 from quadftc.sim.telemetry import COLUMNS, INDEX, Telemetry
@@ -181,9 +181,9 @@ def mpc(run_id: str, manager: Manager) -> MpcStats:
 # -- live streams -------------------------------------------------------------------------------
 
 
-async def _messages(hub: StreamHub, manager: RunManager, run_id: str, every: int) -> AsyncGenerator[dict, None]:
-    """hello (the run now), then its rows, events and final status as they happen; ends with the run."""
-    sub = hub.subscribe(run_id, every)  # before the snapshot: nothing between the two is missed
+async def _messages(hub: StreamHub, sub: Subscription, manager: RunManager, run_id: str) -> AsyncGenerator[dict, None]:
+    """hello (the run now), then its rows, events and final status as they happen; ends with the run.
+    `sub` was taken before the snapshot: nothing between the two is missed."""
     try:
         record = await run_in_threadpool(manager.get, run_id)
         yield {"type": "hello", "run": RunPublic.from_record(record).model_dump(mode="json")}
@@ -208,12 +208,21 @@ async def _known(manager: RunManager, run_id: str) -> None:
 async def stream(websocket: WebSocket, run_id: str, every: Every = 1) -> None:
     """Live rows, events and status as JSON text messages {"type": hello|row|event|status|dropped, ...};
     the server closes the socket when the run ends. A slow client loses rows (a `dropped` message says
-    how many), never slows the run. History: page GET /telemetry from the hello's `k` backwards."""
+    how many), never slows the run. History: page GET /telemetry from the hello's `k` backwards. A run
+    serves a bounded number of streams (max_stream_subscribers): one more is refused before the handshake."""
     state = websocket.app.state
     await _known(state.manager, run_id)
-    await websocket.accept()
+    try:
+        sub = state.hub.subscribe(run_id, every)
+    except TooManyStreams as exc:
+        raise WebSocketException(status.WS_1013_TRY_AGAIN_LATER, str(exc)[:120]) from None
+    try:
+        await websocket.accept()
+    except BaseException:
+        state.hub.unsubscribe(sub)
+        raise
     client_gone = asyncio.ensure_future(_until_disconnect(websocket))
-    messages = _messages(state.hub, state.manager, run_id, every)
+    messages = _messages(state.hub, sub, state.manager, run_id)
     following = None
     try:
         while True:
@@ -233,6 +242,7 @@ async def stream(websocket: WebSocket, run_id: str, every: Every = 1) -> None:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await following
         await messages.aclose()
+        state.hub.unsubscribe(sub)  # also when the generator never started
 
 
 async def _until_disconnect(websocket: WebSocket) -> None:
@@ -240,15 +250,26 @@ async def _until_disconnect(websocket: WebSocket) -> None:
         pass
 
 
-def _existing_run(run_id: str, manager: Manager) -> dict:
-    return manager.get(run_id)
+async def _stream_slot(run_id: str, request: Request, every: Every = 1) -> AsyncIterator[Subscription]:
+    """A subscription to an existing run's stream (404 for an unknown run, 429 when it has as many
+    streams as it may), given back when the response ends."""
+    state = request.app.state
+    await run_in_threadpool(state.manager.get, run_id)
+    try:
+        sub = state.hub.subscribe(run_id, every)
+    except TooManyStreams as exc:
+        raise HTTPException(429, str(exc)) from None
+    try:
+        yield sub
+    finally:
+        state.hub.unsubscribe(sub)
 
 
-@router.get("/sse", response_class=EventSourceResponse)
+@router.get("/sse", response_class=EventSourceResponse, responses=problems(429))
 async def stream_sse(
-    run_id: str, request: Request, _run: Annotated[dict, Depends(_existing_run)], every: Every = 1
+    run_id: str, request: Request, sub: Annotated[Subscription, Depends(_stream_slot)]
 ) -> AsyncIterator[ServerSentEvent]:
     """The live stream as server-sent events (event: hello|row|event|status|dropped, data: JSON)."""
     state = request.app.state
-    async for message in _messages(state.hub, state.manager, run_id, every):
+    async for message in _messages(state.hub, sub, state.manager, run_id):
         yield ServerSentEvent(raw_data=json.dumps(message, allow_nan=False), event=message["type"])
