@@ -282,3 +282,23 @@ def test_a_fault_the_run_did_not_command_is_in_its_events_with_the_bus_as_source
     assert foreign[0]["source"] == "bus"
     assert foreign[0]["params"]["faults"]["effectiveness"] == [0.8, 1.0, 1.0, 1.0]
     assert result.status is RunStatus.finished, result.error
+
+
+def test_quadftc_credentials_makes_private_files_once_and_a_certificate_for_every_host(tmp_path):
+    def make(*hosts: str) -> subprocess.CompletedProcess:
+        args = [a for h in hosts for a in ("--host", h)]
+        cmd = [sys.executable, "-m", "quadftc.cli", "credentials", str(tmp_path / "keys"), *args]
+        return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+
+    first = make("rig.example")
+    assert first.returncode == 0, first.stderr
+    keys_dir = tmp_path / "keys"
+    modes = {p.name: p.stat().st_mode & 0o777 for p in keys_dir.iterdir()}
+    assert modes == {"credentials": 0o600, "key.pem": 0o600, "cert.pem": 0o644, "ca.pem": 0o644}
+    assert keys_dir.stat().st_mode & 0o777 == 0o700
+    secret = (keys_dir / "credentials").read_text()
+    assert secret not in first.stdout and Credentials.read(keys_dir / "credentials").user == "plant"
+    cert = (keys_dir / "cert.pem").read_bytes()
+    assert make("rig.example").returncode == 0 and (keys_dir / "cert.pem").read_bytes() == cert  # kept
+    assert make("10.0.0.7").returncode == 0 and (keys_dir / "cert.pem").read_bytes() != cert  # a new name
+    assert (keys_dir / "credentials").read_text() == secret  # the password stays

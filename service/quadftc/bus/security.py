@@ -235,17 +235,33 @@ def run_secrets(user: str = "plant") -> Iterator[RunSecrets]:
 def self_signed(folder: str | Path, hosts: Iterable[str] = (), days: int = 825) -> TlsFiles:
     """A certificate and its key in `folder` (cert.pem, key.pem 0600), signed by a certificate
     authority made for it (ca.pem; its key is thrown away once it has signed), valid for `hosts`
-    plus localhost, 127.0.0.1 and this machine's names; reused when they exist. A remote side
-    trusts it by taking ca.pem as its root (`TlsFiles(ca=...)`)."""
+    plus localhost, 127.0.0.1 and this machine's names. Reused while it is valid for all of
+    them; made anew otherwise (then the other side needs the new ca.pem). A remote side trusts it
+    by taking ca.pem as its root (`TlsFiles(ca=...)`)."""
     d = Path(folder)
     ca, cert, key = d / "ca.pem", d / "cert.pem", d / "key.pem"
-    if not (ca.exists() and cert.exists() and key.exists()):
-        pem_ca, pem_cert, pem_key = _make_certificates(_names(hosts), days)
+    names = _names(hosts)
+    if not (ca.exists() and cert.exists() and key.exists() and _covers(cert, names)):
+        pem_ca, pem_cert, pem_key = _make_certificates(names, days)
         write_private(key, pem_key)
         for path, pem in ((ca, pem_ca), (cert, pem_cert)):
             write_private(path, pem)
             path.chmod(0o644)  # certificates are public: they are what the other side needs
     return TlsFiles(ca=ca, certificate=cert, key=key)
+
+
+def _covers(cert_file: Path, names: list[str]) -> bool:
+    """Whether the certificate in `cert_file` names every one of `names` and has not expired."""
+    from cryptography import x509
+
+    try:
+        cert = x509.load_pem_x509_certificate(cert_file.read_bytes())
+        alt = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except (ValueError, x509.ExtensionNotFound):
+        return False
+    have = {str(n) for n in alt.get_values_for_type(x509.IPAddress)} | set(alt.get_values_for_type(x509.DNSName))
+    fresh = cert.not_valid_after_utc > datetime.datetime.now(datetime.UTC) + datetime.timedelta(days=1)
+    return fresh and all(n in have for n in names)
 
 
 def _names(hosts: Iterable[str]) -> list[str]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from quadftc.cli import bench, campaign, demo, export, fmu, plant, reproduce, router, run, serve
+from quadftc.cli import bench, campaign, credentials, demo, export, fmu, plant, reproduce, router, run, serve
 
 SUBCOMMANDS = (  # (name, module, help), in the order `quadftc --help` lists them
     ("fmu", fmu, "the built-in quadrotor FMU"),
@@ -19,6 +19,7 @@ SUBCOMMANDS = (  # (name, module, help), in the order `quadftc --help` lists the
     ("bench", bench, "benchmarks (median, p99 and ratios against a baseline)"),
     ("plant", plant, "host one FMU as a Zenoh plant node"),
     ("router", router, "a Zenoh router for distributed set-ups"),
+    ("credentials", credentials, "bus credentials and TLS certificates for plants on other machines"),
     ("campaign", campaign, "a fault campaign (TOML/JSON) on Dask: results table, tolerance maps, summary"),
     ("reproduce", reproduce, "every Section 6 study of the paper: PNG figures, report.md, metrics.json"),
     ("serve", serve, "the co-simulation service: HTTP API (/docs), dashboard, 3D view"),

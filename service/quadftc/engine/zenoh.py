@@ -259,8 +259,11 @@ class ZenohRun(RunCore):
     def _fly_remote(self, request: RunRequest, loops: _Loops) -> RunOutcome:
         opt = self.options
         cfg = BusConfig(connect=tuple(opt.connect), listen=tuple(opt.listen), auth=opt.auth, tls=opt.tls)
+        where = ", ".join(cfg.connect)
+        if opt.auth is None:
+            where += " (no bus credentials were given: a plant that asks for them does not let this session in)"
         with open_session(cfg) as session:
-            return self._fly_on(session, request, loops, where=", ".join(cfg.connect))
+            return self._fly_on(session, request, loops, where=where)
 
     def _fly_on(
         self, session: zenoh.Session, request: RunRequest, loops: _Loops, where: str = "the service's Zenoh session"
