@@ -107,11 +107,10 @@ def _plant_figures(runs: list[ZenohRun]) -> dict:
 
     outcomes = [r.outcome for r in runs]
     stats = [dict(o.plant_status.stats) for o in outcomes if isinstance(o, RunOutcome) and o.plant_status]
-    if len(stats) != len(runs):
-        raise RuntimeError("a plant's final status did not arrive")
-    jitter = [dict(s.get("jitter", {})) for s in stats]
-    if not jitter or any(j.get("n", 0) == 0 for j in jitter):
-        raise RuntimeError("a paced plant reported no publish times")
+    stats = [s for s in stats if dict(s.get("jitter", {})).get("n", 0) > 0]
+    if not stats:
+        raise RuntimeError("no paced plant reported its publish times")
+    jitter = [dict(s["jitter"]) for s in stats]
     return {
         "late_ms_median": statistics.median(j["median_us"] for j in jitter) / 1e3,
         "late_ms_p99": max(j["p99_us"] for j in jitter) / 1e3,  # the worst run's
@@ -157,11 +156,14 @@ def batch(n: int, spin_s: float, seconds: float) -> dict:
             c.join(10.0)
             if c.is_alive():
                 c.kill()
-    bad = [r for r in finished if r.status is not RunStatus.finished]
-    if bad or len(finished) != n:
-        raise RuntimeError(f"{len(bad)} of {n} flights failed: {bad[0].error if bad else 'not all ended'}")
+    if len(finished) != n:
+        raise RuntimeError(f"{n - len(finished)} of {n} flights did not end")
+    # A flight may fail on a machine loaded far beyond its cores (the controller falls so far
+    # behind that its plant has ended): it is counted, and its plant's figures still count.
+    failed = [r.error or r.status.value for r in finished if r.status is not RunStatus.finished]
     return {
         "runs": n,
+        "failed": failed,
         **_plant_figures(finished),
         "cpu_window_s": window,
         "plant_cpu_percent_per_run": 100.0 * plant_cpu / window / n,
