@@ -32,7 +32,10 @@ def test_http_bench_parts_measure_a_real_service():
         assert all(0 <= own <= m for own, m in zip(step["own_missed"], step["missed"]))
         assert step["machine_stalls"]["priority"] in ("fifo", "normal")
         cpu = step["cpu"]
+        assert cpu["runs_flying"] == step["runs"] and step["errors"] == []
         assert cpu["plant_processes"] >= step["runs"]  # one plant process per run, at least
+        # the interpreter's threads are a part of the service process's CPU, all runs together
+        assert 0 < cpu["service_interpreter_cpu_percent"] <= cpu["service_cpu_percent_per_run"] * step["runs"] + 1e-9
         assert cpu["service_cpu_percent_per_run"] > 0 and cpu["plants_cpu_percent_per_run"] > 0
         assert cpu["cpu_percent_per_run"] == pytest.approx(
             cpu["service_cpu_percent_per_run"] + cpu["plants_cpu_percent_per_run"], rel=1e-9

@@ -201,6 +201,28 @@ def _cpu_seconds(procs: dict) -> dict[int, float]:
     return out
 
 
+def _interpreter_cpu_s(proc) -> float:
+    """CPU seconds so far of a process's interpreter threads: those that carry its own name (the
+    threads Python starts inherit it; Zenoh's runtime threads name themselves rx-0, net-0, ...).
+    Near 100 % of a core, they are what a service of one interpreter can no longer outgrow."""
+    import psutil
+
+    try:
+        own = proc.name()[:15]  # the kernel's thread names are 15 characters at most
+        total = 0.0
+        for t in proc.threads():
+            try:
+                with open(f"/proc/{proc.pid}/task/{t.id}/comm", encoding="utf-8") as fh:
+                    name = fh.read().strip()
+            except OSError:  # the thread ended, or not Linux
+                continue
+            if name == own:
+                total += t.user_time + t.system_time
+        return total
+    except psutil.Error:
+        return 0.0
+
+
 class _CpuWindow:
     """CPU of the service process and of its children (the plant processes) over a window, and the
     whole machine's busy share (every process, ours and others')."""
@@ -214,35 +236,48 @@ class _CpuWindow:
         psutil.cpu_percent(None)  # starts the machine-wide count
         self._t0 = time.perf_counter()
         self._cpu0 = _cpu_seconds(self._procs)
+        self._interp0 = _interpreter_cpu_s(service)
 
     def close(self, runs: int) -> dict:
+        """The figures, per run of the `runs` that flew through the whole window."""
         import psutil
 
         wall = time.perf_counter() - self._t0
         cpu1 = _cpu_seconds(self._procs)
+        interp = _interpreter_cpu_s(self._procs[self._service]) - self._interp0
         spent = {pid: cpu1[pid] - self._cpu0[pid] for pid in cpu1 if pid in self._cpu0}
         service = spent.get(self._service, 0.0)
         plants = sum(v for pid, v in spent.items() if pid != self._service)
+        per_run = 100.0 / wall / max(runs, 1)
         return {
             "window_s": wall,
+            "runs_flying": runs,
             "plant_processes": len(self._procs) - 1,
-            "service_cpu_percent_per_run": 100.0 * service / wall / runs,
-            "plants_cpu_percent_per_run": 100.0 * plants / wall / runs,
-            "cpu_percent_per_run": 100.0 * (service + plants) / wall / runs,
+            "service_cpu_percent_per_run": service * per_run,
+            "plants_cpu_percent_per_run": plants * per_run,
+            "cpu_percent_per_run": (service + plants) * per_run,
+            "service_interpreter_cpu_percent": 100.0 * interp / wall,  # all runs together, of one core
             "machine_cpu_percent": psutil.cpu_percent(None),  # of all cores, the window's
         }
 
 
+def _flying(c, ids: list[str]) -> set[str]:
+    return {r for r in ids if c.get(f"/api/runs/{r}").json()["status"] == RunStatus.running}
+
+
 def _ramp_step(c, n: int, seconds: float, pid: int | None) -> dict:
     """`n` real-time runs at once: started, flown `seconds` more once all fly, stopped; their
-    pacing, the machine's stalls beside them, and the CPU they took."""
+    pacing, the machine's stalls beside them, and the CPU they took (per run that flew through
+    the whole window: one whose plant never came up takes none)."""
     monitor = StallMonitor()  # from before the first run is asked for to after the last ended
     t_start = time.time()
     try:
         ids = _start(c, n, FLIGHT_CAP_S, "realtime")
+        before = _flying(c, ids)
         cpu = _CpuWindow(pid) if pid is not None else None
         time.sleep(seconds)
-        used = cpu.close(n) if cpu is not None else None
+        through = before & _flying(c, ids)
+        used = cpu.close(len(through)) if cpu is not None else None
         for run_id in ids:
             c.post(f"/api/runs/{run_id}/stop")
         runs = [_wait(c, run_id, _ended, 120) for run_id in ids]
@@ -254,12 +289,11 @@ def _ramp_step(c, n: int, seconds: float, pid: int | None) -> dict:
     pacing = [r.get("pacing") or {} for r in runs]
     missed = [p.get("missed") for p in pacing]
     own = [None if m is None else max(0, m - excused) for m in missed]
-    flew = all(r["status"] == RunStatus.stopped and r["error"] in (None, "") for r in runs) and all(
-        m is not None for m in missed
-    )
+    flew = len(through) == n and all(r["status"] == RunStatus.stopped and not r["error"] for r in runs)
     return {
         "runs": n,
-        "all_flew": flew,  # every run flew paced until it was stopped, none failed
+        "all_flew": flew,  # every run flew paced through the window until it was stopped, none failed
+        "errors": sorted({r["error"] for r in runs if r["error"]}),
         "missed": missed,
         "excused_by_stalls": excused,
         "own_missed": own,
