@@ -26,6 +26,14 @@ def quadrotor_fmu(fmu_cache) -> Path:
     return build_model(quadrotor_spec(), cache=fmu_cache)
 
 
+@pytest.fixture(scope="session")
+def quadrotor_fmu3(fmu_cache) -> Path:
+    """The same model built as an FMI 3.0 Co-Simulation FMU (its own glue, the same model.c)."""
+    from quadftc.plant.build import build_model, quadrotor_spec
+
+    return build_model(quadrotor_spec(), cache=fmu_cache, fmi=3)
+
+
 FIXTURES = Path(__file__).parent / "plant" / "fixtures"
 RIGIDBODY_MAPPING = FIXTURES / "rigidbody.toml"
 

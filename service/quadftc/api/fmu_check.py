@@ -30,8 +30,11 @@ def check(fmu: str, mapping: str | None) -> dict:
     }
     if md.coSimulation is None:
         return {"ok": False, "problems": ["not a co-simulation FMU (no <CoSimulation> element)"], "info": info}
-    if md.fmiVersion != "2.0":
-        return {"ok": False, "problems": [f"FMI {md.fmiVersion}: the plant runner flies FMI 2.0"], "info": info}
+    from quadftc.plant.fmi_api import VERSIONS
+
+    if md.fmiVersion not in VERSIONS:
+        flies = " and ".join(VERSIONS)
+        return {"ok": False, "problems": [f"FMI {md.fmiVersion}: the plant runner flies FMI {flies}"], "info": info}
 
     from quadftc.plant.interface import MappingError, PlantError
     from quadftc.plant.runner import FmuPlant

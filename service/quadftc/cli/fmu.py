@@ -1,4 +1,4 @@
-"""`quadftc fmu build`: build the built-in quadrotor FMU."""
+"""`quadftc fmu build [--fmi 2|3]`: build the built-in quadrotor FMU (FMI 2.0 or 3.0 Co-Simulation)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     build = sub.add_parser("build", help="build the FMU from its C sources with the system C compiler")
     build.add_argument("--out", default=None, help="where to write the .fmu (default: the user cache)")
     build.add_argument("--force", action="store_true", help="rebuild even if a cached build matches")
+    build.add_argument(
+        "--fmi", type=int, choices=[2, 3], default=2, help="FMI version: 2 (default) or 3, from the same model.c"
+    )
 
 
 def main(args: argparse.Namespace) -> int:
     from quadftc.plant.build import build_fmu
 
-    path = build_fmu(out=args.out, force=args.force)
+    path = build_fmu(out=args.out, force=args.force, fmi=args.fmi)
     print(path)  # contract: the built FMU's path is the last line
     return 0

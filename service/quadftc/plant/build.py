@@ -1,6 +1,8 @@
-"""Build FMI 2.0 Co-Simulation FMUs from C sources with the system C compiler.
+"""Build FMI 2.0 (or, asked for, FMI 3.0) Co-Simulation FMUs from C sources with the system C compiler.
 
-`quadftc fmu build [--out PATH]` calls build_fmu(); the runner calls default_fmu() on first use.
+`quadftc fmu build [--fmi 3] [--out PATH]` calls build_fmu(); the runner calls default_fmu() on
+first use. Both versions compile the same model.c with their own FMI glue (fmu/src/fmi2Functions.c
+or fmi3Functions.c) and a modelDescription.xml generated from the same variable table.
 Builds land in the user cache (quadftc.resources.cache_dir()), keyed by a hash of everything
 that goes into them (sources, generated XML/header, compiler and flags), never in the source tree.
 Each build happens in a private temporary directory and the finished .fmu is moved into place
@@ -25,7 +27,13 @@ from pathlib import Path
 import fmpy
 
 from quadftc.params import ALLOCATION_CONST, ALLOCATION_PER_L, FLIGHT_S, INNER_PERIOD_S
-from quadftc.plant.fmu_gen import allocation_header, model_description_xml, variables_header
+from quadftc.plant.fmu_gen import (
+    allocation_header,
+    build_description_xml,
+    model_description_xml,
+    model_description_xml_fmi3,
+    variables_header,
+)
 from quadftc.plant.fmu_vars import QUADROTOR_IDENTIFIER, QUADROTOR_VARIABLES, FmuVar
 from quadftc.plant.interface import PlantError
 from quadftc.resources import cache_dir, fmu_source_dir
@@ -34,6 +42,8 @@ from quadftc.resources import cache_dir, fmu_source_dir
 BUILD_FORMAT = "1"
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+FMI_VERSIONS = (2, 3)  # `quadftc fmu build --fmi`; the model header includes the FMI 2.0 types in both
 
 
 @dataclass(frozen=True)
@@ -64,13 +74,22 @@ def quadrotor_spec() -> ModelSpec:
     )
 
 
-def fmi_header_dir() -> Path:
-    """FMPy ships the FMI 2.0 headers; check they are where we expect."""
+def _headers(fmi: int) -> tuple[str, ...]:
+    return FMI2_HEADERS if fmi == 2 else FMI2_HEADERS + FMI3_HEADERS
+
+
+def fmi_header_dir(fmi: int = 2) -> Path:
+    """FMPy ships the FMI 2.0 and 3.0 headers; check they are where we expect."""
     d = Path(os.path.dirname(fmpy.__file__)) / "c-code"
-    missing = [h for h in FMI2_HEADERS if not (d / h).is_file()]
+    missing = [h for h in _headers(fmi) if not (d / h).is_file()]
     if missing:
-        raise PlantError(f"FMI 2.0 headers {missing} not found in {d} (is fmpy installed completely?)")
+        raise PlantError(f"FMI headers {missing} not found in {d} (is fmpy installed completely?)")
     return d
+
+
+def _binary_dir(fmi: int) -> str:
+    """The platform folder under binaries/: FMI 2.0 names it linux64, FMI 3.0 x86_64-linux."""
+    return str(fmpy.platform if fmi == 2 else fmpy.platform_tuple)
 
 
 def _compiler() -> list[str]:
@@ -86,10 +105,10 @@ def _compiler_identity(cc: tuple[str, ...]) -> str:
     return out.stdout.splitlines()[0] if out.stdout else " ".join(cc)
 
 
-def _sources(spec: ModelSpec) -> dict[str, bytes]:
+def _sources(spec: ModelSpec, fmi: int = 2) -> dict[str, bytes]:
     """File name -> content for sources/ (flattened; generated files added by the caller)."""
     root = fmu_source_dir()
-    paths = [root / "src" / "fmi2Functions.c", root / "include" / "model.h"]
+    paths = [root / "src" / f"fmi{fmi}Functions.c", root / "include" / "model.h"]
     paths += sorted(p for p in spec.model_dir.iterdir() if p.suffix in (".c", ".h"))
     generated = {"variables.h", *(name for name, _ in spec.headers)}
     files: dict[str, bytes] = {}
@@ -108,14 +127,15 @@ class _Plan:
     files: dict[str, bytes]  # everything that goes into sources/
     model_description: str
     c_files: list[str]
+    fmi: int = 2
 
 
-def _plan(spec: ModelSpec) -> _Plan:
-    files = _sources(spec)
+def _plan(spec: ModelSpec, fmi: int = 2) -> _Plan:
+    files = _sources(spec, fmi)
     cc = tuple(_compiler())
     h = hashlib.sha256()
     # the model folder's location is not part of the key: the same sources give the same FMU
-    what = (
+    what: tuple[object, ...] = (
         BUILD_FORMAT,
         spec.identifier,
         spec.description,
@@ -127,9 +147,11 @@ def _plan(spec: ModelSpec) -> _Plan:
         CFLAGS,
         fmpy.platform,
     )
+    if fmi != 2:  # keeps the FMI 2.0 key (and so its cached builds) what it was
+        what = (*what, f"fmi{fmi}")
     h.update(repr(what).encode())
-    hdr = fmi_header_dir()
-    for name in FMI2_HEADERS:
+    hdr = fmi_header_dir(fmi)
+    for name in _headers(fmi):
         h.update((hdr / name).read_bytes())
     for name in sorted(files):
         h.update(name.encode() + b"\0" + files[name] + b"\0")
@@ -137,16 +159,22 @@ def _plan(spec: ModelSpec) -> _Plan:
     guid = "{" + str(uuid.UUID(key[:32])) + "}"
     files["variables.h"] = variables_header(spec.identifier, spec.variables, guid).encode()
     c_files = sorted(n for n in files if n.endswith(".c"))
-    xml = model_description_xml(
-        spec.identifier,
-        spec.variables,
-        guid,
-        spec.description,
-        c_files,
-        step_size=spec.step_size,
-        stop_time=spec.stop_time,
-    )
-    return _Plan(key=key, files=files, model_description=xml, c_files=c_files)
+    if fmi == 2:
+        xml = model_description_xml(
+            spec.identifier,
+            spec.variables,
+            guid,
+            spec.description,
+            c_files,
+            step_size=spec.step_size,
+            stop_time=spec.stop_time,
+        )
+    else:
+        xml = model_description_xml_fmi3(
+            spec.identifier, spec.variables, guid, spec.description, step_size=spec.step_size, stop_time=spec.stop_time
+        )
+        files["buildDescription.xml"] = build_description_xml(spec.identifier, c_files).encode()
+    return _Plan(key=key, files=files, model_description=xml, c_files=c_files, fmi=fmi)
 
 
 def _compile_into(spec: ModelSpec, plan: _Plan, staging: Path) -> None:
@@ -155,7 +183,7 @@ def _compile_into(spec: ModelSpec, plan: _Plan, staging: Path) -> None:
     for name, content in plan.files.items():
         (src / name).write_bytes(content)
     (staging / "modelDescription.xml").write_text(plan.model_description, encoding="utf-8")
-    bindir = staging / "binaries" / fmpy.platform
+    bindir = staging / "binaries" / _binary_dir(plan.fmi)
     bindir.mkdir(parents=True)
     lib = bindir / (spec.identifier + fmpy.sharedLibraryExtension)
     # Compile from the staged sources/ only: proves the shipped sources are self-sufficient.
@@ -165,7 +193,7 @@ def _compile_into(spec: ModelSpec, plan: _Plan, staging: Path) -> None:
         "-I",
         str(src),
         "-I",
-        str(fmi_header_dir()),
+        str(fmi_header_dir(plan.fmi)),
         "-o",
         str(lib),
         *[str(src / n) for n in plan.c_files],
@@ -197,16 +225,21 @@ def _atomic_copy(src: Path, dst: Path) -> None:
         raise
 
 
-def build_model(spec: ModelSpec, out: str | Path | None = None, force: bool = False, cache: Path | None = None) -> Path:
-    """Build `spec` into the cache (unless a matching build exists) and return its path; with
-    `out`, also copy it there (a directory gets <identifier>.fmu)."""
+def build_model(
+    spec: ModelSpec, out: str | Path | None = None, force: bool = False, cache: Path | None = None, fmi: int = 2
+) -> Path:
+    """Build `spec` as an FMI `fmi`.0 FMU into the cache (unless a matching build exists) and return
+    its path; with `out`, also copy it there (a directory gets <identifier>.fmu)."""
     if fmpy.platform != "linux64":  # the cc command line below is the Linux one
         raise PlantError(f"building FMUs is only supported on linux64, not {fmpy.platform!r}")
-    plan = _plan(spec)
+    if fmi not in FMI_VERSIONS:
+        raise PlantError(f"FMI version {fmi}: the FMUs are built as FMI {' or '.join(map(str, FMI_VERSIONS))}")
+    plan = _plan(spec, fmi)
     root = Path(cache) if cache is not None else cache_dir()
     fmu_dir = root / "fmu"
     fmu_dir.mkdir(parents=True, exist_ok=True)
-    cached = fmu_dir / f"{spec.identifier}-{plan.key[:16]}.fmu"
+    version = "" if fmi == 2 else f"fmi{fmi}-"
+    cached = fmu_dir / f"{spec.identifier}-{version}{plan.key[:16]}.fmu"
     if force or not cached.is_file():
         with tempfile.TemporaryDirectory(prefix=f".build-{spec.identifier}-", dir=fmu_dir) as tmp:
             staging = Path(tmp) / "fmu"
@@ -224,9 +257,9 @@ def build_model(spec: ModelSpec, out: str | Path | None = None, force: bool = Fa
     return target.resolve()
 
 
-def build_fmu(out: str | Path | None = None, force: bool = False) -> Path:
-    """Build the built-in Quadrotor FMU; returns the .fmu path (the cache entry, or `out`)."""
-    return build_model(quadrotor_spec(), out=out, force=force)
+def build_fmu(out: str | Path | None = None, force: bool = False, fmi: int = 2) -> Path:
+    """Build the built-in Quadrotor FMU (FMI 2.0, or 3.0); returns the .fmu path (the cache entry, or `out`)."""
+    return build_model(quadrotor_spec(), out=out, force=force, fmi=fmi)
 
 
 def default_fmu() -> Path:

@@ -150,6 +150,95 @@ def model_description_xml(
     return "\n".join(lines)
 
 
+# FMI 3.0: the same table, in the 3.0 names (Real -> Float64, Integer -> Int32)
+FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
+def _xml3_variables(variables: tuple[FmuVar, ...]) -> list[str]:
+    """The table's variables, then time: FMI 3.0 asks for the independent variable, which takes the
+    value reference after the table's (the FMI 3.0 glue serves it as VR_TIME)."""
+    lines = [
+        "  <ModelVariables>",
+        f'    <Float64 name="time" valueReference="{len(variables)}" causality="independent"'
+        ' variability="continuous" description="simulation time [s]"/>',
+    ]
+    for v in variables:
+        initial = ' initial="exact"' if v.causality == "parameter" else ""
+        unit = f" unit={quoteattr(v.unit)}" if v.type == "Real" else ""
+        lines.append(
+            f'    <{FMI3_TYPE[v.type]} name={quoteattr(v.name)} valueReference="{v.vr}"'
+            f' causality="{v.causality}" variability="{v.variability}"{initial}{_xml_start(v)}{unit}'
+            f" description={quoteattr(v.description)}/>"
+        )
+    return [*lines, "  </ModelVariables>", ""]
+
+
+def _xml3_structure(variables: tuple[FmuVar, ...]) -> list[str]:
+    """Every output is an output and an initial unknown (no dependencies declared), by value reference."""
+    outputs = [v for v in variables if v.causality == "output"]
+    return [
+        "  <ModelStructure>",
+        *[f'    <Output valueReference="{v.vr}"/>' for v in outputs],
+        *[f'    <InitialUnknown valueReference="{v.vr}"/>' for v in outputs],
+        "  </ModelStructure>",
+        "",
+    ]
+
+
+def model_description_xml_fmi3(
+    identifier: str,
+    variables: tuple[FmuVar, ...],
+    token: str,
+    description: str,
+    generation_tool: str = "quadftc",
+    step_size: float = INNER_PERIOD_S,
+    stop_time: float = FLIGHT_S,
+) -> str:
+    """FMI 3.0 Co-Simulation modelDescription.xml from the same table as the FMI 2.0 one (the
+    sources are listed in sources/buildDescription.xml, FMI 3.0's place for them)."""
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription",
+        '  fmiVersion="3.0"',
+        f"  modelName={quoteattr(identifier)}",
+        f"  instantiationToken={quoteattr(token)}",
+        f"  description={quoteattr(description)}",
+        f"  generationTool={quoteattr(generation_tool)}",
+        '  variableNamingConvention="flat">',
+        "",
+        f"  <CoSimulation modelIdentifier={quoteattr(identifier)}",
+        '    canHandleVariableCommunicationStepSize="true" hasEventMode="false"',
+        '    canGetAndSetFMUState="false" canSerializeFMUState="false"',
+        '    providesDirectionalDerivatives="false" providesAdjointDerivatives="false"',
+        '    canBeInstantiatedOnlyOncePerProcess="false" needsExecutionTool="false"/>',
+        "",
+        *_xml_units(variables),
+        *_xml_logging_and_experiment(step_size, stop_time),
+        *_xml3_variables(variables),
+        *_xml3_structure(variables),
+        "</fmiModelDescription>",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def build_description_xml(identifier: str, source_files: list[str]) -> str:
+    """sources/buildDescription.xml of an FMI 3.0 FMU: one source file set, the model's C files."""
+    return "\n".join(
+        [
+            '<?xml version="1.0" encoding="UTF-8"?>',
+            '<fmiBuildDescription fmiVersion="3.0">',
+            f"  <BuildConfiguration modelIdentifier={quoteattr(identifier)}>",
+            '    <SourceFileSet language="C99">',
+            *[f"      <SourceFile name={quoteattr(name)}/>" for name in source_files],
+            "    </SourceFileSet>",
+            "  </BuildConfiguration>",
+            "</fmiBuildDescription>",
+            "",
+        ]
+    )
+
+
 def variables_header(identifier: str, variables: tuple[FmuVar, ...], guid: str) -> str:
     """variables.h: identifier, GUID, the vr_* enum and the table of types and start values."""
     guard = "QUADFTC_VARIABLES_H"

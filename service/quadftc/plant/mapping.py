@@ -59,6 +59,7 @@ _INPUTS = (*ROTOR_COMMANDS, *WRENCH_COMMANDS, *ROTOR_FAULTS, *WRENCH_FAULTS, *WI
 _OUTPUTS = (*STATE, *APPLIED_WRENCH, *EQUIVALENT_FAULTS, *MASS)
 _PARAMS = (*INITIAL_STATE, *PARAMETERS)
 ALL_SIGNALS = (*_INPUTS, *_OUTPUTS, *_PARAMS)
+REAL_TYPES = ("Real", "Float64")  # a real variable in FMI 2.0 and in FMI 3.0
 _ALLOWED_CAUSALITY = {
     **{s: ("input",) for s in _INPUTS},
     **{s: ("output", "local") for s in _OUTPUTS},
@@ -184,7 +185,7 @@ class Binding:
 
 
 def _fits(signal: str, var: ModelVariable) -> bool:
-    return var.type == "Real" and var.causality in _ALLOWED_CAUSALITY[signal]
+    return var.type in REAL_TYPES and var.causality in _ALLOWED_CAUSALITY[signal]
 
 
 def _resolve_identity(variables: dict[str, ModelVariable]) -> dict[str, Bound]:

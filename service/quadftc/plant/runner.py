@@ -1,6 +1,7 @@
-"""FmuPlant: fly any FMI 2.0 Co-Simulation FMU through the plant interface, at FMPy's low level.
+"""FmuPlant: fly any FMI 2.0 or FMI 3.0 Co-Simulation FMU through the plant interface, at FMPy's
+low level (the calls of each version: quadftc/plant/fmi_api.py; this docstring names FMI 2.0's).
 
-One instance = one FMU instance (fmpy.fmi2.FMU2Slave): instantiate, setupExperiment,
+One instance = one FMU instance: instantiate, setupExperiment,
 enter/exit initialization, then one fmi2DoStep(k*dt, dt) per step() with the rotor command held.
 Value references are resolved once by name (quadftc/plant/mapping.py); step() does one
 fmi2SetReal for the commands, one fmi2DoStep and one fmi2GetReal for all outputs, through
@@ -43,29 +44,19 @@ import numpy as np
 import numpy.typing as npt
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    defaultCallbacks,
-    fmi2Boolean,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2False,
-    fmi2Integer,
-    fmi2Real,
-    fmi2True,
-    fmi2ValueReference,
-)
+from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference
 from fmpy.model_description import ModelDescription
 
 from quadftc.params import INNER_PERIOD_S, QuadrotorParams
 from quadftc.plant import mapping as sig
 from quadftc.plant.allocation import equivalent_faults, sigma0_vector, sigma_vector
+from quadftc.plant.fmi_api import STATUS_NAMES, VERSIONS, FmiInstance, log3_callback, open_instance
 from quadftc.plant.interface import Faults, FMICallError, InitialState, MappingError, PlantError, PlantState
 from quadftc.plant.mapping import Binding, Bound, Mapping, bind
 from quadftc.types import FloatArray
 
 _log = logging.getLogger(__name__)
-_STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+_PARAMETER_TYPES = ("Real", "Float64", "Integer", "Int32", "Boolean")  # FMI 2.0 and 3.0 names
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL, logging.INFO)
 
 # FMPy's native proxy (which formats the FMU's printf-style messages) keeps ONE global Python
@@ -78,7 +69,7 @@ _ids = count(1)
 def _on_fmu_log(
     env: int | None, instance_name: bytes | None, status: int, category: bytes | None, message: bytes | None
 ) -> None:
-    label = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
+    label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
     text = (message or b"").decode("utf-8", "replace")
     name = (instance_name or b"").decode("utf-8", "replace")
     buf = _LOG_BUFFERS.get(env or 0)
@@ -88,6 +79,7 @@ def _on_fmu_log(
 
 
 _LOGGER = fmi2CallbackLoggerTYPE(_on_fmu_log)
+_LOGGER3 = log3_callback(_on_fmu_log)  # FMI 3.0's, routed the same way (by the instance environment)
 
 
 def _add_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
@@ -110,14 +102,14 @@ def _default_fmu() -> Path:
 
 
 def _read_model_description(fmu_path: Path) -> ModelDescription:
-    """The FMU's model description; only FMI 2.0 Co-Simulation FMUs are flown."""
+    """The FMU's model description; FMI 2.0 and 3.0 Co-Simulation FMUs are flown."""
     try:
         md = read_model_description(str(fmu_path))
     except Exception as e:  # fmpy raises plain Exceptions for unreadable archives and XML
         raise PlantError(f"cannot read FMU {fmu_path}: {e}") from e
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
+    if md.fmiVersion not in VERSIONS or md.coSimulation is None:
         raise PlantError(
-            f"FMU {fmu_path}: need FMI 2.0 Co-Simulation, got FMI {md.fmiVersion}"
+            f"FMU {fmu_path}: need FMI 2.0 or 3.0 Co-Simulation, got FMI {md.fmiVersion}"
             f"{'' if md.coSimulation else ' without Co-Simulation'}"
         )
     return md
@@ -155,7 +147,7 @@ class FmuPlant:
         self._M = self.params.allocation
         self._closed = False
         self.failure: PlantError | None = None
-        self._fmu: FMU2Slave | None = None
+        self._fmu: FmiInstance | None = None
         self._unzipdir: str | None = None
         self._env = next(_ids)
         self._log_buffer: deque[str] = deque(maxlen=20)
@@ -190,37 +182,22 @@ class FmuPlant:
             raise
 
     def _instantiate(self, instance_name: str) -> None:
-        md = self.model_description
+        """Load and instantiate the FMU; its messages go to this plant's buffer, tagged by its id."""
         self._unzipdir = extract(str(self.fmu_path))
-        self._fmu = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=self._unzipdir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=instance_name,
-        )
-        self._install_callbacks()
-        self._c = self._fmu.fmi2Instantiate(
-            instance_name.encode(),
-            1,
-            md.guid.encode(),
-            Path(self._unzipdir, "resources").as_uri().encode(),
-            ctypes.byref(self._callbacks),
-            fmi2False,
-            fmi2False,
-        )
-        if not self._c:  # fmi2Instantiate has no status: NULL is its failure
-            raise FMICallError("fmi2Instantiate", "NULL", self._log_detail())
-        self._fmu.component = self._c
-
-    def _install_callbacks(self) -> None:
-        """The shared logger, tagged with this plant's id so its messages reach its own buffer."""
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = _LOGGER
-        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        self._callbacks.componentEnvironment = self._env
-        _add_logger_proxy(self._callbacks)
         _LOG_BUFFERS[self._env] = self._log_buffer
+        try:
+            self._fmu = open_instance(
+                self.model_description,
+                self._unzipdir,
+                instance_name,
+                self._env,
+                self._call,
+                _LOGGER,
+                _LOGGER3,
+                _add_logger_proxy,
+            )
+        except FMICallError as e:  # instantiation has no status: NULL is its failure
+            raise FMICallError(e.call, e.status, self._log_detail()) from None
 
     # ------------------------------------------------------------------ set-up helpers
 
@@ -247,7 +224,7 @@ class FmuPlant:
             var = by_name.get(name)
             if var is None:
                 problems.append(f"{name!r}: no such variable")
-            elif var.causality not in ("parameter", "input") or var.type not in ("Real", "Integer", "Boolean"):
+            elif var.causality not in ("parameter", "input") or var.type not in _PARAMETER_TYPES:
                 problems.append(f"{name!r}: is a {var.causality} {var.type}, needs a Real/Integer/Boolean parameter")
             else:
                 out.append((var.type, var.valueReference, value))
@@ -303,7 +280,8 @@ class FmuPlant:
         except FMICallException as e:  # fmpy raises for statuses above fmi2Warning
             status = e.status
         if status != 0:
-            label = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
+            known = 0 <= status < len(STATUS_NAMES)
+            label = f"{name[:4]}{STATUS_NAMES[status]}" if known else f"status {status}"  # e.g. fmi2Error
             raise FMICallError(name, label, self._log_detail())
 
     def _log_detail(self, prefix: str = "") -> str:
@@ -314,33 +292,27 @@ class FmuPlant:
             np.asarray(values, float), np.array([x.scale for x in group]), np.array([x.offset for x in group])
         )
         vr = (fmi2ValueReference * len(group))(*[x.vr for x in group])
-        self._call(
-            "fmi2SetReal", self._require_open().fmi2SetReal, self._c, vr, len(group), (fmi2Real * len(group))(*raw)
-        )
+        self._require_open().set_real(vr, len(group), (fmi2Real * len(group))(*raw))
 
     def _start(self, initial: InitialState) -> None:
-        fmu, c, b = self._require_open(), self._c, self.binding
-        self._call("fmi2SetupExperiment", fmu.fmi2SetupExperiment, c, fmi2False, 0.0, 0.0, fmi2False, 0.0)
+        fmu, b = self._require_open(), self.binding
         if self._set_params:
             P = self.params
             pairs = [(bd, getattr(P, name)) for name, bd in zip(sig.PARAMETERS, b.parameters) if bd is not None]
             if pairs:
                 self._set(tuple(p for p, _ in pairs), [v for _, v in pairs])
         for typ, vr, value in self._raw_params:
-            vrs = (fmi2ValueReference * 1)(vr)
-            if typ == "Real":
-                self._call("fmi2SetReal", fmu.fmi2SetReal, c, vrs, 1, (fmi2Real * 1)(float(value)))
-            elif typ == "Integer":
-                self._call("fmi2SetInteger", fmu.fmi2SetInteger, c, vrs, 1, (fmi2Integer * 1)(int(value)))
+            if typ in sig.REAL_TYPES:
+                fmu.set_real((fmi2ValueReference * 1)(vr), 1, (fmi2Real * 1)(float(value)))
+            elif typ in ("Integer", "Int32"):
+                fmu.set_integer(vr, int(value))
             else:
-                self._call(
-                    "fmi2SetBoolean", fmu.fmi2SetBoolean, c, vrs, 1, (fmi2Boolean * 1)(fmi2True if value else fmi2False)
-                )
+                fmu.set_boolean(vr, bool(value))
         x0 = np.concatenate([initial.p, initial.v, initial.q, initial.omega]).astype(float)
         pairs = [(bd, x) for bd, x in zip(b.initial, x0) if bd is not None]
         if pairs:
             self._set(tuple(p for p, _ in pairs), [x for _, x in pairs])
-        self._call("fmi2EnterInitializationMode", fmu.fmi2EnterInitializationMode, c)
+        fmu.enter_initialization()
         # commands at hover while initializing, so a motor lag starts settled in hover
         mg = self.params.hover_thrust
         self._cmd_np[:] = _to_fmu(
@@ -348,9 +320,9 @@ class FmuPlant:
             self._cmd_scale,
             self._cmd_offset,
         )
-        self._call("fmi2SetReal", fmu.fmi2SetReal, c, self._cmd_vr, 4, self._cmd_buf)
+        fmu.set_real(self._cmd_vr, 4, self._cmd_buf)
         self._apply_faults(Faults())
-        self._call("fmi2ExitInitializationMode", fmu.fmi2ExitInitializationMode, c)
+        fmu.exit_initialization()
         self.k = 0
         self._last_wrench = np.full(4, np.nan)
         self._state = self._read_state(fmu)
@@ -412,8 +384,8 @@ class FmuPlant:
 
     # ------------------------------------------------------------------ stepping
 
-    def _read_state(self, fmu: FMU2Slave) -> PlantState:
-        self._call("fmi2GetReal", fmu.fmi2GetReal, self._c, self._out_vr, self._n_out, self._out_buf)
+    def _read_state(self, fmu: FmiInstance) -> PlantState:
+        fmu.get_real(self._out_vr, self._n_out, self._out_buf)
         y = self._out_np * self._out_scale + self._out_offset
         if self._i_wrench >= 0:
             w = y[self._i_wrench : self._i_wrench + 4]
@@ -451,11 +423,10 @@ class FmuPlant:
             if self._runner_wrench:
                 self._last_wrench = u
         self._cmd_np[:] = (u - self._cmd_offset) / self._cmd_scale
-        c = self._c
         try:
-            self._call("fmi2SetReal", fmu.fmi2SetReal, c, self._cmd_vr, 4, self._cmd_buf)
+            fmu.set_real(self._cmd_vr, 4, self._cmd_buf)
             # communication point from the integer step count, never accumulated
-            self._call("fmi2DoStep", fmu.fmi2DoStep, c, self.k * self.dt, self.dt, fmi2True)
+            fmu.do_step(self.k * self.dt, self.dt)
             self.k += 1
             self._state = self._read_state(fmu)
         except FMICallError as e:
@@ -477,7 +448,7 @@ class FmuPlant:
         initial = self._initial if initial is None else initial
         self._check_initial(initial)
         try:
-            self._call("fmi2Reset", fmu.fmi2Reset, self._c)
+            fmu.reset()
             self._start(initial)
         except FMICallError as e:
             self._fail(e)
@@ -494,7 +465,7 @@ class FmuPlant:
         """The FMU's most recent log messages."""
         return tuple(self._log_buffer)
 
-    def _require_open(self) -> FMU2Slave:
+    def _require_open(self) -> FmiInstance:
         """The FMU instance (there from its loading in __init__ until _release); a PlantError once closed."""
         if self._closed or self._fmu is None:
             why = f": {self.failure}" if self.failure is not None else ""
@@ -511,10 +482,7 @@ class FmuPlant:
         self._closed = True
         fmu, self._fmu = self._fmu, None
         if fmu is not None:
-            if getattr(self, "_c", None):
-                fmu.fmi2FreeInstance(self._c)
-            self._c = None
-            fmu.freeLibrary()
+            fmu.free()
         _LOG_BUFFERS.pop(self._env, None)
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
@@ -528,7 +496,7 @@ class FmuPlant:
             self._release()
             return
         try:
-            self._call("fmi2Terminate", self._fmu.fmi2Terminate, self._c)
+            self._fmu.terminate()
         except FMICallError as e:  # still free everything; the failure is reported, not swallowed
             _log.warning("closing %s: %s", self.fmu_path.name, e)
         finally:
