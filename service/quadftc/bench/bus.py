@@ -8,6 +8,8 @@ compute), the controller's "period" (state to state: the whole lock-step cycle),
 compute times, and the speed factor sim time / wall time. Two controllers: a constant hover
 command, which measures the protocol alone, and the paper's dual-rate controller, which is what a
 run pays. Pinned: both processes on one CPU (quadftc.bus.affinity says why that matters).
+Secured: the bus as a run has it (the plant authenticates with a password of the run, the
+controller's session runs Zenoh access control), against the same hover run on an open bus.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import multiprocessing.connection as mp_connection
 import os
 import threading
 import time
+from contextlib import nullcontext
 from dataclasses import replace
 from multiprocessing.process import BaseProcess
 
@@ -26,6 +29,7 @@ from quadftc.bus.affinity import default_cpu, pinned
 from quadftc.bus.ctrl_node import ControllerRun, wait_for_plant
 from quadftc.bus.messages import RunRequest
 from quadftc.bus.plant_node import serve_plant
+from quadftc.bus.security import plant_acl, run_secrets
 from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
 from quadftc.params import QuadrotorParams
 from quadftc.plant.build import default_fmu
@@ -77,9 +81,12 @@ def _loops(kind: str, spec):
     return HoverLoops(sample), cfg
 
 
-def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: float = 60.0) -> dict:
+def lockstep(
+    n_steps: int, loops: str = "hover", pin: bool = False, timeout: float = 60.0, secured: bool = False
+) -> dict:
     """One run of `n_steps` steps of the paper scenario's set-up with `loops` ("hover" or
-    "controller") against the built-in FMU served by a plant node in a spawned process."""
+    "controller") against the built-in FMU served by a plant node in a spawned process; with
+    `secured`, on a bus set up as a run's (quadftc.bus.embedded)."""
     spec = preset(SCENARIO)
     ctl, cfg = _loops(loops, spec)
     fmu = default_fmu()
@@ -87,12 +94,21 @@ def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: flo
     request = RunRequest(
         run_id=f"bench{os.getpid()}", dt=cfg.dt, n_steps=n_steps, initial=initial_state(spec), start_timeout_s=timeout
     )
-    child = mp.get_context("spawn").Process(
-        target=serve_plant, args=(loopback_peer(endpoint), PLANT, FmuFactory(fmu), 1, timeout), daemon=True
-    )
-    with pinned(default_cpu() if pin else None):  # the child inherits the affinity it is started with
+    with (
+        run_secrets() if secured else nullcontext() as secrets,
+        pinned(default_cpu() if pin else None),  # the child inherits the affinity it is started with
+    ):
+        listener = BusConfig(listen=(endpoint,))
+        plant_cfg = loopback_peer(endpoint)
+        if secrets is not None:
+            acl = plant_acl([secrets.plant.user], run_id=request.run_id, plant=PLANT)
+            listener = replace(listener, auth=secrets.listener(), access_control=acl)
+            plant_cfg = loopback_peer(endpoint, auth=secrets.plant_side())
+        child = mp.get_context("spawn").Process(
+            target=serve_plant, args=(plant_cfg, PLANT, FmuFactory(fmu), 1, timeout), daemon=True
+        )
         try:
-            outcome, wall, final = _fly_against(child, endpoint, request, ctl, cfg.N, timeout)
+            outcome, wall, final = _fly_against(child, listener, request, ctl, cfg.N, timeout)
             child.join(timeout)
         finally:
             if child.is_alive():
@@ -105,6 +121,7 @@ def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: flo
         "n_steps": n_steps,
         "loops": loops,
         "pinned": pin,
+        "secured": secured,
         "wall_s": wall,
         "per_step_us": wall / n_steps * 1e6,
         "speed_factor": n_steps * request.dt / wall,
@@ -116,10 +133,10 @@ def lockstep(n_steps: int, loops: str = "hover", pin: bool = False, timeout: flo
     }
 
 
-def _fly_against(child: BaseProcess, endpoint: str, request: RunRequest, ctl, n_inner: int, timeout: float):
-    """Start the plant process on a session listening at `endpoint`, fly the run against it;
+def _fly_against(child: BaseProcess, listener: BusConfig, request: RunRequest, ctl, n_inner: int, timeout: float):
+    """Start the plant process on a session opened with `listener`, fly the run against it;
     returns (outcome, wall time of the run [s], the plant's final message or None)."""
-    with open_session(BusConfig(listen=(endpoint,))) as session:
+    with open_session(listener) as session:
         child.start()
         if not wait_for_plant(session, PLANT, timeout, also=_exited(child, timeout)):
             raise RuntimeError(f"the plant process did not come up (exit code {child.exitcode})")
@@ -147,10 +164,11 @@ def _exited(child: BaseProcess, timeout: float) -> threading.Event:
     return came_up
 
 
-VARIANTS = {  # name: (loops, pinned)
-    "hover_pinned": ("hover", True),
-    "hover_unpinned": ("hover", False),
-    "controller_pinned": ("controller", True),
+VARIANTS = {  # name: (loops, pinned, secured)
+    "hover_pinned": ("hover", True, False),
+    "hover_pinned_secured": ("hover", True, True),
+    "hover_unpinned": ("hover", False, False),
+    "controller_pinned": ("controller", True, False),
 }
 
 
@@ -161,8 +179,13 @@ def run(quick: bool = False) -> dict:
     seconds = 5.0 if quick else spec.duration_s
     n_steps = int(round(seconds / dt))
     out: dict[str, object] = {"what": "lock-step over Zenoh, FMU plant node in its own process", "scenario": spec.name}
-    for name, (loops, pin) in VARIANTS.items():
-        out[name] = lockstep(n_steps, loops, pin)
+    for name, (loops, pin, secured) in VARIANTS.items():
+        out[name] = lockstep(n_steps, loops, pin, secured=secured)
+    open_, secured_ = out["hover_pinned"], out["hover_pinned_secured"]
+    assert isinstance(open_, dict) and isinstance(secured_, dict)
+    out["secured_over_open"] = {  # > 1: the secured bus takes longer per lock-step cycle
+        stat: secured_["period"][stat] / open_["period"][stat] for stat in ("median_us", "p99_us")
+    }
     return out
 
 
@@ -174,5 +197,10 @@ def summary_lines(res: dict) -> list[str]:
         lines.append(
             f"  {name:18s} {r['speed_factor']:7.1f}x real time, period median {period['median_us']:.0f} us "
             f"p99 {period['p99_us']:.0f} us, delay median {delay.get('median_us', float('nan')):.0f} us"
+        )
+    ratio = res.get("secured_over_open")
+    if ratio:
+        lines.append(
+            f"  secured / open period: median {ratio['median_us']:.3f}, p99 {ratio['p99_us']:.3f} (hover, pinned)"
         )
     return lines
