@@ -12,11 +12,13 @@ import sys
 import threading
 import time
 from contextlib import ExitStack
+from dataclasses import replace
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
+import zenoh
 from tests.service.helpers import REPO, ended, running_server, serve_command, short_spec, wait_for
 
 from quadftc.bus import codec, keys
@@ -24,7 +26,7 @@ from quadftc.bus.directory import BusUnavailable, PlantDirectory, service_bus
 from quadftc.bus.messages import FaultCommand, RotorCommand
 from quadftc.bus.plant_node import PlantNode
 from quadftc.bus.security import BusAuth, Credentials
-from quadftc.bus.session import BusConfig, free_tcp_port, open_session
+from quadftc.bus.session import BusConfig, free_tcp_port, open_session, wait_matching
 from quadftc.engine import zenoh as zenoh_engine
 from quadftc.engine.inprocess import fly
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun
@@ -302,3 +304,43 @@ def test_quadftc_credentials_makes_private_files_once_and_a_certificate_for_ever
     assert make("rig.example").returncode == 0 and (keys_dir / "cert.pem").read_bytes() == cert  # kept
     assert make("10.0.0.7").returncode == 0 and (keys_dir / "cert.pem").read_bytes() != cert  # a new name
     assert (keys_dir / "credentials").read_text() == secret  # the password stays
+
+
+def test_a_router_with_credentials_routes_only_for_sessions_that_present_them(tmp_path):
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    creds_file = Credentials.generate("plant").write(tmp_path / "credentials")
+    creds = BusAuth.from_file(creds_file)
+    cmd = [sys.executable, "-m", "quadftc.cli", "router", "--listen", ep, "--credentials", str(creds_file)]
+    router = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "quadftc router" in router.stdout.readline()
+        client = BusConfig(mode="client", connect=(ep,))
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):  # a client must reach the router: refused
+            open_session(client)
+        with (
+            open_session(replace(client, auth=creds)) as sender,
+            open_session(replace(client, auth=creds)) as member,
+            open_session(BusConfig(connect=(ep,))) as outsider,  # a peer opens, but gets no transport
+        ):
+            got: dict[str, list[bytes]] = {"member": [], "outsider": []}
+            subs = [
+                s.declare_subscriber(
+                    f"{keys.PREFIX}/r/status", lambda x, who=who: got[who].append(x.payload.to_bytes())
+                )
+                for who, s in (("member", member), ("outsider", outsider))
+            ]
+            publisher = sender.declare_publisher(f"{keys.PREFIX}/r/status")
+            assert wait_matching(publisher, 10.0)
+            publisher.put(b"routed")
+            deadline = time.monotonic() + 10
+            while not got["member"] and time.monotonic() < deadline:
+                time.sleep(0.01)
+            outsider.put(f"{keys.PREFIX}/r/status", b"from outside")
+            time.sleep(0.2)  # what the outsider sent would be routed by now
+            for sub in subs:
+                sub.undeclare()
+        assert got["member"] == [b"routed"]  # not the outsider's
+        assert got["outsider"] == [b"from outside"]  # its own put, delivered in its own session only
+    finally:
+        router.send_signal(signal.SIGTERM)
+        router.wait(timeout=10)
