@@ -134,3 +134,22 @@ def test_fly_embedded_is_the_inprocess_flight(separate_process):
     assert_same_flight(outcome.states, ref.states)
     assert outcome.plant_status is not None and outcome.plant_status.phase is Phase.done
     assert len(outcome.inner_samples) == 300 and len(outcome.estimates) == 300
+
+
+def test_a_plant_process_that_dies_at_start_reports_its_own_error():
+    """The child's exception reaches the run's error, not only the child's stderr, and without the
+    wait of the start timeout."""
+    from quadftc.bus.embedded import _embedded_plant
+    from quadftc.bus.lockstep import PlantUnavailable
+    from quadftc.bus.session import BusConfig, loopback_endpoint, open_session
+    from quadftc.plant.fmu_factory import FmuFactory
+
+    unreachable = BusConfig(connect=("udp/999.1.1.1:1",))  # no such address: its session cannot open
+    with open_session(BusConfig(listen=(loopback_endpoint(),))) as session:
+        t0 = time.monotonic()
+        with pytest.raises(PlantUnavailable) as caught:
+            with _embedded_plant(session, unreachable, "doomed", FmuFactory(), True, 30.0):
+                pass
+    assert time.monotonic() - t0 < 20.0  # the child's end ended the wait, not the 30 s timeout
+    message = str(caught.value)
+    assert message.startswith("the plant process ended before it came up (exit code 1: ZError: "), message

@@ -37,6 +37,7 @@ def check(fmu: str, mapping: str | None) -> dict:
         return {"ok": False, "problems": [f"FMI {md.fmiVersion}: the plant runner flies FMI {flies}"], "info": info}
 
     from quadftc.plant.interface import MappingError, PlantError
+    from quadftc.plant.mapping import INITIAL_STATE
     from quadftc.plant.runner import FmuPlant
 
     try:
@@ -45,10 +46,23 @@ def check(fmu: str, mapping: str | None) -> dict:
         return {"ok": False, "problems": [f"mapping: {exc}"], "info": info}
     except PlantError as exc:
         return {"ok": False, "problems": [f"the FMU could not be loaded: {exc}"], "info": info}
-    info["missing_inputs"] = list(plant.binding.missing_disturbance_inputs())
+    binding = plant.binding
+    info["missing_inputs"] = list(binding.missing_disturbance_inputs())
+    info["missing_initial"] = [s for s, b in zip(INITIAL_STATE, binding.initial) if b is None]
     close = getattr(plant, "close", None)
     if close:
         close()
+    start = [s for s in info["missing_initial"] if s[:2] in ("p0", "v0")]
+    if start:
+        # every run starts somewhere: off the origin, or moving, unless the FMU can be told where
+        return {
+            "ok": False,
+            "problems": [
+                f"mapping: no initial-state parameters {', '.join(start)}: a run could only start at rest "
+                "at the origin; map the FMU's parameters for the start position and velocity to them"
+            ],
+            "info": info,
+        }
     return {"ok": True, "problems": [], "info": info}
 
 

@@ -128,7 +128,23 @@ def check_mapping(mapping: dict | None) -> None:
         raise Invalid(f"mapping: {exc}") from None
 
 
-def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
+def in_user_terms(text: str, fmu: Path | None, mapping: Path | None, name: str) -> str:
+    """`text` with the server's paths of a plant's files replaced by what the user sent."""
+    for path, label in ((mapping, f"the mapping of plant {name}"), (fmu, f"the FMU of plant {name}")):
+        if path is not None:
+            text = text.replace(str(path), label)
+    return text
+
+
+def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str = "(upload)") -> dict:
+    """The verdict of `_check_in_child`, its refusals in terms of the upload (never a server path)."""
+    try:
+        return _check_in_child(fmu, mapping, timeout_s, name)
+    except Invalid as exc:
+        raise Invalid(in_user_terms(str(exc), fmu, mapping, name)) from None
+
+
+def _check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str) -> dict:
     """Validate and load the FMU in a child process; its verdict (refusals raise Invalid).
 
     The child is isolated from what the service's environment could slip into it: `python -I`
@@ -152,7 +168,7 @@ def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
             f"the FMU checker ended without a verdict (exit {done.returncode}): {done.stderr.strip()[-500:]}"
         ) from None
     if not verdict.get("ok"):
-        raise Invalid("FMU refused: " + "; ".join(verdict.get("problems") or ["no reason given"]))
+        raise Invalid(f"FMU refused (plant {name}): " + "; ".join(verdict.get("problems") or ["no reason given"]))
     return verdict.get("info", {})
 
 
@@ -224,7 +240,7 @@ class PlantRegistry:
             if mapping is not None:
                 mapping_file = folder / MAPPING_FILE
                 write_private(mapping_file, json.dumps(mapping, indent=2).encode())
-            info = check_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s)
+            info = check_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s, repr(name))
             info.update(sha256=_sha256(fmu), size=fmu.stat().st_size)
             record = {
                 "id": plant_id,
@@ -259,6 +275,7 @@ class PlantRegistry:
             None if record["mapping"] is None else fmu.parent / MAPPING_FILE,
             name=f"{record['name']!r} ({plant_id})",
             missing_inputs=tuple((record.get("info") or {}).get("missing_inputs", ())),
+            missing_initial=tuple((record.get("info") or {}).get("missing_initial", ())),
         )
 
     def delete(self, plant_id: str, in_use: bool) -> None:

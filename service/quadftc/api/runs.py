@@ -26,6 +26,7 @@ import numpy as np
 from quadftc.api.errors import Conflict, Invalid, NoRoom, NotFound
 from quadftc.api.event_text import describe, with_description
 from quadftc.api.parts import Viewer
+from quadftc.api.plants import in_user_terms
 from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
@@ -297,6 +298,8 @@ class Run:
 
     def _finish(self, status: RunStatus, error: str | None) -> None:
         m = self.manager
+        if error is not None and self.plant.fmu_path is not None:  # no server path reaches the user
+            error = in_user_terms(error, self.plant.fmu_path, self.plant.mapping, self.plant.name)
         if status is RunStatus.failed and not any(e["kind"] == "run_failed" for e in self.events):
             self._publish_event(
                 {"kind": "run_failed", "k": self.k, "t": self.k * (self.dt or 0.0), "params": {"reason": error}},
@@ -386,6 +389,7 @@ class RunManager:
         plant = self.plant_ref(request.plant)
         for fault in spec.faults:
             _check_applicable(fault, plant)
+        _check_start(spec, plant)
         self._make_room()
         with self._lock:
             if self._closing:
@@ -557,6 +561,22 @@ def _check_applicable(fault: FaultSpec, plant: PlantRef) -> None:
     why = refusal(fault, plant.missing_inputs, plant.name)
     if why is not None:
         raise Invalid(why)
+
+
+def _check_start(spec: ScenarioSpec, plant: PlantRef) -> None:
+    """A start the plant cannot be told (no parameter for a non-zero initial value) is a 422."""
+    from quadftc.plant.mapping import INITIAL_STATE
+    from quadftc.sim.core import initial_state
+
+    x0 = initial_state(spec)
+    values = np.concatenate([x0.p, x0.v, x0.q, x0.omega])
+    missing = set(plant.missing_initial)
+    cannot = [f"{s} = {x:g}" for s, x in zip(INITIAL_STATE, values) if s in missing and x != 0.0]
+    if cannot:
+        raise Invalid(
+            f"plant {plant.name} cannot start this run: it has no initial-state parameters for "
+            f"{', '.join(cannot)} (its mapping names none)"
+        )
 
 
 def _join(run: Run, timeout: float) -> None:

@@ -21,6 +21,7 @@ from quadftc.bus.lockstep import (
     FaultsAt,
     InnerFn,
     OuterFn,
+    PlantRefused,
     PlantUnavailable,
     decode_sample,
     enc,
@@ -73,7 +74,7 @@ def request_run(session: zenoh.Session, plant: str, request: RunRequest, timeout
         except CodecError:  # e.g. Zenoh's own "Timeout" error reply
             raise PlantUnavailable(f"plant {plant!r} gave no run reply: {payload.to_bytes()[:200]!r}") from None
         if not answer.accepted:
-            raise PlantUnavailable(f"plant {plant!r} refused run {request.run_id!r}: {answer.reason}")
+            raise PlantRefused(plant, request.run_id, answer.reason)
         return answer
     raise PlantUnavailable(f"no plant {plant!r} answered on {keys.plant_start(plant)} within {timeout} s")
 

@@ -19,16 +19,18 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
+import signal
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import replace
 from multiprocessing.context import SpawnProcess
+from typing import Any
 
 import zenoh
 
 from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
-from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantUnavailable
+from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantRefused, PlantUnavailable
 from quadftc.bus.messages import Event, RunRequest
 from quadftc.bus.plant_node import PlantNode, serve_plant
 from quadftc.bus.security import plant_acl, run_secrets
@@ -95,18 +97,22 @@ def _embedded_plant(
 ) -> Iterator[None]:
     """The plant node `name` on `plant_cfg`, seen from `session` before the body runs and gone after it."""
     ready = threading.Event()  # set early when a plant process dies before it is seen
-    plant: AbstractContextManager[SpawnProcess | None] = (
+    plant: AbstractContextManager[_PlantProcess | None] = (
         _plant_process(plant_cfg, name, factory, ready, start_timeout_s)
         if separate_process
         else _plant_thread(plant_cfg, name, factory)
     )
     with plant as child:
         if not wait_for_plant(session, name, start_timeout_s, also=ready):
-            raise PlantUnavailable(
-                f"the embedded plant node did not come up within {start_timeout_s} s"
-                + (f" (exit code {child.exitcode})" if child is not None else "")
-            )
-        yield
+            if child is not None and ready.is_set():
+                child.process.join(1.0)  # its pipe closed as it ended: reap it for its exit code
+            if child is None or child.process.exitcode is None:
+                raise PlantUnavailable(f"the plant did not come up within {start_timeout_s} s")
+            raise PlantUnavailable(f"the plant process ended before it came up ({child.ending()})")
+        try:
+            yield
+        except PlantRefused as exc:  # the embedded node's name and the run id mean nothing to a user
+            raise PlantUnavailable(f"the plant could not start: {exc.reason.removeprefix('plant_error: ')}") from None
 
 
 @contextmanager
@@ -123,15 +129,44 @@ def _plant_thread(plant_cfg: BusConfig, name: str, factory: PlantFactory) -> Ite
         plant_session.close()
 
 
+class _PlantProcess:
+    """A spawned plant process and the pipe on which it reports the error that ended it."""
+
+    def __init__(self, process: SpawnProcess, errors: mp_connection.Connection):
+        self.process, self.errors = process, errors
+
+    def ending(self) -> str:
+        """How it ended, in its own words when it could still say (an exception), else its exit."""
+        code = self.process.exitcode
+        how = f"killed by {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+        try:
+            said = self.errors.recv() if self.errors.poll() else None
+        except (EOFError, OSError):
+            said = None
+        return f"{how}: {said}" if said else how
+
+
+def _serve_plant_reporting(errors: mp_connection.Connection, *args: Any) -> int:
+    """serve_plant in the child; an exception that ends it is sent to the parent before it exits."""
+    try:
+        return serve_plant(*args)
+    except BaseException as exc:
+        errors.send(f"{type(exc).__name__}: {exc}")
+        raise
+
+
 @contextmanager
 def _plant_process(
     plant_cfg: BusConfig, name: str, factory: PlantFactory, ready: threading.Event, start_timeout_s: float
-) -> Iterator[SpawnProcess]:
+) -> Iterator[_PlantProcess]:
     """A plant node serving one run in a fresh interpreter; `ready` is set if it exits within
     start_timeout_s, so a child that dies early ends the wait for its plant."""
-    child = mp.get_context("spawn").Process(target=serve_plant, args=(plant_cfg, name, factory, 1), daemon=True)
+    ctx = mp.get_context("spawn")
+    receive, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_serve_plant_reporting, args=(send, plant_cfg, name, factory, 1), daemon=True)
     try:
         child.start()
+        send.close()  # the child holds the sending end now
         sentinel = child.sentinel
 
         def ready_on_exit() -> None:
@@ -139,12 +174,13 @@ def _plant_process(
                 ready.set()
 
         threading.Thread(target=ready_on_exit, daemon=True).start()
-        yield child
+        yield _PlantProcess(child, receive)
     finally:
         child.join(5.0)
         if child.is_alive():
             child.kill()
             child.join()
+        receive.close()
 
 
 def fly_on_session(

@@ -56,6 +56,14 @@ class PlantUnavailable(RuntimeError):
     """No plant node answered, or it refused the run request."""
 
 
+class PlantRefused(PlantUnavailable):
+    """A plant node refused a run request; `reason` is its own (e.g. "busy", "plant_error: ...")."""
+
+    def __init__(self, plant: str, run_id: str, reason: str):
+        super().__init__(f"plant {plant!r} refused run {run_id!r}: {reason}")
+        self.plant, self.run_id, self.reason = plant, run_id, reason
+
+
 def split_inner(result: object, k: int, t: float) -> tuple[RotorCommand, Estimates | None]:
     """The command (and estimates) in what an inner loop returned: a RotorCommand, rotor thrusts
     (4,), any object with a `rotors` attribute (e.g. service.control's inner sample), or a tuple

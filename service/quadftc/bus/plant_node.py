@@ -474,7 +474,10 @@ class PlantNode:
     def _serve_one(self, request: msg.RunRequest, query: zenoh.Query) -> None:
         try:
             plant = self.factory(request)
-        except Exception as exc:  # any failure to build the plant is reported to the requester
+        except PlantError as exc:  # the plant's own words (a MappingError, an FMI call that failed, ...)
+            self._refuse(query, request.run_id, f"plant_error: {exc}")
+            return
+        except Exception as exc:  # any other failure to build the plant is reported to the requester too
             self._refuse(query, request.run_id, f"plant_error: {type(exc).__name__}: {exc}")
             return
         try:

@@ -70,6 +70,8 @@ class PlantRef:
     # the disturbances it has no inputs for (quadftc.plant.mapping.Binding.missing_disturbance_inputs);
     # empty also when not known (a remote node, an upload checked before this was recorded)
     missing_inputs: tuple[str, ...] = ()
+    # the initial-state signals (quadftc.plant.mapping.INITIAL_STATE) it has no parameters for
+    missing_initial: tuple[str, ...] = ()
 
 
 EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]

@@ -333,7 +333,9 @@ class ZenohRun(RunCore):
         if self.status in (RunStatus.stopped, RunStatus.lost):
             return
         outcome = self.outcome
-        if isinstance(outcome, Exception):
+        if isinstance(outcome, PlantUnavailable):  # its message says what the plant did
+            self.fail(str(outcome))
+        elif isinstance(outcome, Exception):
             self.fail(f"{type(outcome).__name__}: {outcome}")
         elif outcome is None:
             self.fail("the co-simulation ended without an outcome")
