@@ -158,10 +158,28 @@ async function refreshRuns() {
 
 // ---------------------------------------------------------------------------------------------- one run
 const METRICS = [
-  ["rmse_m", "RMSE [m]"], ["max_err_post_fault_m", "max err after fault [m]"], ["recovery_time_s", "recovery [s]"],
-  ["final_err_m", "final err [m]"], ["mpc_solves", "MPC solves"], ["mpc_fallbacks", "fallbacks"],
-  ["mpc_solve_ms_median", "solve ms (median)"], ["constraints_violated", "constraints violated"],
+  ["rmse_m", "RMSE [m]"], ["fault_time_s", "first fault [s]"], ["max_err_post_fault_m", "max err after fault [m]"],
+  ["recovery_time_s", "recovery [s]"], ["final_err_m", "final err [m]"], ["mpc_solves", "MPC solves"],
+  ["mpc_fallbacks", "fallbacks"], ["mpc_solve_ms_median", "solve ms (median)"],
+  ["thrust_on_bound_frac", "u_T on its bound [%]", 100], ["torque_on_bound_frac", "torque on its bound [%]", 100],
+  ["constraints_violated", "constraints violated"],
 ];
+
+// The run's verdict (metrics outcome, outcome_reason): what the flight did, in words.
+function renderVerdict(run) {
+  const box = $("#run-verdict"), m = run.metrics || {};
+  box.className = `verdict ${m.outcome || "none"}`;
+  box.dataset.outcome = m.outcome || "";
+  if (!m.outcome_reason) { box.textContent = ""; return; }
+  box.textContent = "";
+  box.append(el("strong", { textContent: m.outcome ? m.outcome.toUpperCase() : "no verdict" }), ` ${m.outcome_reason}`);
+  const windows = m.faults || [];
+  if (windows.length) {
+    const lines = windows.map((w) => `${w.kind} at ${fmt(w.at_s, 4)} s: peak ${fmt(w.peak_err_m)} m, ` +
+      (w.recovery_time_s === null ? "not back within 5 cm" : `back within 5 cm after ${fmt(w.recovery_time_s)} s`));
+    box.append(el("span", { className: "windows", textContent: lines.join(" · ") }));
+  }
+}
 
 function renderRun(run) {
   state.run = run;
@@ -174,11 +192,13 @@ function renderRun(run) {
   const dl = $("#metrics");
   dl.textContent = "";
   const m = run.metrics || {};
-  for (const [key, name] of METRICS) {
+  for (const [key, name, scale] of METRICS) {
     let v = m[key];
     if (Array.isArray(v)) v = v.length ? v.join(", ") : "none";
+    else if (scale && typeof v === "number") v = scale * v;
     dl.append(el("div", {}, el("dt", { textContent: name }), el("dd", { textContent: fmt(v) })));
   }
+  renderVerdict(run);
   const live = run.status === "running" || run.status === "created";
   $("#fault-btn").disabled = !live;
   $("#stop-btn").disabled = !live;
@@ -295,14 +315,59 @@ function drawCharts() {
 // ---------------------------------------------------------------------------------------------- forms
 function scenarioByName(name) { return state.scenarios.find((s) => s.name === name); }
 
+// A number field: its value, or an error shown beside it (never a silent 0: Number("") === 0).
+// Empty is an error unless the field is optional (then null: "the scenario's", "now").
+function fieldError(input, text) {
+  let span = input.parentElement.querySelector(`.field-error[data-for="${input.id}"]`);
+  if (!span) {
+    span = el("span", { className: "field-error", role: "alert" });
+    span.dataset.for = input.id; span.dataset.testid = `error-${input.id}`;
+    input.after(span);
+  }
+  span.textContent = text;
+  span.hidden = !text;
+  input.setAttribute("aria-invalid", text ? "true" : "false");
+}
+
+function readNumber(id, { optional = false } = {}) {
+  const input = $(id);
+  const raw = input.value.trim();
+  let error = "";
+  let value = null;
+  if (input.validity.badInput) error = "not a number";
+  else if (raw === "") error = optional ? "" : "required";
+  else {
+    value = Number(raw);
+    const min = input.min === "" ? -Infinity : Number(input.min), max = input.max === "" ? Infinity : Number(input.max);
+    if (!Number.isFinite(value)) error = "not a finite number";
+    else if (value < min || value > max) error = `must lie in [${input.min || "−∞"}, ${input.max || "∞"}]`;
+  }
+  fieldError(input, error);
+  return { ok: !error, value: error ? null : value };
+}
+
+// Reads every field; the values, or null with each bad field marked.
+function readNumbers(spec) {
+  const out = {};
+  let ok = true;
+  for (const [key, id, opts] of spec) {
+    const r = readNumber(id, opts);
+    ok = ok && r.ok;
+    out[key] = r.value;
+  }
+  return ok ? out : null;
+}
+
 async function onStart(ev) {
   ev.preventDefault();
   const msg = $("#start-msg");
+  const nums = readNumbers([["speed", "#speed"], ["duration_s", "#duration", { optional: true }]]);
+  if (!nums) { msg.className = "msg error"; msg.textContent = "fix the marked fields"; return; }
   msg.className = "msg"; msg.textContent = "starting…";
   const name = $("#scenario").value;
-  const body = { scenario: name, mode: $("#mode").value, speed: +$("#speed").value || 1 };
+  const body = { scenario: name, mode: $("#mode").value, speed: nums.speed };
   if (!$("#adapt").checked) body.controller = { ...(scenarioByName(name)?.spec.controller || {}), adapt: false };
-  if ($("#duration").value) body.duration_s = +$("#duration").value;
+  if (nums.duration_s !== null) body.duration_s = nums.duration_s;
   try {
     const run = await api.post("/runs", body);
     msg.className = "msg ok"; msg.textContent = `started ${run.id}`;
@@ -311,16 +376,27 @@ async function onStart(ev) {
   } catch (err) { msg.className = "msg error"; msg.textContent = err.message; }
 }
 
+const FAULT_FIELDS = {
+  rotor_loe: [["effectiveness", "#f-eff"]],
+  rotor_bias: [["bias_n", "#f-bias"]],
+  gust: [["gx", "#f-gx"], ["gy", "#f-gy"], ["gz", "#f-gz"], ["duration_s", "#f-gdur"]],
+  wrench: [["sigma_T", "#f-sT"], ["stx", "#f-stx"], ["sty", "#f-sty"], ["stz", "#f-stz"], ["sigma_T0", "#f-sT0"]],
+  mass_rate: [["rate_kg_s", "#f-mrate"]],
+  clear: [],
+};
+
+// The fault to inject, or null when a field of its kind is empty or invalid (marked beside it).
 function faultBody() {
   const kind = $("#fault-kind").value;
-  const num = (id) => +$(id).value;
-  const at = $("#f-at").value;
-  const body = { kind, at_s: at === "" ? null : +at };
-  if (kind === "rotor_loe") Object.assign(body, { rotor: num("#f-rotor"), effectiveness: num("#f-eff") });
-  if (kind === "rotor_bias") Object.assign(body, { rotor: num("#f-rotor"), bias_n: num("#f-bias") });
-  if (kind === "gust") Object.assign(body, { peak_n: [num("#f-gx"), num("#f-gy"), num("#f-gz")], duration_s: num("#f-gdur"), profile: $("#f-gprof").value });
-  if (kind === "wrench") Object.assign(body, { sigma_T: num("#f-sT"), sigma_tau: [num("#f-stx"), num("#f-sty"), num("#f-stz")], sigma_T0: num("#f-sT0") });
-  if (kind === "mass_rate") Object.assign(body, { rate_kg_s: num("#f-mrate") });
+  const n = readNumbers([...FAULT_FIELDS[kind], ["at_s", "#f-at", { optional: true }]]);
+  if (!n) return null;
+  const body = { kind, at_s: n.at_s };
+  const rotor = +$("#f-rotor").value;
+  if (kind === "rotor_loe") Object.assign(body, { rotor, effectiveness: n.effectiveness });
+  if (kind === "rotor_bias") Object.assign(body, { rotor, bias_n: n.bias_n });
+  if (kind === "gust") Object.assign(body, { peak_n: [n.gx, n.gy, n.gz], duration_s: n.duration_s, profile: $("#f-gprof").value });
+  if (kind === "wrench") Object.assign(body, { sigma_T: n.sigma_T, sigma_tau: [n.stx, n.sty, n.stz], sigma_T0: n.sigma_T0 });
+  if (kind === "mass_rate") Object.assign(body, { rate_kg_s: n.rate_kg_s });
   return body;
 }
 
@@ -328,8 +404,10 @@ async function onFault(ev) {
   ev.preventDefault();
   const msg = $("#fault-msg");
   if (!state.selected) return;
+  const body = faultBody();
+  if (!body) { msg.className = "msg error"; msg.textContent = "fix the marked fields: nothing was injected"; return; }
   try {
-    const e = await api.post(`/runs/${encodeURIComponent(state.selected)}/faults`, faultBody());
+    const e = await api.post(`/runs/${encodeURIComponent(state.selected)}/faults`, body);
     addEvents([e]);
     msg.className = "msg ok"; msg.textContent = `${e.kind} takes effect at k = ${e.k} (t = ${e.t.toFixed(2)} s)`;
   } catch (err) { msg.className = "msg error"; msg.textContent = err.message; }
@@ -373,6 +451,9 @@ async function init() {
   $("#start-form").addEventListener("submit", onStart);
   $("#fault-form").addEventListener("submit", onFault);
   $("#fault-kind").addEventListener("change", showFaultFields);
+  for (const input of document.querySelectorAll("form input[type=number]")) { // marks clear as the user fixes them
+    input.addEventListener("input", () => { if (input.getAttribute("aria-invalid") === "true") readNumber(`#${input.id}`, { optional: input.dataset.optional === "1" }); });
+  }
   $("#refresh-runs").addEventListener("click", refreshRuns);
   $("#stop-btn").addEventListener("click", async () => {
     try { renderRun(await api.post(`/runs/${encodeURIComponent(state.selected)}/stop`)); } catch (err) { $("#fault-msg").textContent = err.message; }

@@ -42,7 +42,7 @@ def flight(quadrotor_fmu):
     try:
         while not run.done:
             if run.k == INJECT_AT_K:
-                run.add_fault(RotorLoE(rotor=2, effectiveness=0.7))
+                run.add_fault(RotorLoE(rotor=2, effectiveness=0.95))
             run.step()
     finally:
         run.close()

@@ -8,7 +8,7 @@ import numpy as np
 
 from quadftc.sim.telemetry import INDEX, span
 
-INJECT_AT_K = 400  # the test flight's injected fault: rotor 2 down to 70 % at step 400 (t = 8 s)
+INJECT_AT_K = 400  # the test flight's injected fault: rotor 2 down to 95 % at step 400 (t = 8 s)
 
 
 def wait_for(predicate, timeout: float = 10.0, what: str = "condition", poll: float = 0.05, page=None):

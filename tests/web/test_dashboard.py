@@ -27,8 +27,9 @@ SPEED = 3.0  # realtime x3: the 30 s paper run takes 10 s of wall time, time eno
 
 @pytest.fixture(scope="module")
 def dashboard_run(service, browser, tmp_path_factory):
-    """Drive the dashboard once: start paper-fault, inject rotor 3 at 90 % from the fault panel, wait for
-    the end. Returns what the later tests check (ids, the injected event, screenshots)."""
+    """Drive the dashboard once: start paper-fault, try an empty and an out-of-range effectiveness,
+    inject rotor 3 at the default 97 % from the fault panel, wait for the end. Returns what the later
+    tests check (ids, the injected event, screenshots)."""
     from tests.web.conftest import ARTIFACTS
 
     out = ARTIFACTS / "dashboard"
@@ -52,7 +53,18 @@ def dashboard_run(service, browser, tmp_path_factory):
 
         page.select_option("#fault-kind", "rotor_loe")
         page.select_option("#f-rotor", "3")
-        page.fill("#f-eff", "0.9")  # a 10 % loss: within what T-bar = 2 N lets the controller absorb
+        default_eff = page.input_value("#f-eff")
+        eff_hint = page.inner_text("[data-testid='eff-hint']")
+        # an empty field is an error beside it, and nothing is injected (it once sent 0: a dead rotor)
+        page.fill("#f-eff", "")
+        page.click("#fault-btn")
+        empty_error = page.inner_text("[data-testid='error-f-eff']")
+        empty_msg = page.inner_text("#fault-msg")
+        page.fill("#f-eff", "1.5")
+        page.click("#fault-btn")
+        range_error = page.inner_text("[data-testid='error-f-eff']")
+        events_after_bad = page.locator("#events tbody tr[data-kind='rotor_loe']").count()
+        page.fill("#f-eff", default_eff)  # the default: a 3 % loss, inside the tolerated envelope
         page.click("#fault-btn")
         page.wait_for_selector("#events tbody tr[data-kind='rotor_loe']", timeout=10_000)
         fault_msg = page.inner_text("#fault-msg")
@@ -60,6 +72,7 @@ def dashboard_run(service, browser, tmp_path_factory):
         page.screenshot(path=str(out / "dashboard-running.png"), full_page=True)
 
         page.wait_for_function("document.querySelector('#run-status').textContent === 'finished'", timeout=60_000)
+        page.wait_for_function("document.querySelector('#run-verdict').dataset.outcome !== ''", timeout=10_000)
         page.wait_for_function("document.querySelector('#progress-bar').style.width === '100%'", timeout=10_000)
         page.wait_for_timeout(400)  # one chart redraw (5 Hz)
         page.screenshot(path=str(out / "dashboard-finished.png"), full_page=True)
@@ -73,6 +86,14 @@ def dashboard_run(service, browser, tmp_path_factory):
             "events_text": page.inner_text("#events"),
             "series_n": page.evaluate("state.series.n"),
             "metrics_text": page.inner_text("#metrics"),
+            "verdict": page.inner_text("#run-verdict"),
+            "outcome": page.get_attribute("#run-verdict", "data-outcome"),
+            "default_eff": default_eff,
+            "eff_hint": eff_hint,
+            "empty_error": empty_error,
+            "empty_msg": empty_msg,
+            "range_error": range_error,
+            "events_after_bad": events_after_bad,
             "log": log,
             "dir": out,
         }
@@ -92,18 +113,29 @@ def test_dashboard_starts_a_run_injects_a_fault_and_follows_it(dashboard_run, se
     events = httpx.get(f"{service.url}/api/runs/{r['run_id']}/events").json()
     injected = [e for e in events if e["source"] == "api"]
     assert [(e["kind"], e["params"]["rotor"], e["params"]["effectiveness"]) for e in injected] == [
-        ("rotor_loe", 3, 0.9)
+        ("rotor_loe", 3, 0.97)  # only the valid one: the empty and out-of-range tries sent nothing
     ]
     assert f"k = {injected[0]['k']} " in r["fault_msg"] + " "
-    assert "rotor 3 effectiveness 0.90" in r["events_text"]  # the event list shows it ...
+    assert "rotor 3 effectiveness 0.97" in r["events_text"]  # the event list shows it ...
     assert "rotor 1 bias +1.00 N" in r["events_text"]  # ... and the scenario's own faults
     run = httpx.get(f"{service.url}/api/runs/{r['run_id']}").json()
     assert run["status"] == "finished" and run["progress"] == 1.0
     assert r["series_n"] >= 200  # the charts hold the whole run (history + stream)
-    assert "RMSE [m]" in r["metrics_text"]
+    assert "RMSE [m]" in r["metrics_text"] and "u_T on its bound [%]" in r["metrics_text"]
+    # the verdict is the run's own, shown beside its status
+    assert r["outcome"] == run["metrics"]["outcome"] == "recovered"
+    assert r["verdict"].startswith("RECOVERED " + run["metrics"]["outcome_reason"])
     # the downloaded CSV is the run's telemetry, every inner step
     table = list(csv.reader(io.StringIO(r["csv"])))
     assert tuple(table[0]) == COLUMNS and len(table) - 1 == run["n_steps"]
+
+
+def test_dashboard_number_fields_refuse_empty_and_out_of_range_values(dashboard_run):
+    r = dashboard_run
+    assert r["default_eff"] == "0.97" and "0.85" in r["eff_hint"]  # default inside the envelope, the envelope as a hint
+    assert r["empty_error"] == "required" and "nothing was injected" in r["empty_msg"]
+    assert r["range_error"] == "must lie in [0, 1]"
+    assert r["events_after_bad"] == 0
 
 
 def test_the_3d_scene_marks_the_injected_fault_and_recolours_its_rotor(dashboard_run, service):
@@ -117,9 +149,9 @@ def test_the_3d_scene_marks_the_injected_fault_and_recolours_its_rotor(dashboard
     wait_for(lambda: view.node(f"/run/events/{i}") is not None, 5, "the marker")
     k = events[i]["k"]
     np.testing.assert_allclose(view.node(f"/run/events/{i}").position, rows[k, span("p")])
-    assert view.node(f"/run/events/{i}/label").text.startswith("rotor_loe: rotor 3 effectiveness 0.90 @")
-    # at the end of the run rotor 3 shows its 10 % loss; rotors 1 and 4 the paper's +1 N bias
-    wait_for(lambda: tuple(view.node("/quad/rotor_3").color) == rotor_colour(0.9, 0.0), 5, "rotor 3's colour")
+    assert view.node(f"/run/events/{i}/label").text.startswith("rotor_loe: rotor 3 effectiveness 0.97 @")
+    # at the end of the run rotor 3 shows its 3 % loss; rotors 1 and 4 the paper's +1 N bias
+    wait_for(lambda: tuple(view.node("/quad/rotor_3").color) == rotor_colour(0.97, 0.0), 5, "rotor 3's colour")
     assert tuple(view.node("/quad/rotor_1").color) == rotor_colour(1.0, 1.0)
     assert tuple(view.node("/quad/rotor_2").color) == rotor_colour(1.0, 0.0)
     assert not view.stats()["errors"]

@@ -64,10 +64,10 @@ def test_markers_and_rotor_health_follow_the_flight(view, flight):
     marker = view.node(f"/run/events/{loe}")
     np.testing.assert_allclose(marker.position, p_at(rows, k_loe))  # where it took effect
     label = view.node(f"/run/events/{loe}/label").text
-    assert label == "rotor_loe: rotor 2 effectiveness 0.70 @ 8.00 s"
+    assert label == "rotor_loe: rotor 2 effectiveness 0.95 @ 8.00 s"
     # at step 750 the paper's fault: +1 N on rotors 1 and 4, 10 % loss on the wrench
     colours = _colours(view)
-    assert colours == [rotor_colour(1.0, 1.0), rotor_colour(0.7, 0.0), HEALTHY, rotor_colour(1.0, 1.0)]
+    assert colours == [rotor_colour(1.0, 1.0), rotor_colour(0.95, 0.0), HEALTHY, rotor_colour(1.0, 1.0)]
     assert tuple(view.node("/quad/hub").color) == HUB_WRENCH_FAULT
     assert view.node("/quad/rotor_4/label").text == "R4 b=+1.0N"
     for i, e in enumerate(events):
@@ -165,7 +165,7 @@ def test_replay_with_the_time_slider(view, flight):
     events = view.run_buffer("r1").snapshot()[1]
     for i, e in enumerate(events):  # the paper's fault (15 s) is hidden again, the injected one shown
         assert view.node(f"/run/events/{i}").visible == (e["k"] <= INJECT_AT_K)
-    assert _colours(view) == [HEALTHY, rotor_colour(0.7, 0.0), HEALTHY, HEALTHY]
+    assert _colours(view) == [HEALTHY, rotor_colour(0.95, 0.0), HEALTHY, HEALTHY]
     assert view.gui_replay.value == pytest.approx(10.0)
 
     view.gui_play.value = True  # play forward at 1x: 1/fps of sim time per frame
@@ -226,7 +226,7 @@ def test_gui_actions_call_the_service_and_replay_loads_a_stored_run(view, flight
     view.render_once()
     assert view.trail.n_points == len(flight.rows)
     assert view.node("/run/events/3") is not None and view.gui_replay.disabled is False
-    assert "| rotor_loe | rotor 2 effectiveness 0.70 | applied |" in view.gui_events.content
+    assert "| rotor_loe | rotor 2 effectiveness 0.95 | applied |" in view.gui_events.content
 
     view.gui_preset.value, view.gui_mode.value = "gust", "lockstep"
     assert view._start() == "started gust as run new"
@@ -266,3 +266,60 @@ def test_a_token_protected_service_gets_a_read_only_view(view):
         actions.inject_fault("r", {"kind": "clear"})
     view.actions = RunManagerActions(SimpleNamespace(settings=SimpleNamespace(auth_enabled=False)))
     assert not view.gui_start.disabled
+
+
+def test_the_fault_panel_defaults_inside_the_envelope_and_refuses_a_bad_value(view, flight):
+    assert view.gui_eff.value == 0.97 and "0.85" in view.gui_eff_hint.content  # a 3 % loss; the envelope beside it
+    actions = FakeActions(flight)
+    view.actions = actions
+    view.on_run_started("live", flight.spec.model_dump(mode="json"), None)
+    view.on_row("live", flight.rows[0])
+    view.render_once()
+    view.gui_eff.value = 1.5  # what a client may send while typing (viser clamps on blur only)
+    view._show_next_fault()
+    assert "**Effectiveness: must lie in [0, 1]**" in view.gui_next_fault.content
+    calls = len(actions.calls)
+    with pytest.raises(ValueError, match="nothing injected: Effectiveness must lie in"):
+        view._inject(view._rotor_loss())
+    assert len(actions.calls) == calls  # nothing reached the service
+    view.gui_eff.value = 0.97
+    view._show_next_fault()
+    assert view.gui_next_fault.content.startswith("Sends: rotor 1 at effectiveness 0.97")
+
+
+@pytest.fixture(scope="module")
+def lost_flight(quadrotor_fmu):
+    """The spiral with rotor 1 down to 60 % at 5 s: the vehicle is lost (error past 5 m) at about 8.4 s."""
+    from quadftc.engine.inprocess import fly
+    from quadftc.sim.presets import preset
+    from quadftc.sim.scenario import RotorLoE
+
+    spec = preset("paper-nominal").with_overrides(faults=[RotorLoE(rotor=1, effectiveness=0.6, at_s=5.0)])
+    result = fly(spec, fmu_path=quadrotor_fmu)
+    assert result.status.value == "lost", result.error
+    return result
+
+
+def test_a_lost_run_is_unmissable_in_the_view(view, lost_flight):
+    r = lost_flight
+    view.on_run_started("lost", r.spec.model_dump(mode="json"), None)
+    for e in r.events:
+        view.on_event("lost", e)
+    for row in r.telemetry.data:
+        view.on_row("lost", row)
+    view.gui_follow.value = True
+    view.render_once()  # before the service reports the end: the run_lost event already says it
+    reason = r.metrics["outcome_reason"]
+    mark = view.node("/run/lost")
+    assert mark is not None and tuple(mark.color) == (220, 20, 20)
+    np.testing.assert_allclose(mark.position, r.telemetry.data[-1, span("p")])  # where it was lost
+    assert view.node("/run/lost/label").text == f"VEHICLE LOST: {reason}"
+    assert view.gui_status.content.startswith(f"### ⛔ VEHICLE LOST\n{reason}")
+    view.on_run_ended("lost", "lost", "lost", reason)
+    view.render_once()
+    assert view.run_buffer("lost").status == "lost" and view.node("/run/lost") is not None
+    # the saturation events are listed, not marked in the scene
+    events = view.run_buffer("lost").snapshot()[1]
+    sat = [i for i, e in enumerate(events) if e["kind"].startswith("saturation")]
+    assert sat and all(view.node(f"/run/events/{i}") is None for i in sat)
+    assert "thrust command on its bound (1.5 N)" in view.gui_events.content

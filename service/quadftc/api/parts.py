@@ -36,7 +36,8 @@ class Viewer(Protocol):
     def on_event(self, run_id: str, event: dict) -> None:
         """An event as the API publishes it (id, kind, k, t, params, description, source, created_at)."""
 
-    # Optional: on_run_ended(run_id, status) once a run has ended and its data are stored;
+    # Optional: on_run_ended(run_id, status, outcome, outcome_reason) once a run has ended and its
+    # data are stored (the verdict of its metrics, quadftc.sim.verdict);
     # an `actions` attribute, which the lifespan sets to what `viewer_actions(manager)` returns.
 
 

@@ -327,7 +327,8 @@ class Run:
             end=True,
         )
         if hasattr(m.viewer, "on_run_ended"):
-            m.call_viewer("on_run_ended", self.id, status.value)
+            verdict = self.metrics or {}
+            m.call_viewer("on_run_ended", self.id, status.value, verdict.get("outcome"), verdict.get("outcome_reason"))
         m.ended(self)
 
 

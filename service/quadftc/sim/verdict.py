@@ -80,7 +80,7 @@ class Tolerance:
 
     def describe(self) -> str:
         return (
-            f"finished without being lost; peak error after the fault ≤ {self.peak_m:g} m; mean error over "
+            f"finished with a finite state; peak error after the fault ≤ {self.peak_m:g} m; mean error over "
             f"the last 5 s ≤ {self.last5_m:g} m; MPC fallbacks after the fault ≤ {100 * self.fallback_frac:g} % "
             "of the solves after it; no constraint violated (command sets Ω_T, Ω_τ of (6) and the "
             "attitude set ‖q‖ ≤ q̄ of (4))"

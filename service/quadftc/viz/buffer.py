@@ -58,6 +58,8 @@ class RunBuffer:
         self._events: list[dict] = []
         self._event_keys: set[tuple] = set()
         self.version = 0  # bumped on every change other than a row (events, status), for the view
+        self.outcome: str | None = None  # the verdict, once the run has ended (quadftc.sim.verdict)
+        self.outcome_reason: str | None = None
 
     @classmethod
     def from_telemetry(
@@ -131,6 +133,18 @@ class RunBuffer:
         with self._lock:
             self.status = str(status)
             self.version += 1
+
+    def set_verdict(self, outcome: str | None, reason: str | None) -> None:
+        """The run's verdict (its metrics' outcome and outcome_reason), once it has one."""
+        with self._lock:
+            self.outcome, self.outcome_reason = outcome, reason
+            self.version += 1
+
+    def lost_reason(self) -> str | None:
+        """Why the vehicle was lost (its run_lost event), or None."""
+        with self._lock:
+            lost = [e for e in self._events if e.get("kind") == "run_lost"]
+        return str((lost[-1].get("params") or {}).get("reason", "the vehicle was lost")) if lost else None
 
     # -- readers (the view's thread) -----------------------------------------------------------
     def snapshot(self) -> tuple[FloatArray, list[dict], str, int]:

@@ -5,6 +5,7 @@ or call the service's actions; the drawing thread is the only writer of scene no
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 
@@ -18,6 +19,13 @@ from quadftc.viz.view_state import ViewState
 log = logging.getLogger(__name__)
 
 NO_RUN = "(no run)"
+# The fault panel's default: a 3 % loss, inside what the paper's spiral tolerates (measured with
+# the verdict of quadftc.sim.verdict at T-bar = 2 N; README "Lost runs end early").
+DEFAULT_EFFECTIVENESS = 0.97
+EFFECTIVENESS_HINT = (
+    "Tolerated on the paper spiral (T̄ = 2 N), one rotor: down to 0.85 from 15 s on its own (0.80 is "
+    "lost); down to 0.95 at 8 s in paper-fault (0.90 is lost)."
+)
 LEGEND = (
     "**Rotor colours**: green healthy · amber→red loss of effectiveness (red ≥ 50 %) · "
     "purple +bias · blue −bias. Hub amber: wrench-level fault (σT, στ). "
@@ -66,7 +74,10 @@ class Controls(ViewState):
     def _build_fault_folder(self, gui) -> None:
         with gui.add_folder("Inject fault"):
             self.gui_rotor = gui.add_dropdown("Rotor", ["1", "2", "3", "4"], initial_value="1")
-            self.gui_eff = gui.add_number("Effectiveness", 0.6, min=0.0, max=1.0, step=0.05)
+            self.gui_eff = gui.add_number(
+                "Effectiveness", DEFAULT_EFFECTIVENESS, min=0.0, max=1.0, step=0.01, hint=EFFECTIVENESS_HINT
+            )
+            self.gui_eff_hint = gui.add_markdown(EFFECTIVENESS_HINT)
             self.gui_loss = gui.add_button("Inject rotor loss", disabled=self.actions is None)
             self.gui_bias = gui.add_number("Bias [N]", 1.0, min=-20.0, max=20.0, step=0.1)
             self.gui_bias_btn = gui.add_button("Inject rotor bias", disabled=self.actions is None)
@@ -74,6 +85,9 @@ class Controls(ViewState):
             self.gui_gust_s = gui.add_number("Gust duration [s]", 5.0, min=0.1, max=600.0, step=0.5)
             self.gui_gust_btn = gui.add_button("Inject gust", disabled=self.actions is None)
             self.gui_clear = gui.add_button("Clear faults", disabled=self.actions is None)
+            # what the buttons send: a field left empty keeps its last number (viser sends no
+            # empty value), so the values themselves are shown, never a silent 0
+            self.gui_next_fault = gui.add_markdown(self._next_fault_text())
 
     def _build_view_folder(self, gui, magnify: float) -> None:
         with gui.add_folder("View"):
@@ -116,10 +130,40 @@ class Controls(ViewState):
         )
         for button, action in clicked:
             button.on_click(lambda ev, action=action: self._guarded(ev, action))
+        for field in (self.gui_rotor, self.gui_eff, self.gui_bias, self.gui_gust, self.gui_gust_s):
+            field.on_update(lambda _ev: self._show_next_fault())
         self.gui_run.on_update(self._on_pick_run)
         self.gui_replay.on_update(self._on_replay_slider)
         self.gui_play.on_update(self._on_play)
         self.gui_live.on_click(lambda ev: self._back_to_live())
+
+    def _next_fault_text(self) -> str:
+        problems = [f"**{name}: {why}**" for name, why in self._field_problems()]
+        gust = ", ".join(f"{float(x):g}" for x in self.gui_gust.value)
+        sent = (
+            f"Sends: rotor {self.gui_rotor.value} at effectiveness {float(self.gui_eff.value):g} · "
+            f"bias {float(self.gui_bias.value):+g} N · gust {gust} N over {float(self.gui_gust_s.value):g} s"
+        )
+        return "  \n".join([*problems, sent])
+
+    def _show_next_fault(self) -> None:
+        self.gui_next_fault.content = self._next_fault_text()
+
+    def _field_problems(self) -> list[tuple[str, str]]:
+        """The fault fields whose value cannot be sent (not finite, or outside its bounds)."""
+        checks = (
+            ("Effectiveness", float(self.gui_eff.value), 0.0, 1.0),
+            ("Bias [N]", float(self.gui_bias.value), -20.0, 20.0),
+            ("Gust duration [s]", float(self.gui_gust_s.value), 0.1, 600.0),
+            *((f"Gust peak {axis} [N]", float(x), -math.inf, math.inf) for axis, x in zip("xyz", self.gui_gust.value)),
+        )
+        out = []
+        for name, value, lo, hi in checks:
+            if not math.isfinite(value):
+                out.append((name, "not a finite number"))
+            elif not lo <= value <= hi:
+                out.append((name, f"must lie in [{lo:g}, {hi:g}]"))
+        return out
 
     def _rotor_loss(self) -> dict:
         return {"kind": "rotor_loe", "rotor": int(self.gui_rotor.value), "effectiveness": float(self.gui_eff.value)}
@@ -159,6 +203,9 @@ class Controls(ViewState):
         buf = self._runs.get(run_id) if run_id else None
         if run_id is None or buf is None or buf.status != RunStatus.running:
             raise RuntimeError("pick a running run first")
+        problems = self._field_problems()
+        if problems:
+            raise ValueError("nothing injected: " + "; ".join(f"{name} {why}" for name, why in problems))
         fault = {**fault, "at_s": None}
         event = self.actions.inject_fault(run_id, fault)
         if isinstance(event, dict) and "k" in event:

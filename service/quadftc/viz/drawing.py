@@ -22,6 +22,8 @@ from quadftc.viz.view_state import ViewState
 _P, _Q, _ROTOR = span("p"), span("q"), span("rotor", 4)
 _K, _T = INDEX["k"], INDEX["t"]
 FOLLOW_DISTANCE_M = 10.0
+# Events without a marker in the scene: saturation comes and goes (listed in the events table only).
+UNMARKED = ("saturation_start", "saturation_end")
 STALL_S = 2.0  # rows stalled this long: ask the service whether the run ended
 
 
@@ -98,6 +100,7 @@ class Drawing(ViewState):
         self.quad.set_thrust(row[_ROTOR])
         self.quad.set_health(actuator_state(events, k_now))
         self._place_markers(rows, target, events, k_now)
+        self._show_lost(buf, status, row)
         self._follow(row[_P])
         if version != self._drawn_version or status != self._drawn_status or now - self._last_text > 0.2:
             self._update_text(buf, row, events, status, k_now)
@@ -112,7 +115,9 @@ class Drawing(ViewState):
         """A run's end when the service does not call on_run_ended: a run_failed event, all n_steps
         rows in, or (rows stalled for STALL_S) the status the service lists."""
         status = RunStatus.running.value
-        if any(e.get("kind") == "run_failed" for e in events):
+        if any(e.get("kind") == "run_lost" for e in events):
+            status = RunStatus.lost.value
+        elif any(e.get("kind") == "run_failed" for e in events):
             status = RunStatus.failed.value
         elif buf.n_steps and buf.seen >= buf.n_steps:
             status = RunStatus.finished.value
@@ -129,9 +134,25 @@ class Drawing(ViewState):
             self._runs_dirty = True
         return status
 
+    def _show_lost(self, buf: RunBuffer, status: str, row: FloatArray) -> None:
+        """A lost run: a large red sphere and a label where the vehicle was lost (seen with the follow
+        camera too), and a notification to everyone watching, once per run."""
+        if status != RunStatus.lost or self._replay_t is not None:
+            if self.lost_mark.shown:
+                self.lost_mark.hide()
+            return
+        reason = buf.outcome_reason or buf.lost_reason() or "the vehicle was lost"
+        if not self.lost_mark.shown:
+            self.lost_mark.show(row[_P], reason)
+        if buf.run_id not in self._lost_notified:
+            self._lost_notified.add(buf.run_id)
+            for client in self.server.get_clients().values():
+                client.add_notification(f"Run {buf.run_id}: VEHICLE LOST", reason, color="red", with_close_button=True)
+
     def _reset_run(self, buf: RunBuffer | None) -> None:
         self.trail.clear()
         self.markers.clear()
+        self.lost_mark.hide()
         if self.reference is not None:
             self.reference.remove()
             self.reference = None
@@ -155,7 +176,7 @@ class Drawing(ViewState):
     def _place_markers(self, rows: FloatArray, target: int, events: list[dict], k_now: int) -> None:
         ks = rows[:target, _K]
         for i, event in enumerate(events):
-            if i in self.markers.handles:
+            if i in self.markers.handles or event.get("kind") in UNMARKED:
                 continue
             k = int(event.get("k", -1))
             idx = int(np.searchsorted(ks, k))
@@ -187,6 +208,10 @@ class Drawing(ViewState):
             f"t = {row[_T]:.2f} s · err = {row[INDEX['err']]:.3f} m · rows {buf.seen}",
             "rotor cmd [N]: " + " ".join(f"{x:.2f}" for x in row[_ROTOR]),
         ]
+        if status == RunStatus.lost:
+            lines.insert(0, f"### ⛔ VEHICLE LOST\n{buf.outcome_reason or buf.lost_reason() or ''}\n")
+        elif buf.outcome:
+            lines.append(f"verdict: **{buf.outcome.upper()}**: {buf.outcome_reason or ''}")
         self.gui_status.content = "  \n".join(lines)
         if not events:
             self.gui_events.content = "No events."

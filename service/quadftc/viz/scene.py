@@ -9,6 +9,7 @@ Node names (the tree is the contract the tests read):
     /run/reference                   the whole desired path
     /run/trail/<i>                   the flown path, in chunks of TRAIL_CHUNK segments
     /run/events/<i>, .../label       fault marker i (the i-th event of the run) and its label
+    /run/lost, /run/lost/label       where a lost vehicle was lost, and why
     /quad                            the body frame (position p, attitude from q)
     /quad/arm_13, /quad/arm_24, /quad/hub
     /quad/rotor_<i>, .../label       rotor i (1..4) at its true position, coloured by its health
@@ -232,6 +233,37 @@ class Markers:
             lab.remove()
             sphere.remove()
         self.handles, self._stack = {}, {}
+
+
+LOST_COLOUR = (220, 20, 20)
+LOST_RADIUS_M = 1.5  # large: visible from the overview camera and around the vehicle when following it
+
+
+class LostMark:
+    """Where a lost run's vehicle was lost: a large red sphere and the reason as its label."""
+
+    def __init__(self, scene: viser.SceneApi, name: str = "/run/lost"):
+        self._scene, self._name = scene, name
+        self._handles: tuple = ()
+
+    @property
+    def shown(self) -> bool:
+        return bool(self._handles)
+
+    def show(self, position: FloatArray, reason: str) -> None:
+        self.hide()
+        sphere = self._scene.add_icosphere(
+            self._name, radius=LOST_RADIUS_M, color=LOST_COLOUR, opacity=0.45, position=np.asarray(position, float)
+        )
+        lab = self._scene.add_label(
+            f"{self._name}/label", f"VEHICLE LOST: {reason}", position=(0.0, 0.0, LOST_RADIUS_M), font_screen_scale=1.4
+        )
+        self._handles = (sphere, lab)
+
+    def hide(self) -> None:
+        for h in reversed(self._handles):
+            h.remove()
+        self._handles = ()
 
 
 def add_world(scene: viser.SceneApi, half_size: float = 20.0) -> None:

@@ -40,7 +40,16 @@ class RunManagerActions:
         return self.manager.add_fault(run_id, _FAULT.validate_python(fault))
 
     def list_runs(self) -> list[dict]:
-        return [{"id": r["id"], "status": r["status"], "scenario": r.get("name", "")} for r in self.manager.list()]
+        return [
+            {
+                "id": r["id"],
+                "status": r["status"],
+                "scenario": r.get("name", ""),
+                "outcome": (r.get("metrics") or {}).get("outcome"),
+                "outcome_reason": (r.get("metrics") or {}).get("outcome_reason"),
+            }
+            for r in self.manager.list()
+        ]
 
     def telemetry(self, run_id: str) -> FloatArray:
         rows, _total = self.manager.telemetry(run_id, 0, None)

@@ -31,7 +31,7 @@ from quadftc.viz.buffer import RunBuffer
 from quadftc.viz.controls import Controls
 from quadftc.viz.drawing import Drawing
 from quadftc.viz.replay import Replay
-from quadftc.viz.scene import Markers, QuadBody, Trail, add_world
+from quadftc.viz.scene import LostMark, Markers, QuadBody, Trail, add_world
 
 if TYPE_CHECKING:  # the view runs without the API loaded (e.g. a replay on its own)
     from quadftc.api.runs import RunInfo
@@ -102,6 +102,8 @@ class FlightView(Controls, Drawing, Replay):
             self.reference = None
             self.trail = Trail(scene, "/run/trail")
             self.markers = Markers(scene)
+            self.lost_mark = LostMark(scene)
+        self._lost_notified: set[str] = set()
         self._build_gui(magnify)
 
         # drawing-thread state (touched only by render_once)
@@ -204,10 +206,14 @@ class FlightView(Controls, Drawing, Replay):
             buf = self._adopt(str(run_id))
         buf.add_event(event)
 
-    def on_run_ended(self, run_id: str, status: str) -> None:
+    def on_run_ended(
+        self, run_id: str, status: str, outcome: str | None = None, outcome_reason: str | None = None
+    ) -> None:
+        """A run ended with `status` and its verdict (metrics outcome and outcome_reason)."""
         buf = self._runs.get(run_id)
         if buf is None:
             buf = self._adopt(str(run_id))
+        buf.set_verdict(outcome, outcome_reason)
         buf.set_status(RunStatus(status).value)
         with self._lock:
             self._runs_dirty = True
@@ -250,15 +256,17 @@ class FlightView(Controls, Drawing, Replay):
     def _load(self, run_id: str) -> None:
         if self.actions is None:
             raise KeyError(f"run {run_id!r} is not held by the view and no actions are plugged in")
-        status, spec = RunStatus.finished.value, {}
+        status, spec, verdict = RunStatus.finished.value, {}, (None, None)
         for info in self._list_runs():
             if info["id"] == run_id:
                 status = info.get("status", status)
                 spec = {"name": info.get("scenario", "")}
+                verdict = (info.get("outcome"), info.get("outcome_reason"))
         rows = np.asarray(self.actions.telemetry(run_id), dtype=float)
         events_fn = getattr(self.actions, "events", None)
         events = list(events_fn(run_id)) if callable(events_fn) else []
         buf = RunBuffer.from_telemetry(run_id, rows, status=status, spec=spec, events=events)
+        buf.set_verdict(*verdict)
         with self._lock:
             self._runs[run_id] = buf
             self._evict_locked()

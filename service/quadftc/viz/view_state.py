@@ -14,7 +14,7 @@ import viser
 from quadftc.types import FloatArray
 from quadftc.viz.actions import ViewerActions
 from quadftc.viz.buffer import RunBuffer
-from quadftc.viz.scene import Markers, QuadBody, Trail
+from quadftc.viz.scene import LostMark, Markers, QuadBody, Trail
 
 
 class ViewState:
@@ -26,6 +26,8 @@ class ViewState:
     quad: QuadBody
     trail: Trail
     markers: Markers
+    lost_mark: LostMark
+    _lost_notified: set[str]  # runs whose loss the watchers were told of
     reference: Any  # the desired path's scene node, once drawn
     # the runs held and the selection (under _lock)
     _lock: threading.Lock
@@ -63,6 +65,8 @@ class ViewState:
     gui_start: Any
     gui_rotor: Any
     gui_eff: Any
+    gui_eff_hint: Any
+    gui_next_fault: Any
     gui_loss: Any
     gui_bias: Any
     gui_bias_btn: Any
