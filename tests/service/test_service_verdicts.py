@@ -109,3 +109,18 @@ def test_a_custom_figure_eight_without_initial_starts_on_it_and_tracks(client):
         assert first[f"p_{axis}"] == pytest.approx(first[f"pd_{axis}"], abs=1e-12)
         assert first[f"v_{axis}"] == pytest.approx(first[f"vd_{axis}"], abs=1e-12)
     assert [first["q_x"], first["q_y"], first["q_z"]] == [0.0, 0.0, 0.0]
+
+
+def test_the_loss_bounds_are_the_specs_own(client):
+    """lost_when laid over a preset: with a 5 cm error bound the paper's fault (peak 10.7 cm) loses the
+    vehicle soon after 15 s; an error bound that is not positive is a 422 with the field named."""
+    body = {"scenario": "paper-fault", "mode": "lockstep", "lost_when": {"err_above_m": 0.05}}
+    r = client.post("/api/runs", json=body)
+    assert r.status_code == 201, r.text
+    assert r.json()["spec"]["lost_when"] == {"err_above_m": 0.05, "z_below_m": None}
+    run = wait_for(client, r.json()["id"], ended, timeout=120)
+    assert run["status"] == "lost"
+    assert "passed the 0.05 m bound" in run["metrics"]["outcome_reason"]
+    assert 15.0 < run["metrics"]["sim_time_s"] < 20.0
+    bad = client.post("/api/runs", json={**body, "lost_when": {"err_above_m": 0}})
+    assert bad.status_code == 422 and "err_above_m" in bad.text

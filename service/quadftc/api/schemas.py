@@ -15,7 +15,15 @@ from pydantic import BaseModel, Field, PrivateAttr, ValidationError, model_valid
 
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import PRESETS
-from quadftc.sim.scenario import INPUT_CONFIG, ControllerOverrides, FaultSpec, InitialSpec, ReferenceSpec, ScenarioSpec
+from quadftc.sim.scenario import (
+    INPUT_CONFIG,
+    ControllerOverrides,
+    FaultSpec,
+    InitialSpec,
+    LostWhen,
+    ReferenceSpec,
+    ScenarioSpec,
+)
 from quadftc.sim.telemetry import COLUMNS
 
 log = logging.getLogger(__name__)
@@ -24,7 +32,7 @@ RunMode = Literal["lockstep", "realtime"]
 BUILTIN_PLANT = "builtin"
 # Overrides a create request may lay over its scenario (ScenarioSpec.with_overrides: a field whole,
 # the controller setting by setting).
-SPEC_OVERRIDES = ("duration_s", "reference", "initial", "faults", "controller")
+SPEC_OVERRIDES = ("duration_s", "reference", "initial", "faults", "controller", "lost_when")
 
 
 class _Body(BaseModel):
@@ -47,6 +55,7 @@ class RunCreate(_Body):
     initial: InitialSpec | None = Field(None, description="override the scenario's initial state")
     faults: list[FaultSpec] | None = Field(None, description="override the scenario's scheduled faults")
     controller: ControllerOverrides | None = Field(None, description="override the controller (e.g. adapt: false)")
+    lost_when: LostWhen | None = Field(None, description="override when the vehicle counts as lost (the run ends)")
 
     _resolved: ScenarioSpec | None = PrivateAttr(default=None)
 
