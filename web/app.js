@@ -435,9 +435,15 @@ function setupViewer(url) {
   link.href = url; link.hidden = false;
   note.textContent = `viser at ${url}`;
   const box = $("#viewer-frame-box"), frame = $("#viewer-frame");
-  const show = (on) => {
+  const show = async (on) => {
     box.hidden = !on; toggle.textContent = on ? "hide" : "show";
-    if (on && !frame.src) frame.src = url;
+    if (on && !frame.src) {
+      // with a token, the view's WebSocket needs the view cookie the service sets for the token
+      if (state.info?.auth) {
+        try { await api.post("/view/session"); } catch (err) { note.textContent = `3D view: ${err.message}`; }
+      }
+      frame.src = url;
+    }
     localStorage.setItem("quadftc.viewer", on ? "1" : "0");
   };
   toggle.addEventListener("click", () => show(box.hidden));

@@ -160,8 +160,8 @@ def test_the_3d_scene_marks_the_injected_fault_and_recolours_its_rotor(dashboard
 def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, artifacts):
     view = service.view
     info = httpx.get(f"{service.url}/api/info").json()
-    assert info["viewer_url"] == view.url
-    page.goto(view.url)
+    assert info["viewer_url"] == "/view/"  # through the service's own port, not viser's
+    page.goto(service.url + info["viewer_url"])
     wait_for(lambda: any("Connected!" in line for line in page.console_log), 20, "viser's client to connect", page=page)
     wait_for(lambda: len(view.server.get_clients()) >= 1, 5, "the server to see the client", page=page)
     page.locator("strong", has_text=dashboard_run["run_id"]).first.wait_for(timeout=10_000)  # the status panel
@@ -193,7 +193,7 @@ def test_viser_page_connects_and_shows_the_run(service, dashboard_run, page, art
 def test_viser_gui_starts_a_run_and_injects_a_fault(service, dashboard_run, page, artifacts):
     """The view's own GUI drives the service through its actions: start a preset, inject a rotor bias."""
     view, manager = service.view, service.manager
-    page.goto(view.url)
+    page.goto(service.url + "/view/")
     wait_for(lambda: len(view.server.get_clients()) >= 1, 20, "viser's client", page=page)
     before = {r["id"] for r in manager.list()}
     # dispatch the click: a pointer click first waits for the page to be "stable", which the software

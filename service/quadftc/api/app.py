@@ -37,6 +37,8 @@ from quadftc.api.runs import RunManager
 from quadftc.api.schemas import RunCreate
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
+from quadftc.api.view_proxy import router as view_router
+from quadftc.api.view_proxy import session_router as view_session_router
 from quadftc.engine import ENGINES, EngineFactory
 from quadftc.store import Store
 from quadftc.store.sqlite import finite_json
@@ -115,6 +117,8 @@ def create_app(
     routers = (runs.router, faults.router, telemetry.router, scenarios.router, charts.router, system.router)
     for router in (*routers, campaigns.router):
         app.include_router(router, prefix="/api")
+    app.include_router(view_session_router, prefix="/api")
+    app.include_router(view_router)  # the 3D view at /view/, before the dashboard's catch-all mount at /
     upload_body = settings.max_upload_bytes * 4 // 3 + 64 * 1024  # base64 plus the JSON around it
     app.include_router(plants.router, prefix="/api", max_body_size=upload_body)
     for error, code in ((NotFound, 404), (Conflict, 409), (Invalid, 422), (NoRoom, 507)):

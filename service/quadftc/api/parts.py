@@ -38,6 +38,8 @@ class Viewer(Protocol):
 
     # Optional: on_run_ended(run_id, status, outcome, outcome_reason) once a run has ended and its
     # data are stored (the verdict of its metrics, quadftc.sim.verdict);
+    # `upstream`, the loopback http address of a view the service serves at /view/ through its own
+    # port (quadftc.api.view_proxy), behind its Host, Origin and token checks;
     # an `actions` attribute, which the lifespan sets to what `viewer_actions(manager)` returns.
 
 

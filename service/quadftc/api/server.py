@@ -19,6 +19,7 @@ from fastapi import FastAPI
 from quadftc.api.app import create_app
 from quadftc.api.schemas import RunCreate
 from quadftc.api.settings import Settings
+from quadftc.api.view_proxy import VIEW_PATH
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +105,8 @@ def _print_urls(server: Server) -> None:
     print(f"quadftc: serving on {url}", flush=True)  # contract: tests and scripts read the port here
     print(f"  API docs   {url}/docs", flush=True)
     print(f"  dashboard  {url}/", flush=True)
-    viewer_url = getattr(app.state.viewer, "url", None)
+    viewer = app.state.viewer
+    viewer_url = f"{url}{VIEW_PATH}/" if getattr(viewer, "upstream", None) else getattr(viewer, "url", None)
     if viewer_url:
         print(f"  3D view    {viewer_url}", flush=True)
     _print_bus(app)

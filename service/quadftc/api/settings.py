@@ -49,7 +49,13 @@ class Settings(BaseSettings):
         description="the database and uploaded FMUs",
     )
     token: SecretStr | None = Field(None, description="bearer token required by every state-changing endpoint")
-    viser_port: int | None = Field(8080, ge=0, le=65535, description="port of the 3D view (None: no view)")
+    viser_port: int | None = Field(
+        0,
+        ge=0,
+        le=65535,
+        description="loopback port of the 3D view's own server (0: any free one; None: no view); browsers open "
+        "the view through the service's port at /view/",
+    )
     zenoh_listen: list[str] = Field(
         default_factory=lambda: ["tcp/127.0.0.1:0"],
         description="endpoints of the embedded Zenoh peer, where plant nodes connect (port 0: a free port, "

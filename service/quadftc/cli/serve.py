@@ -10,7 +10,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=None, help="HTTP port (default 8000; 0: any free port)")
     parser.add_argument("--data", default=None, help="data directory (default $QUADFTC_DATA or ~/.local/share/quadftc)")
     parser.add_argument(
-        "--viser-port", type=int, default=None, help="port of the 3D view (default 8080; 0: any free port)"
+        "--viser-port",
+        type=int,
+        default=None,
+        help="loopback port of the 3D view's own server (default 0: any free one); browsers open the view "
+        "at /view/ on the service's port",
     )
     parser.add_argument("--no-view", action="store_true", help="serve without the 3D view")
     parser.add_argument(

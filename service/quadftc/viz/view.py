@@ -156,6 +156,12 @@ class FlightView(Controls, Drawing, Replay):
         host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
         return f"http://{host}:{self.port}/"
 
+    @property
+    def upstream(self) -> str | None:
+        """Where the service reaches this view to serve it at /view/ through its own port: viser's own
+        server, when it listens on loopback only (it checks neither Origin nor a token itself)."""
+        return f"http://127.0.0.1:{self.port}" if self.host == "127.0.0.1" else None
+
     def on_run_started(
         self, run: RunInfo | str, spec_dict: dict | None = None, reference_path: FloatArray | None = None
     ) -> None:

@@ -13,12 +13,14 @@ if TYPE_CHECKING:  # viser is loaded only when the view is on
 
 
 def make_view(settings: Settings) -> FlightView | None:
-    """The viser view on settings.viser_port (the lifespan starts and stops it); None when it is off."""
+    """The viser view on 127.0.0.1:settings.viser_port (the lifespan starts and stops it); None when it is off."""
     if settings.viser_port is None:
         return None
     from quadftc.viz.view import FlightView
 
-    return FlightView(host=settings.host, port=settings.viser_port, start=False)
+    # viser itself checks no Origin and no token: it listens on loopback only, and browsers reach it
+    # through the service's port (/view/), behind the service's checks
+    return FlightView(host="127.0.0.1", port=settings.viser_port, start=False)
 
 
 def view_options(settings: Settings) -> dict[str, ViewerFactory | ViewerActionsFactory]:

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Request
 from quadftc.api.deps import AppSettings, Manager
 from quadftc.api.guard import bearer, valid_token
 from quadftc.api.schemas import ServiceInfo
+from quadftc.api.view_proxy import VIEW_PATH
 
 router = APIRouter(tags=["service"])
 
@@ -37,6 +38,6 @@ def info(request: Request, settings: AppSettings, manager: Manager) -> ServiceIn
         auth=settings.auth_enabled,
         live_runs=manager.live_count(),
         max_live_runs=settings.max_live_runs,
-        viewer_url=getattr(viewer, "url", None),
+        viewer_url=VIEW_PATH + "/" if getattr(viewer, "upstream", None) else getattr(viewer, "url", None),
         docs_url="/docs",
     )
