@@ -4,6 +4,8 @@ depends on their text, not on the numbers, so the layout checks need no flights.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 from quadftc.reproduce import envelope as env
@@ -38,8 +40,10 @@ def sweeps() -> list[env.Sweep]:
     return out
 
 
+@cache
 def figure_makers() -> dict:
-    """pipeline's figure makers over the made-up data: key -> () -> Figure."""
+    """pipeline's figure makers over the made-up data: key -> () -> Figure (each call draws anew;
+    the data, whose envelope bounds take seconds, are made once)."""
     from quadftc.control.config import ControllerConfig
     from quadftc.reproduce.pipeline import _figure_makers
 

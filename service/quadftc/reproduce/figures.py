@@ -112,6 +112,7 @@ def _titles(fig: Figure) -> list[tuple[Text, float]]:
 
 def _wrap_titles(fig: Figure) -> None:
     renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    wrapped = False
     for title, room in _titles(fig):
         original = title.get_text()
         width = max(len(line) for line in original.splitlines())
@@ -119,7 +120,9 @@ def _wrap_titles(fig: Figure) -> None:
             width = int(width * 0.9)
             lines = [textwrap.fill(line, width, break_long_words=False) for line in original.splitlines()]
             title.set_text("\n".join(lines))
-    fig.canvas.draw()  # the layout again, around the wrapped titles
+            wrapped = True
+    if wrapped:
+        fig.canvas.draw()  # the layout again, around the wrapped titles
 
 
 def save(fig: Figure, path: Path, dpi: int, palette: bool = False) -> Path:
