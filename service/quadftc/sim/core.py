@@ -166,8 +166,8 @@ class RunCore(ABC):
     def observe(self, row: FloatArray) -> bool:
         """Watch a row just added to the telemetry: its saturation events; True (and the run
         lost) when the vehicle is lost at it."""
-        self.events.extend(self.watch.saturation(row))
-        reason = self.watch.lost(row)
+        events, reason = self.watch.observe(row)
+        self.events.extend(events)
         if reason is not None:
             self.lose(int(row[0]), reason)
         return reason is not None

@@ -13,7 +13,7 @@ import numpy as np
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.reference import Reference
-from quadftc.sim.metrics import on_bound
+from quadftc.sim.metrics import ON_BOUND_REL
 from quadftc.sim.scenario import LostWhen
 from quadftc.sim.telemetry import INDEX, span
 from quadftc.types import FloatArray
@@ -24,8 +24,10 @@ GROUND_BELOW_REFERENCE_M = 0.5
 # touches the bound every other sample is one episode, not an event per sample.
 SATURATION_GAP_S = 0.5
 
-_STATE = (span("p"), span("v"), span("q"), span("omega"))
-_P, _U_TAU = span("p"), span("u_tau")
+# Column indices, read from one plain list per row: the watch runs at every step, where numpy's
+# per-call cost on a handful of scalars would outweigh the arithmetic many times.
+_STATE = [i for name in ("p", "v", "q", "omega") for i in range(span(name).start, span(name).stop)]
+_U_TAU = list(range(span("u_tau").start, span("u_tau").stop))
 _Z, _ERR, _T, _K, _UT, _OUTER = INDEX["p_z"], INDEX["err"], INDEX["t"], INDEX["k"], INDEX["uT"], INDEX["outer"]
 
 
@@ -45,9 +47,7 @@ def ground_height(lost_when: LostWhen, reference: Reference, until_s: float, dt:
 
 
 def state_finite(p: FloatArray, v: FloatArray, q: FloatArray, omega: FloatArray) -> bool:
-    return bool(
-        np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(q)) and np.all(np.isfinite(omega))
-    )
+    return all(math.isfinite(x) for a in (p, v, q, omega) for x in a.tolist())
 
 
 @dataclass
@@ -78,8 +78,20 @@ class RunWatch:
 
     def lost(self, row: FloatArray) -> str | None:
         """Why the vehicle of this row is lost, or None."""
-        t, err, z = float(row[_T]), float(row[_ERR]), float(row[_Z])
-        if not all(np.all(np.isfinite(row[s])) for s in _STATE):
+        return self._lost(row.tolist())
+
+    def saturation(self, row: FloatArray) -> list[dict[str, Any]]:
+        """The saturation events of this row (see _saturation)."""
+        return self._saturation(row.tolist())
+
+    def observe(self, row: FloatArray) -> tuple[list[dict[str, Any]], str | None]:
+        """A row's saturation events and why the vehicle is lost at it (None: it is not)."""
+        values = row.tolist()
+        return self._saturation(values), self._lost(values)
+
+    def _lost(self, r: list[float]) -> str | None:
+        t, err, z = r[_T], r[_ERR], r[_Z]
+        if not all(math.isfinite(r[i]) for i in _STATE):
             return f"lost at {t:.2f} s: the state is no longer finite"
         if z < self.ground_z:
             return f"lost at {t:.2f} s: height {z:.3f} m is under the ground at {self.ground_z:.3f} m"
@@ -89,19 +101,18 @@ class RunWatch:
             return f"lost at {t:.2f} s: position error {err:.2f} m passed the {self.err_bound:g} m bound"
         return None
 
-    def saturation(self, row: FloatArray) -> list[dict[str, Any]]:
-        """The saturation events of this row: an input reaching its bound, or leaving it for good
-        (SATURATION_GAP_S off it). u_T is judged at outer samples (the rate it is set at), the
-        torque at every inner sample."""
+    def _saturation(self, r: list[float]) -> list[dict[str, Any]]:
+        """An input reaching its bound, or leaving it for good (SATURATION_GAP_S off it). u_T is
+        judged at outer samples (the rate it is set at), the torque at every inner sample."""
         events = []
-        k, t = int(row[_K]), float(row[_T])
-        if row[_OUTER] == 1.0:
-            events += self._track(self.thrust, abs(float(row[_UT]) - self.hover_thrust), k, t)
-        events += self._track(self.torque, float(np.linalg.norm(row[_U_TAU])), k, t)
+        k, t = int(r[_K]), r[_T]
+        if r[_OUTER] == 1.0:
+            events += self._track(self.thrust, abs(r[_UT] - self.hover_thrust), k, t)
+        events += self._track(self.torque, math.sqrt(sum(r[i] * r[i] for i in _U_TAU)), k, t)
         return events
 
     def _track(self, ep: _Episode, magnitude: float, k: int, t: float) -> list[dict[str, Any]]:
-        on = bool(on_bound(magnitude, ep.bound))
+        on = magnitude >= ep.bound * (1.0 - ON_BOUND_REL)  # quadftc.sim.metrics.on_bound, on a scalar
         if ep.start_t is None:
             if not on:
                 return []
