@@ -126,3 +126,27 @@ def test_stability_numbers_in_the_report(quick):
 def test_quick_is_quick(quick):
     # --quick is meant to take under a minute on two cores; allow for cores shared with other suites.
     assert quick[3] < 120, f"quick reproduce took {quick[3]:.0f} s"
+
+
+def test_the_recovery_sections_come_from_the_stored_runs(quick):
+    _, doc, report, _, _ = quick
+    rec = doc["recovery"]
+    for heading in (
+        "## Controllers side by side: paper, tuned, no adaptation, PID",
+        '## The tuned profile (`controller.profile: "tuned"`)',
+        "## Why the estimates do not approach the true values: identifiability",
+        "## What sets the recovery time: sensitivity of the paper fault",
+        "## Anti-windup: holding the estimates while the inputs saturate",
+    ):
+        assert heading in report, heading
+    for study, row in rec["comparison"]["studies"].items():
+        assert set(row) == {"paper", "tuned", "no-adaptation", "pid"}, study
+        for cell in row.values():  # each cell is its run's metrics, as stored
+            assert cell["rmse_m"] == doc["runs"][cell["run"]]["metrics"]["rmse_m"]
+    fault = rec["comparison"]["studies"]["paper-fault"]
+    assert fault["tuned"]["max_err_post_fault_m"] <= 0.03 < fault["paper"]["max_err_post_fault_m"]
+    assert all(t["met"] for t in rec["tuned"]["targets"] if t["study"] in rec["comparison"]["studies"])
+    assert rec["tuned"]["stability"]["c1"] and rec["tuned"]["stability"]["c2"]
+    assert rec["sensitivity"] is None and "full version only" in report  # too slow for --quick
+    ex = rec["identifiability"]["paper"]["excitation"]
+    assert ex["translation_gram_ratio"] < 1e-3  # the thrust gain and vertical bias are not told apart

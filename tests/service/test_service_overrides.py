@@ -17,6 +17,7 @@ def test_a_controller_override_keeps_the_presets_other_settings(client):
         "solver": "fast",
         "T_bar": 6.0,
         "anti_windup": None,  # the profile's (off for the paper's)
+        "codegen": None,
         "gains": None,
     }
     run = wait_for(client, r.json()["id"], ended)

@@ -11,6 +11,7 @@ from typing import Any
 from quadftc.control.config import ControllerConfig
 from quadftc.reproduce import FIGURE_FORMATS
 from quadftc.reproduce import envelope as env
+from quadftc.reproduce.recovery import recovery_runs
 from quadftc.reproduce.runner import Pool, default_jobs, resolve_transport
 from quadftc.reproduce.studies import FAR_STARTS_FULL, FAR_STARTS_QUICK, figure_runs
 
@@ -29,6 +30,9 @@ FIGURES = {
     "envelope": "envelope.png",
     "c2": "fig3_c2.png",
     "c1": "fig4_c1.png",
+    "controllers": "controllers_paper_fault.png",
+    "identifiability": "identifiability.png",
+    "sensitivity": "sensitivity.png",
 }
 README_FIGURES = ("fig5", "fig7", "envelope", "c2")  # always PNG: the README shows them inline
 REPORT_DPI, README_DPI = 100, 80
@@ -44,7 +48,7 @@ def fly_studies(pool: Pool, quick: bool, tolerance: env.Tolerance) -> tuple[dict
     rounds; returns (outcomes by name, the sweeps with their judged points, bisection rounds flown)."""
     sweeps = env.make_sweeps(quick)
     grid = [r for s in sweeps for r in env.sweep_runs(s, s.grid)]
-    outcomes = pool.run(figure_runs(quick) + grid, "figure runs + sweep grid")
+    outcomes = pool.run(figure_runs(quick) + recovery_runs(quick) + grid, "figure runs + sweep grid")
     for s in sweeps:
         env.record(s, s.grid, outcomes, tolerance)
     rounds = QUICK_BISECTION_ROUNDS if quick else FULL_BISECTION_ROUNDS
@@ -91,11 +95,14 @@ def _figure_makers(
 ) -> dict:
     """Each figure's key and how to draw it (the stability plots need no flights)."""
     from quadftc.reproduce import figures as F
+    from quadftc.reproduce import recovery_figures as RF
+    from quadftc.reproduce.recovery_report import sensitivity_doc
     from quadftc.reproduce.stability_plots import plot_c1, plot_c2
     from quadftc.sim.presets import preset
     from quadftc.sim.scenario import Gust
 
     tels = {n: o.telemetry for n, o in outcomes.items() if o.telemetry is not None}
+    sens_rows = sensitivity_doc(outcomes) if any(n.startswith("sens/") for n in outcomes) else None
     gust = preset("gust").faults[0]
     if not isinstance(gust, Gust) or gust.at_s is None:
         raise ValueError(f"the gust preset must start with a timed gust, not {gust!r}")
@@ -110,6 +117,9 @@ def _figure_makers(
         "envelope": lambda: F.fig_envelope(sweeps, bounds, (tolerance.peak_m, tolerance.last5_m)),
         "c2": lambda: plot_c2(cfg),
         "c1": lambda: plot_c1(cfg),
+        "controllers": lambda: RF.fig_controllers(tels),
+        "identifiability": lambda: RF.fig_identifiability(tels),
+        "sensitivity": lambda: RF.fig_sensitivity(sens_rows),
     }
 
 
@@ -206,6 +216,7 @@ def metrics_doc(
 ) -> dict[str, Any]:
     """metrics.json: how the runs were made, the analyses, and every run's spec and results."""
     from quadftc.reproduce import report as R
+    from quadftc.reproduce.recovery_report import recovery_doc
     from quadftc.reproduce.stability_plots import stability_numbers
 
     return {
@@ -219,6 +230,7 @@ def metrics_doc(
             "text": tolerance.describe(),
         },
         "stability": stability_numbers(cfg),
+        "recovery": recovery_doc(outcomes, meta["quick"], tolerance),
         "hover_loe_bound_T2": hover_loe_bound(cfg),
         "envelope_meta": {"bisection_rounds": rounds, "fault_time_s": 15.0},
         "envelope": {s.key: R.sweep_doc(s, bounds[s.key]) for s in sweeps},

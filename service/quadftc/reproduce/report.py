@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from quadftc.reproduce.envelope import Sweep, Tolerance, min_thrust_bound, min_torque_bound
+from quadftc.reproduce.recovery_report import recovery_lines
 from quadftc.reproduce.studies import AXIS, PAPER_CASES, far_start_name
 
 README_START = "<!-- reproduce:start -->"
@@ -371,6 +372,7 @@ def report_md(
     L += _envelope_lines(doc, sweeps, bounds, tolerance, figures)
     L += _claims_lines(doc, cfg)
     L += _stability_lines(doc["stability"], figures)
+    L += recovery_lines(doc["recovery"], figures)
     return "\n".join(L) + "\n"
 
 

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 from quadftc.sim.presets import PAPER_FAULT_S, paper_fault_events, preset
-from quadftc.sim.scenario import InitialSpec, ScenarioSpec, WrenchFault
+from quadftc.sim.scenario import InitialSpec, LostWhen, ScenarioSpec, WrenchFault
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,9 @@ FAR_STARTS_FULL: tuple[tuple[float, float, float], ...] = (
     (8.0, 4.0, 23.0),
 )
 FAR_STARTS_QUICK: tuple[tuple[float, float, float], ...] = ((14.0, -3.0, 17.0), (11.0, 0.0, 25.0))
+# A far start begins 5-6 m off the path, at or beyond the default 5 m loss bound: a start exactly
+# 5 m off would count as lost at its first step. The convergence study watches the whole 30 s.
+FAR_START_LOST = LostWhen(err_above_m=20.0)
 
 # The three cases of Fig. 5-8, in plotting order.
 PAPER_CASES: tuple[str, ...] = ("paper-nominal", "paper-fault", "paper-fault-noadapt")
@@ -62,7 +65,9 @@ def figure_runs(quick: bool = False) -> list[Run]:
             init = InitialSpec(p=list(p0), v=[0.0, 0.0, 0.0])
             name = far_start_name(p0, aw)
             what = f"Section 6.2.2: start at {list(p0)} m from rest" + ("; anti-windup" if aw else "")
-            spec = nominal.with_overrides(name=name, initial=init, controller={"anti_windup": aw}, description=what)
+            spec = nominal.with_overrides(
+                name=name, initial=init, controller={"anti_windup": aw}, description=what, lost_when=FAR_START_LOST
+            )
             runs.append(Run(name, spec, keep=True))
     for name in ("waypoints", "gust", "mass-drop"):
         spec = preset(name)

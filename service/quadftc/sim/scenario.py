@@ -196,6 +196,11 @@ class ControllerOverrides(_Model):
         description="hold the estimates while the inputs saturate (not in the paper; helps far starts); "
         "null: the profile's (off for paper, on for tuned)",
     )
+    codegen: bool | None = Field(
+        default=None,
+        description="compile the MPC's SQP to C (null: yes); false runs the same SQP interpreted by "
+        "CasADi: slower flights, but no compile (minutes) for a new horizon or weight",
+    )
     gains: GainOverrides | None = Field(
         default=None, description="gains, horizons and discretisation over the profile's (the laws stay the paper's)"
     )
@@ -207,6 +212,8 @@ class ControllerOverrides(_Model):
             cfg = cfg.with_(anti_windup=self.anti_windup)
         if self.gains is not None:
             cfg = self.gains.applied_to(cfg)
+        if self.codegen is not None:
+            cfg = cfg.with_(mpc=replace(cfg.mpc, codegen=self.codegen))
         if self.T_bar is not None:
             cfg = cfg.with_(bounds=replace(cfg.bounds, T_bar=self.T_bar))
         return cfg
