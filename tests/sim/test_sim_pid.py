@@ -120,3 +120,17 @@ def test_quadftc_run_flies_the_paper_fault_with_the_pid(tmp_path, quadrotor_fmu)
     assert m["max_err_post_fault_m"] <= 0.03
     assert m["rmse_m"] <= 0.006
     assert m["mpc_solves"] == 0 and m["constraints_violated"] == []
+
+
+@pytest.mark.slow
+def test_the_pid_over_zenoh_flies_the_in_process_flight_exactly(quadrotor_fmu):
+    from quadftc.engine.zenoh import ZenohOptions, ZenohRun
+    from quadftc.sim.telemetry import INDEX
+
+    # its loops travel the bus as the MPC's do (the same sample types): 16 s covers the fault
+    spec = preset("paper-fault").with_overrides(controller={"kind": "pid"}, duration_s=16.0)
+    reference = fly(spec, fmu_path=quadrotor_fmu)
+    run = ZenohRun(spec, fmu_path=quadrotor_fmu, options=ZenohOptions(outer_participant=True)).run()
+    assert run.status is RunStatus.finished, run.error
+    keep = [i for i in range(reference.telemetry.data.shape[1]) if i != INDEX["mpc_solve_ms"]]
+    np.testing.assert_array_equal(run.telemetry.data[:, keep], reference.telemetry.data[:, keep])
