@@ -74,3 +74,27 @@ def test_the_mismatch_is_zero_when_the_estimates_are_the_truth_and_sums_the_part
     m = mismatch(d, 0.0)
     assert m["accel_mismatch_mps2"][2] == pytest.approx(0.5)
     assert final_errors(d)["sigma_p0"] == pytest.approx(0.5)
+
+
+def test_the_sensitivity_section_and_figure_are_built_from_the_outcomes(tmp_path):
+    # the full version's path, on stand-in outcomes (flying 27 runs is the full reproduction's job)
+    from quadftc.reproduce import recovery_figures as RF
+    from quadftc.reproduce.figures import save
+    from quadftc.reproduce.recovery_report import sensitivity_doc, sensitivity_lines
+    from quadftc.reproduce.runner import Outcome
+
+    def outcome(name, peak):
+        m = {"recovery_time_s": 1.0, "max_err_post_fault_m": peak, "rmse_pre_fault_m": 0.003}
+        m.update(mpc_fallbacks=0, constraints_violated=[])
+        return Outcome(name, {}, "finished", None, m, {}, 0.0, _table())
+
+    outcomes = {"paper-fault": outcome("paper-fault", 0.1)}
+    for i, run in enumerate(rc.sensitivity_runs()):
+        outcomes[run.name] = outcome(run.name, 0.05 + 0.01 * i)
+    rows = sensitivity_doc(outcomes)
+    assert len(rows) == 1 + len(rc.sensitivity_variations()) and rows[0]["param"] == "paper"
+    text = "\n".join(sensitivity_lines({"sensitivity": rows}, {"sensitivity": "s.png"}))
+    assert text.count("\n| ") >= len(rows) and "![sensitivity](s.png)" in text
+    assert "Readings checked against the paper's text" in text
+    path = save(RF.fig_sensitivity(rows), tmp_path / "s.png", 60)
+    assert path.stat().st_size > 10_000  # axes, markers and labels, not an empty canvas
