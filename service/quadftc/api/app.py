@@ -41,7 +41,7 @@ from quadftc.api.view_proxy import router as view_router
 from quadftc.api.view_proxy import session_router as view_session_router
 from quadftc.engine import ENGINES, EngineFactory
 from quadftc.store import Store
-from quadftc.store.sqlite import finite_json
+from quadftc.store.sqlite import finite_json, private_folder
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,7 @@ def _started(stack: AsyncExitStack, part: object) -> None:
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     s: Settings = app.state.settings
     async with AsyncExitStack() as stack:
+        private_folder(s.data_dir)  # made 0700 before anything is written in it
         store = Store(s.db_path)
         store.open()
         stack.callback(store.close)

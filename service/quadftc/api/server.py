@@ -20,6 +20,7 @@ from quadftc.api.app import create_app
 from quadftc.api.schemas import RunCreate
 from quadftc.api.settings import Settings
 from quadftc.api.view_proxy import VIEW_PATH
+from quadftc.store.sqlite import private_folder
 
 log = logging.getLogger(__name__)
 
@@ -127,6 +128,7 @@ def serve(settings: Settings, demo: bool = False, **app_options: Any) -> int:
             "listening on %s without a token: anyone who reaches it can start and stop runs (set QUADFTC_TOKEN)",
             settings.host,
         )
+    private_folder(settings.data_dir)  # before anything (the bus's credentials) is made in it
     problem = _bus_problem(settings)
     if problem is not None:
         print(f"quadftc: {problem}", file=sys.stderr)

@@ -132,7 +132,7 @@ def _dumps(value: Any) -> str:
     return json.dumps(finite_json(value), allow_nan=False)
 
 
-def _private_folder(folder: Path) -> None:
+def private_folder(folder: Path) -> None:
     """The data folder, made readable by the service's user only (0700) when it is made here; an
     existing one open to others is only warned about (it may be a folder the user shares on purpose)."""
     if not folder.exists():
@@ -175,7 +175,7 @@ class Store:
             if not self.path.is_file():
                 raise FileNotFoundError(f"no quadftc database in {self.path.parent}")
             return
-        _private_folder(self.path.parent)
+        private_folder(self.path.parent)
         self._hold_lock()
         if not self.path.exists():  # SQLite gives its -wal and -shm files the database file's mode
             os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o600))
