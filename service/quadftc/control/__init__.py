@@ -7,6 +7,7 @@
 - `outer`      the outer loop every N Delta: (10), (12), (17), (18)
 - `inner`      the inner loop every Delta: (28), (29), (27) and the mixer
 - `controller` the dual-rate composition, scheduled by the integer step k
+- `pid`        the cascaded PID baseline (no fault knowledge), composed the same way
 - `stability`  the conditions (C1), (C2) of Theorem 1
 """
 
