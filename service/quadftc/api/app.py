@@ -116,7 +116,7 @@ def create_app(
     app.state.viewer_actions = viewer_actions
     app.state.startup_runs = list(startup_runs)
     routers = (runs.router, faults.router, telemetry.router, scenarios.router, charts.router, system.router)
-    for router in (*routers, campaigns.router):
+    for router in (*routers, telemetry.columns_router, campaigns.router):
         app.include_router(router, prefix="/api")
     app.include_router(view_session_router, prefix="/api")
     app.include_router(view_router)  # the 3D view at /view/, before the dashboard's catch-all mount at /

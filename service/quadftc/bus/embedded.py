@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
+import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
@@ -146,13 +148,19 @@ class _PlantProcess:
         return f"{how}: {said}" if said else how
 
 
-def _serve_plant_reporting(errors: mp_connection.Connection, *args: Any) -> int:
-    """serve_plant in the child; an exception that ends it is sent to the parent before it exits."""
+def _serve_plant_reporting(errors: mp_connection.Connection, *args: Any) -> None:
+    """serve_plant in the child; an exception that ends it is sent to the parent before it exits.
+    Once it has served, the child ends at once: its session and its FMU are closed by then, and
+    the interpreter's teardown (module finalisers of Zenoh, fmpy, CasADi) took most of a second
+    that a stopped run's answer waited for."""
     try:
-        return serve_plant(*args)
+        serve_plant(*args)
     except BaseException as exc:
         errors.send(f"{type(exc).__name__}: {exc}")
         raise
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 @contextmanager

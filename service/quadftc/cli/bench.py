@@ -25,7 +25,9 @@ BENCHES = {  # name: module, in the order `quadftc bench all` runs them
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", nargs="?", default="all", choices=["all", *BENCHES])
+    parser.add_argument(
+        "what", nargs="?", default="all", choices=["all", *BENCHES], help="the benchmark to run (default: all)"
+    )
     parser.add_argument("--json", default=None, help="write the results JSON to this file")
     parser.add_argument("--quick", action="store_true", help="fewer samples (smoke test)")
 

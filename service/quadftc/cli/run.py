@@ -33,7 +33,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", default=None, help="write the metrics JSON to this file")
     parser.add_argument("--telemetry", default=None, help="write every inner-step sample to this CSV")
     parser.add_argument("--mcap", default=None, help="write the run as MCAP (opens in Foxglove) to this file")
-    parser.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    parser.add_argument(
+        "--transport",
+        choices=["inproc", "zenoh"],
+        default="inproc",
+        help="inproc: controller and FMU in this process (default); zenoh: the plant as a Zenoh participant",
+    )
     parser.add_argument("--solver", choices=["fast", "ipopt"], default=None, help="MPC solver")
     parser.add_argument("--duration", type=float, default=None, help="override the scenario's duration [s]")
     parser.add_argument("--fmu", default=None, help="fly another FMU instead of the built-in one")

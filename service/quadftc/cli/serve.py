@@ -80,7 +80,9 @@ def settings(args: argparse.Namespace):
 def main(args: argparse.Namespace, demo: bool = False) -> int:
     """Serve with the 3D view plugged in (quadftc.viz.wiring); `demo` also flies the paper's fault."""
     from quadftc.api.server import serve
+    from quadftc.store.sqlite import Store
     from quadftc.viz.wiring import view_options
 
     given = settings(args)
+    Store.check_free(given.db_path)  # a service already on this data: one line, before uvicorn starts
     return serve(given, demo=demo, **view_options(given))

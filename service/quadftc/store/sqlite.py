@@ -152,6 +152,22 @@ def _connect(path: Path | str) -> sqlite3.Connection:
     return conn
 
 
+class InUse(RuntimeError):
+    """The database is held by another quadftc service."""
+
+
+def _take_lock(path: Path) -> TextIO:
+    """The service's exclusive lock of the database at `path`, held while the file stays open."""
+    fd = os.open(path.with_suffix(".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    lock_file = os.fdopen(fd, "a+")
+    try:
+        fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock_file.close()
+        raise InUse(f"the data directory {path.parent} is in use by another quadftc service") from None
+    return lock_file
+
+
 class Store:
     """The service's database. `read_only` opens one a running service may hold (for exports):
     no lock, no writer, no schema changes, and a missing file is an error rather than a new one."""
@@ -216,16 +232,13 @@ class Store:
 
     def _hold_lock(self) -> None:
         """One service per database: a second one would mark the first one's live runs failed."""
-        fd = os.open(self.path.with_suffix(".lock"), os.O_RDWR | os.O_CREAT, 0o600)
-        lock_file = os.fdopen(fd, "a+")  # held while the store is open
-        try:
-            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            lock_file.close()
-            raise RuntimeError(
-                f"{self.path} is in use by another quadftc service (lock {self.path.with_suffix('.lock')})"
-            ) from None
-        self._lock_file = lock_file
+        self._lock_file = _take_lock(self.path)
+
+    @staticmethod
+    def check_free(path: Path) -> None:
+        """InUse if another service holds the database at `path` now (a check before starting one)."""
+        if path.with_suffix(".lock").exists():
+            _take_lock(path).close()
 
     @staticmethod
     def _recover(conn: sqlite3.Connection) -> list[str]:

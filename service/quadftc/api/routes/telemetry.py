@@ -14,6 +14,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response,
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
+from pydantic import BaseModel, Field
 
 from quadftc.api.deps import Manager
 from quadftc.api.errors import NotFound
@@ -31,10 +32,24 @@ from quadftc.api.schemas import (
 from quadftc.api.streams import StreamHub, Subscription, TooManyStreams
 from quadftc.export import MEDIA_TYPES, RunLog, write_run
 from quadftc.sim.core import LIVE_STATUSES
-from quadftc.sim.telemetry import COLUMNS, INDEX, Telemetry
+from quadftc.sim.telemetry import COLUMN_INFO, COLUMNS, INDEX, Telemetry
 from quadftc.store.sqlite import finite_json
 
 router = APIRouter(prefix="/runs/{run_id}", tags=["telemetry"], responses=problems(404, 422))
+columns_router = APIRouter(tags=["telemetry"])
+
+
+class TelemetryColumn(BaseModel):
+    name: str
+    unit: str = Field(description="SI unit ('1': a count, a flag or dimensionless)")
+    meaning: str
+
+
+@columns_router.get("/telemetry/columns", response_model=list[TelemetryColumn])
+def telemetry_columns() -> list[dict[str, str]]:
+    """The telemetry's data dictionary: every column of a run's rows, in order, with its unit and meaning."""
+    return [{"name": name, **COLUMN_INFO[name]} for name in COLUMNS]
+
 
 DEFAULT_PAGE = 1000
 MAX_PAGE = 10_000
