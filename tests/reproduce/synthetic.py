@@ -9,6 +9,7 @@ from functools import cache
 import numpy as np
 
 from quadftc.reproduce import envelope as env
+from quadftc.reproduce.recovery import comparison_runs
 from quadftc.reproduce.runner import Outcome
 from quadftc.reproduce.studies import FAR_STARTS_QUICK, figure_runs
 from quadftc.sim.telemetry import COLUMNS, INDEX
@@ -26,7 +27,7 @@ def telemetry(seed: int, n: int = 1500, dt: float = 0.02) -> np.ndarray:
 
 
 def outcomes() -> dict[str, Outcome]:
-    runs = figure_runs(quick=True)
+    runs = figure_runs(quick=True) + comparison_runs(quick=True)  # the Section 6 and the recovery figures' flights
     return {
         r.name: Outcome(r.name, {}, "finished", None, {}, {}, 0.0, telemetry=telemetry(i)) for i, r in enumerate(runs)
     }

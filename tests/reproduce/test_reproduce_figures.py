@@ -73,7 +73,7 @@ def test_titles_and_labels_fit(drawn):
 @pytest.mark.slow
 def test_every_axis_that_shows_numbers_has_a_unit(drawn):
     for key, fig in drawn.items():
-        for ax in fig.axes:
+        for ax in (ax for ax in fig.axes if ax.axison):  # a panel switched off shows no axes
             for axis in ("x", "y", "z"):
                 ticks = getattr(ax, f"get_{axis}ticklabels", None)
                 if ticks is None or not any(t.get_visible() and t.get_text() for t in ticks()):

@@ -118,7 +118,7 @@ def fig_identifiability(tels: dict[str, FloatArray]) -> Figure:
         ax.plot(t, e_q0[:, 0], color="tab:red", lw=1.0, label="σ̂q0,x − σq0,x [rad/s²]")
         ax.plot(t, e_p0[:, 1], color="tab:blue", lw=1.0, label="σ̂p0,y − σp0,y [m/s²]")
         ax.plot(t, -9.81 * e_q[:, 0], color="k", lw=1.0, label="−g (φ − φʳ): tilt offset [m/s²]")
-        ax.set_ylabel("rotation bias and lateral compensation")
+        ax.set_ylabel("rotation bias [rad/s²], lateral compensation [m/s²]")
         ax.set_xlabel("time t [s]")
     for ax in axes.flat:
         ax.axvline(PAPER_FAULT_S, color="0.45", ls=":", lw=1.0)
