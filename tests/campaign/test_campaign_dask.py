@@ -5,7 +5,9 @@ them through Dask, and their results are the local run's, value for value."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -13,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tests.bus import test_bus_cosim
 
 import quadftc
 from quadftc.campaign.results import LOG_NAME, read_table
@@ -21,6 +24,7 @@ from quadftc.campaign.spec import flights, parse
 from quadftc.engine.inprocess import fly
 
 pytestmark = pytest.mark.slow
+netns = test_bus_cosim.netns  # the fixture: a network namespace joined to this one by a veth pair
 
 # Four short flights: a 6 s spiral with a loss of effectiveness at 3 s on rotor 1 or 4, 10 % or none.
 CAMPAIGN = {
@@ -90,61 +94,97 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start(args: list[str], env: dict, log: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", *args], env=env, stdout=log.open("wb"), stderr=subprocess.STDOUT, cwd=log.parent
-    )
+def _worker_env(tmp_path: Path) -> dict[str, str]:
+    """What a worker on another host has: the package, but its own (empty) cache folder and no
+    C compiler on its PATH, so the FMU and the solver can reach it only through Dask."""
+    return {
+        "PYTHONPATH": str(Path(quadftc.__file__).resolve().parent.parent),
+        "QUADFTC_CACHE": str(tmp_path / "worker-cache"),
+        "PATH": str(tmp_path / "no-bin"),
+        "HOME": str(tmp_path),
+    }
+
+
+@contextlib.contextmanager
+def _processes(commands: list[tuple[list[str], str]], env: dict, folder: Path):
+    """Start `python -m ARGS` for each (args, log name), with its output in folder/log; end them."""
+    procs = []
+    try:
+        for args, log in commands:
+            prefix, args = (args[:4], args[4:]) if args[1:2] == ["netns"] else ([], args)
+            out = (folder / log).open("wb")
+            procs.append(
+                subprocess.Popen(
+                    [*prefix, sys.executable, "-m", *args], env=env, stdout=out, stderr=subprocess.STDOUT, cwd=folder
+                )
+            )
+        yield procs
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def _scheduler(host: str, port: int) -> list[str]:
+    return ["distributed.cli.dask_scheduler", "--host", host, "--port", str(port), "--no-dashboard"]
+
+
+def _worker(address: str, host: str, n: int = 1) -> list[str]:
+    args = ["distributed.cli.dask_worker", address, "--host", host, "--nworkers", str(n), "--nthreads", "1"]
+    return [*args, "--no-dashboard"]
+
+
+def _assert_shipped(tmp_path: Path, logs: list[str]) -> None:
+    shipped = list((tmp_path / "worker-cache" / "mpc").glob("*.so"))
+    assert shipped, "the compiled solver never reached the workers' cache"
+    for log in logs:  # the workers found the shipped solver and compiled nothing
+        assert "C compilation failed" not in (tmp_path / log).read_text(errors="replace")
 
 
 def test_a_separate_scheduler_and_two_workers_give_the_local_results(local_run, tmp_path):
     out, summary = local_run
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    service_dir = str(Path(quadftc.__file__).resolve().parent.parent)
-    env = {
-        "PYTHONPATH": service_dir,
-        "QUADFTC_CACHE": str(tmp_path / "worker-cache"),  # no FMU, no compiled solver in there
-        "PATH": str(tmp_path / "no-bin"),  # and no C compiler to build them with
-        "HOME": str(tmp_path),
-    }
-    scheduler = _start(
-        ["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-        env,
-        tmp_path / "scheduler.log",
-    )
-    worker = _start(
-        ["distributed.cli.dask_worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-        env,
-        tmp_path / "worker.log",
-    )
-    try:
-        _wait_for_port(port, scheduler)
+    commands = [(_scheduler("127.0.0.1", port), "scheduler.log"), (_worker(address, "127.0.0.1", 2), "worker.log")]
+    with _processes(commands, _worker_env(tmp_path), tmp_path) as (scheduler, _):
+        _wait_for_port("127.0.0.1", port, scheduler)
         remote = run_campaign(parse(CAMPAIGN), tmp_path / "remote", scheduler=address, workers=2, progress=False)
-    finally:
-        for proc in (worker, scheduler):
-            proc.terminate()
-        for proc in (worker, scheduler):
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
     assert remote["engine"]["cluster"] == "scheduler" and remote["engine"]["workers"] == 2
     assert remote["engine"]["scheduler"] == address
     rows = read_table(tmp_path / "remote" / remote["results"])
-    assert len({r["worker"] for r in rows}) >= 1
     assert _comparable(rows) == _comparable(read_table(out / summary["results"]))
-    shipped = list((tmp_path / "worker-cache" / "mpc").glob("*.so"))
-    assert shipped, "the compiled solver never reached the workers' cache"
-    log = (tmp_path / "worker.log").read_text(errors="replace")
-    assert "C compilation failed" not in log  # the workers found the shipped solver and compiled nothing
+    _assert_shipped(tmp_path, ["worker.log"])
 
 
-def _wait_for_port(port: int, proc: subprocess.Popen) -> None:
+def test_a_worker_in_another_network_namespace_flies_its_share(local_run, netns, tmp_path):
+    out, summary = local_run
+    here, there, port = "10.213.7.1", "10.213.7.2", _free_port()
+    address = f"tcp://{here}:{port}"
+    commands = [
+        (_scheduler(here, port), "scheduler.log"),
+        (_worker(address, here), "worker-here.log"),
+        ([str(shutil.which("ip")), "netns", "exec", netns, *_worker(address, there)], "worker-there.log"),
+    ]
+    with _processes(commands, _worker_env(tmp_path), tmp_path) as (scheduler, *_):
+        _wait_for_port(here, port, scheduler)
+        remote = run_campaign(parse(CAMPAIGN), tmp_path / "remote", scheduler=address, workers=2, progress=False)
+    rows = read_table(tmp_path / "remote" / remote["results"])
+    hosts = {r["worker"].split("//")[1].rsplit(":", 1)[0] for r in rows}
+    assert hosts == {here, there}  # each worker took flights: one slot each, four flights
+    assert _comparable(rows) == _comparable(read_table(out / summary["results"]))
+    _assert_shipped(tmp_path, ["worker-here.log", "worker-there.log"])
+
+
+def _wait_for_port(host: str, port: int, proc: subprocess.Popen) -> None:
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         assert proc.poll() is None, "the scheduler exited"
         try:
-            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+            socket.create_connection((host, port), timeout=1.0).close()
             return
         except OSError:
             time.sleep(0.2)

@@ -1,8 +1,9 @@
 """Campaign throughput on the Dask engine: flights per second with 1 and with 2 workers (the same
 flights, in the same run), the scaling between them, and the engine's overhead per flight.
 
-The flights are paper flights: the paper's fault scenario (30 s) with a loss of effectiveness on
-a drawn rotor at a drawn size laid over it at 15 s. Each cluster is warmed up first (every worker
+The flights are paper flights: the paper's spiral (30 s) with a loss of effectiveness of a drawn
+rotor, of a drawn size between 10 % and none, at 15 s (sizes every rotor tolerates, so that every
+flight flies its whole course). Each cluster is warmed up first (every worker
 imports the code and builds its solver on one flight, not counted). Then:
 
   * flights_per_s_W: flights / wall time of the batch on W local workers;
@@ -24,21 +25,17 @@ from quadftc.campaign.flight import FlightTask, fly_task
 from quadftc.campaign.run import plant_paths, tasks
 from quadftc.campaign.shipping import plugin_for
 from quadftc.campaign.spec import Campaign, flights, parse
-from quadftc.sim.presets import preset
 
 FLIGHTS_QUICK, FLIGHTS_FULL, FLIGHTS_1000 = 6, 40, 1000
 
 
 def paper_campaign(n: int, quick: bool = False, seed: int = 0) -> Campaign:
-    """n paper flights (quick: 10 s, every fault at 5 s instead of 15 s)."""
-    at_s = 5.0 if quick else 15.0
-    spec = preset("paper-fault")
+    """n paper flights (quick: 10 s, the fault at 5 s instead of 15 s)."""
+    loe = {"kind": "rotor_loe", "rotor": {"choice": [1, 2, 3, 4]}, "effectiveness": {"random": [0.9, 1.0]}}
+    c: dict = {"name": "bench-paper", "scenario": "paper-nominal", "samples": n, "seed": seed}
     if quick:
-        spec = spec.with_overrides(duration_s=10.0, faults=[f.model_copy(update={"at_s": at_s}) for f in spec.faults])
-    loe = {"kind": "rotor_loe", "rotor": {"choice": [1, 2, 3, 4]}, "effectiveness": {"random": [0.85, 1.0]}}
-    return parse(
-        {"name": "bench-paper", "spec": spec.model_dump(), "samples": n, "seed": seed, "fault": [{**loe, "at_s": at_s}]}
-    )
+        c["duration_s"] = 10.0
+    return parse({**c, "fault": [{**loe, "at_s": 5.0 if quick else 15.0}]})
 
 
 def _batch(engine: DaskEngine, todo: list[FlightTask]) -> tuple[float, list[dict[str, Any]]]:

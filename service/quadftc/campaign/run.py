@@ -18,8 +18,11 @@ from quadftc.campaign.flight import FlightTask, fly_task
 from quadftc.campaign.progress import Bar
 from quadftc.campaign.shipping import plugin_for, shipped_name
 from quadftc.campaign.spec import Campaign, Flight, PlantFile, flights
+from quadftc.sim.status import RunStatus
 
 SUMMARY = "summary.json"
+# Flights that flew their course: a lost vehicle is a result of the campaign, not a failure of it.
+FLOWN = (RunStatus.finished.value, RunStatus.lost.value)
 CAMPAIGN_COPY = "campaign.json"
 Progress = Callable[[int, int], None]  # (flights done, flights in all)
 
@@ -164,7 +167,7 @@ def _finish(
         "flights": len(rows),
         "flown": flown,
         "resumed": len(rows) - flown,
-        "failed": sum(r["status"] != "finished" for r in rows),
+        "failed": sum(r["status"] not in FLOWN for r in rows),
         "outcomes": dict(Counter(r["outcome"] for r in rows)),
         "wall_s": wall_s,
         "flights_per_s": flown / wall_s if wall_s > 0 else None,

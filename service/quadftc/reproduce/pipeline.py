@@ -156,14 +156,14 @@ def reproduce(
         fmu_path = str(default_fmu())
     with Pool(jobs, tr, fmu_path, progress, scheduler) as pool:
         outcomes, sweeps, rounds = fly_studies(pool, quick, tolerance)
-        n_runs = pool.flown
+        n_runs, engine = pool.flown, pool.describe()
     t_flights = time.perf_counter() - t0
 
     bounds = {s.key: env.bounds_for(s, cfg) for s in sweeps}
     far_starts = FAR_STARTS_QUICK if quick else FAR_STARTS_FULL
     draw(outcomes, sweeps, bounds, tolerance, far_starts, _figure_targets(out, publish, figure_format), cfg)
 
-    meta = _meta(command, quick, jobs, n_runs, t_flights, fmu_path)
+    meta = {**_meta(command, quick, jobs, n_runs, t_flights, fmu_path), "engine": engine}
     doc = metrics_doc(meta, tr, tolerance, outcomes, sweeps, bounds, rounds, cfg, figure_format)
     doc["meta"]["wall_s"] = time.perf_counter() - t0  # the report's own writing is milliseconds
     write_outputs(out, publish, doc, outcomes, sweeps, bounds, tolerance, far_starts, cfg)

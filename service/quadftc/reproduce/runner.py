@@ -125,6 +125,12 @@ class Pool:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def describe(self) -> dict:
+        """What flies the runs (metrics.json's meta.engine)."""
+        if self._engine is None:
+            return {"name": "in-process", "workers": 1}
+        return self._engine.describe()
+
     def close(self) -> None:
         if self._engine is not None:
             self._engine.close()
