@@ -203,3 +203,39 @@ def test_a_checker_killed_mid_load_leaves_no_unpacked_copy(tmp_path, monkeypatch
         assert r.status_code == 422 and "did not load within" in r.json()["detail"], r.text
         assert list(tmp.iterdir()) == []
         assert list((tmp_path / "data" / "plants").iterdir()) == []
+
+
+def _children(pid: int) -> list[int]:
+    kids: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids += [int(k) for k in (task / "children").read_text().split()]
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the plant process in /proc")
+def test_a_plant_process_killed_mid_run_leaves_no_unpacked_copy(tmp_path, monkeypatch):
+    import os
+    import signal
+    import time
+
+    from tests.service.helpers import ended, short_spec, wait_for
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))  # where this process makes the plant's scratch folder
+    with running_server(tmp_path / "data") as (url, _), httpx.Client(base_url=url, timeout=60) as c:
+        run_id = c.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime"}).json()["id"]
+        wait_for(c, run_id, lambda run: run["k"] >= 5)
+        unpacked = [p for p in tmp.glob("quadftc-plant-*/*") if p.is_dir()]
+        assert unpacked, list(tmp.rglob("*"))  # the plant process unpacked its FMU in its scratch folder
+        before = set(_children(os.getpid()))
+        plants = [pid for pid in before if b"multiprocessing" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        assert plants
+        for pid in plants:
+            os.kill(pid, signal.SIGKILL)  # as a crash in the FMU's native code would end it
+        run = wait_for(c, run_id, ended)
+        assert run["status"] == "failed"
+        deadline = time.monotonic() + 10
+        while list(tmp.glob("quadftc-plant-*")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert list(tmp.glob("quadftc-plant-*")) == []

@@ -20,8 +20,10 @@ from __future__ import annotations
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
@@ -148,11 +150,12 @@ class _PlantProcess:
         return f"{how}: {said}" if said else how
 
 
-def _serve_plant_reporting(errors: mp_connection.Connection, *args: Any) -> None:
-    """serve_plant in the child; an exception that ends it is sent to the parent before it exits.
-    Once it has served, the child ends at once: its session and its FMU are closed by then, and
-    the interpreter's teardown (module finalisers of Zenoh, fmpy, CasADi) took most of a second
-    that a stopped run's answer waited for."""
+def _serve_plant_reporting(errors: mp_connection.Connection, scratch: str, *args: Any) -> None:
+    """serve_plant in the child, its temporary files (the FMU it unpacks) in `scratch`; an exception
+    that ends it is sent to the parent before it exits. Once it has served, the child ends at once:
+    its session and its FMU are closed by then, and the interpreter's teardown (module finalisers of
+    Zenoh, fmpy, CasADi) took most of a second that a stopped run's answer waited for."""
+    tempfile.tempdir = scratch
     try:
         serve_plant(*args)
     except BaseException as exc:
@@ -171,7 +174,10 @@ def _plant_process(
     start_timeout_s, so a child that dies early ends the wait for its plant."""
     ctx = mp.get_context("spawn")
     receive, send = ctx.Pipe(duplex=False)
-    child = ctx.Process(target=_serve_plant_reporting, args=(send, plant_cfg, name, factory, 1), daemon=True)
+    # the child's temporary folder, removed here once it has ended: a plant that crashes leaves
+    # no unpacked copy of its FMU behind
+    scratch = tempfile.mkdtemp(prefix="quadftc-plant-")
+    child = ctx.Process(target=_serve_plant_reporting, args=(send, scratch, plant_cfg, name, factory, 1), daemon=True)
     try:
         child.start()
         send.close()  # the child holds the sending end now
@@ -189,6 +195,7 @@ def _plant_process(
             child.kill()
             child.join()
         receive.close()
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def fly_on_session(
