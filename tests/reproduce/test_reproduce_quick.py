@@ -147,6 +147,8 @@ def test_the_recovery_sections_come_from_the_stored_runs(quick):
     assert fault["tuned"]["max_err_post_fault_m"] <= 0.03 < fault["paper"]["max_err_post_fault_m"]
     assert all(t["met"] for t in rec["tuned"]["targets"] if t["study"] in rec["comparison"]["studies"])
     assert rec["tuned"]["stability"]["c1"] and rec["tuned"]["stability"]["c2"]
-    assert rec["sensitivity"] is None and "full version only" in report  # too slow for --quick
+    assert rec["sensitivity_quick"] and "*Quick version: only" in report  # the whole study is too slow for it
+    for row in rec["sensitivity"]:  # each row is its run's metrics, as stored
+        assert row["max_err_post_fault_m"] == doc["runs"][row["run"]]["metrics"]["max_err_post_fault_m"]
     ex = rec["identifiability"]["paper"]["excitation"]
     assert ex["translation_gram_ratio"] < 1e-3  # the thrust gain and vertical bias are not told apart

@@ -93,7 +93,7 @@ def test_the_sensitivity_section_and_figure_are_built_from_the_outcomes(tmp_path
         outcomes[run.name] = outcome(run.name, 0.05 + 0.01 * i)
     rows = sensitivity_doc(outcomes)
     assert len(rows) == 1 + len(rc.sensitivity_variations()) and rows[0]["param"] == "paper"
-    text = "\n".join(sensitivity_lines({"sensitivity": rows}, {"sensitivity": "s.png"}))
+    text = "\n".join(sensitivity_lines({"sensitivity": rows, "sensitivity_quick": False}, {"sensitivity": "s.png"}))
     assert text.count("\n| ") >= len(rows) and "![sensitivity](s.png)" in text
     assert "Readings checked against the paper's text" in text
     path = save(RF.fig_sensitivity(rows), tmp_path / "s.png", 60)

@@ -102,7 +102,7 @@ def _figure_makers(
     from quadftc.sim.scenario import Gust
 
     tels = {n: o.telemetry for n, o in outcomes.items() if o.telemetry is not None}
-    sens_rows = sensitivity_doc(outcomes) if any(n.startswith("sens/") for n in outcomes) else None
+    sens_rows = sensitivity_doc(outcomes)
     gust = preset("gust").faults[0]
     if not isinstance(gust, Gust) or gust.at_s is None:
         raise ValueError(f"the gust preset must start with a timed gust, not {gust!r}")

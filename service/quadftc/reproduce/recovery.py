@@ -190,9 +190,19 @@ _SCALED: tuple[tuple[str, str, float, bool], ...] = (
 SENSITIVITY_FACTORS = (0.5, 2.0)
 
 
-def sensitivity_variations() -> list[Variation]:
+# The quick version's few (compiled, so fast): the gains the recovery is most sensitive to.
+QUICK_SENSITIVITY = ("kappa_p0", "kappa_q0", "lambda_q", "inner_adapt_literal")
+
+
+def sensitivity_variations(quick: bool = False) -> list[Variation]:
     """Each parameter at half and twice the paper's value (ε at most 1), the vector weights Q, R_q
-    scaled whole, the horizons Np and N at half and twice, and (27) read with ε¹ instead of ε²."""
+    scaled whole, the horizons Np and N at half and twice, and (27) read with ε¹ instead of ε²
+    (quick: only the parameters of QUICK_SENSITIVITY)."""
+    every = _all_variations()
+    return [v for v in every if v.param in QUICK_SENSITIVITY] if quick else every
+
+
+def _all_variations() -> list[Variation]:
     out = []
     for key, label, base, structural in _SCALED:
         for f in SENSITIVITY_FACTORS:
@@ -214,12 +224,12 @@ def sensitivity_name(v: Variation) -> str:
     return f"sens/{v.param}={value}"
 
 
-def sensitivity_runs() -> list[Run]:
+def sensitivity_runs(quick: bool = False) -> list[Run]:
     """The paper fault with each variation: its pre-fault part is the nominal flight, so one run
     gives the nominal RMSE, the recovery and the final estimates (telemetry kept for the last)."""
     base = preset("paper-fault")
     runs = []
-    for v in sensitivity_variations():
+    for v in sensitivity_variations(quick):
         settings: dict[str, object] = {"gains": v.gains}
         if v.structural:
             settings["codegen"] = False
@@ -297,8 +307,5 @@ def aw_runs(quick: bool) -> list[Run]:
 
 
 def recovery_runs(quick: bool) -> list[Run]:
-    """Every flight of these studies (the sensitivity only in the full version: it is slow)."""
-    runs = comparison_runs(quick) + envelope_comparison_runs(quick) + aw_runs(quick)
-    if not quick:
-        runs += sensitivity_runs()
-    return runs
+    """Every flight of these studies (the quick version's sensitivity: a few compiled variations)."""
+    return comparison_runs(quick) + envelope_comparison_runs(quick) + aw_runs(quick) + sensitivity_runs(quick)

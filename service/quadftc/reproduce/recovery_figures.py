@@ -47,14 +47,9 @@ def fig_controllers(tels: dict[str, FloatArray]) -> Figure:
     return fig
 
 
-def fig_sensitivity(rows: list[dict] | None) -> Figure:
+def fig_sensitivity(rows: list[dict]) -> Figure:
     """Peak error after the fault and nominal RMSE for each parameter at half and twice the paper's value."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), sharey=True)
-    if not rows:
-        for ax in axes:
-            ax.text(0.5, 0.5, "flown in the full version only", ha="center", va="center", transform=ax.transAxes)
-            ax.set_axis_off()
-        return fig
     base, variations = rows[0], rows[1:]
     params = list(dict.fromkeys(r["param"] for r in variations))
     y = {p: i for i, p in enumerate(params)}

@@ -85,7 +85,9 @@ def sensitivity_doc(outcomes: dict) -> list[dict]:
     RMSE and the final estimate errors."""
     rows = [_sens_row("paper", "—", outcomes["paper-fault"], False)]
     for v in rc.sensitivity_variations():
-        rows.append(_sens_row(v.label, v.value, outcomes[rc.sensitivity_name(v)], v.structural))
+        name = rc.sensitivity_name(v)
+        if name in outcomes:  # the quick version flies a few
+            rows.append(_sens_row(v.label, v.value, outcomes[name], v.structural))
     return rows
 
 
@@ -148,7 +150,8 @@ def recovery_doc(outcomes: dict, quick: bool, tolerance) -> dict:
     return {
         "comparison": comparison,
         "tuned": tuned_doc(comparison),
-        "sensitivity": None if quick else sensitivity_doc(outcomes),
+        "sensitivity": sensitivity_doc(outcomes),
+        "sensitivity_quick": quick,
         "identifiability": identifiability_doc(outcomes),
         "anti_windup": anti_windup_doc(outcomes, quick),
     }
@@ -294,8 +297,11 @@ def anti_windup_lines(doc: dict) -> list[str]:
 def sensitivity_lines(doc: dict, figures: dict[str, str]) -> list[str]:
     L = ["## What sets the recovery time: sensitivity of the paper fault\n"]
     rows = doc["sensitivity"]
-    if rows is None:
-        return L + ["The sensitivity study is flown in the full version only (`quadftc reproduce` without --quick).\n"]
+    if doc.get("sensitivity_quick"):
+        L.append(
+            "*Quick version: only " + ", ".join(dict.fromkeys(r["param"] for r in rows[1:])) + "; the full "
+            "version (`quadftc reproduce` without --quick) varies every parameter below.*\n"
+        )
     L.append(
         "Each parameter at half and twice the paper's value (Q, R_q scaled whole; Np and N halved and doubled; "
         "(27) read with ε¹ instead of ε²), one at a time, on the paper fault: its first 15 s are the fault-free "
