@@ -3,8 +3,9 @@ flights, in the same run), the scaling between them, and the engine's overhead p
 
 The flights are paper flights: the paper's spiral (30 s) with a loss of effectiveness of a drawn
 rotor, of a drawn size between 10 % and none, at 15 s (sizes every rotor tolerates, so that every
-flight flies its whole course). Each cluster is warmed up first (every worker
-imports the code and builds its solver on one flight, not counted). Then:
+flight flies its whole course). Both clusters are started and warmed up first
+(every worker imports the code and builds its solver on one flight, not counted), then the same
+batch flies on 1, 2, 2 and 1 workers, so that a load drifting meanwhile weighs on both alike:
 
   * flights_per_s_W: flights / wall time of the batch on W local workers;
   * scaling: flights_per_s_2 / flights_per_s_1 (2 cores: at most 2);
@@ -48,14 +49,17 @@ def _batch(engine: DaskEngine, todo: list[FlightTask]) -> tuple[float, list[dict
     return wall, rows
 
 
-def _on_workers(workers: int, c: Campaign, warm: Campaign) -> dict[str, Any]:
+def _engine(workers: int, c: Campaign, warm: Campaign) -> DaskEngine:
+    """A local cluster of `workers`, its files shipped and every worker warmed up."""
     plant = plant_paths(c, Path("."))
-    todo, warm_up = tasks(c, flights(c), plant), tasks(warm, flights(warm), plant)
-    with DaskEngine(workers=workers) as engine:
-        engine.ship(plugin_for(plant.files(), [flights(c)[0].spec]))
-        _batch(engine, warm_up)
-        wall, rows = _batch(engine, todo)
-    own = sum(r["wall_s"] for r in rows)
+    engine = DaskEngine(workers=workers)
+    engine.ship(plugin_for(plant.files(), [flights(c)[0].spec]))
+    _batch(engine, tasks(warm, flights(warm), plant))
+    return engine
+
+
+def _figures(workers: int, walls: list[float], rows: list[dict[str, Any]]) -> dict[str, Any]:
+    wall, own = sum(walls), sum(r["wall_s"] for r in rows)
     return {
         "workers": workers,
         "flights": len(rows),
@@ -66,12 +70,38 @@ def _on_workers(workers: int, c: Campaign, warm: Campaign) -> dict[str, Any]:
     }
 
 
+def _compare(c: Campaign, warm: Campaign) -> dict[int, dict[str, Any]]:
+    """The same batch on 1 and on 2 workers, in the order 1, 2, 2, 1 (both clusters up all
+    along): a load that drifts while the bench runs weighs on both alike."""
+    todo = tasks(c, flights(c), plant_paths(c, Path(".")))
+    engines = {w: _engine(w, c, warm) for w in (1, 2)}
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    rows: dict[int, list[dict[str, Any]]] = {1: [], 2: []}
+    try:
+        for w in (1, 2, 2, 1):
+            wall, got = _batch(engines[w], todo)
+            walls[w].append(wall)
+            rows[w] += got
+    finally:
+        for engine in engines.values():
+            engine.close()
+    return {w: _figures(w, walls[w], rows[w]) for w in (1, 2)}
+
+
+def _thousand(warm: Campaign) -> float:
+    c = paper_campaign(FLIGHTS_1000)
+    with _engine(2, c, warm) as engine:
+        wall, _ = _batch(engine, tasks(c, flights(c), plant_paths(c, Path("."))))
+    return wall
+
+
 def run(quick: bool = False) -> dict:
     n = FLIGHTS_QUICK if quick else FLIGHTS_FULL
     c, warm = paper_campaign(n, quick), paper_campaign(2, quick, seed=1)
-    one, two = _on_workers(1, c, warm), _on_workers(2, c, warm)
+    got = _compare(c, warm)
+    one, two = got[1], got[2]
     out: dict[str, Any] = {
-        "what": f"{n} paper flights{' (10 s)' if quick else ''} on the Dask engine, 1 vs 2 local workers",
+        "what": f"{n} paper flights{' (10 s)' if quick else ''} twice on the Dask engine, 1 vs 2 local workers",
         "flights_per_s_1": one["flights_per_s"],
         "flights_per_s_2": two["flights_per_s"],
         "scaling": two["flights_per_s"] / one["flights_per_s"],
@@ -80,7 +110,7 @@ def run(quick: bool = False) -> dict:
         "two_workers": two,
     }
     if not quick:
-        out["paper_1000_wall_s"] = _on_workers(2, paper_campaign(FLIGHTS_1000), warm)["wall_s"]
+        out["paper_1000_wall_s"] = _thousand(warm)
     return out
 
 
