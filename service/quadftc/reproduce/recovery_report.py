@@ -344,7 +344,8 @@ def _num(x) -> str:
 
 
 def _sensitivity_summary(rows: list[dict]) -> list[str]:
-    """The parameters that move the peak after the fault most, by the ratio of their two peaks."""
+    """The parameters that move the peak after the fault most: the spread of the peaks of their
+    values and the paper's, as a fraction of the paper's."""
     base = rows[0]["max_err_post_fault_m"]
     if base is None:
         return []
@@ -352,7 +353,8 @@ def _sensitivity_summary(rows: list[dict]) -> list[str]:
     for r in rows[1:]:
         if r["max_err_post_fault_m"] is not None and r["status"] == "finished":
             by_param.setdefault(r["param"], []).append(r["max_err_post_fault_m"])
-    spread = sorted(((max(v) - min(v)) / base, p) for p, v in by_param.items() if len(v) >= 1)
+    # the spread includes the paper's own value, so a one-value variation (the ε¹ reading) counts too
+    spread = sorted(((max(v + [base]) - min(v + [base])) / base, p) for p, v in by_param.items())
     top = [f"{p} ({100 * s:.0f} % of the paper's peak)" for s, p in reversed(spread[-5:])]
     flat = [p for s, p in spread if s < 0.05]
     L = ["Largest spread of the peak error after the fault between a parameter's two values: " + ", ".join(top) + "."]
