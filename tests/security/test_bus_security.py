@@ -344,3 +344,18 @@ def test_a_router_with_credentials_routes_only_for_sessions_that_present_them(tm
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(timeout=10)
+
+
+def test_a_plant_listening_beyond_loopback_needs_credentials_and_tls(tmp_path):
+    def plant(*args: str) -> subprocess.CompletedProcess:
+        cmd = [sys.executable, "-m", "quadftc.cli", "plant", *args]
+        return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+
+    ep = f"tls/0.0.0.0:{free_tcp_port()}"
+    bare = plant("--listen", ep)
+    assert bare.returncode == 2 and "needs --credentials" in bare.stderr
+    creds = Credentials.generate("plant").write(tmp_path / "credentials")
+    no_cert = plant("--listen", ep, "--credentials", str(creds))
+    assert no_cert.returncode == 2 and "--tls-certificate and --tls-key" in no_cert.stderr
+    no_ca = plant("--connect", "tls/192.0.2.1:7447", "--credentials", str(creds))
+    assert no_ca.returncode == 2 and "--tls-ca" in no_ca.stderr
