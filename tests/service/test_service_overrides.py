@@ -28,3 +28,15 @@ def test_a_controller_override_keeps_the_presets_other_settings(client):
 def test_an_unknown_controller_setting_is_refused(client):
     r = client.post("/api/runs", json={"scenario": "paper-fault", "controller": {"T_bar": 6, "gain": 2}})
     assert r.status_code == 422, r.text
+
+
+def test_the_pid_and_the_tuned_profile_fly_over_rest_and_a_bad_gain_is_a_422_with_its_reason(client):
+    for controller in ({"kind": "pid"}, {"profile": "tuned"}):
+        body = {"scenario": "paper-nominal", "controller": controller, "duration_s": 0.5}
+        r = client.post("/api/runs", json=body)
+        assert r.status_code == 201, r.text
+        run = wait_for(client, r.json()["id"], ended)
+        assert run["status"] == "finished", run["error"]
+        assert {k: run["spec"]["controller"][k] for k in controller} == controller
+    r = client.post("/api/runs", json={"scenario": "paper-fault", "controller": {"gains": {"kappa_p0": -1}}})
+    assert r.status_code == 422 and "kappa_p0" in r.text, r.text
