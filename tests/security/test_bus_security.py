@@ -359,3 +359,18 @@ def test_a_plant_listening_beyond_loopback_needs_credentials_and_tls(tmp_path):
     assert no_cert.returncode == 2 and "--tls-certificate and --tls-key" in no_cert.stderr
     no_ca = plant("--connect", "tls/192.0.2.1:7447", "--credentials", str(creds))
     assert no_ca.returncode == 2 and "--tls-ca" in no_ca.stderr
+
+
+def test_a_plant_without_credentials_is_told_why_it_is_not_let_in(tmp_path):
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with running_server(tmp_path / "data", zenoh_listen=[ep]) as (url, _), httpx.Client(base_url=url) as client:
+        cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--name", "rig", "--connect", ep]
+        node = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert "quadftc plant" in node.stdout.readline()
+            warning = node.stderr.readline()  # after the plant's grace period, while Zenoh keeps trying
+            assert "not connected to" in warning and "--credentials" in warning
+            assert "remote:rig" not in _listed(client)
+        finally:
+            node.send_signal(signal.SIGTERM)
+            node.wait(timeout=10)

@@ -34,6 +34,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chaos-seed", type=int, default=0, help="seed of the chaos RNG")
 
 
+CONNECT_GRACE_S = 5.0  # a link to a reachable endpoint is up within moments; later than this, say so
+
+
+def _warn_if_alone(session, connect: tuple[str, ...], with_credentials: bool) -> None:
+    """Warn (once, on stderr) when no session has let this one in after CONNECT_GRACE_S: Zenoh
+    keeps trying quietly, and a refused password looks the same as an endpoint nobody listens on."""
+    import threading
+
+    def check() -> None:
+        if not list(session.info.peers_zid()) and not list(session.info.routers_zid()):
+            hint = "" if with_credentials else "; a quadftc service lets plants in only with --credentials"
+            print(
+                f"quadftc plant: not connected to {', '.join(connect)} yet (still trying){hint}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    timer = threading.Timer(CONNECT_GRACE_S, check)
+    timer.daemon = True
+    timer.start()
+
+
 def main(args: argparse.Namespace) -> int:
     """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
     [--credentials FILE] [--tls-ca FILE | --tls-certificate FILE --tls-key FILE]
@@ -73,6 +95,8 @@ def main(args: argparse.Namespace) -> int:
         node = PlantNode(session, args.name, factory, close_after_run=False, chaos=chaos).start()
         where = ", ".join(listen + tuple(f"-> {ep}" for ep in args.connect))
         print(f"quadftc plant {args.name!r} on {where}; run requests on {keys.plant_start(args.name)}", flush=True)
+        if args.connect:
+            _warn_if_alone(session, tuple(args.connect), with_credentials=auth is not None)
         try:
             wait_for_signal()
         finally:
