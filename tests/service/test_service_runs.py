@@ -92,12 +92,12 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     wait_for(client, run_id, lambda run: run["k"] >= 25)
 
     now = client.post(
-        f"/api/runs/{run_id}/faults", json={"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.5, "at_s": None}
-    )
+        f"/api/runs/{run_id}/faults", json={"kind": "rotor_loe", "rotor": 1, "effectiveness": 0.9, "at_s": None}
+    )  # a loss the hover rides out: a larger one takes it under the ground and ends the run early
     assert now.status_code == 201, now.text
     event = now.json()
     assert event["kind"] == "rotor_loe" and event["source"] == "api"
-    assert event["params"] == {"rotor": 1, "effectiveness": 0.5}
+    assert event["params"] == {"rotor": 1, "effectiveness": 0.9}
     assert 25 <= event["k"] < 200 and event["t"] == pytest.approx(event["k"] * 0.02)
 
     later_s = round((event["k"] + 40) * 0.02, 2)
@@ -107,7 +107,12 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
 
     run = wait_for(client, run_id, ended)
     assert run["status"] == "finished", run["error"]
-    assert 1.95 <= run["ended_at"] - run["started_at"] <= 3.0  # 4 s of sim time at speed 2
+    # 4 s of sim time at speed 2 take at least 2 s of wall time; how much longer is the machine's
+    # load (the start of the plant counts too), so the schedule is judged by the pacing report:
+    # the steps after the first are paced on the wall clock, and their median lateness is small.
+    assert run["ended_at"] - run["started_at"] >= 1.95
+    assert run["pacing"]["steps"] >= 199
+    assert run["pacing"]["late_ms_median"] < 20.0  # under one period (10 ms at speed 2) twice over
     page = client.get(f"/api/runs/{run_id}/telemetry", params={"limit": 1000}).json()
     assert page["total"] == page["count"] == 200 and page["next"] is None
     rows = page["rows"]

@@ -25,6 +25,7 @@ from websockets.typing import Subprotocol
 from quadftc.api.deps import AppSettings, Authorized
 from quadftc.api.errors import NotFound
 from quadftc.api.guard import bearer, valid_token
+from quadftc.api.schemas import problems
 from quadftc.api.settings import Settings
 
 VIEW_PATH = "/view"
@@ -33,7 +34,7 @@ MAX_MESSAGE = 64 * 1024 * 1024  # the view's scene messages (meshes, plots) can 
 _FORWARDED = ("content-type", "cache-control", "last-modified", "etag")  # the body is passed on decoded
 
 router = APIRouter(include_in_schema=False)
-session_router = APIRouter(tags=["service"])
+session_router = APIRouter(tags=["service"], responses=problems(401))
 
 
 def _upstream(state: object) -> str:
