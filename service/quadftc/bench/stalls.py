@@ -18,20 +18,26 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 
 
-def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
-    """The loop itself, in this process: {seconds, threshold_ms, stalls, stall_max_ms,
-    stalls_over_20ms, gaps_ms (every gap above the threshold)}."""
-    gaps = []
+def _gaps_ms(seconds: float, threshold_ms: float) -> Iterator[float]:
+    """A 1 ms sleep loop for `seconds`: each gap between two wake-ups longer than the threshold,
+    in ms, as it happens (a wake-up that late is a stall of the machine, not of the loop)."""
     last = time.perf_counter()
     end = last + seconds
     while last < end:
         time.sleep(0.001)
         now = time.perf_counter()
         if now - last > threshold_ms / 1e3:
-            gaps.append((now - last) * 1e3)
+            yield (now - last) * 1e3
         last = now
+
+
+def sleep_loop_stalls(seconds: float = 20.0, threshold_ms: float = 5.0) -> dict:
+    """The loop itself, in this process: {seconds, threshold_ms, stalls, stall_max_ms,
+    stalls_over_20ms, gaps_ms (every gap above the threshold)}."""
+    gaps = list(_gaps_ms(seconds, threshold_ms))
     return {
         "seconds": seconds,
         "threshold_ms": threshold_ms,
@@ -55,14 +61,8 @@ def _monitor_main(seconds: float, fifo: bool, threshold_ms: float) -> None:
     """The monitor's process: a line of JSON for its priority, then one per gap as it happens
     ({"at": wall-clock time at the gap's end, "ms": its length}), until `seconds` or killed."""
     print(json.dumps({"priority": first_in_line() if fifo else "normal"}), flush=True)
-    last = time.perf_counter()
-    end = last + seconds
-    while last < end:
-        time.sleep(0.001)
-        now = time.perf_counter()
-        if now - last > threshold_ms / 1e3:
-            print(json.dumps({"at": time.time(), "ms": (now - last) * 1e3}), flush=True)
-        last = now
+    for gap_ms in _gaps_ms(seconds, threshold_ms):
+        print(json.dumps({"at": time.time(), "ms": gap_ms}), flush=True)
 
 
 class StallMonitor:
