@@ -357,7 +357,10 @@ def _sensitivity_summary(rows: list[dict]) -> list[str]:
     spread = sorted(((max(v + [base]) - min(v + [base])) / base, p) for p, v in by_param.items())
     top = [f"{p} ({100 * s:.0f} % of the paper's peak)" for s, p in reversed(spread[-5:])]
     flat = [p for s, p in spread if s < 0.05]
-    L = ["Largest spread of the peak error after the fault between a parameter's two values: " + ", ".join(top) + "."]
+    L = [
+        "Largest spread of the peak error after the fault over a parameter's values and the paper's: " + ", ".join(top)
+    ]
+    L[0] += "."
     if flat:
         L.append(" Less than 5 %: " + ", ".join(flat) + ".")
     out = ["".join(L) + "\n"]
