@@ -75,7 +75,7 @@ class Controls(ViewState):
         with gui.add_folder("Inject fault"):
             self.gui_rotor = gui.add_dropdown("Rotor", ["1", "2", "3", "4"], initial_value="1")
             self.gui_eff = gui.add_number(
-                "Effectiveness", DEFAULT_EFFECTIVENESS, min=0.0, max=1.0, step=0.01, hint=EFFECTIVENESS_HINT
+                "Effectiveness", DEFAULT_EFFECTIVENESS, min=0.01, max=1.0, step=0.01, hint=EFFECTIVENESS_HINT
             )
             self.gui_eff_hint = gui.add_markdown(EFFECTIVENESS_HINT)
             self.gui_loss = gui.add_button("Inject rotor loss", disabled=self.actions is None)
