@@ -37,7 +37,7 @@ def check(fmu: str, mapping: str | None) -> dict:
         return {"ok": False, "problems": [f"FMI {md.fmiVersion}: the plant runner flies FMI {flies}"], "info": info}
 
     from quadftc.plant.interface import MappingError, PlantError
-    from quadftc.plant.mapping import INITIAL_STATE
+    from quadftc.plant.mapping import INITIAL_STATE, parameter_values
     from quadftc.plant.runner import FmuPlant
 
     try:
@@ -49,6 +49,7 @@ def check(fmu: str, mapping: str | None) -> dict:
     binding = plant.binding
     info["missing_inputs"] = list(binding.missing_disturbance_inputs())
     info["missing_initial"] = [s for s, b in zip(INITIAL_STATE, binding.initial) if b is None]
+    info["parameters"] = parameter_values(md, binding)  # the vehicle's nominal m, l, g, I as the FMU states them
     close = getattr(plant, "close", None)
     if close:
         close()

@@ -31,6 +31,7 @@ from quadftc.api.schemas import BUILTIN_PLANT, PlantCreate
 from quadftc.api.settings import Settings
 from quadftc.bus.directory import REMOTE_PREFIX
 from quadftc.engine import PlantRef
+from quadftc.sim.scenario import VehicleSpec
 from quadftc.store import Store
 
 log = logging.getLogger(__name__)
@@ -144,16 +145,26 @@ def check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str 
         raise Invalid(in_user_terms(str(exc), fmu, mapping, name)) from None
 
 
+# The child imports the service's own quadftc (the folder this package was imported from, not
+# anything the environment names), so the checker and the service that reads its verdict agree.
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
+_CHILD = (
+    f"import runpy, sys; sys.path.insert(0, {_PACKAGE_ROOT!r}); "
+    "runpy.run_module('quadftc.api.fmu_check', run_name='__main__', alter_sys=True)"
+)
+
+
 def _check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str) -> dict:
     """Validate and load the FMU in a child process; its verdict (refusals raise Invalid).
 
     The child is isolated from what the service's environment could slip into it: `python -I`
-    (no PYTHONPATH, no user site, neither the working directory nor the script's folder on
-    sys.path), started in a fresh private folder that is also its TMPDIR, so the copy of the FMU it
-    unpacks there is removed with the folder even when the FMU crashes the child."""
+    with the service's own package first on sys.path (no PYTHONPATH, no user site, neither the
+    working directory nor the script's folder on sys.path), started in a fresh private folder that
+    is also its TMPDIR, so the copy of the FMU it unpacks there is removed with the folder even
+    when the FMU crashes the child."""
     with tempfile.TemporaryDirectory(prefix="quadftc-check-") as work:
         env = {**os.environ, "TMPDIR": work, "TEMP": work, "TMP": work}
-        cmd = [sys.executable, "-I", "-m", "quadftc.api.fmu_check", str(fmu)] + ([str(mapping)] if mapping else [])
+        cmd = [sys.executable, "-I", "-c", _CHILD, str(fmu)] + ([str(mapping)] if mapping else [])
         try:
             done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=work, env=env)
         except subprocess.TimeoutExpired:
@@ -170,6 +181,34 @@ def _check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str
     if not verdict.get("ok"):
         raise Invalid(f"FMU refused (plant {name}): " + "; ".join(verdict.get("problems") or ["no reason given"]))
     return verdict.get("info", {})
+
+
+def with_stated(mapping: dict | None, stated: dict[str, float]) -> dict | None:
+    """The mapping with the upload's stated Table 1 values the FMU can be told (those its signals
+    map; with no mapping, all of them, by standard name) in its `parameters`, so the FMU flies them."""
+    from quadftc.plant.mapping import PARAMETERS
+
+    told = {k: v for k, v in stated.items() if k in PARAMETERS and (mapping is None or k in mapping.get("signals", {}))}
+    if not told:
+        return mapping
+    base = mapping if mapping is not None else {}
+    own = base.get("parameters", {}) if isinstance(base.get("parameters", {}), dict) else {}
+    clash = [f"{k} = {v:g} (the mapping gives {own[k]:g})" for k, v in told.items() if k in own and own[k] != v]
+    if clash:
+        raise Invalid(f"the upload states {', '.join(clash)}: give each parameter once")
+    return {**base, "parameters": {**own, **told}}
+
+
+def vehicle_of(from_fmu: dict[str, float], mapping: dict | None, stated: dict[str, float], name: str) -> VehicleSpec:
+    """The vehicle a plant gives the controller: the FMU's mapped parameters at their start values
+    ("fmu"), the values the upload states, set into the FMU through the mapping or, where the FMU
+    has no parameter for one, taken at the upload's word ("upload"), Table 1 for the rest."""
+    given = {**stated, **((mapping or {}).get("parameters") or {})}
+    source = {**{k: "fmu" for k in from_fmu}, **{k: "upload" for k in given}}
+    try:
+        return VehicleSpec(**{**from_fmu, **given}, source=source)
+    except ValueError as exc:
+        raise Invalid(f"plant {name}: its vehicle parameters are out of range: {exc}") from None
 
 
 def write_private(path: Path, data: bytes) -> None:
@@ -228,13 +267,15 @@ class PlantRegistry:
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
-        return self.accept(plant_id, folder, body.name, body.mapping)
+        stated = None if body.vehicle is None else body.vehicle.model_dump(exclude_none=True)
+        return self.accept(plant_id, folder, body.name, body.mapping, stated)
 
-    def accept(self, plant_id: str, folder: Path, name: str, mapping: dict | None) -> dict:
+    def accept(self, plant_id: str, folder: Path, name: str, mapping: dict | None, stated: dict | None = None) -> dict:
         """Check the FMU written to `folder` and record it; the folder is removed if it is refused."""
         try:
             fmu = folder / FMU_FILE
             check_archive(fmu, self.settings.max_unpacked_bytes)
+            mapping = with_stated(mapping, stated or {})
             check_mapping(mapping)
             mapping_file = None
             if mapping is not None:
@@ -242,6 +283,8 @@ class PlantRegistry:
                 write_private(mapping_file, json.dumps(mapping, indent=2).encode())
             info = check_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s, repr(name))
             info.update(sha256=_sha256(fmu), size=fmu.stat().st_size)
+            from_fmu = info.pop("parameters", {})
+            info["vehicle"] = vehicle_of(from_fmu, mapping, stated or {}, repr(name)).model_dump()
             record = {
                 "id": plant_id,
                 "name": name,
@@ -276,6 +319,7 @@ class PlantRegistry:
             name=f"{record['name']!r} ({plant_id})",
             missing_inputs=tuple((record.get("info") or {}).get("missing_inputs", ())),
             missing_initial=tuple((record.get("info") or {}).get("missing_initial", ())),
+            vehicle=(record.get("info") or {}).get("vehicle"),
         )
 
     def delete(self, plant_id: str, in_use: bool) -> None:

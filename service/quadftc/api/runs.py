@@ -33,7 +33,7 @@ from quadftc.api.streams import StreamHub
 from quadftc.engine import EngineFactory, PlantRef, RunEngine
 from quadftc.sim.core import LIVE_STATUSES, RunStatus
 from quadftc.sim.faults import refusal
-from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.scenario import FaultSpec, ScenarioSpec, VehicleSpec
 from quadftc.sim.telemetry import COLUMNS
 from quadftc.store import Store
 from quadftc.store.sqlite import finite_json
@@ -385,9 +385,9 @@ class RunManager:
     # -- requests -----------------------------------------------------------------------------
 
     def create(self, request: RunCreate) -> dict:
-        spec = request.scenario_spec()
-        _check_flyable(spec)
         plant = self.plant_ref(request.plant)
+        spec = _with_vehicle(request.scenario_spec(), plant)
+        _check_flyable(spec)
         for fault in spec.faults:
             _check_applicable(fault, plant)
         _check_start(spec, plant)
@@ -555,6 +555,23 @@ def _check_flyable(spec: ScenarioSpec) -> None:
             f"the scenario cannot be flown: duration_s = {spec.duration_s} s is shorter than one "
             f"inner step ({cfg.dt} s)"
         )
+
+
+def _with_vehicle(spec: ScenarioSpec, plant: PlantRef) -> ScenarioSpec:
+    """`spec` with the vehicle the plant gives the controller; a vehicle the rotors cannot hold in
+    a hover is refused (a 422) with the arithmetic."""
+    own = VehicleSpec.model_validate(plant.vehicle) if plant.vehicle is not None else VehicleSpec()
+    stated = spec.vehicle
+    if stated is not None and (stated.params, stated.T_max) != (own.params, own.T_max):
+        # a run record's spec may be sent again as it is; any other vehicle is not the one flown
+        raise Invalid(
+            f"the scenario states a vehicle other than plant {plant.name}'s: the vehicle comes from the "
+            "plant (its FMU's mapped parameters or its upload); leave `vehicle` out"
+        )
+    why = own.hover_refusal()
+    if why is not None:
+        raise Invalid(f"plant {plant.name}: {why}")
+    return spec if plant.vehicle is None else spec.with_overrides(vehicle=own)
 
 
 def _check_applicable(fault: FaultSpec, plant: PlantRef) -> None:

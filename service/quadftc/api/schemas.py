@@ -246,10 +246,28 @@ class PlantMeta(_Body):
     )
 
 
+class VehicleStated(_Body):
+    """The vehicle's parameters an upload states (each optional): for a parameter the FMU does not
+    expose through the mapping, and the most thrust one rotor gives."""
+
+    m: float | None = Field(None, gt=0, le=1e4, description="mass [kg]")
+    l: float | None = Field(None, gt=0, le=100.0, description="arm length [m]")
+    g: float | None = Field(None, gt=0, le=100.0, description="gravitational acceleration [m/s2]")
+    Ixx: float | None = Field(None, gt=0, le=1e4, description="inertia about e_x [kg m2]")
+    Iyy: float | None = Field(None, gt=0, le=1e4, description="inertia about e_y [kg m2]")
+    Izz: float | None = Field(None, gt=0, le=1e4, description="inertia about e_z [kg m2]")
+    T_max: float | None = Field(None, gt=0, le=1e4, description="most thrust one rotor gives [N]")
+
+
 class PlantCreate(PlantMeta):
     """An FMI 2.0 co-simulation FMU, base64-encoded, with the variable mapping it needs."""
 
     fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
+    vehicle: VehicleStated | None = Field(
+        None,
+        description="the vehicle's nominal parameters the FMU does not give through the mapping, and the "
+        "rotors' thrust limit; null: the FMU's mapped parameters, Table 1 for the rest",
+    )
 
 
 class PlantPublic(BaseModel):

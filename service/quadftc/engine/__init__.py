@@ -72,6 +72,8 @@ class PlantRef:
     missing_inputs: tuple[str, ...] = ()
     # the initial-state signals (quadftc.plant.mapping.INITIAL_STATE) it has no parameters for
     missing_initial: tuple[str, ...] = ()
+    # the vehicle it gives the controller (quadftc.sim.scenario.VehicleSpec as a dict); None: Table 1
+    vehicle: dict[str, Any] | None = None
 
 
 EngineFactory = Callable[[ScenarioSpec, PlantRef], RunEngine]

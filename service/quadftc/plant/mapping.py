@@ -20,6 +20,13 @@ standard = scale * fmu + offset (so an input is sent as fmu = (standard - offset
 With a mapping file only the listed signals are mapped; unknown signal names, unknown FMU
 variables, non-Real variables and wrong causalities are refused at load with a MappingError that
 names them, as is an FMU lacking a required signal.
+
+An optional table `parameters` gives Table 1 parameters (m, l, g, Ixx, Iyy, Izz) values in
+standard units, which the runner sets into the FMU's mapped parameters at every start (a
+mapping of only `parameters` applies them to an FMU of standard names):
+
+    [parameters]
+    m = 2.7489                                        # kg; needs m mapped in [signals]
 """
 
 from __future__ import annotations
@@ -84,6 +91,9 @@ class Mapping:
     signals: tuple[SignalMap, ...] = ()
     identity: bool = False
     source: str = "<mapping>"
+    # Table 1 parameters (PARAMETERS) in standard units that the runner sets into the FMU at
+    # every start: the vehicle the plant flies, and the controller models, when not the FMU's own
+    parameters: tuple[tuple[str, float], ...] = ()
 
     @classmethod
     def identity_mapping(cls) -> Mapping:
@@ -108,11 +118,15 @@ class Mapping:
     @classmethod
     def from_dict(cls, data: object, source: str = "<mapping>") -> Mapping:
         where = f"mapping {source}"
+        if isinstance(data, dict) and "parameters" in data and set(data) <= {"parameters", "description"}:
+            # parameter values for an FMU of standard names
+            return cls(identity=True, source=source, parameters=_parameters(data["parameters"], where))
         if not isinstance(data, dict) or not isinstance(data.get("signals"), dict):
             raise MappingError(f"{where}: expected a table 'signals' of standard signal -> FMU variable")
-        extra = set(data) - {"signals", "description"}
+        extra = set(data) - {"signals", "description", "parameters"}
         if extra:
             raise MappingError(f"{where}: unknown top-level keys {sorted(extra)}")
+        parameters = _parameters(data.get("parameters", {}), where)
         problems: list[str] = []
         maps: list[SignalMap] = []
         for signal, entry in data["signals"].items():
@@ -141,7 +155,23 @@ class Mapping:
             maps.append(SignalMap(signal, entry["variable"], float(scale), float(offset)))
         if problems:
             raise MappingError(f"{where}: " + "; ".join(problems) + f". Standard signals: {', '.join(ALL_SIGNALS)}")
-        return cls(signals=tuple(maps), source=source)
+        return cls(signals=tuple(maps), source=source, parameters=parameters)
+
+
+def _parameters(data: object, where: str) -> tuple[tuple[str, float], ...]:
+    """The mapping's `parameters` table: Table 1 names -> finite positive numbers."""
+    if not isinstance(data, dict):
+        raise MappingError(f"{where}: 'parameters' must be a table of Table 1 parameter -> value")
+    problems = [f"unknown parameter {k!r}" for k in data if k not in PARAMETERS]
+    problems += [
+        f"parameter {k}: must be a finite positive number"
+        for k, v in data.items()
+        if k in PARAMETERS
+        and not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0)
+    ]
+    if problems:
+        raise MappingError(f"{where}: " + "; ".join(problems) + f". Parameters: {', '.join(PARAMETERS)}")
+    return tuple((k, float(v)) for k, v in data.items())
 
 
 @dataclass(frozen=True)
@@ -176,6 +206,7 @@ class Binding:
     mass_rate: Group | None
     initial: tuple[Bound | None, ...]  # INITIAL_STATE order, each optional
     parameters: tuple[Bound | None, ...]  # PARAMETERS (Table 1) order, each optional
+    stated: tuple[tuple[str, float], ...] = ()  # the mapping's parameter values, set at every start
 
     def missing_disturbance_inputs(self) -> tuple[str, ...]:
         """The disturbances (Faults fields "wind", "mass_rate") this FMU has no inputs for: the
@@ -271,6 +302,11 @@ def bind(model_description: ModelDescription, mapping: Mapping) -> Binding:
     if missing_state:
         problems.append(f"missing state outputs: {', '.join(missing_state)}")
     optional = _optional_groups(resolved, problems)
+    problems += [
+        f"parameters: {k} is given a value but the FMU has no parameter mapped to it (map {k} in signals)"
+        for k, _ in mapping.parameters
+        if k not in resolved
+    ]
     if problems:
         raise MappingError(f"FMU {name!r} (mapping: {mapping.source}): " + "; ".join(problems))
     return Binding(
@@ -281,5 +317,20 @@ def bind(model_description: ModelDescription, mapping: Mapping) -> Binding:
         state=tuple(resolved[s] for s in STATE),
         initial=tuple(resolved.get(s) for s in INITIAL_STATE),
         parameters=tuple(resolved.get(s) for s in PARAMETERS),
+        stated=mapping.parameters,
         **optional,
     )
+
+
+def parameter_values(model_description: ModelDescription, binding: Binding) -> dict[str, float]:
+    """The Table 1 parameters (PARAMETERS) the binding maps and the mapping gives no value, at the
+    FMU's start values, in standard units: the vehicle as the FMU describes it. A mapped parameter
+    without a start value is left out."""
+    stated = dict(binding.stated)
+    starts = {v.valueReference: v.start for v in model_description.modelVariables if v.type in REAL_TYPES}
+    values: dict[str, float] = {}
+    for name, b in zip(PARAMETERS, binding.parameters):
+        start = None if b is None else starts.get(b.vr)
+        if b is not None and start is not None and name not in stated:
+            values[name] = b.scale * float(start) + b.offset
+    return values

@@ -36,6 +36,7 @@ import math
 import shutil
 from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 from itertools import count
 from pathlib import Path
 from typing import NoReturn
@@ -157,6 +158,9 @@ class FmuPlant:
         self.model_description = md
         self.binding: Binding = bind(md, _as_mapping(mapping))
         self._set_params = params is not None
+        if params is None and self.binding.stated:  # the mapping's vehicle: the runner's M and hover fit it
+            self.params = replace(self.params, **dict(self.binding.stated))
+            self._M = self.params.allocation
         self._check_parameters()
         self._raw_params = self._resolve_fmu_parameters(fmu_parameters or {})
         self._check_initial(initial)
@@ -296,9 +300,15 @@ class FmuPlant:
 
     def _start(self, initial: InitialState) -> None:
         fmu, b = self._require_open(), self.binding
-        if self._set_params:
+        # explicit params set every parameter the FMU takes; otherwise only the mapping's values
+        names = set(sig.PARAMETERS) if self._set_params else {name for name, _ in b.stated}
+        if names:
             P = self.params
-            pairs = [(bd, getattr(P, name)) for name, bd in zip(sig.PARAMETERS, b.parameters) if bd is not None]
+            pairs = [
+                (bd, getattr(P, name))
+                for name, bd in zip(sig.PARAMETERS, b.parameters)
+                if bd is not None and name in names
+            ]
             if pairs:
                 self._set(tuple(p for p, _ in pairs), [v for _, v in pairs])
         for typ, vr, value in self._raw_params:

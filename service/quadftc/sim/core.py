@@ -14,11 +14,12 @@ from typing import Any
 import numpy as np
 
 from quadftc.control.config import ControllerConfig
+from quadftc.control.outer import OuterLoop
 from quadftc.plant.interface import InitialState
 from quadftc.sim.binding import build_controller, constraint_limits, make_reference, path_duration
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import AppliedFault, compute_metrics
-from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.scenario import FaultSpec, ScenarioSpec, VehicleSpec
 from quadftc.sim.status import LIVE_STATUSES as LIVE_STATUSES  # re-exported: the engines' and API's import
 from quadftc.sim.status import RunStatus as RunStatus
 from quadftc.sim.telemetry import Telemetry
@@ -161,7 +162,19 @@ class RunCore(ABC):
         first = next((f.at_s for f in applied if f.kind != "clear"), None)
         m = telemetry_metrics(self.telemetry, self.cfg, first, applied)
         m["outcome"], m["outcome_reason"] = verdict(self.status, m, self.lost_reason)
+        m["vehicle"] = self.vehicle_record()
         return m
+
+    def vehicle_record(self) -> dict[str, Any]:
+        """The vehicle the controller modelled, each value's source, and how its MPC was solved."""
+        record = (self.spec.vehicle or VehicleSpec()).record()
+        outer = getattr(self.controller, "outer", None)
+        info = outer.mpc.build_info if isinstance(outer, OuterLoop) else None
+        if info is not None:
+            record["mpc"] = "compiled" if info.compiled else "interpreted"
+        else:  # IPOPT, or the PID baseline (no MPC)
+            record["mpc"] = self.cfg.mpc.solver if self.cfg.kind == "lmpc" else "none"
+        return record
 
     def observe(self, row: FloatArray) -> bool:
         """Watch a row just added to the telemetry: its saturation events; True (and the run

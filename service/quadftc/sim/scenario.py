@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal, Self
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from quadftc.control.config import ControllerConfig, ControllerKind, Profile
-from quadftc.params import FLIGHT_S
+from quadftc.params import FLIGHT_S, TABLE1, QuadrotorParams
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -134,6 +134,51 @@ class ClearFaults(_FaultBase):
 FaultSpec = Annotated[RotorLoE | RotorBias | WrenchFault | Gust | MassRate | ClearFaults, Field(discriminator="kind")]
 
 
+VehicleSource = Literal["table1", "fmu", "upload"]
+VEHICLE_PARAMETERS = tuple(p.name for p in TABLE1)  # m, l, g, Ixx, Iyy, Izz: the controller's nominal model
+ROTORS = 4
+
+
+class VehicleSpec(_Model):
+    """The vehicle the controller models: its nominal Table 1 parameters as the plant gives them
+    (read from the FMU's parameters named in the mapping, or stated in the upload; Table 1 for the
+    rest), where each came from, and the most thrust one rotor gives when the upload states it."""
+
+    m: float = Field(default=QuadrotorParams.m, gt=0, le=1e4, description="mass [kg]")
+    l: float = Field(default=QuadrotorParams.l, gt=0, le=100.0, description="arm length [m]")
+    g: float = Field(default=QuadrotorParams.g, gt=0, le=100.0, description="gravitational acceleration [m/s2]")
+    Ixx: float = Field(default=QuadrotorParams.Ixx, gt=0, le=1e4, description="inertia about e_x [kg m2]")
+    Iyy: float = Field(default=QuadrotorParams.Iyy, gt=0, le=1e4, description="inertia about e_y [kg m2]")
+    Izz: float = Field(default=QuadrotorParams.Izz, gt=0, le=1e4, description="inertia about e_z [kg m2]")
+    T_max: float | None = Field(default=None, gt=0, description="most thrust one rotor gives [N]; null: not known")
+    source: dict[str, VehicleSource] = Field(
+        default_factory=dict, description="where each parameter came from; one left out is Table 1's"
+    )
+
+    @property
+    def params(self) -> QuadrotorParams:
+        return QuadrotorParams(**{name: getattr(self, name) for name in VEHICLE_PARAMETERS})
+
+    def record(self) -> dict[str, Any]:
+        """The values and the source of each, as a run records them."""
+        names = (*VEHICLE_PARAMETERS, "T_max")
+        values: dict[str, Any] = {name: getattr(self, name) for name in names}
+        values["source"] = {name: self.source.get(name, "table1") for name in names if values[name] is not None}
+        return values
+
+    def hover_refusal(self) -> str | None:
+        """Why the rotors cannot hold this vehicle in a hover (None: they can, or T_max is unknown)."""
+        if self.T_max is None:
+            return None
+        need, most = self.m * self.g, ROTORS * self.T_max
+        if need < most:
+            return None
+        return (
+            f"the vehicle cannot hover: m g = {self.m:g} × {self.g:g} = {need:.4g} N needs more than the "
+            f"{ROTORS} × T_max = {ROTORS} × {self.T_max:g} = {most:.4g} N the thrust set allows"
+        )
+
+
 _GAIN_FIELDS = ("lambda_p", "lambda_q", "c_p", "c_q", "kappa_p", "kappa_p0", "kappa_q", "kappa_q0", "eps")
 _MPC_FIELDS = ("Np", "RT")
 _Pos = Annotated[float, Field(gt=0)]
@@ -248,6 +293,10 @@ class ScenarioSpec(_Model):
     faults: list[FaultSpec] = Field(default_factory=list)
     controller: ControllerOverrides = Field(default_factory=ControllerOverrides)
     lost_when: LostWhen = Field(default_factory=LostWhen)
+    vehicle: VehicleSpec | None = Field(
+        default=None,
+        description="the vehicle the controller models; null: Table 1 (the service sets it from the plant)",
+    )
 
     @model_validator(mode="after")
     def _faults_inside_run(self) -> Self:
@@ -280,7 +329,15 @@ class ScenarioSpec(_Model):
         """The controller's configuration for this spec: its profile's (Section 6 or tuned) with
         the spec's other controller settings. Built once per spec, so the service's check that a run can be flown
         and the run itself use one configuration. A ValueError if the settings leave no input set."""
-        return self.controller.applied_to(ControllerConfig.profile(self.controller.profile))
+        cfg = self.controller.applied_to(ControllerConfig.profile(self.controller.profile))
+        if self.vehicle is None or self.vehicle.params == cfg.params:
+            return cfg
+        cfg = cfg.with_(params=self.vehicle.params)
+        if self.controller.codegen is None:
+            # The compiled solver holds Table 1 as constants: another vehicle would compile a
+            # solver of its own (minutes), so it flies the same SQP interpreted unless asked.
+            cfg = cfg.with_(mpc=replace(cfg.mpc, codegen=False))
+        return cfg
 
     @property
     def first_fault_s(self) -> float | None:
