@@ -102,3 +102,24 @@ def test_a_stated_vehicle_that_is_not_the_plants_is_refused(client):
     r = client.post("/api/runs", json={"plant": "builtin", "spec": spec})
     assert r.status_code == 422
     assert "the vehicle comes from the plant" in r.json()["detail"]
+
+
+def test_a_campaign_on_a_vehicle_too_heavy_for_its_rotors_is_refused(client):
+    plant = upload(client, "too heavy for a campaign", {"m": 10.0, "T_max": 2.0})
+    body = {"name": "heavy", "scenario": "paper-nominal", "duration_s": 1.0, "plant": plant["id"]}
+    r = client.post("/api/campaigns", json=body)
+    assert r.status_code == 422
+    assert "needs more than the 4 × T_max = 4 × 2 = 8 N" in r.json()["detail"]
+
+
+def test_a_campaign_flies_the_plants_vehicle():
+    from quadftc.campaign.run import PlantPaths, tasks
+    from quadftc.campaign.spec import flights, parse
+    from quadftc.sim.scenario import ScenarioSpec, VehicleSpec
+
+    c = parse({"name": "heavier", "scenario": "paper-nominal", "duration_s": 1.0})
+    vehicle = VehicleSpec.of({"l": TABLE1.l}, {"m": HEAVIER})
+    (task,) = tasks(c, flights(c), PlantPaths(default_fmu(), None, vehicle))
+    spec = ScenarioSpec.model_validate_json(task.spec_json)
+    assert spec.vehicle == vehicle
+    assert spec.controller_config.params.m == HEAVIER and not spec.controller_config.mpc.codegen

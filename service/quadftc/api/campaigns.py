@@ -21,6 +21,7 @@ from quadftc.api.settings import Settings
 from quadftc.campaign.results import CSV, PARQUET
 from quadftc.campaign.run import SUMMARY, PlantPaths, run_campaign
 from quadftc.campaign.spec import BUILT_IN_PLANT, Campaign, count, flights, parse
+from quadftc.sim.scenario import VehicleSpec
 
 STATE_FILE = "state.json"
 ID_LENGTH = 12
@@ -132,7 +133,11 @@ class CampaignManager:
         ref = self.plants.ref(c.plant)
         if ref.fmu_path is None:
             raise Invalid(f"plant {c.plant!r} is a remote plant node; a campaign flies an FMU on its workers")
-        return PlantPaths(Path(ref.fmu_path), None if ref.mapping is None else Path(ref.mapping))
+        vehicle = None if ref.vehicle is None else VehicleSpec.model_validate(ref.vehicle)
+        why = None if vehicle is None else vehicle.hover_refusal()
+        if why is not None:
+            raise Invalid(f"plant {ref.name}: {why}")
+        return PlantPaths(Path(ref.fmu_path), None if ref.mapping is None else Path(ref.mapping), vehicle)
 
     def list(self) -> list[dict[str, Any]]:
         with self._lock:

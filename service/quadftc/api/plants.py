@@ -204,9 +204,8 @@ def vehicle_of(from_fmu: dict[str, float], mapping: dict | None, stated: dict[st
     ("fmu"), the values the upload states, set into the FMU through the mapping or, where the FMU
     has no parameter for one, taken at the upload's word ("upload"), Table 1 for the rest."""
     given = {**stated, **((mapping or {}).get("parameters") or {})}
-    source = {**{k: "fmu" for k in from_fmu}, **{k: "upload" for k in given}}
     try:
-        return VehicleSpec(**{**from_fmu, **given}, source=source)
+        return VehicleSpec.of(from_fmu, given)
     except ValueError as exc:
         raise Invalid(f"plant {name}: its vehicle parameters are out of range: {exc}") from None
 

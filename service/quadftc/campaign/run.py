@@ -18,6 +18,7 @@ from quadftc.campaign.flight import FlightTask, fly_task
 from quadftc.campaign.progress import Bar
 from quadftc.campaign.shipping import plugin_for, shipped_name
 from quadftc.campaign.spec import Campaign, Flight, PlantFile, flights
+from quadftc.sim.scenario import VehicleSpec
 from quadftc.sim.status import RunStatus
 
 SUMMARY = "summary.json"
@@ -31,6 +32,7 @@ Progress = Callable[[int, int], None]  # (flights done, flights in all)
 class PlantPaths:
     fmu: Path
     mapping: Path | None = None
+    vehicle: VehicleSpec | None = None  # the vehicle every flight's controller models; None: the spec's
 
     def files(self) -> list[Path]:
         return [self.fmu] + ([self.mapping] if self.mapping else [])
@@ -52,7 +54,8 @@ def tasks(c: Campaign, todo: list[Flight], plant: PlantPaths) -> list[FlightTask
     fmu, mapping = shipped_name(plant.fmu), shipped_name(plant.mapping) if plant.mapping else None
     out = []
     for f in todo:
-        spec_json = f.spec.model_dump_json()
+        spec = f.spec if plant.vehicle is None else f.spec.with_overrides(vehicle=plant.vehicle)
+        spec_json = spec.model_dump_json()
         key = hashlib.sha256(f"{spec_json}|{fmu}|{mapping}|{c.transport}".encode()).hexdigest()[:20]
         out.append(FlightTask(f.index, key, spec_json, c.transport, fmu, mapping))
     return out

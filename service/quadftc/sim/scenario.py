@@ -155,6 +155,13 @@ class VehicleSpec(_Model):
         default_factory=dict, description="where each parameter came from; one left out is Table 1's"
     )
 
+    @classmethod
+    def of(cls, from_fmu: dict[str, float], given: dict[str, float], given_by: VehicleSource = "upload") -> VehicleSpec:
+        """The vehicle from the FMU's parameter values (source "fmu") and the values given besides
+        (`given_by`; they win), Table 1 for the rest. A ValueError if a value is out of range."""
+        source: dict[str, VehicleSource] = {**{k: "fmu" for k in from_fmu}, **{k: given_by for k in given}}
+        return cls.model_validate({**from_fmu, **given, "source": source})
+
     @property
     def params(self) -> QuadrotorParams:
         return QuadrotorParams(**{name: getattr(self, name) for name in VEHICLE_PARAMETERS})
