@@ -58,3 +58,29 @@ def test_unknown_scenario_is_a_clear_error():
         [sys.executable, "-m", "quadftc.cli", "run", "--scenario", "nope"], capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 2 and "unknown scenario 'nope'" in proc.stderr
+
+
+def test_run_on_an_fmu_models_the_vehicle_its_mapping_sets(tmp_path, quadrotor_fmu):
+    from fmpy import read_model_description
+
+    from quadftc.params import QuadrotorParams
+    from quadftc.plant import mapping as sig
+
+    heavier = round(QuadrotorParams().m * 1.05, 6)  # 5 % heavier [kg]
+    names = {v.name for v in read_model_description(str(quadrotor_fmu)).modelVariables}
+    signals = (*sig.ROTOR_COMMANDS, *sig.STATE, *sig.INITIAL_STATE, *sig.PARAMETERS)
+    mapping = tmp_path / "heavier.json"
+    mapping.write_text(json.dumps({"signals": {s: s for s in signals if s in names}, "parameters": {"m": heavier}}))
+    out = tmp_path / "m.json"
+    cmd = [sys.executable, "-m", "quadftc.cli", "run", "--scenario", "paper-nominal", "--duration", "8"]
+    cmd += ["--fmu", str(quadrotor_fmu), "--mapping", str(mapping), "--json", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(out.read_text())
+    vehicle = metrics["vehicle"]
+    assert vehicle["m"] == heavier and vehicle["source"]["m"] == "fmu"  # the FMU flies the mapping's value
+    assert vehicle["Ixx"] == QuadrotorParams().Ixx and vehicle["source"]["Ixx"] == "fmu"  # its start value
+    assert vehicle["mpc"] == "interpreted"  # the compiled solver holds Table 1's mass
+    # Measured over these 8 s: RMSE 4.2 mm with its own mass, 34 mm with the Table 1 mass on the
+    # same plant (0.19 m over the whole 30 s). 1 cm separates the two.
+    assert metrics["rmse_m"] < 0.01, metrics["rmse_m"]

@@ -68,6 +68,16 @@ def resolve_spec(args: argparse.Namespace):
     return preset(args.scenario).with_overrides(controller=controller, duration_s=args.duration)
 
 
+def fmu_vehicle(fmu: str, mapping: str | None):
+    """The vehicle an FMU flies (its mapped Table 1 parameters, the mapping's values for them):
+    the controller models it. A mapping error propagates to the one-line user error."""
+    from quadftc.plant.runner import vehicle_parameters
+    from quadftc.sim.scenario import VehicleSpec
+
+    from_fmu, set_by_mapping = vehicle_parameters(fmu, mapping)
+    return VehicleSpec.of(from_fmu, set_by_mapping, given_by="fmu")
+
+
 def main(args: argparse.Namespace) -> int:
     from quadftc.sim.core import RunStatus
     from quadftc.sim.presets import PRESETS
@@ -78,6 +88,8 @@ def main(args: argparse.Namespace) -> int:
         return 0
     try:
         spec = resolve_spec(args)
+        if args.fmu is not None:
+            spec = spec.with_overrides(vehicle=fmu_vehicle(args.fmu, args.mapping))
     except (KeyError, ValueError) as exc:
         print(f"quadftc run: {exc}", file=sys.stderr)
         return 2

@@ -116,6 +116,17 @@ def _read_model_description(fmu_path: Path) -> ModelDescription:
     return md
 
 
+def vehicle_parameters(
+    fmu_path: str | Path, mapping: str | Path | Mapping | None = None
+) -> tuple[dict[str, float], dict[str, float]]:
+    """The Table 1 parameters an FMU under `mapping` flies, in standard units: (its mapped
+    parameters' start values, the values the mapping sets into it). PlantError or MappingError
+    as when the FMU is loaded."""
+    md = _read_model_description(Path(fmu_path))
+    binding = bind(md, _as_mapping(mapping))
+    return sig.parameter_values(md, binding), dict(binding.stated)
+
+
 def _as_mapping(mapping: str | Path | Mapping | None) -> Mapping:
     """None is the identity; a path is a mapping file."""
     if mapping is None:
