@@ -99,6 +99,21 @@ def test_a_partly_mapped_fault_group_is_refused(quadrotor_fmu):
         FmuPlant(quadrotor_fmu, mapping=Mapping.from_dict({"signals": {s: s for s in subset}}))
 
 
+def test_mapping_parameters_are_set_into_the_fmu_and_need_a_mapped_parameter(quadrotor_fmu):
+    signals = {s: s for s in (*sig.ROTOR_COMMANDS, *sig.STATE, *sig.MASS)}
+    with pytest.raises(MappingError, match=r"parameters: m is given a value but the FMU has no parameter mapped"):
+        FmuPlant(quadrotor_fmu, mapping=Mapping.from_dict({"signals": signals, "parameters": {"m": 3.0}}))
+    heavier = Mapping.from_dict({"signals": {**signals, "m": "m"}, "parameters": {"m": 3.0}})
+    plant = FmuPlant(quadrotor_fmu, mapping=heavier)
+    try:
+        # the FMU flies the mapping's mass (its mass output), and the runner's hover command fits it
+        assert plant.state().mass == 3.0 and plant.params.m == 3.0
+        plant.reset()
+        assert plant.state().mass == 3.0  # set again at every start
+    finally:
+        plant.close()
+
+
 @pytest.mark.parametrize(
     "text,match",
     [
@@ -107,6 +122,8 @@ def test_a_partly_mapped_fault_group_is_refused(quadrotor_fmu):
         ('[signals]\np_x = { var = "a" }\n', "expected a variable name"),
         ("[signalz]\n", "expected a table 'signals'"),
         ("[signals\n", "cannot read it"),
+        ('[signals]\nT1 = "a"\n[parameters]\nmass = 2.0\n', "unknown parameter 'mass'"),
+        ("[parameters]\nm = -1.0\n", "parameter m: must be a finite positive number"),
     ],
 )
 def test_malformed_mapping_files(tmp_path, text, match):

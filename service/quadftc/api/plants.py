@@ -192,7 +192,9 @@ def with_stated(mapping: dict | None, stated: dict[str, float]) -> dict | None:
     if not told:
         return mapping
     base = mapping if mapping is not None else {}
-    own = base.get("parameters", {}) if isinstance(base.get("parameters", {}), dict) else {}
+    own = base.get("parameters", {})
+    if not isinstance(own, dict):
+        return mapping  # check_mapping refuses it in the mapping's own words
     clash = [f"{k} = {v:g} (the mapping gives {own[k]:g})" for k, v in told.items() if k in own and own[k] != v]
     if clash:
         raise Invalid(f"the upload states {', '.join(clash)}: give each parameter once")

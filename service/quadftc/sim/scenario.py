@@ -155,6 +155,14 @@ class VehicleSpec(_Model):
         default_factory=dict, description="where each parameter came from; one left out is Table 1's"
     )
 
+    @field_validator("source")
+    @classmethod
+    def _known_names(cls, v: dict[str, VehicleSource]) -> dict[str, VehicleSource]:
+        unknown = sorted(set(v) - {*VEHICLE_PARAMETERS, "T_max"})
+        if unknown:
+            raise ValueError(f"source names unknown parameters {', '.join(unknown)}")
+        return v
+
     @classmethod
     def of(cls, from_fmu: dict[str, float], given: dict[str, float], given_by: VehicleSource = "upload") -> VehicleSpec:
         """The vehicle from the FMU's parameter values (source "fmu") and the values given besides
@@ -178,7 +186,7 @@ class VehicleSpec(_Model):
         if self.T_max is None:
             return None
         need, most = self.m * self.g, ROTORS * self.T_max
-        if need < most:
+        if need <= most:
             return None
         return (
             f"the vehicle cannot hover: m g = {self.m:g} × {self.g:g} = {need:.4g} N needs more than the "
