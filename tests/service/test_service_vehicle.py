@@ -123,3 +123,20 @@ def test_a_campaign_flies_the_plants_vehicle():
     spec = ScenarioSpec.model_validate_json(task.spec_json)
     assert spec.vehicle == vehicle
     assert spec.controller_config.params.m == HEAVIER and not spec.controller_config.mpc.codegen
+
+
+def test_a_campaign_on_an_fmu_file_models_the_vehicle_it_flies(tmp_path):
+    import json
+    import shutil
+
+    from quadftc.campaign.run import plant_paths
+    from quadftc.campaign.spec import parse
+
+    shutil.copy(default_fmu(), tmp_path / "rig.fmu")
+    signals = (*sig.ROTOR_COMMANDS, *sig.STATE, *sig.INITIAL_STATE, *sig.PARAMETERS)
+    mapping = {"signals": {s: s for s in signals}, "parameters": {"m": HEAVIER}}
+    (tmp_path / "rig.json").write_text(json.dumps(mapping))
+    c = parse({"name": "rig", "scenario": "paper-nominal", "plant": {"fmu": "rig.fmu", "mapping": "rig.json"}})
+    vehicle = plant_paths(c, tmp_path).vehicle
+    assert vehicle is not None and vehicle.m == HEAVIER and vehicle.Izz == TABLE1.Izz
+    assert set(vehicle.source.values()) == {"fmu"}  # what the FMU flies: its values, the mapping's m

@@ -41,8 +41,12 @@ class PlantPaths:
 def plant_paths(c: Campaign, base_dir: Path) -> PlantPaths:
     """The campaign's plant files here (a file of one's own relative to the campaign file)."""
     if isinstance(c.plant, PlantFile):
-        mapping = base_dir / c.plant.mapping if c.plant.mapping else None
-        return PlantPaths(base_dir / c.plant.fmu, mapping)
+        from quadftc.plant.runner import vehicle_parameters
+
+        fmu, mapping = base_dir / c.plant.fmu, base_dir / c.plant.mapping if c.plant.mapping else None
+        # the vehicle the FMU flies (its mapped Table 1 parameters), which every flight then models
+        from_fmu, set_by_mapping = vehicle_parameters(fmu, mapping)
+        return PlantPaths(fmu, mapping, VehicleSpec.of(from_fmu, set_by_mapping, given_by="fmu"))
     if c.plant != "quadrotor":
         raise ValueError(f"unknown plant {c.plant!r}: 'quadrotor' (built-in), or a table {{fmu, mapping}}")
     from quadftc.plant.build import default_fmu
