@@ -87,7 +87,22 @@ def test_a_heavier_vehicle_flies_the_spiral_with_its_own_mass(client):
 
 
 def test_a_vehicle_too_heavy_for_its_rotors_is_refused_with_the_arithmetic(client):
-    plant = upload(client, "too heavy", {"m": 10.0, "T_max": 2.0})
+    import json
+
+    fmu = default_fmu()  # the file itself, the mapping and the vehicle in the query
+    names = {v.name for v in read_model_description(str(fmu)).modelVariables}
+    query = {
+        "name": "too heavy",
+        "mapping": json.dumps({"signals": {s: s for s in SIGNALS if s in names}}),
+        "vehicle": json.dumps({"m": 10.0, "T_max": 2.0}),
+    }
+    headers = {"Content-Type": "application/octet-stream"}
+    r = client.post("/api/plants", params=query, content=fmu.read_bytes(), headers=headers)
+    assert r.status_code == 201, r.text
+    plant = r.json()
+    assert plant["mapping"]["parameters"] == {"m": 10.0}  # set into the FMU: it flies 10 kg
+    bad = client.post("/api/plants", params={**query, "vehicle": "{"}, content=fmu.read_bytes(), headers=headers)
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "vehicle"]
     before = len(client.get("/api/runs").json())
     r = client.post("/api/runs", json={"plant": plant["id"], "scenario": "paper-nominal"})
     assert r.status_code == 422

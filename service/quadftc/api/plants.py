@@ -268,8 +268,7 @@ class PlantRegistry:
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
-        stated = None if body.vehicle is None else body.vehicle.model_dump(exclude_none=True)
-        return self.accept(plant_id, folder, body.name, body.mapping, stated)
+        return self.accept(plant_id, folder, body.name, body.mapping, body.stated())
 
     def accept(self, plant_id: str, folder: Path, name: str, mapping: dict | None, stated: dict | None = None) -> dict:
         """Check the FMU written to `folder` and record it; the folder is removed if it is refused."""

@@ -237,15 +237,6 @@ class ScenarioPublic(BaseModel):
     spec: ScenarioSpec
 
 
-class PlantMeta(_Body):
-    """What an FMU upload says besides the file: its name and the variable mapping it needs."""
-
-    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
-    mapping: dict[str, Any] | None = Field(
-        None, description='{"signals": {standard signal: FMU variable}} (quadftc.plant.mapping); null: standard names'
-    )
-
-
 class VehicleStated(_Body):
     """The vehicle's parameters an upload states (each optional): for a parameter the FMU does not
     expose through the mapping, and the most thrust one rotor gives."""
@@ -259,15 +250,28 @@ class VehicleStated(_Body):
     T_max: float | None = Field(None, gt=0, le=1e4, description="most thrust one rotor gives [N]")
 
 
+class PlantMeta(_Body):
+    """What an FMU upload says besides the file: its name and the variable mapping it needs."""
+
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
+    mapping: dict[str, Any] | None = Field(
+        None, description='{"signals": {standard signal: FMU variable}} (quadftc.plant.mapping); null: standard names'
+    )
+    vehicle: VehicleStated | None = Field(
+        None,
+        description="the vehicle's nominal parameters (set into the FMU where the mapping names them, else "
+        "taken as stated) and the rotors' thrust limit; null: the FMU's mapped parameters, Table 1 for the rest",
+    )
+
+    def stated(self) -> dict[str, float]:
+        """The vehicle values the upload states (none left out as null)."""
+        return {} if self.vehicle is None else self.vehicle.model_dump(exclude_none=True)
+
+
 class PlantCreate(PlantMeta):
     """An FMI 2.0 co-simulation FMU, base64-encoded, with the variable mapping it needs."""
 
     fmu_base64: str = Field(min_length=1, description="the .fmu file (a zip archive), base64")
-    vehicle: VehicleStated | None = Field(
-        None,
-        description="the vehicle's nominal parameters the FMU does not give through the mapping, and the "
-        "rotors' thrust limit; null: the FMU's mapped parameters, Table 1 for the rest",
-    )
 
 
 class PlantPublic(BaseModel):

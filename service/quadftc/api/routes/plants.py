@@ -42,6 +42,13 @@ _STREAM_PARAMS = [
         "description": "the mapping as JSON text (application/octet-stream uploads)",
         "schema": {"type": "string"},
     },
+    {
+        "name": "vehicle",
+        "in": "query",
+        "required": False,
+        "description": 'the vehicle\'s stated parameters as JSON text, e.g. {"m": 2.75, "T_max": 9.0}',
+        "schema": {"type": "string"},
+    },
 ]
 
 
@@ -53,7 +60,7 @@ _STREAM_PARAMS = [
 )
 async def upload_plant(request: Request, plants: Plants, settings: AppSettings) -> PlantPublic:
     """Upload an FMI 2.0 co-simulation FMU with its mapping, either as the file itself
-    (`Content-Type: application/octet-stream`, `?name=...&mapping=<JSON>`), streamed to disk, or as JSON
+    (`Content-Type: application/octet-stream`, `?name=...&mapping=<JSON>&vehicle=<JSON>`), streamed to disk, or as JSON
     with the file in base64 (`fmu_base64`). It is accepted only once its archive is sound and within the
     unpacked budget, its model description validates and the plant runner loads it with the mapping (422
     with the reasons otherwise). Refused unless the service has a token: an FMU is native code."""
@@ -66,7 +73,7 @@ async def upload_plant(request: Request, plants: Plants, settings: AppSettings) 
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
-        record = await run_in_threadpool(plants.accept, plant_id, folder, meta.name, meta.mapping)
+        record = await run_in_threadpool(plants.accept, plant_id, folder, meta.name, meta.mapping, meta.stated())
     elif kind in ("application/json", ""):
         body = _json_body(await request.body())
         record = await run_in_threadpool(plants.create, body)
@@ -76,17 +83,17 @@ async def upload_plant(request: Request, plants: Plants, settings: AppSettings) 
 
 
 def _stream_meta(request: Request) -> PlantMeta:
-    raw = request.query_params.get("mapping")
+    meta: dict[str, object] = {"name": request.query_params.get("name")}
+    for name in ("mapping", "vehicle"):  # JSON text in the query
+        raw = request.query_params.get(name)
+        try:
+            meta[name] = None if raw is None else json.loads(raw)
+        except ValueError as exc:
+            raise RequestValidationError([{"loc": ("query", name), "msg": str(exc)}]) from None
     try:
-        mapping = None if raw is None else json.loads(raw)
-        return PlantMeta.model_validate({"name": request.query_params.get("name"), "mapping": mapping})
-    except ValueError as exc:  # a ValidationError is a ValueError, as is bad JSON
-        errors = (
-            _errors(exc, "query")
-            if isinstance(exc, ValidationError)
-            else [{"loc": ("query", "mapping"), "msg": str(exc)}]
-        )
-        raise RequestValidationError(errors) from None
+        return PlantMeta.model_validate(meta)
+    except ValidationError as exc:
+        raise RequestValidationError(_errors(exc, "query")) from None
 
 
 def _json_body(raw: bytes) -> PlantCreate:
