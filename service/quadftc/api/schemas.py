@@ -238,8 +238,9 @@ class ScenarioPublic(BaseModel):
 
 
 class VehicleStated(_Body):
-    """The vehicle's parameters an upload states (each optional): for a parameter the FMU does not
-    expose through the mapping, and the most thrust one rotor gives."""
+    """The vehicle's parameters an upload states (each optional), in SI units: a Table 1 value is
+    set into the FMU where the mapping names its parameter, else the controller takes it as stated;
+    T_max, the most thrust one rotor gives, is checked against a hover at each run request."""
 
     m: float | None = Field(None, gt=0, le=1e4, description="mass [kg]")
     l: float | None = Field(None, gt=0, le=100.0, description="arm length [m]")
@@ -251,7 +252,8 @@ class VehicleStated(_Body):
 
 
 class PlantMeta(_Body):
-    """What an FMU upload says besides the file: its name and the variable mapping it needs."""
+    """What an FMU upload says besides the file: its name, the variable mapping it needs and what it
+    states of the vehicle."""
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._-]*$")
     mapping: dict[str, Any] | None = Field(
