@@ -34,8 +34,11 @@ def test_http_bench_parts_measure_a_real_service():
         cpu = step["cpu"]
         assert cpu["runs_flying"] == step["runs"] and step["errors"] == []
         assert cpu["plant_processes"] >= step["runs"]  # one plant process per run, at least
-        # the interpreter's threads are a part of the service process's CPU, all runs together
-        assert 0 < cpu["service_interpreter_cpu_percent"] <= cpu["service_cpu_percent_per_run"] * step["runs"] + 1e-9
+        # the interpreter's threads are a part of the service process's CPU, all runs together; the
+        # kernel counts both in 10 ms ticks, per thread and per process, read a moment apart, so over
+        # a window of about a second they may differ by a few ticks (seen: 2)
+        ticks = 100.0 * 0.01 * 4 / cpu["window_s"]  # four ticks, in percent of a core over the window
+        assert 0 < cpu["service_interpreter_cpu_percent"] <= cpu["service_cpu_percent_per_run"] * step["runs"] + ticks
         assert cpu["service_cpu_percent_per_run"] > 0 and cpu["plants_cpu_percent_per_run"] > 0
         assert cpu["cpu_percent_per_run"] == pytest.approx(
             cpu["service_cpu_percent_per_run"] + cpu["plants_cpu_percent_per_run"], rel=1e-9
