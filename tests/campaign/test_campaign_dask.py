@@ -75,8 +75,9 @@ def test_each_row_holds_every_metrics_key_of_the_flight_flown_alone(local_run):
         for key, value in alone.items():
             if key in TIMING:
                 continue
-            # lists travel as JSON text; numbers bit for bit (the same engine, the same spec)
-            assert (json.loads(row[key]) if isinstance(value, list) else row[key]) == value, key
+            # lists and records (the vehicle) travel as JSON text; numbers bit for bit (the same
+            # engine, the same spec)
+            assert (json.loads(row[key]) if isinstance(value, (list, dict)) else row[key]) == value, key
 
 
 def test_an_interrupted_campaign_flies_only_what_is_left(local_run, tmp_path):

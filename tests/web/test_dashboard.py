@@ -134,7 +134,7 @@ def test_dashboard_number_fields_refuse_empty_and_out_of_range_values(dashboard_
     r = dashboard_run
     assert r["default_eff"] == "0.97" and "0.85" in r["eff_hint"]  # default inside the envelope, the envelope as a hint
     assert r["empty_error"] == "required" and "nothing was injected" in r["empty_msg"]
-    assert r["range_error"] == "must lie in [0, 1]"
+    assert r["range_error"] == "must lie in [0.01, 1]"
     assert r["events_after_bad"] == 0
 
 
