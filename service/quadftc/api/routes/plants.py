@@ -29,8 +29,27 @@ def get_plant(plant_id: str, plants: Plants) -> PlantPublic:
     return PlantPublic.model_validate(plants.get(plant_id))
 
 
+def _inline(schema: dict) -> dict:
+    """A model's JSON schema with its nested models written in place: pydantic puts them under a
+    local `$defs`, which OpenAPI viewers do not resolve inside a hand-written request body
+    (ReDoc fails on the whole page)."""
+    defs = schema.pop("$defs", {})
+
+    def walk(node):
+        if isinstance(node, dict):
+            ref = node.get("$ref", "")
+            if ref.startswith("#/$defs/"):
+                return walk(dict(defs[ref.removeprefix("#/$defs/")]))
+            return {k: walk(v) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        return node
+
+    return walk(schema)
+
+
 _UPLOAD_FORMS = {
-    "application/json": {"schema": PlantCreate.model_json_schema()},
+    "application/json": {"schema": _inline(PlantCreate.model_json_schema())},
     "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
 }
 _STREAM_PARAMS = [
