@@ -3,12 +3,9 @@ flown with it on the real FMU, in-process and through `quadftc run --controller 
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from tests.sim.cli_run import run_metrics
 
 from quadftc.cli.run import CONTROLLER_CHOICES
 from quadftc.control.config import CONTROLLER_KINDS, ControllerConfig
@@ -108,13 +105,7 @@ def test_the_pid_rides_out_the_gust_and_the_far_start(pid_runs):
 
 
 def test_quadftc_run_flies_the_paper_fault_with_the_pid(tmp_path, quadrotor_fmu):
-    out = tmp_path / "m.json"
-    cmd = [sys.executable, "-m", "quadftc.cli", "run", "--scenario", "paper-fault", "--controller", "pid"]
-    proc = subprocess.run(
-        [*cmd, "--fmu", str(quadrotor_fmu), "--json", str(out)], capture_output=True, text=True, timeout=120
-    )
-    assert proc.returncode == 0, proc.stderr
-    m = json.loads(out.read_text())
+    m = run_metrics(quadrotor_fmu, tmp_path / "m.json", "--scenario", "paper-fault", "--controller", "pid")
     assert m["status"] == "finished" and m["sim_time_s"] == pytest.approx(29.98)  # the whole 30 s
     # measured: peak 0.0248 m after the fault, RMSE 4.9 mm; the bounds leave room for round-off
     assert m["max_err_post_fault_m"] <= 0.03

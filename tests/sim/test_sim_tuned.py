@@ -4,6 +4,7 @@ anti-windup CHOICE on) and the gain overrides of a spec, flown on the real FMU."
 from __future__ import annotations
 
 import pytest
+from tests.sim.cli_run import run_metrics
 
 from quadftc.control.config import ControllerConfig
 from quadftc.control.stability import check_config
@@ -103,16 +104,6 @@ def test_the_tuned_profile_is_no_worse_than_the_paper_off_the_spiral(name, quadr
 
 
 def test_quadftc_run_profile_tuned(tmp_path, quadrotor_fmu):
-    import json
-    import subprocess
-    import sys
-
-    out = tmp_path / "m.json"
-    cmd = [sys.executable, "-m", "quadftc.cli", "run", "--scenario", "paper-fault", "--profile", "tuned"]
-    proc = subprocess.run(
-        [*cmd, "--fmu", str(quadrotor_fmu), "--json", str(out)], capture_output=True, text=True, timeout=120
-    )
-    assert proc.returncode == 0, proc.stderr
-    m = json.loads(out.read_text())
+    m = run_metrics(quadrotor_fmu, tmp_path / "m.json", "--scenario", "paper-fault", "--profile", "tuned")
     # the same flight as the paper-fault-tuned preset: peak 0.0103 m, RMSE 2.08 mm
     assert m["max_err_post_fault_m"] <= 0.03 and m["recovery_time_s"] == 0.0 and m["rmse_m"] <= 0.008
