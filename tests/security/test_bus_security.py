@@ -19,7 +19,7 @@ import httpx
 import numpy as np
 import pytest
 import zenoh
-from tests.service.helpers import REPO, ended, running_server, serve_command, short_spec, wait_for
+from tests.service.helpers import REPO, ended, plant_node, running_server, serve_command, short_spec, wait_for
 
 from quadftc.bus import codec, keys
 from quadftc.bus.directory import BusUnavailable, PlantDirectory, service_bus
@@ -218,28 +218,7 @@ def test_a_remote_plant_with_credentials_flies_over_tls(tmp_path, quadrotor_fmu)
     spec = short_spec(3.0)
     with running_server(data, zenoh_listen=[ep]) as (url, _), httpx.Client(base_url=url, timeout=60) as client:
         bus = data / "bus"
-        node = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "quadftc.cli",
-                "plant",
-                "--fmu",
-                str(quadrotor_fmu),
-                "--name",
-                "rig",
-                "--connect",
-                ep,
-                "--credentials",
-                str(bus / "credentials"),
-                "--tls-ca",
-                str(bus / "tls" / "ca.pem"),
-            ],
-            cwd=REPO,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        node = plant_node(quadrotor_fmu, "rig", ep, bus / "credentials", "--tls-ca", str(bus / "tls" / "ca.pem"))
         try:
             assert "quadftc plant" in node.stdout.readline()
             assert (bus / "tls" / "key.pem").stat().st_mode & 0o777 == 0o600

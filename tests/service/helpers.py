@@ -103,3 +103,16 @@ def end_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: floa
         drain.join(timeout)
     proc.stdout.close()
     return code
+
+
+def plant_node(fmu: Path, name: str, endpoint: str, credentials: Path, *extra: str) -> subprocess.Popen:
+    """`quadftc plant` serving FMU as NAME on a service's bus at ENDPOINT, authenticated with the
+    service's credentials file (extra: more flags, e.g. --tls-ca); its first stdout line says it serves."""
+    cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(fmu), "--name", name, "--connect", endpoint]
+    return subprocess.Popen(
+        [*cmd, "--credentials", str(credentials), *extra],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )

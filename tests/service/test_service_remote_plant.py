@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
-from tests.service.helpers import ended, running_server, short_spec, wait_for
+from tests.service.helpers import ended, plant_node, running_server, short_spec, wait_for
 
 from quadftc.bus.session import free_tcp_port
 from quadftc.engine.inprocess import fly
@@ -21,26 +19,8 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_remote_plant_node_is_listed_and_flies_like_the_built_in_one(tmp_path, quadrotor_fmu):
     zenoh_ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     with running_server(tmp_path / "data", zenoh_listen=[zenoh_ep]) as (url, _):
-        node = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "quadftc.cli",
-                "plant",
-                "--fmu",
-                str(quadrotor_fmu),
-                "--name",
-                "rig",
-                "--connect",
-                zenoh_ep,
-                "--credentials",  # the bus accepts only plants that authenticate: the service's file
-                str(tmp_path / "data" / "bus" / "credentials"),
-            ],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        # the bus accepts only plants that authenticate: the service's file
+        node = plant_node(quadrotor_fmu, "rig", zenoh_ep, tmp_path / "data" / "bus" / "credentials")
         try:
             assert "quadftc plant" in node.stdout.readline()  # serving
             with httpx.Client(base_url=url, timeout=60) as client:
