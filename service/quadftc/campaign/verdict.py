@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadftc.sim.metrics import on_bound
 from quadftc.sim.telemetry import INDEX, span
 from quadftc.sim.verdict import OUTCOMES as OUTCOMES  # the campaign's figures count them
 from quadftc.sim.verdict import TOLERANCE, Tolerance, verdict
@@ -25,13 +26,13 @@ def post_fault_extras(data: FloatArray, t_fault: float | None, hover_thrust: flo
     after = np.ones(t.shape, bool) if t_fault is None else t >= t_fault
     outer = (data[:, INDEX["outer"]] == 1.0) & after
     uT = data[:, INDEX["uT"]]
-    on_bound = np.abs(uT - hover_thrust) >= uT_halfwidth * (1.0 - 1e-9)
+    thrust_on_bound = on_bound(np.abs(uT - hover_thrust), uT_halfwidth)
     extra.update(
         {
             "solves_after": int(outer.sum()),
             "fallbacks_after": int(data[outer, INDEX["mpc_fallback"]].sum()),
             "relaxed_after": int(data[outer, INDEX["mpc_relaxed"]].sum()),
-            "thrust_on_bound_frac_after": float(on_bound[after].mean()) if after.any() else None,
+            "thrust_on_bound_frac_after": float(thrust_on_bound[after].mean()) if after.any() else None,
         }
     )
     return extra
