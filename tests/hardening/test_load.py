@@ -1,18 +1,23 @@
 """A bounded load test: several real-time runs fly while client threads hammer the API (run records,
 telemetry pages, events, fault injection). Every request is answered, the runs keep their wall-clock
 schedule, and every row is recorded. Localhost only; bounded in requests and in time; it stops by
-itself. (`quadftc bench http` has the bigger version.)"""
+itself. (`quadftc bench http` has the bigger version.)
+
+The service is a `quadftc serve` of its own, as the dashboards hammering a real one are other
+processes: client threads in the service's interpreter would take turns with its control loops,
+and the test would measure its own clients (that way it saw bursts of 100-400 ms late steps)."""
 
 from __future__ import annotations
 
 import random
+import signal
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
-from tests.service.helpers import TOKEN, ended, running_server, short_spec, wait_for
+from tests.service.helpers import TOKEN, end_process, ended, short_spec, start_cli_server, wait_for
 
 from quadftc.bench.stalls import StallMonitor, excused_steps
 
@@ -71,8 +76,9 @@ def hammer(url: str, run_ids: list[str], until: float, seed: int, counts: dict, 
     return problems
 
 
-def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_path):
-    with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH, timeout=60) as c:
+def _fly_under_load(url: str):
+    """Start the runs, hammer the API while they fly, and wait for them to end."""
+    with httpx.Client(base_url=url, headers=AUTH, timeout=60) as c:
         run_ids = [
             c.post("/api/runs", json={"spec": short_spec(FLIGHT_S), "mode": "realtime"}).json()["id"]
             for _ in range(RUNS)
@@ -91,6 +97,15 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
         hammered_s = time.monotonic() - t0
         runs = [wait_for(c, run_id, ended, timeout=60) for run_id in run_ids]
         totals = [c.get(f"/api/runs/{run_id}/telemetry").json()["total"] for run_id in run_ids]
+    return runs, totals, results, counts, hammered_s, monitor
+
+
+def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_path):
+    proc, url = start_cli_server(tmp_path, "--no-view", token=TOKEN)
+    try:
+        runs, totals, results, counts, hammered_s, monitor = _fly_under_load(url)
+    finally:
+        assert end_process(proc) in (0, -signal.SIGTERM)  # uvicorn re-raises the signal it shut down on
     stalls = monitor.result()
     excused = excused_steps(stalls["gaps_ms"])
 
@@ -110,8 +125,8 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
         m = run["pacing"]
         assert m["steps"] == 499  # every step after the first (which starts the clock)
         # Deadlines: a step misses its deadline when its row comes after the next step was due.
-        # Bound: 5 % of the steps, plus the steps the machine's own stalls (measured beside the
+        # Bound: 2 % of the steps, plus the steps the machine's own stalls (measured beside the
         # runs, in another process) make late. An overloaded service is far past it: it falls
         # behind for good, every later step late too.
-        assert m["missed"] <= 25 + excused, (m, stalls["gaps_ms"])
+        assert m["missed"] <= 10 + excused, (m, stalls["gaps_ms"])
         assert m["late_ms_median"] < 20.0, m  # the typical step is on time

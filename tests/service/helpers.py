@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -80,10 +81,12 @@ def serve_command(data_dir: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--data", str(data_dir), *extra]
 
 
-def start_cli_server(data_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
-    """`quadftc serve --port 0` in a child process; (process, base URL read from its start-up line)."""
+def start_cli_server(data_dir: Path, *extra: str, token: str | None = None) -> tuple[subprocess.Popen, str]:
+    """`quadftc serve --port 0` in a child process (with `token` as its API token, if given);
+    (process, base URL read from its start-up line)."""
     cmd = serve_command(data_dir, "--viser-port", "0", *extra)
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    env = {**os.environ, "QUADFTC_TOKEN": token} if token else None
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     lines = []
     for line in proc.stdout:
         lines.append(line)
