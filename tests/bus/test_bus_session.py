@@ -87,6 +87,23 @@ def test_inbox_delivers_in_order_times_out_and_can_be_interrupted(pair):
         waker.close()
 
 
+def test_samples_that_arrived_before_an_interrupt_are_still_delivered(pair):
+    a, _ = pair
+    waker = Waker()
+    inbox = Inbox(a, "quadftc/@v1/t/drain", waker)
+    try:
+        pub = a.declare_publisher("quadftc/@v1/t/drain")  # same session: in the inbox when put() returns
+        for i in range(3):  # e.g. a plant's last states, then its liveliness DELETE interrupts
+            pub.put(bytes([i]))
+        inbox.interrupt()
+        got = [inbox.recv(time.monotonic() + 1.0) for _ in range(4)]
+        assert [s.payload.to_bytes() for s in got[:3]] == [bytes([i]) for i in range(3)]
+        assert got[3] is None and inbox.interrupted  # and then it ends, without waiting
+    finally:
+        inbox.close()
+        waker.close()
+
+
 def test_one_waker_serves_several_inboxes_with_their_own_deadlines(pair):
     a, _ = pair
     waker = Waker()

@@ -85,7 +85,10 @@ class Inbox:
     """Samples of one key expression, received in order on the owner's thread.
 
     recv(deadline) returns the next data sample, or None when the monotonic `deadline` passed or
-    interrupt() was called (check `interrupted`). Only one thread may call recv()/poll().
+    interrupt() was called (check `interrupted`). Samples that arrived before the interrupt are
+    still delivered first: a plant's last state is followed by its liveliness DELETE, which
+    interrupts the receiver, and the state must not be lost to it. Only one thread may call
+    recv()/poll().
     """
 
     def __init__(self, session: zenoh.Session, key_expr: str, waker: Waker, capacity: int = 256):
@@ -115,7 +118,7 @@ class Inbox:
 
     def recv(self, deadline: float | None = None) -> zenoh.Sample | None:
         if self.interrupted:
-            return None
+            return self.poll()
         if deadline is not None:
             if deadline <= time.monotonic():
                 return self.poll()
@@ -130,7 +133,9 @@ class Inbox:
                 attachment = sample.attachment
                 if attachment is None or attachment.to_bytes() != _WAKE:
                     return sample
-                if self.interrupted or (deadline is not None and time.monotonic() >= deadline):
+                if self.interrupted:
+                    return self.poll()
+                if deadline is not None and time.monotonic() >= deadline:
                     return None
         finally:
             if deadline is not None:
