@@ -324,3 +324,25 @@ def test_the_controllers_own_sample_goes_on_the_wire_as_it_is():
     inner_sample = SimpleNamespace(rotors=np.array([6.0, 6.1, 6.2, 6.3]), u_T=25.0)
     cmd, est = split_inner(inner_sample, 11, 0.22)
     assert (cmd.k, cmd.t, cmd.rotors.tolist(), est) == (11, 0.22, [6.0, 6.1, 6.2, 6.3], None)
+
+
+def test_plant_info_round_trips_and_refuses_what_it_does_not_know():
+    from quadftc.bus.messages import PlantInfo
+    from quadftc.sim.scenario import VehicleSpec
+
+    assert keys.plant_info("quad") == "quadftc/@v1/plants/quad/info"
+    vehicle = VehicleSpec.of({"l": 0.3}, {"m": 2.75}, "fmu").model_copy(update={"T_max": 9.0})
+    info = PlantInfo(plant="quad", vehicle=vehicle, missing_inputs=("wind",), missing_initial=("omega0_x",))
+    assert codec.decode_plant_info(codec.encode_plant_info(info)) == info
+    good = json.loads(codec.encode_plant_info(info))
+    for change, reason in (
+        ({"version": 2}, Reject.version),
+        ({"missing_inputs": ["gremlins"]}, Reject.value),
+        ({"missing_initial": "p0_x"}, Reject.value),
+        ({"vehicle": {"m": -1}}, Reject.value),
+        ({"vehicle": {"source": {"m": "hearsay"}}}, Reject.value),
+        ({"plant": ""}, Reject.value),
+    ):
+        with pytest.raises(CodecError) as caught:
+            codec.decode_plant_info(json.dumps({**good, **change}).encode())
+        assert caught.value.reason is reason, change

@@ -37,7 +37,7 @@ def check(fmu: str, mapping: str | None) -> dict:
         return {"ok": False, "problems": [f"FMI {md.fmiVersion}: the plant runner flies FMI {flies}"], "info": info}
 
     from quadftc.plant.interface import MappingError, PlantError
-    from quadftc.plant.mapping import INITIAL_STATE, parameter_values
+    from quadftc.plant.mapping import parameter_values
     from quadftc.plant.runner import FmuPlant
 
     try:
@@ -48,7 +48,7 @@ def check(fmu: str, mapping: str | None) -> dict:
         return {"ok": False, "problems": [f"the FMU could not be loaded: {exc}"], "info": info}
     binding = plant.binding
     info["missing_inputs"] = list(binding.missing_disturbance_inputs())
-    info["missing_initial"] = [s for s, b in zip(INITIAL_STATE, binding.initial) if b is None]
+    info["missing_initial"] = list(binding.missing_initial_state())
     info["parameters"] = parameter_values(md, binding)  # the vehicle's nominal m, l, g, I as the FMU states them
     close = getattr(plant, "close", None)
     if close:

@@ -307,7 +307,16 @@ class PlantRegistry:
             name = plant_id[len(REMOTE_PREFIX) :]
             if self.bus is None or not self.bus.has(name):
                 raise Invalid(f"no remote plant node {name!r} is announced (see GET /api/plants)")
-            return PlantRef(plant_id, remote=name, session=self.bus.session, name=f"{name!r} (remote node)")
+            info = self.bus.info(name)
+            return PlantRef(
+                plant_id,
+                remote=name,
+                session=self.bus.session,
+                name=f"{name!r} (remote node)",
+                missing_inputs=() if info is None else info.missing_inputs,
+                missing_initial=() if info is None else info.missing_initial,
+                vehicle=None if info is None else info.vehicle.model_dump(),
+            )
         record = self.store.get_plant(plant_id)
         if record is None:
             raise Invalid(f"unknown plant {plant_id!r} (see GET /api/plants)")

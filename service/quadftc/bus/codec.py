@@ -7,6 +7,7 @@ counts; a receiver counts and drops a bad sample and carries on.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import struct
@@ -16,12 +17,14 @@ from enum import Enum
 from typing import Any, NoReturn
 
 import numpy as np
+from pydantic import ValidationError
 
 from quadftc.bus.messages import (
     Estimates,
     Event,
     FaultCommand,
     Phase,
+    PlantInfo,
     RotorCommand,
     RunReply,
     RunRequest,
@@ -31,6 +34,8 @@ from quadftc.bus.messages import (
 from quadftc.control.mpc import MPCStats
 from quadftc.control.outer import OuterSample
 from quadftc.plant.interface import Faults, InitialState, PlantState
+from quadftc.plant.mapping import INITIAL_STATE
+from quadftc.sim.scenario import VehicleSpec
 from quadftc.types import FloatArray
 
 MAGIC = b"QFTC"
@@ -60,6 +65,7 @@ JSON_ENCODING = {
     "status": "application/json;quadftc.status.v1",
     "run-request": "application/json;quadftc.run-request.v1",
     "run-reply": "application/json;quadftc.run-reply.v1",
+    "plant-info": "application/json;quadftc.plant-info.v1",
 }
 
 _STATE_N = 25
@@ -575,3 +581,31 @@ def decode_run_reply(buf: Wire) -> RunReply:
         plant=_str(obj, "plant"),
         reason=reason if isinstance(reason, str) else str(reason),
     )
+
+
+def encode_plant_info(info: PlantInfo) -> bytes:
+    return _message(
+        "quadftc.plant-info",
+        plant=info.plant,
+        vehicle=info.vehicle.model_dump(mode="json"),
+        missing_inputs=list(info.missing_inputs),
+        missing_initial=list(info.missing_initial),
+    )
+
+
+def decode_plant_info(buf: Wire) -> PlantInfo:
+    obj = _loads(buf, "quadftc.plant-info")
+    known = {"missing_inputs": {f.name for f in dataclasses.fields(Faults)}, "missing_initial": set(INITIAL_STATE)}
+    lists: dict[str, tuple[str, ...]] = {}
+    for name, allowed in known.items():
+        value = obj.get(name, [])
+        if not isinstance(value, list) or not all(isinstance(v, str) and v in allowed for v in value):
+            raise CodecError(
+                Reject.value, f"{name} must be a list of {', '.join(sorted(allowed))}, got {_short(value)}"
+            )
+        lists[name] = tuple(value)
+    try:
+        vehicle = VehicleSpec.model_validate(_map(obj, "vehicle"))
+    except ValidationError as exc:
+        raise CodecError(Reject.value, f"vehicle: {exc.errors()[0]['msg']}") from None
+    return PlantInfo(plant=_str(obj, "plant"), vehicle=vehicle, **lists)

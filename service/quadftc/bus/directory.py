@@ -25,6 +25,8 @@ from pathlib import Path
 import zenoh
 
 from quadftc.bus import keys
+from quadftc.bus.codec import CodecError, decode_plant_info
+from quadftc.bus.messages import PlantInfo
 from quadftc.bus.security import (
     BusAuth,
     TlsFiles,
@@ -131,12 +133,37 @@ def remote_plant_id(name: str) -> str:
     return f"{REMOTE_PREFIX}{name}"
 
 
+INFO_TIMEOUT_S = 2.0  # a node answers its info query at once; one that does not in this time says nothing
+
+
+def _decoded(reply: zenoh.Reply) -> PlantInfo | None:
+    if reply.ok is None:
+        return None
+    try:
+        return decode_plant_info(reply.ok.payload.to_bytes())
+    except CodecError as exc:
+        log.warning("a plant node's info was refused: %s", exc)
+        return None
+
+
+def _public(info: PlantInfo | None) -> dict[str, object]:
+    """A node's info as the plant list shows an upload's."""
+    if info is None:
+        return {}
+    return {
+        "vehicle": info.vehicle.model_dump(mode="json"),
+        "missing_inputs": list(info.missing_inputs),
+        "missing_initial": list(info.missing_initial),
+    }
+
+
 class PlantDirectory:
     def __init__(self, cfg: BusConfig, credentials_file: Path | None = None):
         self.cfg = cfg
         self.credentials_file = credentials_file  # what a plant presents (--credentials), if any
         self.session: zenoh.Session | None = None
         self._names: set[str] = set()
+        self._info: dict[str, PlantInfo] = {}  # what each node said of its plant (asked when its token came)
         self._lock = threading.Lock()
         self._sub: zenoh.Subscriber[None] | None = None
 
@@ -171,16 +198,50 @@ class PlantDirectory:
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._lock:
+            self._info.pop(name, None)  # a node that comes back may serve another plant
             if sample.kind == zenoh.SampleKind.PUT:
                 self._names.add(name)
             else:
                 self._names.discard(name)
+        if sample.kind == zenoh.SampleKind.PUT and self.session is not None:
+            self.session.get(keys.plant_info(name), self._on_info, timeout=INFO_TIMEOUT_S)
+
+    def _on_info(self, reply: zenoh.Reply) -> None:
+        info = _decoded(reply)
+        if info is not None:
+            with self._lock:
+                if info.plant in self._names:
+                    self._info[info.plant] = info
+
+    def info(self, name: str) -> PlantInfo | None:
+        """What node `name` says of its plant: asked again if its answer has not come yet; None
+        from a node that does not say (the run then models Table 1, as it always did)."""
+        with self._lock:
+            known = self._info.get(name)
+        if known is not None or self.session is None:
+            return known
+        for reply in self.session.get(keys.plant_info(name), timeout=INFO_TIMEOUT_S):
+            info = _decoded(reply)
+            if info is not None and info.plant == name:
+                with self._lock:
+                    self._info[name] = info
+                return info
+        log.warning("plant node %r says nothing of its plant: its runs model Table 1", name)
+        return None
 
     def plants(self) -> list[dict[str, object]]:
         with self._lock:
             names = sorted(self._names)
+            info = {n: self._info.get(n) for n in names}
         return [
-            {"id": remote_plant_id(n), "name": n, "kind": "remote", "mapping": None, "info": {}, "created_at": None}
+            {
+                "id": remote_plant_id(n),
+                "name": n,
+                "kind": "remote",
+                "mapping": None,
+                "info": _public(info[n]),
+                "created_at": None,
+            }
             for n in names
         ]
 

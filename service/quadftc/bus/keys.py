@@ -67,6 +67,11 @@ def plant_start(name: str) -> str:
     return f"{plant_token(name)}/start"
 
 
+def plant_info(name: str) -> str:
+    """Queryable of a plant node that tells what its plant is (quadftc.bus.messages.PlantInfo)."""
+    return f"{plant_token(name)}/info"
+
+
 def plant_name_of(token_key: str) -> str:
     """The plant name of a liveliness token key (inverse of plant_token)."""
     head = PLANTS + "/"

@@ -21,6 +21,7 @@ import numpy as np
 from quadftc.control.mpc import MPCStats as MPCStats
 from quadftc.control.outer import OuterSample as OuterSample
 from quadftc.plant.interface import Faults, InitialState
+from quadftc.sim.scenario import VehicleSpec
 from quadftc.types import readonly_vector
 
 
@@ -171,3 +172,17 @@ class RunReply:
     accepted: bool
     plant: str
     reason: str = ""  # why not accepted: "busy", "bad_request: ...", "plant_error: ..."
+
+
+@dataclass(frozen=True)
+class PlantInfo:
+    """What a plant node tells the service about its plant (the reply on keys.plant_info(name)),
+    as an upload's check tells it about an uploaded FMU: the vehicle the controller models, and
+    what the plant cannot be given, so that a run it cannot fly is refused at the request."""
+
+    plant: str
+    vehicle: VehicleSpec = field(default_factory=VehicleSpec)
+    # the disturbances it has no inputs for (quadftc.plant.mapping.Binding.missing_disturbance_inputs)
+    missing_inputs: tuple[str, ...] = ()
+    # the initial-state signals it has no parameters for (Binding.missing_initial_state)
+    missing_initial: tuple[str, ...] = ()

@@ -10,6 +10,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -427,6 +428,7 @@ class PlantNode:
         close_after_run: bool = True,
         chaos: ChaosConfig | None = None,
         spin_s: float = 0.0,
+        info: msg.PlantInfo | None = None,
     ):
         self.session = session
         self.spin_s = spin_s  # > 0: paced runs busy-wait their last spin_s per step (benchmark baseline)
@@ -444,7 +446,19 @@ class PlantNode:
         self._stopped = False
         self._thread: threading.Thread | None = None
         self._queryable = session.declare_queryable(keys.plant_start(name), self._on_query)
+        # before the token: whoever sees the token may ask at once
+        self._info = None if info is None else session.declare_queryable(keys.plant_info(name), self._answer(info))
         self._token = session.liveliness().declare_token(keys.plant_token(name))
+
+    @staticmethod
+    def _answer(info: msg.PlantInfo) -> Callable[[zenoh.Query], None]:
+        payload = codec.encode_plant_info(info)
+
+        def reply(query: zenoh.Query) -> None:
+            query.reply(query.key_expr, payload, encoding=enc("plant-info"))
+            query.drop()
+
+        return reply
 
     def _refuse(self, query: zenoh.Query, run_id: str, reason: str) -> None:
         reply = msg.RunReply(run_id=run_id, accepted=False, plant=self.name, reason=reason)
@@ -541,6 +555,8 @@ class PlantNode:
         self.stop()
         self._token.undeclare()
         self._queryable.undeclare()
+        if self._info is not None:
+            self._info.undeclare()
         self._waker.close()
 
 

@@ -169,17 +169,18 @@ def plant_acl(users: Iterable[str], run_id: str = "*", plant: str = "*") -> str:
     """Zenoh `access_control` (JSON) for a session that plants connect to with `users`.
 
     From those users it lets through only: puts of plant/state, status and events of run `run_id`,
-    subscriptions to that run's keys, the liveliness token and start queryable of plant `plant`,
-    and the replies to run requests ("*": any one run id or plant name). Every other message from
-    them, and every message of an unlisted user, is denied. Towards them it sends anything under
-    quadftc/@v1 (commands, faults, run requests, its subscriptions)."""
+    subscriptions to that run's keys, the liveliness token and the start and info queryables of
+    plant `plant`, and the replies to run requests and info queries ("*": any one run id or plant
+    name). Every other message from them, and every message of an unlisted user, is denied.
+    Towards them it sends anything under quadftc/@v1 (commands, faults, run requests, its
+    subscriptions)."""
     run = f"{keys.PREFIX}/{run_id}"
     node = f"{keys.PLANTS}/{plant}"
     rules = [
         _rule("plant-puts", ["put"], "ingress", [f"{run}/{k}" for k in _PLANT_PUTS]),
         _rule("plant-reads", ["declare_subscriber"], "ingress", [f"{run}/{k}" for k in _PLANT_READS]),
         _rule("plant-announces", ["liveliness_token"], "ingress", [node]),
-        _rule("plant-serves", ["declare_queryable", "reply"], "ingress", [f"{node}/start"]),
+        _rule("plant-serves", ["declare_queryable", "reply"], "ingress", [f"{node}/start", f"{node}/info"]),
         _rule("to-plants", _ALL_MESSAGES, "egress", [f"{keys.PREFIX}/**"]),
     ]
     acl = {

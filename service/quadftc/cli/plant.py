@@ -28,10 +28,44 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="Zenoh endpoint to listen on (default tcp/127.0.0.1:7448 without --connect; beyond loopback only "
         "tls/..., with --credentials, --tls-certificate and --tls-key)",
     )
+    parser.add_argument(
+        "--t-max",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="the most thrust one rotor gives [N]: the service refuses a run whose vehicle the rotors cannot "
+        "hold in a hover (default: not known, not checked)",
+    )
     bus_options.configure(parser)
     parser.add_argument("--chaos-drop", type=float, default=0.0, help="drop each command with this probability")
     parser.add_argument("--chaos-delay-ms", type=float, default=0.0, help="deliver the other commands this late")
     parser.add_argument("--chaos-seed", type=int, default=0, help="seed of the chaos RNG")
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def plant_info(name: str, plant, t_max: float | None):
+    """What the node tells the service about `plant` (an FmuPlant): the vehicle it flies (its
+    mapped Table 1 parameters, the mapping's values for them, --t-max), and what it cannot be given."""
+    from quadftc.bus.messages import PlantInfo
+    from quadftc.plant.mapping import parameter_values
+    from quadftc.sim.scenario import VehicleSpec
+
+    binding = plant.binding
+    vehicle = VehicleSpec.of(parameter_values(plant.model_description, binding), dict(binding.stated), "fmu")
+    if t_max is not None:
+        vehicle = vehicle.model_copy(update={"T_max": t_max, "source": {**vehicle.source, "T_max": "node"}})
+    return PlantInfo(
+        plant=name,
+        vehicle=vehicle,
+        missing_inputs=binding.missing_disturbance_inputs(),
+        missing_initial=binding.missing_initial_state(),
+    )
 
 
 CONNECT_GRACE_S = 5.0  # a link to a reachable endpoint is up within moments; later than this, say so
@@ -58,10 +92,11 @@ def _warn_if_alone(session, connect: tuple[str, ...], with_credentials: bool) ->
 
 def main(args: argparse.Namespace) -> int:
     """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
-    [--credentials FILE] [--tls-ca FILE | --tls-certificate FILE --tls-key FILE]
+    [--t-max N] [--credentials FILE] [--tls-ca FILE | --tls-certificate FILE --tls-key FILE]
     [--chaos-drop P --chaos-delay-ms D --chaos-seed S]`.
 
     Without endpoints it listens on DEFAULT_PLANT_ENDPOINT (loopback). Runs until SIGINT/SIGTERM.
+    It answers info queries with what a service checks a run against (plant_info).
     The chaos options drop and delay the commands it receives (ChaosConfig).
     """
     from quadftc.bus import keys
@@ -86,13 +121,13 @@ def main(args: argparse.Namespace) -> int:
         print(f"quadftc plant: {exc}", file=sys.stderr)
         return 2
     try:  # fail now, with the FMU's own message, rather than at the first run request
-        factory.open(dt=INNER_PERIOD_S, initial=InitialState())
+        info = plant_info(args.name, factory.open(dt=INNER_PERIOD_S, initial=InitialState()), args.t_max)
     except Exception as exc:  # report any load failure and exit non-zero
         print(f"quadftc plant: cannot load the FMU: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
     wait_for_signal = block_termination_signals()
     with open_session(cfg) as session:
-        node = PlantNode(session, args.name, factory, close_after_run=False, chaos=chaos).start()
+        node = PlantNode(session, args.name, factory, close_after_run=False, chaos=chaos, info=info).start()
         where = ", ".join(listen + tuple(f"-> {ep}" for ep in args.connect))
         print(f"quadftc plant {args.name!r} on {where}; run requests on {keys.plant_start(args.name)}", flush=True)
         if args.connect:

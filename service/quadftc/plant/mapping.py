@@ -214,6 +214,11 @@ class Binding:
         only the model can take."""
         return tuple(name for name, group in (("wind", self.wind), ("mass_rate", self.mass_rate)) if group is None)
 
+    def missing_initial_state(self) -> tuple[str, ...]:
+        """The initial-state signals (INITIAL_STATE) this FMU has no parameters for: a run can
+        only start where its start values put it (zero, unless the FMU says otherwise)."""
+        return tuple(s for s, b in zip(INITIAL_STATE, self.initial) if b is None)
+
 
 def _fits(signal: str, var: ModelVariable) -> bool:
     return var.type in REAL_TYPES and var.causality in _ALLOWED_CAUSALITY[signal]

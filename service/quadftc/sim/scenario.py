@@ -134,7 +134,9 @@ class ClearFaults(_FaultBase):
 FaultSpec = Annotated[RotorLoE | RotorBias | WrenchFault | Gust | MassRate | ClearFaults, Field(discriminator="kind")]
 
 
-VehicleSource = Literal["table1", "fmu", "upload"]
+# table1: the paper's value; fmu: the FMU's mapped parameter (or the mapping's value set into it);
+# upload: stated in the upload; node: stated by the remote plant node (quadftc plant --t-max)
+VehicleSource = Literal["table1", "fmu", "upload", "node"]
 VEHICLE_PARAMETERS = tuple(p.name for p in TABLE1)  # m, l, g, Ixx, Iyy, Izz: the controller's nominal model
 ROTORS = 4
 
