@@ -88,15 +88,21 @@ def test_a_killed_service_loses_at_most_the_last_second(tmp_path):
 @pytest.mark.realtime
 def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_path):
     cmd = [sys.executable, "-m", "quadftc.cli", "demo", "--port", "0", "--viser-port", "0", "--data", str(tmp_path)]
-    demo = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    demo = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        lines = []
-        for line in demo.stdout:  # from the start-up line to the data directory's (the view prints too)
+        lines, before = [], []
+        for line in demo.stdout:  # from the start-up line to the data directory's
             if lines or line.startswith("quadftc: serving on "):
                 lines.append(line.strip())
+            else:
+                before.append(line)
             if lines and line.strip().startswith("data"):
                 break
         url = lines[0].removeprefix("quadftc: serving on ")
+        # the one address to open is the service's: the 3D view's own server (a private loopback
+        # port behind /view/) is not announced by viser's banner nor by its websockets log line
+        elsewhere = [line for line in before if ("http://" in line or "ws://" in line) and url not in line]
+        assert not elsewhere, elsewhere
         last_word = {line.split()[0]: line.split()[-1] for line in lines[1:]}
         assert last_word["API"] == f"{url}/docs" and last_word["live"].endswith("/stream")
         with httpx.Client(timeout=60) as c:

@@ -15,6 +15,8 @@ Threads and hand-over:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import threading
 import time
 from collections import OrderedDict
@@ -78,7 +80,8 @@ class FlightView(Controls, Drawing, Replay):
         self._actions = actions
         self.fps, self.plot_hz, self.max_runs = float(fps), float(plot_hz), int(max_runs)
         self.host = host
-        self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        with _without_viser_banner():
+            self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
         self._lock = threading.Lock()  # guards _runs and the selection
         self._runs: OrderedDict[str, RunBuffer] = OrderedDict()
         self._selected: str | None = None
@@ -317,10 +320,20 @@ class FlightView(Controls, Drawing, Replay):
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
-        self.server.stop()
+        with _without_viser_banner():
+            self.server.stop()
 
     def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextlib.contextmanager
+def _without_viser_banner():
+    """viser prints its own server's address at start and "Server stopped" at the end, whatever
+    `verbose` says; that address is a private loopback port users must not open (they open /view/
+    on the service's port), so what it prints while starting or stopping is dropped."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
