@@ -181,6 +181,37 @@ function renderVerdict(run) {
   }
 }
 
+// The vehicle the controller modelled (metrics.vehicle): each nominal value with where it came
+// from, and how its MPC was solved (another vehicle than Table 1's runs the interpreted solver).
+const VEHICLE = [
+  ["m", "m [kg]"], ["l", "l [m]"], ["g", "g [m/s²]"], ["Ixx", "Ixx [kg m²]"], ["Iyy", "Iyy [kg m²]"],
+  ["Izz", "Izz [kg m²]"], ["T_max", "T_max [N]"],
+];
+const SOURCES = { table1: "Table 1", fmu: "FMU", upload: "upload", node: "plant node" };
+const MPC_RUNS = {
+  compiled: "generated C", interpreted: "CasADi's virtual machine", ipopt: "IPOPT's NLP solver", none: "the PID baseline",
+};
+
+function renderVehicle(run) {
+  const box = $("#run-vehicle"), v = (run.metrics || {}).vehicle;
+  box.textContent = "";
+  if (!v) return;
+  box.append(el("span", { className: "label", textContent: "vehicle modelled:" }));
+  const item = (key, text, source) => {
+    const span = el("span", { className: "param" }, `${text} `, el("em", { textContent: `(${source})` }));
+    span.dataset.param = key;
+    box.append(span);
+    return span;
+  };
+  for (const [key, name] of VEHICLE) {
+    if (v[key] === null || v[key] === undefined) continue;
+    const source = (v.source || {})[key] || "table1";
+    const value = String(Number(v[key].toPrecision(5))); // 9.81, not fmt's 9.8100
+    item(key, `${name} ${value}`, SOURCES[source] || source).dataset.source = source;
+  }
+  if (v.mpc) item("mpc", `MPC ${v.mpc}`, MPC_RUNS[v.mpc] || v.mpc).dataset.source = v.mpc;
+}
+
 function renderRun(run) {
   state.run = run;
   $("#run-id").textContent = run.id;
@@ -199,6 +230,7 @@ function renderRun(run) {
     dl.append(el("div", {}, el("dt", { textContent: name }), el("dd", { textContent: fmt(v) })));
   }
   renderVerdict(run);
+  renderVehicle(run);
   const live = run.status === "running" || run.status === "created";
   $("#fault-btn").disabled = !live;
   $("#stop-btn").disabled = !live;

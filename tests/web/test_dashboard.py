@@ -86,6 +86,10 @@ def dashboard_run(service, browser, tmp_path_factory):
             "events_text": page.inner_text("#events"),
             "series_n": page.evaluate("state.series.n"),
             "metrics_text": page.inner_text("#metrics"),
+            "vehicle": {
+                item.get_attribute("data-param"): (item.inner_text(), item.get_attribute("data-source"))
+                for item in page.locator("#run-vehicle [data-param]").all()
+            },
             "verdict": page.inner_text("#run-verdict"),
             "outcome": page.get_attribute("#run-verdict", "data-outcome"),
             "default_eff": default_eff,
@@ -122,6 +126,9 @@ def test_dashboard_starts_a_run_injects_a_fault_and_follows_it(dashboard_run, se
     assert run["status"] == "finished" and run["progress"] == 1.0
     assert r["series_n"] >= 200  # the charts hold the whole run (history + stream)
     assert "RMSE [m]" in r["metrics_text"] and "u_T on its bound [%]" in r["metrics_text"]
+    # the built-in plant: Table 1's vehicle, flown by the compiled solver (see test_dashboard_vehicle)
+    assert r["vehicle"]["m"] == ("m [kg] 2.618 (Table 1)", "table1")
+    assert {source for _, source in r["vehicle"].values()} == {"table1", "compiled"}
     # the verdict is the run's own, shown beside its status
     assert r["outcome"] == run["metrics"]["outcome"] == "recovered"
     assert r["verdict"].startswith("RECOVERED " + run["metrics"]["outcome_reason"])
