@@ -106,3 +106,18 @@ class CompiledSolvers:
 
 
 SOLVERS = CompiledSolvers()
+
+
+def generate_c(functions: tuple[ca.Function, ...], name: str) -> tuple[str, str]:
+    """(the .c, the .h) of one C file with all `functions`, by CasADi's CodeGenerator: what a C
+    program (a controller FMU) links to run them. The functions stay hidden in a shared library
+    built with -fvisibility=hidden: CASADI_SYMBOL_EXPORT is defined empty, so two libraries in one
+    process (the Python controller's compiled solver and an FMU) never bind each other's symbols."""
+    gen = ca.CodeGenerator(name + ".c", {"with_header": True})
+    for fn in functions:
+        gen.add(fn)
+    with tempfile.TemporaryDirectory() as tmp:
+        gen.generate(tmp + os.sep)
+        c_text = (Path(tmp) / (name + ".c")).read_text()
+        h_text = (Path(tmp) / (name + ".h")).read_text()
+    return "#define CASADI_SYMBOL_EXPORT\n" + c_text, h_text

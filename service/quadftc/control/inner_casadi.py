@@ -59,3 +59,26 @@ def inner_step_function(cfg: ControllerConfig, name: str = "quadftc_inner_step")
         list(INPUTS),
         list(OUTPUTS),
     )
+
+
+def reference_derivatives_function(cfg: ControllerConfig, name: str = "quadftc_qr_derivatives") -> ca.Function:
+    """(q_a, q_b, q_c, k_a, k_b, k_c, n) -> (q_r_dot, q_r_ddot): Remark 3's backward differences
+    over the last n (<= 3) outer samples of q_r, oldest first and the newest in q_c (with n < 3 the
+    missing oldest ones are ignored), as quadftc.control.inner.reference_derivatives."""
+    qa, qb, qc = (ca.SX.sym(s, 3) for s in ("q_a", "q_b", "q_c"))
+    ka, kb, kc, n = (ca.SX.sym(s) for s in ("k_a", "k_b", "k_c", "n"))
+    dt = cfg.dt
+    h1 = (kc - kb) * dt
+    d1 = (qc - qb) / h1
+    h0 = (kb - ka) * dt
+    d0 = (qb - qa) / h0
+    zero = ca.DM.zeros(3)
+    q_r_dot = ca.if_else(n >= 2, d1, zero)
+    q_r_ddot = ca.if_else(n >= 3, 2.0 * (d1 - d0) / (h0 + h1), zero)
+    return ca.Function(
+        name,
+        [qa, qb, qc, ka, kb, kc, n],
+        [q_r_dot, q_r_ddot],
+        ["q_a", "q_b", "q_c", "k_a", "k_b", "k_c", "n"],
+        ["q_r_dot", "q_r_ddot"],
+    )

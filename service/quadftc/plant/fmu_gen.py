@@ -15,7 +15,12 @@ from quadftc.params import FLIGHT_S, INNER_PERIOD_S
 from quadftc.plant.fmu_vars import UNIT_FACTORS, UNITS, FmuVar
 
 _C_TYPE = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN"}
-_C_CAUSALITY = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT"}
+_C_CAUSALITY = {
+    "parameter": "CAUSALITY_PARAMETER",
+    "calculatedParameter": "CAUSALITY_CALCULATED_PARAMETER",
+    "input": "CAUSALITY_INPUT",
+    "output": "CAUSALITY_OUTPUT",
+}
 _C_VARIABILITY = {
     "fixed": "VARIABILITY_FIXED",
     "tunable": "VARIABILITY_TUNABLE",
@@ -34,7 +39,8 @@ def _num(value: float | int | bool) -> str:
 
 
 def _xml_start(v: FmuVar) -> str:
-    if v.start is None:
+    # a calculatedParameter's value is the C table's (initial="calculated" forbids a start)
+    if v.start is None or v.causality == "calculatedParameter":
         return ""
     if v.type == "Boolean":
         return f' start="{"true" if v.start else "false"}"'
@@ -111,15 +117,17 @@ def _xml_variables(variables: tuple[FmuVar, ...]) -> list[str]:
 
 
 def _xml_structure(variables: tuple[FmuVar, ...]) -> list[str]:
-    """Every output is an output and an initial unknown (no dependencies declared)."""
+    """Every output is an output and an initial unknown (no dependencies declared: each may depend
+    on every input), and so is every calculatedParameter an initial unknown."""
     outputs = [v for v in variables if v.causality == "output"]
+    initial = [v for v in variables if v.causality in ("output", "calculatedParameter")]
     return [
         "  <ModelStructure>",
         "    <Outputs>",
         *[f'      <Unknown index="{v.vr + 1}"/>' for v in outputs],
         "    </Outputs>",
         "    <InitialUnknowns>",
-        *[f'      <Unknown index="{v.vr + 1}"/>' for v in outputs],
+        *[f'      <Unknown index="{v.vr + 1}"/>' for v in initial],
         "    </InitialUnknowns>",
         "  </ModelStructure>",
         "",
@@ -252,7 +260,7 @@ def variables_header(identifier: str, variables: tuple[FmuVar, ...], guid: str) 
         f"#define N_VARIABLES {len(variables)}",
         "",
         "enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN };",
-        "enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT };",
+        "enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_CALCULATED_PARAMETER };",
         "enum { VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_CONTINUOUS, VARIABILITY_DISCRETE };",
         "",
         "typedef struct {",

@@ -15,7 +15,8 @@ from typing import Literal
 
 from quadftc.params import TABLE1
 
-Causality = Literal["parameter", "input", "output"]
+# calculatedParameter: a fixed value the FMU reports but takes from its build, not from the master
+Causality = Literal["parameter", "calculatedParameter", "input", "output"]
 Variability = Literal["fixed", "tunable", "continuous", "discrete"]
 VarType = Literal["Real", "Integer", "Boolean"]
 
@@ -56,8 +57,10 @@ UNITS: dict[str, dict[str, int]] = {
     "N.s/m": {"kg": 1, "s": -1},
     "deg": {"rad": 1},  # used by test FMUs; factor below
     "mm": {"m": 1},
+    "ms": {"s": 1},
+    "1/s": {"s": -1},
 }
-UNIT_FACTORS: dict[str, float] = {"deg": 3.141592653589793 / 180.0, "mm": 1e-3}
+UNIT_FACTORS: dict[str, float] = {"deg": 3.141592653589793 / 180.0, "mm": 1e-3, "ms": 1e-3}
 
 # (name, causality, variability, start, unit, description, type); vr assigned by position.
 Row = (
@@ -90,7 +93,7 @@ def check_table(table: tuple[FmuVar, ...]) -> None:
             raise ValueError(f"{v.name}: inputs and parameters need a start value, outputs are calculated")
         if v.causality == "input" and v.variability != "continuous":
             raise ValueError(f"{v.name}: inputs are continuous Reals here")
-        if v.causality == "parameter" and v.variability not in ("fixed", "tunable"):
+        if v.causality in ("parameter", "calculatedParameter") and v.variability not in ("fixed", "tunable"):
             raise ValueError(f"{v.name}: parameters are fixed or tunable")
         if v.type != "Real" and v.variability == "continuous":
             raise ValueError(f"{v.name}: only Reals may be continuous")
