@@ -84,3 +84,26 @@ def test_run_on_an_fmu_models_the_vehicle_its_mapping_sets(tmp_path, quadrotor_f
     # Measured over these 8 s: RMSE 4.2 mm with its own mass, 34 mm with the Table 1 mass on the
     # same plant (0.19 m over the whole 30 s). 1 cm separates the two.
     assert metrics["rmse_m"] < 0.01, metrics["rmse_m"]
+
+
+def test_a_fault_or_start_the_fmu_cannot_take_is_refused_before_the_flight(tmp_path, quadrotor_fmu):
+    from quadftc.plant import mapping as sig
+
+    # rotor commands and the state only: no wind or mass-rate inputs; one with the start, one without
+    signals = (*sig.ROTOR_COMMANDS, *sig.STATE)
+    rotors, no_start = tmp_path / "rotors.json", tmp_path / "no-start.json"
+    rotors.write_text(json.dumps({"signals": {s: s for s in (*signals, *sig.INITIAL_STATE)}}))
+    no_start.write_text(json.dumps({"signals": {s: s for s in signals}}))
+    out = tmp_path / "m.json"
+    for mapping, scenario, refused in (
+        (rotors, "gust", "a gust fault cannot be applied to plant 'Quadrotor-"),  # at 15 s it once failed the run
+        (rotors, "mass-drop", "a mass_rate fault cannot be applied to plant 'Quadrotor-"),
+        (no_start, "paper-nominal", "plant 'Quadrotor-"),
+    ):
+        cmd = [sys.executable, "-m", "quadftc.cli", "run", "--fmu", str(quadrotor_fmu), "--mapping", str(mapping)]
+        proc = subprocess.run([*cmd, "--scenario", scenario, "--json", str(out)], capture_output=True, text=True)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.startswith(f"quadftc run: {refused}") and len(proc.stderr.splitlines()) == 1, proc.stderr
+        assert "it has no" in proc.stderr and "--mapping" in proc.stderr  # what it lacks, what to do
+        assert proc.stdout == "" and not out.exists()  # nothing was flown
+    assert "cannot start this run: it has no initial-state parameters for p0_x = 11, p0_z = 20" in proc.stderr

@@ -31,7 +31,7 @@ from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
 from quadftc.engine import EngineFactory, PlantRef, RunEngine
-from quadftc.sim.core import LIVE_STATUSES, RunStatus
+from quadftc.sim.core import LIVE_STATUSES, RunStatus, start_refusal
 from quadftc.sim.faults import refusal
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec, VehicleSpec
 from quadftc.sim.telemetry import COLUMNS
@@ -583,18 +583,9 @@ def _check_applicable(fault: FaultSpec, plant: PlantRef) -> None:
 
 def _check_start(spec: ScenarioSpec, plant: PlantRef) -> None:
     """A start the plant cannot be told (no parameter for a non-zero initial value) is a 422."""
-    from quadftc.plant.mapping import INITIAL_STATE
-    from quadftc.sim.core import initial_state
-
-    x0 = initial_state(spec)
-    values = np.concatenate([x0.p, x0.v, x0.q, x0.omega])
-    missing = set(plant.missing_initial)
-    cannot = [f"{s} = {x:g}" for s, x in zip(INITIAL_STATE, values) if s in missing and x != 0.0]
-    if cannot:
-        raise Invalid(
-            f"plant {plant.name} cannot start this run: it has no initial-state parameters for "
-            f"{', '.join(cannot)} (its mapping names none)"
-        )
+    why = start_refusal(spec, plant.missing_initial, plant.name)
+    if why is not None:
+        raise Invalid(why)
 
 
 def _join(run: Run, timeout: float) -> None:

@@ -78,7 +78,28 @@ def fmu_vehicle(fmu: str, mapping: str | None):
     return VehicleSpec.of(from_fmu, set_by_mapping, given_by="fmu")
 
 
+def check_fmu(spec, fmu: str, mapping: str | None) -> None:
+    """Refuse before the flight what the FMU cannot fly, in the service's words (a ValueError):
+    a fault it has no inputs for (it would fail the run at the fault's time), a start it cannot
+    be told."""
+    from pathlib import Path
+
+    from quadftc.plant.runner import bound
+    from quadftc.sim.core import start_refusal
+    from quadftc.sim.faults import refusal
+
+    _, binding = bound(fmu, mapping)
+    name = repr(Path(fmu).name)
+    missing = binding.missing_disturbance_inputs()
+    why = next((w for f in spec.faults if (w := refusal(f, missing, name)) is not None), None)
+    why = why or start_refusal(spec, binding.missing_initial_state(), name)
+    if why is not None:
+        raise ValueError(f"{why}; fly another scenario, or map the FMU's variables for them in --mapping")
+
+
 def main(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
     from quadftc.sim.core import RunStatus
     from quadftc.sim.presets import PRESETS
 
@@ -90,6 +111,9 @@ def main(args: argparse.Namespace) -> int:
         spec = resolve_spec(args)
         if args.fmu is not None:
             spec = spec.with_overrides(vehicle=fmu_vehicle(args.fmu, args.mapping))
+            check_fmu(spec, args.fmu, args.mapping)
+    except ValidationError:
+        raise  # a spec the overrides made invalid: one line per problem (quadftc.cli.main.user_error)
     except (KeyError, ValueError) as exc:
         print(f"quadftc run: {exc}", file=sys.stderr)
         return 2

@@ -122,9 +122,15 @@ def vehicle_parameters(
     """The Table 1 parameters an FMU under `mapping` flies, in standard units: (its mapped
     parameters' start values, the values the mapping sets into it). PlantError or MappingError
     as when the FMU is loaded."""
-    md = _read_model_description(Path(fmu_path))
-    binding = bind(md, _as_mapping(mapping))
+    md, binding = bound(fmu_path, mapping)
     return sig.parameter_values(md, binding), dict(binding.stated)
+
+
+def bound(fmu_path: str | Path, mapping: str | Path | Mapping | None = None) -> tuple[ModelDescription, Binding]:
+    """An FMU's model description and what it offers under `mapping`, without loading it.
+    PlantError or MappingError as when the FMU is loaded."""
+    md = _read_model_description(Path(fmu_path))
+    return md, bind(md, _as_mapping(mapping))
 
 
 def _as_mapping(mapping: str | Path | Mapping | None) -> Mapping:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +17,7 @@ import numpy as np
 from quadftc.control.config import ControllerConfig
 from quadftc.control.outer import OuterLoop
 from quadftc.plant.interface import InitialState
+from quadftc.plant.mapping import INITIAL_STATE
 from quadftc.sim.binding import build_controller, constraint_limits, make_reference, path_duration
 from quadftc.sim.faults import FaultSchedule
 from quadftc.sim.metrics import AppliedFault, compute_metrics
@@ -47,6 +49,21 @@ def initial_state(spec: ScenarioSpec) -> InitialState:
         return InitialState(p=np.array(p, float), v=np.array(v, float), q=np.zeros(3), omega=np.zeros(3))
     return InitialState(
         p=np.array(i.p, float), v=np.array(i.v, float), q=np.array(i.q, float), omega=np.array(i.omega, float)
+    )
+
+
+def start_refusal(spec: ScenarioSpec, missing_initial: Iterable[str], plant: str) -> str | None:
+    """Why a plant without the initial-state parameters `missing_initial` cannot start `spec`
+    (a non-zero start value it cannot be told), or None if it can."""
+    x0 = initial_state(spec)
+    values = np.concatenate([x0.p, x0.v, x0.q, x0.omega])
+    missing = set(missing_initial)
+    cannot = [f"{s} = {x:g}" for s, x in zip(INITIAL_STATE, values) if s in missing and x != 0.0]
+    if not cannot:
+        return None
+    return (
+        f"plant {plant} cannot start this run: it has no initial-state parameters for "
+        f"{', '.join(cannot)} (its mapping names none)"
     )
 
 

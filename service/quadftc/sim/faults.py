@@ -21,7 +21,7 @@ from quadftc.types import FloatArray
 # quadftc.plant.mapping.Binding.missing_disturbance_inputs), and how a user reads that input.
 NEEDS_INPUT: dict[str, tuple[str, str]] = {
     "gust": ("wind", "wind inputs (wind_x, wind_y, wind_z)"),
-    "mass_rate": ("mass_rate", "a mass rate input (mass_rate)"),
+    "mass_rate": ("mass_rate", "mass rate input (mass_rate)"),
 }
 
 
