@@ -14,8 +14,10 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from quadftc.engine.inprocess import fly
 from quadftc.plant.controller_build import build_controller_fmu
-from quadftc.sim.presets import PAPER_FAULT_S
+from quadftc.sim.core import RunResult
+from quadftc.sim.presets import PAPER_FAULT_S, preset
 
 # the names both FMUs share: the plant's state outputs are the controller's inputs
 STATE = ("p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "phi", "theta", "psi", "omega_x", "omega_y", "omega_z")
@@ -31,6 +33,12 @@ START = {"p0_x": 11.0, "p0_z": 20.0, "v0_y": 2.0}  # the paper's start (InitialS
 @pytest.fixture(scope="session")
 def controller_fmu() -> Path:
     return build_controller_fmu()
+
+
+@pytest.fixture(scope="session")
+def run() -> RunResult:
+    """`quadftc run --scenario paper-fault`'s flight (the in-process engine it runs), once."""
+    return fly(preset("paper-fault"))
 
 
 def open_slave(path: Path, name: str) -> tuple[FMU2Slave, dict[str, int]]:

@@ -12,10 +12,9 @@ from fmpy.validation import validate_fmu
 from tests.fmu_controller.conftest import fly_fmpy, open_slave
 
 from quadftc.control.config import ControllerConfig
-from quadftc.engine.inprocess import fly
 from quadftc.sim.binding import constraint_limits
 from quadftc.sim.metrics import compute_metrics
-from quadftc.sim.presets import PAPER_FAULT_S, preset
+from quadftc.sim.presets import PAPER_FAULT_S
 
 # compared metrics: errors [m], counts, fractions
 METRICS = (
@@ -54,12 +53,6 @@ def flight_metrics(flight, run_tel, cfg: ControllerConfig) -> dict:
         solve_t=t[outer],
         outer_uT=flight.out["u_T"][outer],
     )
-
-
-@pytest.fixture(scope="module")
-def run():
-    """`quadftc run --scenario paper-fault`'s flight (the in-process engine it runs)."""
-    return fly(preset("paper-fault"))
 
 
 def test_controller_fmu_validates_and_declares_its_interface(controller_fmu):
