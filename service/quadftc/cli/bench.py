@@ -1,5 +1,5 @@
-"""`quadftc bench [all|mpc|plant|cosim|pacing|http|bus|campaign|export] [--json FILE] [--quick]`: run the benchmarks,
-print a readable summary and write all results as one JSON document.
+"""`quadftc bench [all|mpc|plant|cosim|pacing|http|bus|campaign|export|controller-fmu] [--json FILE] [--quick]`:
+run the benchmarks, print a readable summary and write all results as one JSON document.
 
 Each benchmark is a module with `run(quick) -> dict`, and optionally `summary_lines(result)` for
 the printed summary (otherwise every number of the result is printed)."""
@@ -21,6 +21,7 @@ BENCHES = {  # name: module, in the order `quadftc bench all` runs them
     "bus": "quadftc.bench.bus",
     "campaign": "quadftc.bench.campaign",
     "export": "quadftc.bench.export",
+    "controller-fmu": "quadftc.bench.controller_fmu",
 }
 
 
