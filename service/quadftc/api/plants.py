@@ -37,6 +37,9 @@ from quadftc.store import Store
 log = logging.getLogger(__name__)
 
 MAX_MEMBERS = 10_000
+# what an upload's check records of what a run will need (its info): the disturbances it has no
+# inputs for, the initial-state parameters it lacks, the vehicle it gives the controller
+CHECKED = ("missing_inputs", "missing_initial", "vehicle")
 FMU_FILE = "model.fmu"
 MAPPING_FILE = "mapping.json"
 BUILTIN = {
@@ -155,7 +158,16 @@ _CHILD = (
 
 
 def _check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str) -> dict:
-    """Validate and load the FMU in a child process; its verdict (refusals raise Invalid).
+    """The info of the child's verdict (a refusal raises Invalid)."""
+    verdict = verdict_in_child(fmu, mapping, timeout_s)
+    if not verdict.get("ok"):
+        raise Invalid(f"FMU refused (plant {name}): " + "; ".join(verdict.get("problems") or ["no reason given"]))
+    return verdict.get("info", {})
+
+
+def verdict_in_child(fmu: Path, mapping: Path | None, timeout_s: float) -> dict:
+    """Validate and load the FMU in a child process: its verdict ({ok, problems, info}; Invalid
+    when the child gives none).
 
     The child is isolated from what the service's environment could slip into it: `python -I`
     with the service's own package first on sys.path (no PYTHONPATH, no user site, neither the
@@ -178,9 +190,7 @@ def _check_in_child(fmu: Path, mapping: Path | None, timeout_s: float, name: str
         raise Invalid(
             f"the FMU checker ended without a verdict (exit {done.returncode}): {done.stderr.strip()[-500:]}"
         ) from None
-    if not verdict.get("ok"):
-        raise Invalid(f"FMU refused (plant {name}): " + "; ".join(verdict.get("problems") or ["no reason given"]))
-    return verdict.get("info", {})
+    return verdict
 
 
 def with_stated(mapping: dict | None, stated: dict[str, float]) -> dict | None:
@@ -320,6 +330,7 @@ class PlantRegistry:
         record = self.store.get_plant(plant_id)
         if record is None:
             raise Invalid(f"unknown plant {plant_id!r} (see GET /api/plants)")
+        record = self._checked(record)
         fmu = self.settings.data_dir / record["filename"]
         return PlantRef(
             plant_id,
@@ -330,6 +341,34 @@ class PlantRegistry:
             missing_initial=tuple((record.get("info") or {}).get("missing_initial", ())),
             vehicle=(record.get("info") or {}).get("vehicle"),
         )
+
+    def _checked(self, record: dict) -> dict:
+        """`record` with what an upload's check records of what a run will need (CHECKED): a
+        plant stored before one of them was recorded is checked again, once, and keeps them."""
+        info = record.get("info") or {}
+        if all(key in info for key in CHECKED):
+            return record
+        name = repr(record["name"])
+        fmu = self.settings.data_dir / record["filename"]
+        mapping_file = None if record["mapping"] is None else fmu.parent / MAPPING_FILE
+        try:
+            verdict = verdict_in_child(fmu, mapping_file, self.settings.fmu_check_timeout_s)
+        except Invalid as exc:
+            verdict = {"problems": [str(exc)]}
+        found = verdict.get("info") or {}
+        if "missing_inputs" not in found:  # it no longer loads at all
+            why = "; ".join(verdict.get("problems") or ["no reason given"])
+            raise Invalid(
+                in_user_terms(f"plant {name} no longer loads ({why}): upload it again", fmu, mapping_file, name)
+            )
+        vehicle = (
+            info.get("vehicle") or vehicle_of(found.get("parameters", {}), record["mapping"], {}, name).model_dump()
+        )
+        info = {**info, "missing_inputs": found["missing_inputs"], "missing_initial": found["missing_initial"]}
+        info["vehicle"] = vehicle
+        self.store.update_plant_info(record["id"], info).result()
+        log.info("plant %s (%s): checked again for what its upload did not record", record["id"], name)
+        return {**record, "info": info}
 
     def delete(self, plant_id: str, in_use: bool) -> None:
         if plant_id == BUILTIN_PLANT:

@@ -352,6 +352,11 @@ class Store:
             )
         )
 
+    def update_plant_info(self, plant_id: str, info: dict) -> Future:
+        return self._submit(
+            lambda conn: conn.execute("UPDATE plants SET info = ? WHERE id = ?", (_dumps(info), plant_id)).rowcount
+        )
+
     def delete_plant(self, plant_id: str) -> Future:
         return self._submit(lambda conn: conn.execute("DELETE FROM plants WHERE id = ?", (plant_id,)).rowcount)
 
