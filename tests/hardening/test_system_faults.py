@@ -48,7 +48,7 @@ def rows(c: httpx.Client, run_id: str) -> list[dict]:
 
 
 @pytest.mark.realtime
-def test_killing_the_plant_process_fails_the_run_and_keeps_every_row_served(tmp_path):
+def test_a_plant_process_that_crashes_mid_run_fails_the_run_says_so_and_keeps_every_row_served(tmp_path):
     with running_server(tmp_path) as (url, _), httpx.Client(base_url=url, timeout=60) as c:
         before = plant_children()
         run_id = c.post("/api/runs", json={"spec": short_spec(60.0), "mode": "realtime"}).json()["id"]
@@ -56,7 +56,7 @@ def test_killing_the_plant_process_fails_the_run_and_keeps_every_row_served(tmp_
         mine = plant_children() - before
         assert len(mine) == 1, mine  # the run's plant node, in a process of its own
         served = rows(c, run_id)
-        os.kill(mine.pop(), signal.SIGKILL)
+        os.kill(mine.pop(), signal.SIGSEGV)  # as a crash in the FMU's native code ends it
         t_kill = time.monotonic()
         run = wait_for(c, run_id, ended, timeout=30)
         detected_s = time.monotonic() - t_kill
@@ -65,10 +65,13 @@ def test_killing_the_plant_process_fails_the_run_and_keeps_every_row_served(tmp_
         assert c.get("/api/health").json() == {"status": "ok"}  # the service lives on
         again = c.post("/api/runs", json={"spec": short_spec(0.5)}).json()["id"]  # and flies the next run
         assert wait_for(c, again, ended)["status"] == "finished"
-    assert run["status"] == "failed" and "plant_lost" in run["error"], run["error"]
+    # what ended it, as a plant process that dies at start says (not only "plant_lost")
+    assert (
+        run["status"] == "failed" and run["error"] == "the plant process ended while the run flew (killed by SIGSEGV)"
+    )
     assert detected_s < 5.0  # liveliness drops with the TCP link: ~immediate; 5 s for a loaded box
     assert after[: len(served)] == served and len(after) == run["k"] >= len(served)  # nothing served is lost
-    assert events[-1]["kind"] == "run_failed" and "plant_lost" in events[-1]["params"]["reason"]
+    assert events[-1]["kind"] == "run_failed" and events[-1]["params"]["reason"] == run["error"]
 
 
 def failing_fmu(cache: Path, fail_time: float) -> bytes:

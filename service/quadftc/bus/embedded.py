@@ -35,7 +35,7 @@ import zenoh
 
 from quadftc.bus.ctrl_node import ControllerRun, OuterNode, RunOutcome, wait_for_plant
 from quadftc.bus.lockstep import FaultsAt, InnerFn, OuterFn, PlantFactory, PlantRefused, PlantUnavailable
-from quadftc.bus.messages import Event, RunRequest
+from quadftc.bus.messages import Event, Phase, RunRequest
 from quadftc.bus.plant_node import PlantNode, serve_plant
 from quadftc.bus.security import plant_acl, run_secrets
 from quadftc.bus.session import BusConfig, loopback_endpoint, loopback_peer, open_session
@@ -71,10 +71,10 @@ def fly_embedded(
         plant_cfg = loopback_peer(endpoint, auth=secrets.plant_side())
         with (
             open_session(listener) as session,
-            _embedded_plant(session, plant_cfg, name, factory, separate_process, start_timeout_s),
+            _embedded_plant(session, plant_cfg, name, factory, separate_process, start_timeout_s) as child,
         ):
             # the same run on this session, against the plant just started: every argument passes through
-            return fly_on_session(
+            outcome = fly_on_session(
                 session,
                 request,
                 inner,
@@ -88,6 +88,19 @@ def fly_embedded(
                 keep,
                 on_plant_event,
             )
+            return _with_ending(outcome, child)
+
+
+def _with_ending(outcome: RunOutcome, child: _PlantProcess | None) -> RunOutcome:
+    """A run that failed because its plant process ended (a crash in the FMU's native code, a
+    kill) says so, with the exit code or signal, rather than only that the plant was lost."""
+    if outcome.phase is Phase.done or child is None:
+        return outcome
+    child.process.join(1.0)  # it is gone, or going: its token went with its session
+    code = child.process.exitcode
+    if code is None or code == 0:  # alive, or it ended as it should after its run
+        return outcome
+    return replace(outcome, reason=f"the plant process ended while the run flew ({child.ending()})")
 
 
 @contextmanager
@@ -98,8 +111,9 @@ def _embedded_plant(
     factory: PlantFactory,
     separate_process: bool,
     start_timeout_s: float,
-) -> Iterator[None]:
-    """The plant node `name` on `plant_cfg`, seen from `session` before the body runs and gone after it."""
+) -> Iterator[_PlantProcess | None]:
+    """The plant node `name` on `plant_cfg`, seen from `session` before the body runs and gone
+    after it; its process (None: a thread of this one)."""
     ready = threading.Event()  # set early when a plant process dies before it is seen
     plant: AbstractContextManager[_PlantProcess | None] = (
         _plant_process(plant_cfg, name, factory, ready, start_timeout_s)
@@ -114,7 +128,7 @@ def _embedded_plant(
                 raise PlantUnavailable(f"the plant did not come up within {start_timeout_s} s")
             raise PlantUnavailable(f"the plant process ended before it came up ({child.ending()})")
         try:
-            yield
+            yield child
         except PlantRefused as exc:  # the embedded node's name and the run id mean nothing to a user
             raise PlantUnavailable(f"the plant could not start: {exc.reason.removeprefix('plant_error: ')}") from None
 
