@@ -9,7 +9,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from contextlib import ExitStack
 from dataclasses import replace
@@ -31,7 +30,7 @@ from quadftc.engine import zenoh as zenoh_engine
 from quadftc.engine.inprocess import fly
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 from quadftc.plant.fmu_factory import FmuFactory
-from quadftc.plant.interface import Faults
+from quadftc.plant.interface import Faults, PlantState
 from quadftc.sim.core import RunStatus
 from quadftc.sim.scenario import ScenarioSpec
 
@@ -142,51 +141,71 @@ def _wait_listed(client: httpx.Client, plant_id: str, timeout: float = 10.0) -> 
         time.sleep(0.05)
 
 
-def test_a_fake_plant_is_not_listed_and_an_authenticated_plant_cannot_forge_faults(tmp_path, quadrotor_fmu):
+def _forge_plant(session, run_id: str, k: int) -> None:
+    """_forge, and a plant state of run `run_id` at step k that puts the vehicle a metre off."""
+    _forge(session, run_id, k)
+    off = PlantState(k=k, t=0.0, p=np.ones(3), v=np.zeros(3), q=np.zeros(3), omega=np.zeros(3))
+    session.put(keys.state(run_id), codec.encode_state(off))
+
+
+def test_a_fake_plant_is_not_listed_and_no_other_holder_gets_into_a_plants_run(tmp_path, quadrotor_fmu):
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     data = tmp_path / "data"
     spec = short_spec(3.0)
     reference = fly(ScenarioSpec.model_validate(spec), fmu_path=quadrotor_fmu)
-    with running_server(data, zenoh_listen=[ep]) as (url, _), httpx.Client(base_url=url, timeout=60) as client:
-        creds = BusAuth.from_file(data / "bus" / "credentials")
-        assert (data / "bus" / "credentials").stat().st_mode & 0o777 == 0o600
-        with open_session(BusConfig(connect=(ep,))) as fake:  # no credentials: announces itself as "rig"
-            token = fake.liveliness().declare_token(keys.plant_token("rig"))
-            real = _Plant(ep, "real", quadrotor_fmu, creds)
-            try:
-                _wait_listed(client, "remote:real")
-                assert "remote:rig" not in _listed(client)
-                refused = client.post("/api/runs", json={"spec": spec, "plant": "remote:rig"})
-                assert refused.status_code == 422 and "rig" in refused.text
-                # A session holding the plants' credentials learns the run from its commands and
-                # forges a fault and commands: the service's access control drops them.
-                with open_session(BusConfig(connect=(ep,), auth=creds)) as rogue:
-                    learnt: list[str] = []
-                    sub = rogue.declare_subscriber(
-                        f"{keys.PREFIX}/*/ctrl/cmd", lambda s: learnt.append(str(s.key_expr))
-                    )
-                    stop = threading.Event()
-
-                    def forge() -> None:
-                        while not stop.is_set():
-                            for key in set(learnt[-5:]):
-                                _forge(rogue, key.split("/")[2], 0)
-                            stop.wait(0.01)
-
-                    forger = threading.Thread(target=forge, daemon=True)
-                    forger.start()
-                    made = client.post("/api/runs", json={"spec": spec, "mode": "lockstep", "plant": "remote:real"})
-                    assert made.status_code == 201, made.text
-                    run = wait_for(client, made.json()["id"], ended)
-                    stop.set()
-                    forger.join(5)
-                    sub.undeclare()
-                assert learnt, "the rogue session saw the run's commands, so it did try to forge"
-                assert run["status"] == "finished", run
-                assert run["metrics"]["rmse_m"] == reference.metrics["rmse_m"]  # nothing forged reached the plant
-            finally:
-                token.undeclare()
-                real.close()
+    plants = ["real", "other"]
+    with (
+        running_server(data, zenoh_listen=[ep], zenoh_plants=plants) as (url, _),
+        httpx.Client(base_url=url, timeout=60) as client,
+    ):
+        bus = data / "bus"
+        shared = BusAuth.from_file(bus / "credentials")
+        own = {n: BusAuth.from_file(bus / "plants" / n) for n in plants}
+        assert {p.stat().st_mode & 0o777 for p in [bus / "credentials", *(bus / "plants").iterdir()]} == {0o600}
+        with ExitStack() as stack:
+            fake = stack.enter_context(open_session(BusConfig(connect=(ep,))))  # no credentials: "rig"
+            # The shared file's holder and another plant's holder try to pass as plants they are not.
+            # (the first two act, the last two only listen: a session hears its own puts)
+            holders = [
+                stack.enter_context(open_session(BusConfig(connect=(ep,), auth=a))) for a in (shared, own["other"]) * 2
+            ]
+            tokens = [
+                s.liveliness().declare_token(keys.plant_token(n))
+                for s, n in ((fake, "rig"), (holders[0], "other"), (holders[1], "impostor"))
+            ]
+            real = _Plant(ep, "real", quadrotor_fmu, own["real"])
+            stack.callback(real.close)
+            _wait_listed(client, "remote:real")
+            assert [p for p in _listed(client) if p.startswith("remote:")] == ["remote:real"]
+            refused = client.post("/api/runs", json={"spec": spec, "plant": "remote:rig"})
+            assert refused.status_code == 422 and "rig" in refused.text
+            # Both holders listen to everything and, told the run's id (they could guess it: it
+            # starts with the plant's name), forge its state, a fault and commands while it flies.
+            heard: list[str] = []
+            subs = [sub for h in holders[2:] for sub in _eavesdrop(h, heard)]
+            made = client.post("/api/runs", json={"spec": spec, "mode": "lockstep", "plant": "remote:real"})
+            assert made.status_code == 201, made.text
+            deadline = time.monotonic() + 30  # the plant takes the run within moments
+            while real.node.current is None and not real.node.finished:
+                assert time.monotonic() < deadline, "the plant never got the run"
+                time.sleep(0.001)
+            run_id = (real.node.current or real.node.finished[0]).request.run_id
+            assert run_id.startswith("real@")
+            forged = 0
+            while real.node.current is not None:
+                for h in holders[:2]:
+                    _forge_plant(h, run_id, forged)
+                forged += 1
+                time.sleep(0.002)
+            run = wait_for(client, made.json()["id"], ended)
+            for x in subs + tokens:
+                x.undeclare()
+        assert forged > 0, "the holders did try while the run flew"
+        assert heard == [], f"a holder heard the plant's run: {heard[:3]}"
+        assert run["status"] == "finished", run
+        assert run["metrics"]["rmse_m"] == reference.metrics["rmse_m"]  # nothing forged reached the run
+        events = client.get(f"/api/runs/{run['id']}/events").json()
+        assert not [e for e in events if e["kind"] == "foreign_fault"], events  # no fault reached the plant
 
 
 def test_a_taken_zenoh_port_is_an_error_with_a_hint(tmp_path):
@@ -266,8 +285,8 @@ def test_a_fault_the_run_did_not_command_is_in_its_events_with_the_bus_as_source
 
 
 def test_quadftc_credentials_makes_private_files_once_and_a_certificate_for_every_host(tmp_path):
-    def make(*hosts: str) -> subprocess.CompletedProcess:
-        args = [a for h in hosts for a in ("--host", h)]
+    def make(*hosts: str, plant: str | None = None) -> subprocess.CompletedProcess:
+        args = [a for h in hosts for a in ("--host", h)] + (["--plant", plant] if plant else [])
         cmd = [sys.executable, "-m", "quadftc.cli", "credentials", str(tmp_path / "keys"), *args]
         return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
 
@@ -283,6 +302,11 @@ def test_quadftc_credentials_makes_private_files_once_and_a_certificate_for_ever
     assert make("rig.example").returncode == 0 and (keys_dir / "cert.pem").read_bytes() == cert  # kept
     assert make("10.0.0.7").returncode == 0 and (keys_dir / "cert.pem").read_bytes() != cert  # a new name
     assert (keys_dir / "credentials").read_text() == secret  # the password stays
+    assert make("rig.example", plant="rig").returncode == 0
+    users = [c.user for c in Credentials.read_all(keys_dir / "credentials")]
+    assert users == ["plant", "rig"] and (keys_dir / "credentials").read_text().startswith(secret)
+    rig = Credentials.read_all(keys_dir / "plants" / "rig")
+    assert [c.user for c in rig] == ["rig"] and (keys_dir / "plants" / "rig").stat().st_mode & 0o777 == 0o600
 
 
 def test_a_router_with_credentials_routes_only_for_sessions_that_present_them(tmp_path):

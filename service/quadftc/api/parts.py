@@ -62,5 +62,6 @@ def make_bus(settings: Settings) -> PlantDirectory:
         tls_certificate=settings.zenoh_tls_certificate,
         tls_key=settings.zenoh_tls_key,
         tls_ca=settings.zenoh_tls_ca,
+        plants=settings.zenoh_plants,
     )
     return PlantDirectory(cfg, credentials)

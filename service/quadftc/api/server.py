@@ -91,6 +91,8 @@ def _bus_problem(settings: Settings) -> str | None:
 
 
 def _print_bus(app: FastAPI) -> None:
+    from quadftc.bus.security import plant_credentials_file
+
     bus = getattr(getattr(app.state, "plants", None), "bus", None)
     if bus is None or not bus.endpoints:
         return
@@ -98,6 +100,11 @@ def _print_bus(app: FastAPI) -> None:
     if bus.credentials_file is not None:  # the path, never the secret in it
         hint = f"quadftc plant --connect {bus.endpoints[0]} --credentials {bus.credentials_file}"
         print(f"  plants     {hint}", flush=True)
+        for name in bus.own_users:  # a plant's own file: that plant alone, confined to its runs
+            own = plant_credentials_file(bus.credentials_file, name)
+            print(
+                f"             quadftc plant --connect {bus.endpoints[0]} --name {name} --credentials {own}", flush=True
+            )
 
 
 def _print_urls(server: Server) -> None:

@@ -67,6 +67,11 @@ class Settings(BaseSettings):
         description="bus credentials file (one line user:password) that plant nodes present; default: "
         "bus/credentials in the data directory, made (0600) on first start",
     )
+    zenoh_plants: list[str] = Field(
+        default_factory=list,
+        description="plant names that each get a bus user of their own (a line in the credentials file and "
+        "bus/plants/NAME beside it, made on start): a plant node presenting it is confined to its own runs",
+    )
     zenoh_tls_certificate: Path | None = Field(
         None, description="certificate a tls/ listener presents (default: made in the data directory's bus/tls)"
     )

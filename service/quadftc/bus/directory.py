@@ -6,11 +6,12 @@ service count) and lends its session to the runs that fly a remote plant. A node
 service by connecting to its listen endpoint, or the service reaches a node through
 `connect` endpoints.
 
-Only plants that authenticate join (`service_bus`): the session accepts the user of one
-credentials file (made, 0600, on first start), its access control lets that user put nothing but
-what a plant puts, and it listens on the network only with TLS. A port it cannot listen on is an
-error (BusUnavailable) with a hint, never a quiet move to another port that remote plants do not
-know; port 0 asks for a free one, and `endpoints` says which it got (the service prints it).
+Only plants that authenticate join (`service_bus`): the session accepts the users of one
+credentials file (made, 0600, on first start; a line per plant that has a user of its own), its
+access control lets them put nothing but what a plant puts, and a plant's own user only on that
+plant's runs (quadftc.bus.security.service_acl); it listens on the network only with TLS. A port
+it cannot listen on is an error (BusUnavailable) with a hint, never a quiet move to another port
+that remote plants do not know; port 0 asks for a free one, and `endpoints` says which it got (the service prints it).
 """
 
 from __future__ import annotations
@@ -28,19 +29,22 @@ from quadftc.bus import keys
 from quadftc.bus.codec import CodecError, decode_plant_info
 from quadftc.bus.messages import PlantInfo
 from quadftc.bus.security import (
+    SHARED_USER,
     BusAuth,
+    Credentials,
     TlsFiles,
     endpoint_host,
     ensure_credentials,
+    issue_plant_credentials,
     network_listen_problem,
-    plant_acl,
     self_signed,
+    service_acl,
 )
 from quadftc.bus.session import BusConfig, free_tcp_port, open_session
 
 log = logging.getLogger(__name__)
 
-PLANT_USER = "plant"  # the user of a credentials file the service makes
+PLANT_USER = SHARED_USER  # the user of a credentials file the service makes
 _PORT_TRIES = 3  # port 0: free ports tried in turn (another process may take one first)
 
 
@@ -56,11 +60,14 @@ def service_bus(
     tls_certificate: Path | None = None,
     tls_key: Path | None = None,
     tls_ca: Path | None = None,
+    plants: Iterable[str] = (),
 ) -> tuple[BusConfig, Path]:
     """The service's session config and the credentials file its plants present.
 
     `folder` holds what the service makes itself (0700): `credentials` unless one is given, and
-    for tls/ endpoints a certificate, its key and the ca.pem remote plants trust, unless given."""
+    for tls/ endpoints a certificate, its key and the ca.pem remote plants trust, unless given.
+    Each of `plants` gets a user of its own in the credentials file and a file with that pair
+    alone (plants/<name> beside it), so that plant's node is confined to its own runs."""
     listen, connect = tuple(listen), tuple(connect)
     for ep in listen:
         problem = network_listen_problem(ep)
@@ -69,6 +76,9 @@ def service_bus(
     cred_file = (credentials or folder / "credentials").resolve()
     try:
         creds = ensure_credentials(cred_file, PLANT_USER)
+        for name in plants:
+            issue_plant_credentials(cred_file, name)
+        users = [c.user for c in Credentials.read_all(cred_file)]
     except (OSError, ValueError) as exc:
         raise BusUnavailable(str(exc)) from None
     tls = None
@@ -80,7 +90,7 @@ def service_bus(
         connect=connect,
         auth=BusAuth(credentials=creds, dictionary=cred_file),
         tls=tls,
-        access_control=plant_acl([creds.user]),
+        access_control=service_acl(users),
     )
     return cfg, cred_file
 
@@ -171,6 +181,13 @@ class PlantDirectory:
     def endpoints(self) -> tuple[str, ...]:
         """Where it listens (after start: with the ports it got)."""
         return self.cfg.listen
+
+    @property
+    def own_users(self) -> list[str]:
+        """The plants that have a bus user of their own in the credentials file."""
+        if self.credentials_file is None:
+            return []
+        return [c.user for c in Credentials.read_all(self.credentials_file) if c.user != SHARED_USER]
 
     def start(self) -> None:
         """Open the session; BusUnavailable (one line, with a hint) when it cannot listen as configured."""

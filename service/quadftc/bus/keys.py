@@ -1,6 +1,9 @@
 """Zenoh key expressions of quadftc, written in one place: every run has its own namespace under
 the versioned prefix quadftc/@v1/<run_id>/..., plant nodes live under quadftc/@v1/plants/<name>.
-The table of keys, who publishes on each and when: docs/wire.md.
+A run flown on a remote plant node has the plant's name in its id, `<plant>@<id>` (plant_run_id),
+so an access-control rule fixed before any run exists (`quadftc/@v1/<plant>@$*/...`) can confine
+that plant's user to the runs it flies ('@' is never in a plant name, so no name is a prefix of
+another's runs). The table of keys, who publishes on each and when: docs/wire.md.
 """
 
 from __future__ import annotations
@@ -20,8 +23,32 @@ def check_chunk(name: str, what: str = "name") -> str:
     return name
 
 
+OWNER_SEPARATOR = "@"  # between the plant's name and the run's own id in a remote run's id
+
+
+def check_run_id(run_id: str) -> str:
+    """A run id is one chunk (check_chunk), or `<plant name>@<chunk>` for a remote plant's run;
+    raises ValueError otherwise."""
+    if isinstance(run_id, str) and OWNER_SEPARATOR in run_id:
+        plant, _, own = run_id.partition(OWNER_SEPARATOR)
+        check_chunk(plant, "the plant name of a run_id")
+        check_chunk(own, "run_id")
+        return run_id
+    return check_chunk(run_id, "run_id")
+
+
+def plant_run_id(plant: str, own_id: str) -> str:
+    """The id of a run on plant node `plant`: its keys match plant_runs(plant)."""
+    return check_run_id(f"{check_chunk(plant, 'plant name')}{OWNER_SEPARATOR}{own_id}")
+
+
+def plant_runs(plant: str) -> str:
+    """The key chunk that matches every run id of plant `plant` (for access control)."""
+    return f"{check_chunk(plant, 'plant name')}{OWNER_SEPARATOR}$*"
+
+
 def run_prefix(run_id: str) -> str:
-    return f"{PREFIX}/{check_chunk(run_id, 'run_id')}"
+    return f"{PREFIX}/{check_run_id(run_id)}"
 
 
 def run_all(run_id: str) -> str:

@@ -137,9 +137,9 @@ class RunRequest:
     start_timeout_s: float = 5.0  # how long the plant waits for a subscriber of its state
 
     def __post_init__(self) -> None:
-        from quadftc.bus.keys import check_chunk
+        from quadftc.bus.keys import check_run_id
 
-        check_chunk(self.run_id, "run_id")
+        check_run_id(self.run_id)
         if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {self.dt!r}")
         if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, (int, np.integer)) or self.n_steps < 1:

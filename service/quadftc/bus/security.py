@@ -10,7 +10,10 @@ Access control (Zenoh's `access_control`): on the session that has it, messages 
 sessions are allowed only where a rule lets the username they authenticated with through;
 everything else is denied. `plant_acl` lets a plant's user put only what a plant puts (state,
 status, events of a run), announce its name and answer run requests: it can never forge a fault,
-a command or another participant's estimates. The session's own publications are not filtered.
+a command or another participant's estimates. `service_acl` (the service's session) confines a
+user named for a plant (`issue_plant_credentials`) to that plant's runs, whose ids carry its
+name; `listening_plant_acl` (a plant that listens) takes runs and commands only from the service's
+user. The session's own publications are not filtered.
 
 TLS (`tls/host:port` endpoints): the listening side holds a certificate and its key, the
 connecting side the certificate it trusts (`root_ca_certificate`); `self_signed` makes them.
@@ -35,6 +38,7 @@ from quadftc.bus import keys
 
 _PRIVATE_FILE = 0o600
 _PRIVATE_DIR = 0o700
+SHARED_USER = "plant"  # the user of a credentials file any plant may present (not one plant's own)
 
 
 @dataclass(frozen=True)
@@ -56,18 +60,26 @@ class Credentials:
     @classmethod
     def read(cls, path: str | Path) -> Credentials:
         """The first `user:password` line of a credentials file."""
+        return cls.read_all(path)[0]
+
+    @classmethod
+    def read_all(cls, path: str | Path) -> list[Credentials]:
+        """Every `user:password` line of a credentials file (a Zenoh dictionary), at least one."""
         p = Path(path)
         try:
             text = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise ValueError(f"cannot read the bus credentials file {p}: {exc.strerror}") from None
+        pairs = []
         for line in text.splitlines():
             if line.strip():
                 user, sep, password = line.strip().partition(":")
                 if not sep:
-                    raise ValueError(f"{p} is not a bus credentials file (one line user:password)")
-                return cls(user, password)
-        raise ValueError(f"the bus credentials file {p} is empty")
+                    raise ValueError(f"{p} is not a bus credentials file (lines user:password)")
+                pairs.append(cls(user, password))
+        if not pairs:
+            raise ValueError(f"the bus credentials file {p} is empty")
+        return pairs
 
     def line(self) -> str:
         return f"{self.user}:{self.password}\n"
@@ -97,6 +109,28 @@ def ensure_credentials(path: str | Path, user: str) -> Credentials:
     made = Credentials.generate(user)
     made.write(p)
     return made
+
+
+def plant_credentials_file(dictionary: Path, plant: str) -> Path:
+    """Where the credentials file of plant `plant` lives next to the service's `dictionary`."""
+    return dictionary.parent / "plants" / keys.check_chunk(plant, "plant name")
+
+
+def issue_plant_credentials(dictionary: str | Path, plant: str) -> Path:
+    """A user of its own for plant `plant`: a line `plant:<random password>` in the service's
+    `dictionary` (made with the shared user's line first when it does not exist yet), and that
+    one line in its own file (plant_credentials_file, 0600), the one to hand to that plant's
+    `quadftc plant --credentials`. Kept as they are when both exist already."""
+    d = Path(dictionary)
+    ensure_credentials(d, SHARED_USER)
+    own = plant_credentials_file(d, plant)
+    pairs = {c.user: c for c in Credentials.read_all(d)}
+    if plant not in pairs:
+        pairs[plant] = Credentials.read(own) if own.exists() else Credentials.generate(plant)
+        write_private(d, "".join(c.line() for c in pairs.values()))
+    if not own.exists() or Credentials.read(own) != pairs[plant]:
+        pairs[plant].write(own)
+    return own
 
 
 @dataclass(frozen=True)
@@ -152,6 +186,7 @@ class TlsFiles:
 # estimates, faults) comes from the controller's side alone.
 _PLANT_PUTS = ("plant/state", "status", "events")
 _PLANT_READS = ("ctrl/cmd", "ctrl/outer", "fault", "est", "plant/state", "status", "events")
+_CONTROLLER_PUTS = ("ctrl/cmd", "ctrl/outer", "fault", "est")
 _ALL_MESSAGES = [
     "put",
     "delete",
@@ -163,6 +198,7 @@ _ALL_MESSAGES = [
     "liveliness_query",
     "declare_liveliness_subscriber",
 ]
+_FOLLOW_PLANTS = ["declare_liveliness_subscriber", "liveliness_query"]
 
 
 def plant_acl(users: Iterable[str], run_id: str = "*", plant: str = "*") -> str:
@@ -174,27 +210,93 @@ def plant_acl(users: Iterable[str], run_id: str = "*", plant: str = "*") -> str:
     name). Every other message from them, and every message of an unlisted user, is denied.
     Towards them it sends anything under quadftc/@v1 (commands, faults, run requests, its
     subscriptions)."""
+    egress = [_rule("out", _ALL_MESSAGES, "egress", [f"{keys.PREFIX}/**"])]
+    return _acl({"plants": (sorted(set(users)), _plant_rules(run_id, plant) + egress)})
+
+
+def service_acl(users: Iterable[str]) -> str:
+    """Zenoh `access_control` (JSON) of the service's own session, which remote plants join.
+
+    A user named for a plant (any user but SHARED_USER) may announce and serve only that plant
+    and put and read only on that plant's runs (`<plant>@...`, keys.plant_run_id); nothing of
+    another plant's runs is sent to it. SHARED_USER may serve any other plant name, as one
+    credentials file for every plant always could, but never a plant that has a user of its own,
+    nor anything of that plant's runs. The rules are fixed when the session opens, before any run
+    exists: the plant's name in a run's id is what lets a rule name the runs."""
+    everyone = sorted(set(users))
+    named = [u for u in everyone if u != SHARED_USER]
+    for u in named:
+        keys.check_chunk(u, "a plant's bus user")
+    policies: dict[str, tuple[list[str], list[dict[str, object]]]] = {}
+    if SHARED_USER in everyone:
+        owned = [k for u in named for k in _owned_keys(u)]
+        rules = _plant_rules("*", "*") + [_rule("out", _ALL_MESSAGES, "egress", [f"{keys.PREFIX}/**"])]
+        if owned:
+            rules += [_rule(f"not-{flow}", _ALL_MESSAGES, flow, owned, "deny") for flow in ("ingress", "egress")]
+        policies["shared"] = ([SHARED_USER], rules)
+    for u in named:
+        egress = [
+            _rule("out", _ALL_MESSAGES, "egress", _owned_keys(u)),
+            _rule("follow", _FOLLOW_PLANTS, "egress", [keys.ALL_PLANTS]),
+        ]
+        policies[f"plant-{u}"] = ([u], _plant_rules(keys.plant_runs(u), u) + egress)
+    return _acl(policies)
+
+
+def listening_plant_acl(service_user: str, plant: str) -> str:
+    """Zenoh `access_control` (JSON) of a plant node that listens itself (`quadftc plant
+    --listen`): only `service_user` (the first user of its credentials file, the one a service
+    presents) may request runs of plant `plant`, put commands, outer samples, estimates and faults
+    on any run, and subscribe to the runs' keys; every other user that authenticates (another
+    plant's, say) gets nothing through and is sent nothing."""
+    run = f"{keys.PREFIX}/*"
+    node = keys.plant_token(plant)
+    rules = [
+        _rule("controller-puts", ["put"], "ingress", [f"{run}/{k}" for k in _CONTROLLER_PUTS]),
+        _rule("controller-reads", ["declare_subscriber"], "ingress", [f"{run}/{k}" for k in _PLANT_READS]),
+        _rule("requests", ["query"], "ingress", [f"{node}/start", f"{node}/info"]),
+        _rule("follows", _FOLLOW_PLANTS, "ingress", [keys.ALL_PLANTS, node]),
+        _rule("out", _ALL_MESSAGES, "egress", [f"{keys.PREFIX}/**"]),
+    ]
+    return _acl({"service": ([service_user], rules)})
+
+
+def _plant_rules(run_id: str, plant: str) -> list[dict[str, object]]:
+    """What a plant's user may send: its puts and subscriptions on run `run_id`, its token and
+    start and info queryables as plant `plant`, the replies to run requests and info queries."""
     run = f"{keys.PREFIX}/{run_id}"
     node = f"{keys.PLANTS}/{plant}"
-    rules = [
+    return [
         _rule("plant-puts", ["put"], "ingress", [f"{run}/{k}" for k in _PLANT_PUTS]),
         _rule("plant-reads", ["declare_subscriber"], "ingress", [f"{run}/{k}" for k in _PLANT_READS]),
         _rule("plant-announces", ["liveliness_token"], "ingress", [node]),
         _rule("plant-serves", ["declare_queryable", "reply"], "ingress", [f"{node}/start", f"{node}/info"]),
-        _rule("to-plants", _ALL_MESSAGES, "egress", [f"{keys.PREFIX}/**"]),
     ]
-    acl = {
-        "enabled": True,
-        "default_permission": "deny",
-        "rules": rules,
-        "subjects": [{"id": "plants", "usernames": sorted(set(users))}],
-        "policies": [{"rules": [r["id"] for r in rules], "subjects": ["plants"]}],
-    }
-    return json.dumps(acl)
 
 
-def _rule(rid: str, messages: list[str], flow: str, key_exprs: list[str]) -> dict[str, object]:
-    return {"id": rid, "messages": messages, "flows": [flow], "permission": "allow", "key_exprs": key_exprs}
+def _owned_keys(plant: str) -> list[str]:
+    """Every key of plant `plant`: its runs, its token and its queryables."""
+    return [f"{keys.PREFIX}/{keys.plant_runs(plant)}/**", keys.plant_token(plant), f"{keys.plant_token(plant)}/**"]
+
+
+def _acl(policies: dict[str, tuple[list[str], list[dict[str, object]]]]) -> str:
+    """One subject and policy per entry (id -> its usernames and rules; rule ids made unique by
+    the subject's id); default deny."""
+    rules, subjects, bound = [], [], []
+    for sid, (users, own) in policies.items():
+        named = [{**r, "id": f"{sid}/{r['id']}"} for r in own]
+        rules += named
+        subjects.append({"id": sid, "usernames": users})
+        bound.append({"rules": [r["id"] for r in named], "subjects": [sid]})
+    return json.dumps(
+        {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": bound}
+    )
+
+
+def _rule(
+    rid: str, messages: list[str], flow: str, key_exprs: list[str], permission: str = "allow"
+) -> dict[str, object]:
+    return {"id": rid, "messages": messages, "flows": [flow], "permission": permission, "key_exprs": key_exprs}
 
 
 # -- one run's secrets -----------------------------------------------------------------------------

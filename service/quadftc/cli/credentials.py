@@ -2,8 +2,10 @@
 
 DIR/credentials (0600): one line user:password, for --credentials on both sides; DIR/cert.pem and
 DIR/key.pem (0600): what a tls/ listener presents (--tls-certificate, --tls-key); DIR/ca.pem: what
-the connecting side checks it against (--tls-ca). Files that exist are kept (the certificate is
-made anew when it does not name every --host).
+the connecting side checks it against (--tls-ca). With --plant NAME, plant NAME gets a user of its
+own: a line in DIR/credentials and that line alone in DIR/plants/NAME, for that plant's
+--credentials; a service given DIR/credentials confines it to NAME's runs. Files that exist are
+kept (the certificate is made anew when it does not name every --host).
 """
 
 from __future__ import annotations
@@ -22,6 +24,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "machine's names are always in)",
     )
     parser.add_argument("--user", default="plant", help="the user of a new credentials file (default plant)")
+    parser.add_argument(
+        "--plant",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="give plant NAME a user of its own (repeatable): DIR/plants/NAME is its --credentials",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -29,16 +38,19 @@ def main(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
-    from quadftc.bus.security import ensure_credentials, self_signed
+    from quadftc.bus.security import ensure_credentials, issue_plant_credentials, self_signed
 
     folder = Path(args.dir)
     try:
         ensure_credentials(folder / "credentials", args.user)
+        own = {name: issue_plant_credentials(folder / "credentials", name) for name in args.plant}
         tls = self_signed(folder, args.host)
     except (OSError, ValueError) as exc:
         print(f"quadftc credentials: {exc}", file=sys.stderr)
         return 2
     print(f"--credentials     {folder / 'credentials'}  (both sides; keep it secret)")
+    for name, path in own.items():
+        print(f"--credentials     {path}  (plant {name} alone: quadftc plant --name {name})")
     print(f"--tls-certificate {tls.certificate}  --tls-key {tls.key}  (the listening side)")
     print(f"--tls-ca          {tls.ca}  (the connecting side)")
     return 0

@@ -34,6 +34,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "beyond loopback only tls/HOST:PORT); a taken port is an error",
     )
     parser.add_argument(
+        "--zenoh-plant",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="give plant NAME a bus user of its own (repeatable; bus/plants/NAME in the data directory, "
+        "made once): the node presenting it may serve only NAME and see only NAME's runs",
+    )
+    parser.add_argument(
         "--config",
         default=None,
         help="TOML settings file (default $QUADFTC_CONFIG or "
@@ -72,6 +80,7 @@ def settings(args: argparse.Namespace):
         "viser_port": args.viser_port,
         "max_live_runs": args.max_live_runs,
         "zenoh_listen": args.zenoh_listen,
+        "zenoh_plants": args.zenoh_plant,
     }
     result = Settings(**{k: v for k, v in given.items() if v is not None})
     return result.model_copy(update={"viser_port": None}) if args.no_view else result

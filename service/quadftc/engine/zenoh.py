@@ -24,6 +24,7 @@ from typing import Any, Final, TypedDict
 
 import zenoh
 
+from quadftc.bus import keys
 from quadftc.bus.affinity import pinned
 from quadftc.bus.codec import faults_from_json, faults_to_json
 from quadftc.bus.ctrl_node import RunOutcome, wait_for_plant
@@ -215,7 +216,7 @@ class ZenohRun(RunCore):
         opt = self.options
         try:  # a request that fails its own checks must end the run, not the thread
             request = RunRequest(
-                run_id=uuid.uuid4().hex[:12],
+                run_id=self._run_id(),
                 dt=self.dt,
                 n_steps=self.n_steps,
                 initial=initial_state(self.spec),
@@ -231,6 +232,13 @@ class ZenohRun(RunCore):
         finally:
             if not self._direct:
                 self._rows.put(_DONE)  # blocks while the queue is full: a consumer or close() drains it
+
+    def _run_id(self) -> str:
+        """A fresh run id; on a remote plant node it carries the plant's name, so the access
+        control of the session the node joined confines that node's user to its own runs."""
+        own = uuid.uuid4().hex[:12]
+        opt = self.options
+        return keys.plant_run_id(opt.plant, own) if opt.session is not None or opt.connect else own
 
     def _launch(self, request: RunRequest) -> RunOutcome:
         split = self.options.outer_participant
