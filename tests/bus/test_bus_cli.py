@@ -137,3 +137,30 @@ def test_fmu_factory_reuses_its_instance_per_dt(quadrotor_fmu):
         assert third is not first and first.closed and third.dt == 0.01
     finally:
         factory.close()
+
+
+def test_run_on_a_remote_node_models_its_vehicle_and_refuses_what_it_cannot_take(tmp_path, quadrotor_fmu):
+    import json
+
+    from quadftc.plant import mapping as sig
+
+    # rotor commands, the state and the start, the Table 1 parameters: no wind or mass-rate inputs
+    signals = (*sig.ROTOR_COMMANDS, *sig.STATE, *sig.INITIAL_STATE, *sig.PARAMETERS)
+    mapping = tmp_path / "rig.json"
+    mapping.write_text(json.dumps({"signals": {s: s for s in signals}, "parameters": {"m": 2.75}}))
+    ep = loopback_endpoint()
+    node = ("plant", "--fmu", str(quadrotor_fmu), "--mapping", str(mapping), "--listen", ep, "--name", "rig")
+    run = [sys.executable, "-m", "quadftc.cli", "run", "--transport", "zenoh", "--connect", ep, "--plant", "rig"]
+    out = tmp_path / "m.json"
+    with quadftc(*node, "--t-max", "9") as (_, first):
+        assert "rig" in first
+        refused = subprocess.run([*run, "--scenario", "gust"], capture_output=True, text=True, timeout=60)
+        flown = subprocess.run(
+            [*run, "--scenario", "hover", "--duration", "0.5", "--json", str(out)], capture_output=True, text=True
+        )
+    assert refused.returncode == 2 and refused.stdout == "", refused.stderr  # nothing was flown
+    assert refused.stderr.startswith("quadftc run: a gust fault cannot be applied to plant 'rig' (remote node)")
+    assert flown.returncode == 0, flown.stderr
+    vehicle = json.loads(out.read_text())["vehicle"]
+    assert (vehicle["m"], vehicle["source"]["m"]) == (2.75, "fmu")  # what the node's FMU flies
+    assert (vehicle["T_max"], vehicle["source"]["T_max"]) == (9.0, "node")

@@ -156,6 +156,15 @@ def _decoded(reply: zenoh.Reply) -> PlantInfo | None:
         return None
 
 
+def ask_plant_info(session: zenoh.Session, name: str, timeout: float = INFO_TIMEOUT_S) -> PlantInfo | None:
+    """What plant node `name` says of its plant; None if it does not answer."""
+    for reply in session.get(keys.plant_info(name), timeout=timeout):
+        info = _decoded(reply)
+        if info is not None and info.plant == name:
+            return info
+    return None
+
+
 def _public(info: PlantInfo | None) -> dict[str, object]:
     """A node's info as the plant list shows an upload's."""
     if info is None:
@@ -237,14 +246,13 @@ class PlantDirectory:
             known = self._info.get(name)
         if known is not None or self.session is None:
             return known
-        for reply in self.session.get(keys.plant_info(name), timeout=INFO_TIMEOUT_S):
-            info = _decoded(reply)
-            if info is not None and info.plant == name:
-                with self._lock:
-                    self._info[name] = info
-                return info
-        log.warning("plant node %r says nothing of its plant: its runs model Table 1", name)
-        return None
+        info = ask_plant_info(self.session, name)
+        if info is None:
+            log.warning("plant node %r says nothing of its plant: its runs model Table 1", name)
+            return None
+        with self._lock:
+            self._info[name] = info
+        return info
 
     def plants(self) -> list[dict[str, object]]:
         with self._lock:

@@ -85,16 +85,43 @@ def check_fmu(spec, fmu: str, mapping: str | None) -> None:
     from pathlib import Path
 
     from quadftc.plant.runner import bound
+
+    _, binding = bound(fmu, mapping)
+    why = _refusal(spec, binding.missing_disturbance_inputs(), binding.missing_initial_state(), repr(Path(fmu).name))
+    if why is not None:
+        raise ValueError(f"{why}; fly another scenario, or map the FMU's variables for them in --mapping")
+
+
+def _refusal(spec, missing_inputs, missing_initial, name: str) -> str | None:
     from quadftc.sim.core import start_refusal
     from quadftc.sim.faults import refusal
 
-    _, binding = bound(fmu, mapping)
-    name = repr(Path(fmu).name)
-    missing = binding.missing_disturbance_inputs()
-    why = next((w for f in spec.faults if (w := refusal(f, missing, name)) is not None), None)
-    why = why or start_refusal(spec, binding.missing_initial_state(), name)
+    why = next((w for f in spec.faults if (w := refusal(f, missing_inputs, name)) is not None), None)
+    return why or start_refusal(spec, missing_initial, name)
+
+
+NODE_WAIT_S = 10.0  # how long the node's token is waited for before its info is asked
+
+
+def with_node(spec, cfg, name: str):
+    """`spec` with the vehicle remote plant node `name` flies, as the service takes it; a
+    ValueError for a run the node cannot fly (a fault or start it cannot take, a vehicle its
+    rotors cannot hold in a hover). A node not seen, or silent, leaves `spec` as it is: the
+    flight then says what it says of a node it cannot reach."""
+    from quadftc.bus.ctrl_node import wait_for_plant
+    from quadftc.bus.directory import ask_plant_info
+    from quadftc.bus.session import open_session
+
+    with open_session(cfg) as session:
+        info = ask_plant_info(session, name) if wait_for_plant(session, name, NODE_WAIT_S) else None
+    if info is None:
+        return spec
+    label = f"{name!r} (remote node)"
+    why = info.vehicle.hover_refusal()
+    why = f"plant {label}: {why}" if why else _refusal(spec, info.missing_inputs, info.missing_initial, label)
     if why is not None:
-        raise ValueError(f"{why}; fly another scenario, or map the FMU's variables for them in --mapping")
+        raise ValueError(f"{why}; fly another scenario")
+    return spec.with_overrides(vehicle=info.vehicle)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -123,6 +150,10 @@ def main(args: argparse.Namespace) -> int:
 
         try:
             auth, tls = bus_options.security(args, tuple(args.listen), tuple(args.connect))
+            if args.connect and not args.listen and args.fmu is None:  # a node of its own: its vehicle
+                from quadftc.bus.session import BusConfig
+
+                spec = with_node(spec, BusConfig(connect=tuple(args.connect), auth=auth, tls=tls), args.plant)
         except ValueError as exc:
             print(f"quadftc run: {exc}", file=sys.stderr)
             return 2
