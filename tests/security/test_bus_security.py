@@ -24,8 +24,9 @@ from quadftc.bus import codec, keys
 from quadftc.bus.directory import BusUnavailable, PlantDirectory, service_bus
 from quadftc.bus.messages import FaultCommand, RotorCommand
 from quadftc.bus.plant_node import PlantNode
-from quadftc.bus.security import BusAuth, Credentials
+from quadftc.bus.security import BusAuth, Credentials, issue_plant_credentials
 from quadftc.bus.session import BusConfig, free_tcp_port, open_session, wait_matching
+from quadftc.cli.plant import bus_config as plant_bus_config
 from quadftc.engine import zenoh as zenoh_engine
 from quadftc.engine.inprocess import fly
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun
@@ -253,35 +254,54 @@ def test_a_remote_plant_with_credentials_flies_over_tls(tmp_path, quadrotor_fmu)
             node.wait(timeout=10)
 
 
-def test_a_fault_the_run_did_not_command_is_in_its_events_with_the_bus_as_source(tmp_path, quadrotor_fmu):
-    # A plant that listens accepts whoever holds its credentials file, with no access control of
-    # its own: a holder can put a fault straight to it. The run cannot refuse that fault, but it
-    # is told (the plant reports every fault it applies) and lists it.
+def test_a_listening_plant_takes_faults_from_the_services_user_alone_and_lists_them(tmp_path, quadrotor_fmu):
+    # A plant that listens lets in every user of its credentials file, and its access control lets
+    # only the first (the service's) put commands and faults: another plant's user gets nothing
+    # through. A holder of the service's own pair can still put a fault; the run cannot refuse
+    # that one, but it is told (the plant reports every fault it applies) and lists it.
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    creds = BusAuth.from_file(Credentials.generate("plant").write(tmp_path / "credentials"))
-    weak_rotor = codec.encode_fault(FaultCommand(at_k=0, faults=Faults(effectiveness=np.array([0.8, 1.0, 1.0, 1.0]))))
-    with open_session(BusConfig(listen=(ep,), auth=creds)) as plant_side:
+    issue_plant_credentials(tmp_path / "credentials", "other")
+    creds, other = BusAuth.from_file(tmp_path / "credentials"), BusAuth.from_file(tmp_path / "plants" / "other")
+    fault = {
+        e: codec.encode_fault(FaultCommand(at_k=0, faults=Faults(effectiveness=np.array([e, 1.0, 1.0, 1.0]))))
+        for e in (0.8, 0.5)
+    }
+    with open_session(plant_bus_config((ep,), (), creds, None, "rig")) as plant_side:
         node = PlantNode(plant_side, "rig", FmuFactory(quadrotor_fmu), close_after_run=False).start()
         try:
             spec = ScenarioSpec.model_validate(short_spec(3.0))
             run = ZenohRun(spec, options=ZenohOptions(connect=(ep,), plant="rig", auth=creds))
-            with open_session(BusConfig(connect=(ep,), auth=creds)) as holder:
+            with ExitStack() as stack:
+                holder, rogue, listener = (
+                    stack.enter_context(open_session(BusConfig(connect=(ep,), auth=a))) for a in (creds, other, other)
+                )
+                heard: list[str] = []
+                subs = _eavesdrop(listener, heard)
                 learnt: list[str] = []
-                sub = holder.declare_subscriber(
-                    f"{keys.PREFIX}/*/plant/state", lambda s: learnt.append(str(s.key_expr))
+                subs.append(
+                    holder.declare_subscriber(f"{keys.PREFIX}/*/plant/state", lambda s: learnt.append(str(s.key_expr)))
                 )
                 while not learnt:
                     assert run.step() is not None
-                holder.put(keys.fault(learnt[0].split("/")[2]), weak_rotor)
+                run_id = learnt[0].split("/")[2]
+                holder.put(keys.fault(run_id), fault[0.8])
+                for k in range(run.k, run.k + 20):  # another plant's user tries, and hears nothing
+                    _forge_plant(rogue, run_id, k)
+                    rogue.put(keys.fault(run_id), fault[0.5])
+                    rogue.get(keys.plant_start("rig"))
+                    assert run.step() is not None
                 result = run.run()
-                sub.undeclare()
+                for sub in subs:
+                    sub.undeclare()
         finally:
             node.close()
+    assert heard == [], f"another plant's user heard the plant: {heard[:3]}"
     foreign = [e for e in result.events if e["kind"] == "foreign_fault"]
-    assert len(foreign) == 1, result.events
+    assert len(foreign) == 1, result.events  # the holder's; never the other user's
     assert foreign[0]["source"] == "bus"
     assert foreign[0]["params"]["faults"]["effectiveness"] == [0.8, 1.0, 1.0, 1.0]
     assert result.status is RunStatus.finished, result.error
+    assert node.rejects.total == 0  # the other user's (empty) run requests never reached it
 
 
 def test_quadftc_credentials_makes_private_files_once_and_a_certificate_for_every_host(tmp_path):

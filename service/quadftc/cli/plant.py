@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from quadftc.cli import bus_options
+
+if TYPE_CHECKING:  # the CLI imports zenoh only when a subcommand runs
+    from quadftc.bus.security import BusAuth, TlsFiles
+    from quadftc.bus.session import BusConfig
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -90,6 +95,24 @@ def _warn_if_alone(session, connect: tuple[str, ...], with_credentials: bool) ->
     timer.start()
 
 
+def bus_config(
+    listen: tuple[str, ...], connect: tuple[str, ...], auth: BusAuth | None, tls: TlsFiles | None, name: str
+) -> BusConfig:
+    """The plant's session. One that only listens, with credentials, runs Zenoh access control:
+    only the service's user (the first line of its credentials file, the pair a service or
+    `quadftc run --connect` presents) may request its runs and put commands, outer samples and
+    faults; another user of that file gets nothing through. (A plant that connects has no
+    username for the session it reaches, so rules by username would shut everyone out there;
+    that session's own access control applies instead.)"""
+    from quadftc.bus.security import listening_plant_acl
+    from quadftc.bus.session import BusConfig
+
+    acl = None
+    if auth is not None and auth.credentials is not None and listen and not connect:
+        acl = listening_plant_acl(auth.credentials.user, name)
+    return BusConfig(listen=listen, connect=connect, auth=auth, tls=tls, access_control=acl)
+
+
 def main(args: argparse.Namespace) -> int:
     """`quadftc plant --fmu PATH [--mapping FILE] [--name NAME] [--connect EP | --listen EP]
     [--t-max N] [--credentials FILE] [--tls-ca FILE | --tls-certificate FILE --tls-key FILE]
@@ -102,7 +125,7 @@ def main(args: argparse.Namespace) -> int:
     from quadftc.bus import keys
     from quadftc.bus.chaos import ChaosConfig
     from quadftc.bus.plant_node import PlantNode
-    from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, BusConfig, block_termination_signals, open_session
+    from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, block_termination_signals, open_session
     from quadftc.params import INNER_PERIOD_S
     from quadftc.plant.fmu_factory import FmuFactory
     from quadftc.plant.interface import InitialState
@@ -113,7 +136,7 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"quadftc plant: {exc}", file=sys.stderr)
         return 2
-    cfg = BusConfig(listen=listen, connect=tuple(args.connect), auth=auth, tls=tls)
+    cfg = bus_config(listen, tuple(args.connect), auth, tls, args.name)
     factory = FmuFactory(args.fmu, args.mapping)
     try:
         chaos = ChaosConfig(drop=args.chaos_drop, delay_ms=args.chaos_delay_ms, seed=args.chaos_seed)
