@@ -28,6 +28,7 @@ typedef struct {
     CtrlState now;  /* at the FMU's current step */
     CtrlState next; /* after the step computed at the current communication point */
     long long computed_step; /* the step `next` and the outputs belong to; -1: none */
+    double config[CTRL_N_CONFIG]; /* the parameters the generated functions take, read at initialization */
     /* work arrays of the generated functions, sized for the largest of them */
     const casadi_real *arg[CTRL_SZ_ARG];
     casadi_real *res[CTRL_SZ_RES];

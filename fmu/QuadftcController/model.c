@@ -46,7 +46,7 @@ static int attempt(ModelInstance *comp, const double *z0, const double *lg0, con
     double it = 0.0, pr = 0.0, du = 0.0, violation = 0.0;
     const double *in[] = {z0, pvec, lg0, lx0};
     double *res[] = {out->z, out->lam_g, out->lam_x, &it, &pr, &du, &out->f};
-    const double *chk_in[] = {out->z, pvec};
+    const double *chk_in[] = {out->z, pvec, d->config};
     double *chk_out[] = {&violation, NULL};
     if (call(d, quadftc_mpc_sqp, 4, in, 7, res)) { /* a QP inside failed */
         *iterations += (int)V(mpc_max_iter);
@@ -54,7 +54,7 @@ static int attempt(ModelInstance *comp, const double *z0, const double *lg0, con
     }
     *iterations += (int)it;
     if (!(pr <= V(mpc_tol) && du <= V(mpc_tol))) return 0;
-    call(d, quadftc_mpc_check, 2, chk_in, 2, chk_out);
+    call(d, quadftc_mpc_check, 3, chk_in, 2, chk_out);
     return violation <= V(mpc_feas_tol); /* also false for NaN */
 }
 
@@ -114,9 +114,9 @@ static void outer_step(ModelInstance *comp, CtrlState *s, long long k) {
     }
     t0 = now_ms();
     {
-        const double *in[] = {p, v, pd, pd_dot, pdd, &s->sigma_p, s->sigma_p0};
+        const double *in[] = {p, v, pd, pd_dot, pdd, &s->sigma_p, s->sigma_p0, d->config};
         double *out[] = {pvec, z_lemma, &relaxed, u_p, e_p, e_v, s_p};
-        call(d, quadftc_outer_prepare, 7, in, 7, out);
+        call(d, quadftc_outer_prepare, 8, in, 7, out);
     }
     s->retried = 0;
     if (s->has_warm) { /* attempt 1: the last solution shifted by one interval */
@@ -154,9 +154,9 @@ static void outer_step(ModelInstance *comp, CtrlState *s, long long k) {
     memcpy(s->sigma_p0_used, s->sigma_p0, sizeof(s->sigma_p0_used));
     memcpy(s->pd, pd, sizeof(s->pd));
     {
-        const double *in[] = {zn, s_p, &s->sigma_p, s->sigma_p0, &relaxed};
+        const double *in[] = {zn, s_p, &s->sigma_p, s->sigma_p0, &relaxed, d->config};
         double *out[] = {s->q_r, &s->u_T, &sigma_p_next, sigma_p0_next};
-        call(d, quadftc_outer_finish, 5, in, 4, out);
+        call(d, quadftc_outer_finish, 6, in, 4, out);
     }
     s->sigma_p = sigma_p_next;
     memcpy(s->sigma_p0, sigma_p0_next, sizeof(s->sigma_p0));
@@ -205,9 +205,9 @@ static void compute(ModelInstance *comp) {
         omega[i] = comp->v[vr_omega_x + i];
     }
     {
-        const double *in[] = {q, omega, s->q_r, s->q_r_dot, s->q_r_ddot, &s->u_T, s->sigma_q, s->sigma_q0};
+        const double *in[] = {q, omega, s->q_r, s->q_r_dot, s->q_r_ddot, &s->u_T, s->sigma_q, s->sigma_q0, d->config};
         double *out[] = {rotors, u_tau, s_q, &saturated, sigma_q_next, sigma_q0_next};
-        call(d, quadftc_inner_step, 8, in, 6, out);
+        call(d, quadftc_inner_step, 9, in, 6, out);
     }
     write_outputs(comp, s, rotors, u_tau, saturated, outer); /* the estimates used at k */
     memcpy(s->sigma_q, sigma_q_next, sizeof(s->sigma_q));
@@ -215,10 +215,46 @@ static void compute(ModelInstance *comp) {
     d->computed_step = k;
 }
 
+/* The rules of quadftc.control.config for the parameters the master may set; 0 and a message if
+ * one is broken. */
+static int config_valid(ModelInstance *comp) {
+    static const char *const positive[] = {"l", "Ixx", "Iyy", "Izz", "c_p", "c_q", "lambda_q", "T_bar", "tau_bar", "q_bar"};
+    static const int positive_vr[] = {vr_l, vr_Ixx, vr_Iyy, vr_Izz, vr_c_p, vr_c_q, vr_lambda_q, vr_T_bar, vr_tau_bar, vr_q_bar};
+    static const char *const nonnegative[] = {"kappa_p", "kappa_p0", "kappa_q", "kappa_q0", "sigma_T0_bar", "sigma_tau0_bar"};
+    static const int nonnegative_vr[] = {vr_kappa_p, vr_kappa_p0, vr_kappa_q, vr_kappa_q0, vr_sigma_T0_bar, vr_sigma_tau0_bar};
+    size_t i;
+    for (i = 0; i < sizeof(positive_vr) / sizeof(positive_vr[0]); i++)
+        if (!(isfinite(comp->v[positive_vr[i]]) && comp->v[positive_vr[i]] > 0.0)) {
+            log_message(comp, fmi2Error, "logStatusError", "%s must be a finite positive number, got %g.", positive[i],
+                        comp->v[positive_vr[i]]);
+            return 0;
+        }
+    for (i = 0; i < sizeof(nonnegative_vr) / sizeof(nonnegative_vr[0]); i++)
+        if (!(isfinite(comp->v[nonnegative_vr[i]]) && comp->v[nonnegative_vr[i]] >= 0.0)) {
+            log_message(comp, fmi2Error, "logStatusError", "%s must be a finite non-negative number, got %g.",
+                        nonnegative[i], comp->v[nonnegative_vr[i]]);
+            return 0;
+        }
+    if (!(V(eps) > 0.0 && V(eps) <= 1.0)) {
+        log_message(comp, fmi2Error, "logStatusError", "eps must lie in (0, 1], got %g.", V(eps));
+        return 0;
+    }
+    if (!(V(sigma_T0_bar) < V(T_bar) && V(sigma_tau0_bar) < V(tau_bar))) {
+        log_message(comp, fmi2Error, "logStatusError",
+                    "the tightening (6) must leave a non-empty input set: sigma_T0_bar < T_bar, sigma_tau0_bar < tau_bar.");
+        return 0;
+    }
+    return 1;
+}
+
 fmi2Status model_initialize(ModelInstance *comp) {
     static const double sigma_p0[3] = CTRL_SIGMA_P0_INIT, sigma_q[3] = CTRL_SIGMA_Q_INIT,
                         sigma_q0[3] = CTRL_SIGMA_Q0_INIT;
+    static const int config_vr[CTRL_N_CONFIG] = CTRL_CONFIG_VRS;
     CtrlState *s = &comp->data.now;
+    int i;
+    if (!config_valid(comp)) return fmi2Error;
+    for (i = 0; i < CTRL_N_CONFIG; i++) comp->data.config[i] = comp->v[config_vr[i]];
     if (comp->startTime != 0.0) {
         log_message(comp, fmi2Error, "logStatusError",
                     "startTime %g: the controller's steps k count from t = 0 (k Delta is the time).",

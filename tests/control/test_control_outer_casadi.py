@@ -135,3 +135,50 @@ def test_reference_derivatives_function_equals_remark_3():
         got = _vals(fn, *pad, *map(float, kpad), float(n))
         np.testing.assert_allclose(got["q_r_dot"], want[0], **TOL)
         np.testing.assert_allclose(got["q_r_ddot"], want[1], **TOL)
+
+
+@pytest.mark.parametrize(
+    "other",
+    [
+        ControllerConfig.tuned(),
+        replace(
+            ControllerConfig.paper(),
+            adapt=False,
+            gains=replace(ControllerConfig.paper().gains, c_p=5.0, c_q=9.0, eps=0.3),
+            bounds=replace(ControllerConfig.paper().bounds, T_bar=3.0, tau_bar=1.0, q_bar=0.3, sigma_tau0_bar=0.2),
+            params=replace(ControllerConfig.paper().params, Ixx=0.05, Izz=0.07),
+        ),
+    ],
+    ids=["tuned", "other-bounds-inertia-no-adapt"],
+)
+def test_tunable_functions_given_a_configuration_equal_the_functions_folded_for_it(other):
+    """A controller FMU's functions read the configuration from their `config` input: given
+    another configuration's values (with the same NLP), they compute what that configuration's
+    folded functions do."""
+    from quadftc.control.casadi_tunable import Tunable
+    from quadftc.control.inner_casadi import inner_step_function
+
+    paper = ControllerConfig.paper()
+    config = Tunable.values(other)
+    rng = np.random.default_rng(5)
+    Np = paper.mpc.Np
+    pairs = [
+        (outer_prepare_function(paper, tunable=True), outer_prepare_function(other), [3, 3, 3, 3, 3 * Np, 1, 3]),
+        (check_function(paper, tunable=True), check_function(other), [4 * Np, 14 + 3 * Np + 3]),
+        (outer_finish_function(paper, tunable=True), outer_finish_function(other), [4 * Np, 3, 1, 3, 1]),
+        (inner_step_function(paper, tunable=True), inner_step_function(other), [3, 3, 3, 3, 3, 1, 3, 3]),
+    ]
+    for tunable_fn, folded_fn, sizes in pairs:
+        assert tunable_fn.name_in()[-1] == "config"
+        for trial in range(20):
+            args = [rng.standard_normal(n) * (3.0 if trial % 2 else 0.3) for n in sizes]
+            if folded_fn.name() in ("quadftc_outer_prepare", "quadftc_outer_finish"):
+                args[5 if folded_fn.name() == "quadftc_outer_prepare" else 2] = np.array([2.6 + 0.1 * trial])
+            if folded_fn.name() == "quadftc_outer_finish":
+                args[4] = np.array([float(trial % 3 == 0)])  # relaxed, so the anti-windup branch is taken
+            if folded_fn.name() == "quadftc_inner_step":
+                args[5], args[6] = np.array([26.0]), 0.04 + 0.01 * np.abs(args[6])  # u_T, sigma_q > 0
+            want = _vals(folded_fn, *args)
+            got = _vals(tunable_fn, *args, config)
+            for name in want:
+                np.testing.assert_allclose(got[name], want[name], rtol=1e-12, atol=1e-12, err_msg=name)

@@ -60,17 +60,28 @@ class Flight:
     out: dict[str, np.ndarray]  # controller outputs at step k (RECORDED and FLAGS)
 
 
-def fly_fmpy(plant_fmu: Path, controller_fmu: Path, n: int, dt: float, delayed: bool) -> Flight:
+def fly_fmpy(
+    plant_fmu: Path,
+    controller_fmu: Path,
+    n: int,
+    dt: float,
+    delayed: bool,
+    params: dict[str, float] | None = None,
+    anti_windup: bool = False,
+) -> Flight:
     """Fly paper-fault with the two FMUs in one exchange loop. delayed=False orders the exchange
     (plant outputs -> controller inputs -> controller outputs -> plant inputs -> both doStep);
-    delayed=True exchanges after both stepped, as a Jacobi master (libcosim) does."""
+    delayed=True exchanges after both stepped, as a Jacobi master (libcosim) does. `params`: Real
+    parameters of the controller FMU to set."""
     plant, pv = open_slave(plant_fmu, "plant")
     ctrl, cv = open_slave(controller_fmu, "controller")
     try:
         for s in (plant, ctrl):
             s.setupExperiment(startTime=0.0)
         plant.setReal([pv[k] for k in START], list(START.values()))
-        ctrl.setBoolean([cv["reference_spiral"]], [True])
+        ctrl.setBoolean([cv["reference_spiral"], cv["anti_windup"]], [True, anti_windup])
+        if params:
+            ctrl.setReal([cv[k] for k in params], list(params.values()))
         for s in (plant, ctrl):
             s.enterInitializationMode()
         for s in (plant, ctrl):

@@ -12,9 +12,10 @@ from fmpy.validation import validate_fmu
 from tests.fmu_controller.conftest import fly_fmpy, open_slave
 
 from quadftc.control.config import ControllerConfig
+from quadftc.engine.inprocess import fly
 from quadftc.sim.binding import constraint_limits
 from quadftc.sim.metrics import compute_metrics
-from quadftc.sim.presets import PAPER_FAULT_S
+from quadftc.sim.presets import PAPER_FAULT_S, preset
 
 # compared metrics: errors [m], counts, fractions
 METRICS = (
@@ -63,20 +64,26 @@ def test_controller_fmu_validates_and_declares_its_interface(controller_fmu):
     assert float(md.defaultExperiment.stepSize) == ControllerConfig.paper().dt
     for name in ("p_x", "v_z", "phi", "omega_y", "pd_x", "pd_dot_y", "pd_ddot_z"):
         assert var[name].causality == "input"
-    # the configuration is reported as built in: read back, not set
-    for name in ("N", "Np", "Delta", "c_p", "m", "q_bar"):
+    # what the MPC's NLP is generated for is built in: read back, never set
+    for name in ("N", "Np", "Delta", "m", "g", "l", "lambda_p", "Q_z", "RT"):
         assert var[name].causality == "calculatedParameter"
         assert var[name].start is None
+    # the rest of the configuration is parameters, the paper's values by default
     cfg = ControllerConfig.paper()
+    for name, value in (("c_p", cfg.gains.c_p), ("q_bar", cfg.bounds.q_bar), ("Ixx", cfg.params.Ixx)):
+        assert var[name].causality == "parameter" and float(var[name].start) == value
     slave, vr = open_slave(controller_fmu, "config")
     try:
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
         assert slave.getInteger([vr["N"], vr["Np"]]) == [cfg.N, cfg.mpc.Np]
-        got = slave.getReal([vr["Delta"], vr["c_p"], vr["m"], vr["q_bar"]])
-        assert got == [cfg.dt, cfg.gains.c_p, cfg.params.m, cfg.bounds.q_bar]  # the same doubles
+        got = slave.getReal([vr["Delta"], vr["m"], vr["lambda_p"]])
+        assert got == [cfg.dt, cfg.params.m, cfg.gains.lambda_p]  # the same doubles
         with pytest.raises(FMICallException):  # a built-in value refuses to be set
-            slave.setReal([vr["c_p"]], [3.0])
+            slave.setReal([vr["lambda_p"]], [3.0])
+        slave.setReal([vr["eps"]], [0.0])  # a parameter takes it, the start refuses it (as ControllerConfig)
+        with pytest.raises(FMICallException):
+            slave.exitInitializationMode()
     finally:
         slave.freeInstance()
     assert var["reference_spiral"].causality == "parameter"
@@ -105,3 +112,26 @@ def test_fmpy_zero_delay_flight_equals_quadftc_run(quadrotor_fmu, controller_fmu
         want = run.metrics[key]
         assert ours[key] == pytest.approx(want, abs=1e-6), key
     assert run.metrics["rmse_post_fault_m"] > 2 * run.metrics["rmse_pre_fault_m"]  # the fault was flown
+
+
+def test_fmpy_flight_with_the_tuned_parameters_equals_quadftc_run_tuned(quadrotor_fmu, controller_fmu):
+    """The paper's build, given the tuned profile's gains and anti-windup as parameters, flies
+    `quadftc run --scenario paper-fault-tuned` (the tuned profile keeps the MPC's NLP)."""
+    run = fly(preset("paper-fault-tuned"))
+    cfg = run.spec.controller_config
+    assert cfg == ControllerConfig.tuned()
+    params = {"lambda_q": cfg.gains.lambda_q, "kappa_p0": cfg.gains.kappa_p0, "kappa_q0": cfg.gains.kappa_q0}
+    n = len(run.telemetry.col("t"))
+    flight = fly_fmpy(quadrotor_fmu, controller_fmu, n, cfg.dt, delayed=False, params=params, anti_windup=True)
+    # rounding only, as in the paper flight, but not as small: the rotor commands agree to 1e-14 N
+    # until the SQP of the outer step at 13 s returns a point 3e-9 away (both converged to its
+    # 1e-9 tolerance from inputs a few ulps apart), and the tuned profile's stiffer loop grows that
+    # to 6e-6 m by the end of the flight; 1e-4 m bounds it with room, far below what the metrics resolve
+    np.testing.assert_allclose(flight.x[:, 0:3], run.telemetry.vec("p"), rtol=0, atol=1e-4)
+    np.testing.assert_allclose(flight.rotors, run.telemetry.vec("rotor", 4), rtol=0, atol=1e-2)
+    ours = flight_metrics(flight, run.telemetry, cfg)
+    for key in ("rmse_m", "max_err_m", "rmse_post_fault_m", "mpc_fallbacks"):
+        assert ours[key] == pytest.approx(run.metrics[key], abs=1e-5), key
+    # and the parameters did change the flight: the paper's gains fly it otherwise
+    paper = fly_fmpy(quadrotor_fmu, controller_fmu, n, cfg.dt, delayed=False)
+    assert np.abs(paper.x[:, 0:3] - flight.x[:, 0:3]).max() > 1e-2

@@ -22,10 +22,13 @@ from quadftc.control.reference import PaperSpiral
 from quadftc.control.reference_casadi import spiral_function, spiral_horizon_function
 
 
-def controller_functions(cfg: ControllerConfig, spiral: PaperSpiral | None = None) -> tuple[ca.Function, ...]:
+def controller_functions(
+    cfg: ControllerConfig, spiral: PaperSpiral | None = None, tunable: bool = False
+) -> tuple[ca.Function, ...]:
     """The functions, each named quadftc_* (their C names): the spiral reference and its horizon,
     the outer step's preparation, warm-start shift, SQP, check, cost and finish, then Remark 3's
-    differences and the inner step (the mixer included)."""
+    differences and the inner step (the mixer included). With `tunable`, the preparation, check,
+    finish and inner step take the `config` vector of quadftc.control.casadi_tunable last."""
     if cfg.kind != "lmpc":
         raise ValueError(f"controller_functions: the {cfg.kind!r} controller has no MPC to generate")
     if cfg.mpc.solver != "fast":
@@ -34,12 +37,12 @@ def controller_functions(cfg: ControllerConfig, spiral: PaperSpiral | None = Non
     return (
         spiral_function(ref),
         spiral_horizon_function(cfg, ref),
-        outer_prepare_function(cfg),
+        outer_prepare_function(cfg, tunable=tunable),
         warm_shift_function(cfg),
         sqp_function(cfg),
-        check_function(cfg),
+        check_function(cfg, tunable=tunable),
         cost_function(cfg),
-        outer_finish_function(cfg),
+        outer_finish_function(cfg, tunable=tunable),
         reference_derivatives_function(cfg),
-        inner_step_function(cfg),
+        inner_step_function(cfg, tunable=tunable),
     )

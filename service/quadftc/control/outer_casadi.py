@@ -13,7 +13,9 @@ configuration folded in as constants:
   OuterLoop.step, with the estimate floor and the anti-windup CHOICE;
 - `cost_function`: (18a) at a point, for the fallback's record.
 
-The control flow (which attempt runs, when to fall back) is not here: a caller runs it.
+The control flow (which attempt runs, when to fall back) is not here: a caller runs it. With
+`tunable`, a function takes a last input `config` (quadftc.control.casadi_tunable.Tunable) in place
+of the folded gains and bounds it reads.
 """
 
 from __future__ import annotations
@@ -21,13 +23,24 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from quadftc.control.casadi_tunable import Tunable
 from quadftc.control.config import ControllerConfig
 from quadftc.control.mpc.layout import NQ, Layout
 from quadftc.control.mpc.nlp import nlp_expressions
-from quadftc.control.mpc.prepare_casadi import _thrust_direction, prepare_function
+from quadftc.control.mpc.prepare_casadi import _thrust_direction, prepare_expressions
 
 
-def outer_prepare_function(cfg: ControllerConfig, name: str = "quadftc_outer_prepare") -> ca.Function:
+def _tunable(cfg: ControllerConfig, tunable: bool) -> tuple[Tunable, list[ca.SX], list[str]]:
+    """The values a function reads, and its extra input (none when they are folded)."""
+    if not tunable:
+        return Tunable.constants(cfg), [], []
+    t, config = Tunable.symbols()
+    return t, [config], ["config"]
+
+
+def outer_prepare_function(
+    cfg: ControllerConfig, name: str = "quadftc_outer_prepare", tunable: bool = False
+) -> ca.Function:
     """(p, v, pd, pd_dot, pdd (3 Np), sigma_p, sigma_p0) -> (pvec, z_lemma, relaxed (1.0 or 0.0),
     u_p, e_p, e_v, s_p) at an outer step: pd, pd_dot the reference at the step, pdd p_ddot_d at
     the start of each interval of the horizon."""
@@ -35,15 +48,16 @@ def outer_prepare_function(cfg: ControllerConfig, name: str = "quadftc_outer_pre
     p, v, pd, pd_dot = (ca.SX.sym(n, 3) for n in ("p", "v", "pd", "pd_dot"))
     pdd = ca.SX.sym("pdd", 3 * lay.Np)
     sigma_p, sigma_p0 = ca.SX.sym("sigma_p"), ca.SX.sym("sigma_p0", 3)
+    t, extra, extra_names = _tunable(cfg, tunable)
     e_p = p - pd
     e_v = v - pd_dot
     s_p = cfg.gains.lambda_p * e_p + e_v  # (10)
-    pvec, z_lemma, relaxed, u_p = prepare_function(cfg)(e_p, e_v, sigma_p, sigma_p0, pdd)
+    pvec, z_lemma, relaxed, u_p = prepare_expressions(cfg, t, e_p, e_v, sigma_p, sigma_p0, pdd)
     return ca.Function(
         name,
-        [p, v, pd, pd_dot, pdd, sigma_p, sigma_p0],
+        [p, v, pd, pd_dot, pdd, sigma_p, sigma_p0, *extra],
         [pvec, z_lemma, relaxed, u_p, e_p, e_v, s_p],
-        ["p", "v", "pd", "pd_dot", "pdd", "sigma_p", "sigma_p0"],
+        ["p", "v", "pd", "pd_dot", "pdd", "sigma_p", "sigma_p0", *extra_names],
         ["pvec", "z_lemma", "relaxed", "u_p", "e_p", "e_v", "s_p"],
     )
 
@@ -83,34 +97,43 @@ def _contraction(cfg: ControllerConfig, lay: Layout, z: ca.SX, pvec: ca.SX) -> c
     return ca.dot(pvec[lay.s_hat], cfg.gains.lambda_p * pvec[lay.e_v] + a0) - pvec[lay.rhs]
 
 
-def check_function(cfg: ControllerConfig, name: str = "quadftc_mpc_check") -> ca.Function:
+def check_function(cfg: ControllerConfig, name: str = "quadftc_mpc_check", tunable: bool = False) -> ca.Function:
     """(z, pvec) -> (violation, contraction): the largest violation of (18d), (18e) at z (inf if z
     is not finite), and the left minus right-hand side of the scaled (18e)."""
     lay = Layout(cfg.mpc.Np)
     z, pvec = ca.SX.sym("z", lay.nz), ca.SX.sym("pvec", lay.n_p)
-    b, mg = cfg.bounds, cfg.params.hover_thrust
+    t, extra, extra_names = _tunable(cfg, tunable)
+    mg = cfg.params.hover_thrust
     q_sq = [ca.dot(z[lay.q(j)], z[lay.q(j)]) for j in range(lay.Np)]
-    v_q = ca.sqrt(ca.mmax(ca.vertcat(*q_sq))) - b.q_bar
-    v_T = ca.mmax(ca.fabs(z[lay.thrusts] - mg)) - b.uT_halfwidth
+    v_q = ca.sqrt(ca.mmax(ca.vertcat(*q_sq))) - t.q_bar
+    v_T = ca.mmax(ca.fabs(z[lay.thrusts] - mg)) - t.uT_halfwidth
     contraction = _contraction(cfg, lay, z, pvec)
     violation = ca.fmax(ca.fmax(ca.fmax(v_q, v_T), contraction), 0.0)
     finite = ca.SX(1)
     for i in range(lay.nz):  # |x| < inf is false for NaN and inf only (x - x == 0 folds to true)
         finite = ca.logic_and(finite, ca.fabs(z[i]) < np.inf)
     violation = ca.if_else(finite, violation, np.inf)
-    return ca.Function(name, [z, pvec], [violation, contraction], ["z", "pvec"], ["violation", "contraction"])
+    return ca.Function(
+        name, [z, pvec, *extra], [violation, contraction], ["z", "pvec", *extra_names], ["violation", "contraction"]
+    )
 
 
-def outer_finish_function(cfg: ControllerConfig, name: str = "quadftc_outer_finish") -> ca.Function:
+def outer_finish_function(
+    cfg: ControllerConfig, name: str = "quadftc_outer_finish", tunable: bool = False
+) -> ca.Function:
     """(z applied, s_p, sigma_p, sigma_p0, relaxed) -> (q_r, u_T, sigma_p_next, sigma_p0_next):
     the first interval of z applied (19) and the estimates of the next outer step by (17), the
     rates at ko held over N Delta."""
     lay = Layout(cfg.mpc.Np)
     z, s_p, sigma_p0 = ca.SX.sym("z", lay.nz), ca.SX.sym("s_p", 3), ca.SX.sym("sigma_p0", 3)
     sigma_p, relaxed = ca.SX.sym("sigma_p"), ca.SX.sym("relaxed")
+    t, extra, extra_names = _tunable(cfg, tunable)
     q_r, u_T = z[lay.q(0)], z[lay.u_T(0)]
-    kp, kp0, _, _ = cfg.kappa
-    hold = relaxed != 0.0 if cfg.anti_windup else ca.SX(0)  # CHOICE: hold the estimates while saturated
+    kp, kp0, _, _ = t.kappa
+    if t.symbolic:  # CHOICE: hold the estimates while saturated
+        hold = ca.logic_and(t.anti_windup != 0.0, relaxed != 0.0)
+    else:
+        hold = relaxed != 0.0 if t.anti_windup else ca.SX(0)
     kp_used = ca.if_else(hold, 0.0, kp)
     kp0_used = ca.if_else(hold, 0.0, kp0)
     rate_p = -kp_used / sigma_p * u_T * ca.dot(s_p, _thrust_direction(q_r))  # (17a)
@@ -120,9 +143,9 @@ def outer_finish_function(cfg: ControllerConfig, name: str = "quadftc_outer_fini
     sigma_p0_next = sigma_p0 + h * rate_p0
     return ca.Function(
         name,
-        [z, s_p, sigma_p, sigma_p0, relaxed],
+        [z, s_p, sigma_p, sigma_p0, relaxed, *extra],
         [q_r, u_T, sigma_p_next, sigma_p0_next],
-        ["z", "s_p", "sigma_p", "sigma_p0", "relaxed"],
+        ["z", "s_p", "sigma_p", "sigma_p0", "relaxed", *extra_names],
         ["q_r", "u_T", "sigma_p_next", "sigma_p0_next"],
     )
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from quadftc.codegen import generate_c
+from quadftc.control.casadi_tunable import Tunable
 from quadftc.control.config import ControllerConfig
 from quadftc.control.controller_casadi import controller_functions
 from quadftc.control.mpc.layout import Layout
@@ -32,8 +33,8 @@ def _c_vector(values: np.ndarray) -> str:
 
 
 def dims_header(cfg: ControllerConfig, functions: tuple[object, ...]) -> str:
-    """controller_dims.h: the NLP's sizes, the work array sizes of the generated functions and
-    the initial estimates (Section 6) of `cfg`."""
+    """controller_dims.h: the NLP's sizes, the work array sizes of the generated functions, the
+    initial estimates (Section 6) of `cfg` and where the `config` input's entries come from."""
     lay = Layout(cfg.mpc.Np)
     fns = [f for f in functions if hasattr(f, "sz_w")]
     size = {what: max(int(getattr(f, what)()) for f in fns) for what in ("sz_arg", "sz_res", "sz_iw", "sz_w")}
@@ -53,6 +54,9 @@ def dims_header(cfg: ControllerConfig, functions: tuple[object, ...]) -> str:
             f"#define CTRL_SIGMA_P0_INIT {_c_vector(np.asarray(cfg.init.sigma_p0))}",
             f"#define CTRL_SIGMA_Q_INIT {_c_vector(cfg.sigma_q_init)}",
             f"#define CTRL_SIGMA_Q0_INIT {_c_vector(np.asarray(cfg.init.sigma_q0))}",
+            "/* the generated functions' `config` input, entry by entry: the parameters' value references */",
+            f"#define CTRL_N_CONFIG {len(Tunable.names())}",
+            "#define CTRL_CONFIG_VRS {" + ", ".join(f"vr_{n}" for n in Tunable.names()) + "}",
             "",
             f"#endif /* {guard} */",
             "",
@@ -63,7 +67,7 @@ def dims_header(cfg: ControllerConfig, functions: tuple[object, ...]) -> str:
 def controller_spec(cfg: ControllerConfig | None = None) -> ModelSpec:
     """The controller FMU's model for `cfg` (default: the paper's), its C generated here."""
     cfg = cfg if cfg is not None else ControllerConfig.paper()
-    functions = controller_functions(cfg)
+    functions = controller_functions(cfg, tunable=True)
     c_text, h_text = generate_c(functions, GENERATED_C)
     return ModelSpec(
         identifier=CONTROLLER_IDENTIFIER,

@@ -2,13 +2,16 @@
 references (variables.h) are generated from (fmu_gen.py), as the plant's are from fmu_vars.py.
 
 The inputs and outputs take the plant FMU's names where they are the same signal (p_x, ..., phi,
-..., omega_z in; T1..T4 out), so a master connects the two FMUs name to name. The configuration the
-C was generated for (Table 1, the gains, the bounds, Delta, N, Np, the MPC's weights) is folded
-into the generated code: it is reported as calculated parameters, fixed at build time.
+..., omega_z in; T1..T4 out), so a master connects the two FMUs name to name. The configuration's
+values the generated functions take at run time (quadftc.control.casadi_tunable.Tunable: gains,
+bounds, inertia, adapt, anti-windup) are parameters, set before initialization; what the MPC's NLP
+was generated for (m, g, lambda_p, Delta, N, Np, the weights) and the arm length are reported as
+calculated parameters, fixed at build time.
 """
 
 from __future__ import annotations
 
+from quadftc.control.casadi_tunable import Tunable
 from quadftc.control.config import ControllerConfig
 from quadftc.params import TABLE1
 from quadftc.plant.fmu_vars import Causality, FmuVar, Row, Variability, VarType, make_table
@@ -23,8 +26,11 @@ def _vec3(prefix: str, causality: Causality, unit: str, what: str, start: float 
 
 
 def _fixed(name: str, value: float | int | bool, unit: str, what: str) -> Row:
-    """A built-in value of the configuration."""
+    """A value of the configuration: a parameter if the generated functions take it at run time,
+    else built in."""
     kind: VarType = "Boolean" if isinstance(value, bool) else "Integer" if isinstance(value, int) else "Real"
+    if name in Tunable.names():
+        return (name, "parameter", "fixed", value, unit, what, kind)
     return (name, "calculatedParameter", "fixed", value, unit, f"{what} (built into the generated C)", kind)
 
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import casadi as ca
 
+from quadftc.control.casadi_tunable import Tunable
 from quadftc.control.config import ControllerConfig
 from quadftc.control.mpc.layout import Layout
-from quadftc.control.mpc.nlp import bound_values
 
 
 def _thrust_direction(q: ca.SX) -> ca.SX:
@@ -39,43 +39,57 @@ def _lemma1(u_p: ca.SX, psi0: float) -> tuple[ca.SX, ca.SX]:
     return q0, u0T
 
 
-def prepare_function(cfg: ControllerConfig, name: str = "quadftc_mpc_prepare") -> ca.Function:
+def prepare_function(cfg: ControllerConfig, name: str = "quadftc_mpc_prepare", tunable: bool = False) -> ca.Function:
     """(e_p, e_v, sigma_p, sigma_p0, pdd (3 Np, interval by interval)) -> (pvec, z_lemma, relaxed
-    (1.0 or 0.0), u_p)."""
+    (1.0 or 0.0), u_p). With `tunable`, a last input `config` (quadftc.control.casadi_tunable)
+    replaces the folded c_p and bounds."""
     lay = Layout(cfg.mpc.Np)
-    gn, b = cfg.gains, cfg.bounds
+    t, config = Tunable.symbols() if tunable else (Tunable.constants(cfg), None)
     e_p, e_v, sigma_p0 = ca.SX.sym("e_p", 3), ca.SX.sym("e_v", 3), ca.SX.sym("sigma_p0", 3)
     sigma_p = ca.SX.sym("sigma_p")
     pdd = ca.SX.sym("pdd", 3 * lay.Np)
+    outs = prepare_expressions(cfg, t, e_p, e_v, sigma_p, sigma_p0, pdd)
+    extra = [config] if config is not None else []
+    return ca.Function(
+        name,
+        [e_p, e_v, sigma_p, sigma_p0, pdd, *extra],
+        list(outs),
+        ["e_p", "e_v", "sigma_p", "sigma_p0", "pdd", *(["config"] if extra else [])],
+        ["pvec", "z_lemma", "relaxed", "u_p"],
+    )
+
+
+def prepare_expressions(
+    cfg: ControllerConfig, t: Tunable, e_p: ca.SX, e_v: ca.SX, sigma_p: ca.SX, sigma_p0: ca.SX, pdd: ca.SX
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """(pvec, z_lemma, relaxed, u_p) of LyapunovMPC.prepare, c_p and the bounds from `t`."""
+    lay = Layout(cfg.mpc.Np)
+    gn = cfg.gains
     pdd0 = pdd[0:3]
     gvec = ca.DM([0.0, 0.0, cfg.params.g])
+    c_p, q_bar = t.c_p, t.q_bar
 
     s_p = gn.lambda_p * e_p + e_v  # (10)
     ns = ca.sqrt(ca.dot(s_p, s_p))
     s_hat = ca.if_else(ns > 0.0, s_p / ca.if_else(ns > 0.0, ns, 1.0), ca.DM.zeros(3))
-    u_p = sigma_p * (-gn.c_p * s_p - gn.lambda_p * e_v + gvec - sigma_p0 + pdd0)  # (12)
+    u_p = sigma_p * (-c_p * s_p - gn.lambda_p * e_v + gvec - sigma_p0 + pdd0)  # (12)
     q0, u0T = _lemma1(u_p, cfg.psi0)
     nq = ca.sqrt(ca.dot(q0, q0))
-    q_projected = nq > b.q_bar
-    q_proj = ca.if_else(q_projected, q0 * (b.q_bar / ca.if_else(q_projected, nq, 1.0)), q0)  # (4), radial
-    u_T_min, u_T_max, _ = (float(x) for x in bound_values(cfg))
+    q_projected = nq > q_bar
+    q_proj = ca.if_else(q_projected, q0 * (q_bar / ca.if_else(q_projected, nq, 1.0)), q0)  # (4), radial
+    bounds = t.bound_values(cfg.params.hover_thrust)
+    u_T_min, u_T_max = bounds[0], bounds[1]
     u_proj = ca.fmin(ca.fmax(u0T, u_T_min), u_T_max)
     relaxed = ca.logic_or(q_projected, u_proj != u0T)
-    rhs = -gn.c_p * ns  # (18e), scaled by 1/||s_p||
+    rhs = -c_p * ns  # (18e), scaled by 1/||s_p||
     a0 = -gvec + _thrust_direction(q_proj) * (u_proj / sigma_p) + sigma_p0 - pdd0
     rhs = ca.if_else(relaxed, ca.fmax(rhs, ca.dot(s_hat, gn.lambda_p * e_v + a0)), rhs)  # CHOICE: relaxed (18e)
 
-    pvec = ca.vertcat(e_p, e_v, sigma_p, sigma_p0, s_hat, rhs, pdd, ca.DM(bound_values(cfg)))
+    pvec = ca.vertcat(e_p, e_v, sigma_p, sigma_p0, s_hat, rhs, pdd, *bounds)
     z = [ca.SX(0.0)] * lay.nz
     for i in range(3):
         z[lay.q(0).start + i] = q_proj[i]
     for j in range(lay.Np):
         z[lay.u_T(j)] = ca.SX(cfg.params.hover_thrust)
     z[lay.u_T(0)] = u_proj
-    return ca.Function(
-        name,
-        [e_p, e_v, sigma_p, sigma_p0, pdd],
-        [pvec, ca.vertcat(*z), ca.if_else(relaxed, 1.0, 0.0), u_p],
-        ["e_p", "e_v", "sigma_p", "sigma_p0", "pdd"],
-        ["pvec", "z_lemma", "relaxed", "u_p"],
-    )
+    return pvec, ca.vertcat(*z), ca.if_else(relaxed, 1.0, 0.0), u_p
