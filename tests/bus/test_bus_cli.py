@@ -126,6 +126,25 @@ def test_plant_subcommand_fails_fast_on_a_bad_fmu(tmp_path):
     assert proc.returncode == 2 and "cannot load the FMU" in proc.stderr
 
 
+def test_plant_subcommand_refuses_a_vehicle_the_controller_cannot_model(tmp_path, quadrotor_fmu):
+    import json
+
+    from quadftc.plant import mapping as sig
+
+    signals = (*sig.ROTOR_COMMANDS, *sig.STATE, *sig.PARAMETERS)
+    mapping = tmp_path / "huge.json"  # 20 t: past the 10 t a vehicle may weigh
+    mapping.write_text(json.dumps({"signals": {s: s for s in signals}, "parameters": {"m": 2e4}}))
+    cmd = [sys.executable, "-m", "quadftc.cli", "plant", "--fmu", str(quadrotor_fmu), "--mapping", str(mapping)]
+    proc = subprocess.run(
+        [*cmd, "--listen", loopback_endpoint()], capture_output=True, text=True, timeout=START_TIMEOUT
+    )
+    assert proc.returncode == 2 and proc.stdout == ""  # it never served
+    said = (
+        "quadftc plant: the FMU's vehicle parameters are out of range: m: Input should be less than or equal to 10000"
+    )
+    assert proc.stderr == said + "\n"
+
+
 def test_fmu_factory_reuses_its_instance_per_dt(quadrotor_fmu):
     factory = FmuFactory(quadrotor_fmu)
     try:

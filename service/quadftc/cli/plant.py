@@ -122,6 +122,8 @@ def main(args: argparse.Namespace) -> int:
     It answers info queries with what a service checks a run against (plant_info).
     The chaos options drop and delay the commands it receives (ChaosConfig).
     """
+    from pydantic import ValidationError
+
     from quadftc.bus import keys
     from quadftc.bus.chaos import ChaosConfig
     from quadftc.bus.plant_node import PlantNode
@@ -144,9 +146,16 @@ def main(args: argparse.Namespace) -> int:
         print(f"quadftc plant: {exc}", file=sys.stderr)
         return 2
     try:  # fail now, with the FMU's own message, rather than at the first run request
-        info = plant_info(args.name, factory.open(dt=INNER_PERIOD_S, initial=InitialState()), args.t_max)
+        plant = factory.open(dt=INNER_PERIOD_S, initial=InitialState())
     except Exception as exc:  # report any load failure and exit non-zero
         print(f"quadftc plant: cannot load the FMU: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        info = plant_info(args.name, plant, args.t_max)
+    except ValidationError as exc:  # a parameter the controller could not model
+        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        print(f"quadftc plant: the FMU's vehicle parameters are out of range: {problems}", file=sys.stderr)
+        factory.close()
         return 2
     wait_for_signal = block_termination_signals()
     with open_session(cfg) as session:
