@@ -51,6 +51,7 @@ def _rigidbody_rows():
         par("grav", 9.81, "m/s2", "gravity"),
         par("step", 1e-3, "s", "fixed RK4 step"),
         par("fail_time", 1e30, "s", "doStep returns fmi2Error once a substep would end after this time"),
+        par("crash_time", 1e30, "s", "doStep kills its process (SIGSEGV) once a substep would end after this time"),
         par("init.x_mm", 0.0, "mm", "initial x"),
         par("init.y_mm", 0.0, "mm", "initial y"),
         par("init.alt_msl", 100.0, "m", "initial altitude above sea level (z + 100 m)"),

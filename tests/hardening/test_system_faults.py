@@ -74,9 +74,10 @@ def test_a_plant_process_that_crashes_mid_run_fails_the_run_says_so_and_keeps_ev
     assert events[-1]["kind"] == "run_failed" and events[-1]["params"]["reason"] == run["error"]
 
 
-def failing_fmu(cache: Path, fail_time: float) -> bytes:
+def failing_fmu(cache: Path, fail_time: float, parameter: str = "fail_time") -> bytes:
     """The RigidBodyWrench test FMU built with another default for its fail_time parameter (the
-    compiled default, not only the XML start value): its doStep errors from that time on."""
+    compiled default, not only the XML start value): its doStep errors from that time on (with
+    parameter crash_time: it kills its process then)."""
     from dataclasses import replace
 
     from tests.conftest import RIGIDBODY_SPEC, _rigidbody_rows
@@ -84,7 +85,7 @@ def failing_fmu(cache: Path, fail_time: float) -> bytes:
     from quadftc.plant.build import build_model
     from quadftc.plant.fmu_vars import make_table
 
-    rows = [(r[0], r[1], r[2], fail_time, *r[4:]) if r[0] == "fail_time" else r for r in _rigidbody_rows()]
+    rows = [(r[0], r[1], r[2], fail_time, *r[4:]) if r[0] == parameter else r for r in _rigidbody_rows()]
     return build_model(replace(RIGIDBODY_SPEC, variables=make_table(rows)), cache=cache).read_bytes()
 
 
@@ -111,6 +112,24 @@ def test_an_fmu_whose_do_step_errors_fails_the_run_with_its_message_and_keeps_th
     assert run["status"] == "failed" and "plant_error" in run["error"] and "fail_time" in run["error"], run["error"]
     # every state up to t = 0.5 s recorded (26 rows, k = 0..25); the step from 0.5 s is the one that failed
     assert run["k"] == len(served) == 26 and served[-1]["k"] == 25
+
+
+def test_an_fmu_whose_do_step_crashes_its_process_fails_the_run_saying_so(tmp_path, fmu_cache, rigidbody_mapping):
+    mapping = tomllib.loads(rigidbody_mapping.read_text())
+    mapping.pop("description", None)
+    fmu = failing_fmu(fmu_cache, 0.5, "crash_time")
+    with running_server(tmp_path, token=TOKEN) as (url, _), httpx.Client(base_url=url, headers=AUTH, timeout=120) as c:
+        body = {"name": "crashes at 0.5 s", "mapping": mapping, "fmu_base64": base64.b64encode(fmu).decode()}
+        up = c.post("/api/plants", json=body)
+        assert up.status_code == 201, up.text  # the check loads it, and no step is flown there
+        run_id = c.post("/api/runs", json={"spec": short_spec(2.0), "plant": up.json()["id"]}).json()["id"]
+        run = wait_for(c, run_id, ended)
+        served = rows(c, run_id)
+    # the process the FMU's native code killed, in the run's words (it once read only plant_lost)
+    assert (
+        run["status"] == "failed" and run["error"] == "the plant process ended while the run flew (killed by SIGSEGV)"
+    )
+    assert run["k"] == len(served) == 26  # every state up to t = 0.5 s, as for an FMU that errors there
 
 
 # -- malformed FMUs --------------------------------------------------------------------------------
