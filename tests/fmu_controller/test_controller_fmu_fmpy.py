@@ -4,6 +4,10 @@ paper-fault as `quadftc run --scenario paper-fault` does, to far below a millime
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy import read_model_description
@@ -135,3 +139,17 @@ def test_fmpy_flight_with_the_tuned_parameters_equals_quadftc_run_tuned(quadroto
     # and the parameters did change the flight: the paper's gains fly it otherwise
     paper = fly_fmpy(quadrotor_fmu, controller_fmu, n, cfg.dt, delayed=False)
     assert np.abs(paper.x[:, 0:3] - flight.x[:, 0:3]).max() > 1e-2
+
+
+def test_cli_build_controller_prints_the_path_last(controller_fmu, tmp_path):
+    """`quadftc fmu build-controller --out DIR` copies the build (cached: the session's) there."""
+    res = subprocess.run(
+        [sys.executable, "-m", "quadftc.cli", "fmu", "build-controller", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    out = Path(res.stdout.strip().splitlines()[-1])
+    assert out == (tmp_path / "QuadftcController.fmu").resolve()
+    assert out.read_bytes() == controller_fmu.read_bytes()  # the same sources, the same cached build
