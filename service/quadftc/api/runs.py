@@ -30,7 +30,7 @@ from quadftc.api.plants import in_user_terms
 from quadftc.api.schemas import RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
-from quadftc.engine import EngineFactory, PlantRef, RunEngine
+from quadftc.engine import EngineFactory, PlantRef, RunEngine, SelfPacing
 from quadftc.sim.core import LIVE_STATUSES, RunStatus, start_refusal
 from quadftc.sim.faults import refusal
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec, VehicleSpec
@@ -41,6 +41,9 @@ from quadftc.store.sqlite import finite_json
 log = logging.getLogger(__name__)
 
 SHUTDOWN_REASON = "service shutting down"
+# a real-time run whose engine keeps the clock itself (quadftc.engine.SelfPacing): how long its
+# worker sleeps when no row is ready, so it wakes for a batch of rows rather than for every one
+ROW_BATCH_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -215,10 +218,16 @@ class Run:
         pace = engine.dt / self.speed if self.mode == "realtime" else 0.0
         pacing = Pacing(pace) if pace else None
         clock = None  # real time: the wall time of the first row (starting the plant takes a while)
+        self_paced = engine if pace and isinstance(engine, SelfPacing) else None
+        if self_paced is not None:
+            self_paced.self_pace(pace)
         try:
             while True:
                 due = None if clock is None else clock + (engine.k - k0) * pace
-                if pace and due is not None:  # step k is due at clock + (k - k0) dt / speed: no drift,
+                if self_paced is not None:  # the engine keeps the clock: wake for the rows it made meanwhile
+                    while not self_paced.ready() and not self.stop_requested.wait(ROW_BATCH_S):
+                        pass
+                elif pace and due is not None:  # step k is due at clock + (k - k0) dt / speed: no drift,
                     delay = due - time.perf_counter()  # catch up when late
                     if delay > 0:
                         self.stop_requested.wait(delay)
@@ -231,7 +240,11 @@ class Run:
                 if row is None:
                     break
                 if pacing is not None:
-                    if clock is None:
+                    if self_paced is not None:
+                        late = self_paced.row_late_s
+                        if late is not None:  # None: the first row, which starts the clock
+                            pacing.add(late)
+                    elif clock is None:
                         clock, k0 = time.perf_counter(), int(row[0])
                     else:
                         pacing.add(time.perf_counter() - due)

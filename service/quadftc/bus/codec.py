@@ -14,7 +14,7 @@ import struct
 import threading
 from collections.abc import Mapping
 from enum import Enum
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 from pydantic import ValidationError
@@ -31,12 +31,13 @@ from quadftc.bus.messages import (
     SafetyPolicy,
     Status,
 )
-from quadftc.control.mpc import MPCStats
-from quadftc.control.outer import OuterSample
 from quadftc.plant.interface import Faults, InitialState, PlantState
 from quadftc.plant.mapping import INITIAL_STATE
 from quadftc.sim.scenario import VehicleSpec
 from quadftc.types import FloatArray
+
+if TYPE_CHECKING:  # imported where used: quadftc.control loads CasADi, which a plant process does not need
+    from quadftc.control.outer import OuterSample
 
 MAGIC = b"QFTC"
 VERSION = 1
@@ -282,6 +283,9 @@ def encode_outer(o: OuterSample) -> bytes:
 def decode_outer(buf: Wire) -> OuterSample:
     """The outer sample of a schema-3 record; the fields the wire does not carry get their
     documented defaults (OuterSample, MPCStats)."""
+    from quadftc.control.mpc import MPCStats
+    from quadftc.control.outer import OuterSample
+
     k, t = _header(buf, Schema.OUTER)
     *f, flags, iterations, solve_ms, cost = _OUTER_F.unpack_from(buf, HEADER.size)
     _require_finite(f, "q_r, u_T, sigma_p, sigma_p0, s_p")

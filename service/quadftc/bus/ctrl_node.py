@@ -10,6 +10,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import zenoh
 
@@ -31,7 +32,6 @@ from quadftc.bus.messages import (
     Estimates,
     Event,
     FaultCommand,
-    OuterSample,
     Phase,
     RotorCommand,
     RunReply,
@@ -40,6 +40,9 @@ from quadftc.bus.messages import (
 )
 from quadftc.bus.session import summarize_us
 from quadftc.plant.interface import Faults, PlantState
+
+if TYPE_CHECKING:  # the controller's type; importing it loads CasADi, which a plant process does not need
+    from quadftc.control.outer import OuterSample
 
 
 def wait_for_plant(session: zenoh.Session, name: str, timeout: float, also: threading.Event | None = None) -> bool:
@@ -236,6 +239,9 @@ class ControllerRun:
     at_k = k is published before the command of step k (so it acts exactly at k).
     `on_state(state)` is called for every state received (e.g. for live telemetry);
     `on_plant_event(event)` for every event the plant publishes (from a Zenoh callback thread).
+    `before_state(k)`, if given, is called before the state of step k is awaited: a caller that
+    paces the flight to the wall clock sleeps there, so the state is waiting when it wakes and
+    one wake-up serves the step.
     """
 
     def __init__(
@@ -252,6 +258,7 @@ class ControllerRun:
         on_state: Callable[[PlantState], None] | None = None,
         keep: bool = True,
         on_plant_event: Callable[[Event], None] | None = None,
+        before_state: Callable[[int], None] | None = None,
     ):
         if not (isinstance(N, int) and N >= 1):
             raise ValueError(f"N must be a positive integer, got {N!r}")
@@ -261,6 +268,7 @@ class ControllerRun:
         self.inner, self.outer, self.N = inner, outer, N
         self.faults_at = faults_at
         self.on_state = on_state
+        self.before_state = before_state
         # keep every state, command, outer sample, estimate and inner result for the outcome; a caller
         # that records its own telemetry (a run engine) passes False, so a long run's memory stays flat
         self.keep = keep
@@ -327,6 +335,8 @@ class ControllerRun:
     def _follow(self, rec: _RunRecord) -> tuple[Phase, str]:
         """Answer every plant state with a command until the last step or a failure: (phase, reason)."""
         while True:
+            if self.before_state is not None:
+                self.before_state(self.follower.expected)
             state, why = self.follower.next()
             if state is None:
                 return Phase.failed, why

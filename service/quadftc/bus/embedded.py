@@ -55,6 +55,7 @@ def fly_embedded(
     outer_participant: OuterFn | None = None,
     keep: bool = True,
     on_plant_event: Callable[[Event], None] | None = None,
+    before_state: Callable[[int], None] | None = None,
 ) -> RunOutcome:
     """Fly one run over Zenoh on loopback and return the controller's outcome (its
     plant_status is the plant's final status when it arrived in time). With `outer_participant`
@@ -87,6 +88,7 @@ def fly_embedded(
                 outer_participant,
                 keep,
                 on_plant_event,
+                before_state,
             )
             return _with_ending(outcome, child)
 
@@ -225,6 +227,7 @@ def fly_on_session(
     outer_participant: OuterFn | None = None,
     keep: bool = True,
     on_plant_event: Callable[[Event], None] | None = None,
+    before_state: Callable[[int], None] | None = None,
 ) -> RunOutcome:
     """Fly one run on an open session against the plant node `plant` (already seen): the
     controller (and, with `outer_participant`, an outer-loop participant beside it)."""
@@ -245,6 +248,7 @@ def fly_on_session(
         on_state=on_state,
         keep=keep,
         on_plant_event=on_plant_event,
+        before_state=before_state,
     )
     try:
         if participant is not None:

@@ -10,16 +10,19 @@ reference model) and any controller can be plugged in.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Protocol, TypeVar, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
 import zenoh
 
 from quadftc.bus import codec
 from quadftc.bus.codec import CodecError, Reject, RejectCounter
-from quadftc.bus.messages import Estimates, OuterSample, RotorCommand, RunRequest
+from quadftc.bus.messages import Estimates, RotorCommand, RunRequest
 from quadftc.bus.session import summarize_us
 from quadftc.plant.interface import Faults, PlantState
 from quadftc.types import FloatArray
+
+if TYPE_CHECKING:  # the controller's type; importing it loads CasADi, which a plant process does not need
+    from quadftc.control.outer import OuterSample
 
 BLOCK = zenoh.CongestionControl.BLOCK  # lock-step samples must never be dropped
 
@@ -39,9 +42,9 @@ class SteppablePlant(Protocol):
 
 
 PlantFactory = Callable[[RunRequest], SteppablePlant]
-OuterFn = Callable[[int, float, FloatArray, FloatArray], OuterSample]  # (k, t, p, v) -> outer sample
+OuterFn = Callable[[int, float, FloatArray, FloatArray], "OuterSample"]  # (k, t, p, v) -> outer sample
 # (k, q, omega, outer sample) -> RotorCommand | rotors (4,) | (RotorCommand | rotors, Estimates | None)
-InnerFn = Callable[[int, FloatArray, FloatArray, OuterSample], object]
+InnerFn = Callable[[int, FloatArray, FloatArray, "OuterSample"], object]
 FaultsAt = Callable[[int], Faults]
 
 Message = TypeVar("Message")

@@ -4,6 +4,10 @@ The plant state is `quadftc.plant.interface.PlantState` itself, and the outer sa
 solve statistics is the controller's own `quadftc.control.outer.OuterSample` (stats
 `quadftc.control.mpc.MPCStats`): the codec encodes and decodes those types directly. The wire
 layouts: docs/wire.md.
+
+Those two are re-exported lazily (on first access): importing quadftc.control loads CasADi, which
+costs a plant process nearly half a second of CPU at every start, and a plant never handles an
+outer sample.
 """
 
 from __future__ import annotations
@@ -13,16 +17,30 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-# re-exported: the outer sample is one of the messages, defined once by the controller
-from quadftc.control.mpc import MPCStats as MPCStats
-from quadftc.control.outer import OuterSample as OuterSample
 from quadftc.plant.interface import Faults, InitialState
 from quadftc.sim.scenario import VehicleSpec
 from quadftc.types import readonly_vector
+
+if TYPE_CHECKING:  # re-exported: the outer sample is one of the messages, defined once by the controller
+    from quadftc.control.mpc import MPCStats as MPCStats
+    from quadftc.control.outer import OuterSample as OuterSample
+
+
+def __getattr__(name: str) -> Any:
+    """The controller's message types, imported when first asked for (see the module's docstring)."""
+    if name == "OuterSample":
+        from quadftc.control.outer import OuterSample
+
+        return OuterSample
+    if name == "MPCStats":
+        from quadftc.control.mpc import MPCStats
+
+        return MPCStats
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _frozen_map(value: Mapping[str, Any] | None) -> Mapping[str, Any]:

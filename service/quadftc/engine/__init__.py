@@ -56,6 +56,21 @@ class RunEngine(Protocol):
     def close(self) -> None: ...
 
 
+@runtime_checkable
+class SelfPacing(Protocol):
+    """An engine that can keep the wall clock itself (quadftc.engine.zenoh.ZenohRun): its loops
+    sleep until each step is due, and its consumer takes the rows in batches instead of waking for
+    every one. Optional: the run manager paces an engine without it step by step."""
+
+    row_late_s: float | None  # how late the row step() returned last was made [s]; None: not timed (the first)
+
+    def self_pace(self, step_wall_s: float) -> None:
+        """Before the first step: fly one step per `step_wall_s` of wall time."""
+
+    def ready(self) -> bool:
+        """True when step() returns without waiting."""
+
+
 @dataclass(frozen=True)
 class PlantRef:
     """The plant a run flies: the built-in FMU (fmu_path None) or an uploaded one with its mapping

@@ -5,13 +5,18 @@ fly either and get the same telemetry, sample for sample.
 The lock-step protocol (quadftc.bus.lockstep) runs in a background thread; each inner step's
 telemetry row is built there (from the plant state as it came over the wire and the control step)
 and handed to `step()` through a small bounded queue. The bound is what paces the loops: a
-consumer that paces itself (the service's real-time runs) paces the flight, and a fault injected
-"now" lands within a couple of steps of what that consumer has seen. By default the plant node
+consumer that paces itself paces the flight, and a fault injected "now" lands within a couple of
+steps of what that consumer has seen. A real-time consumer may instead have the loops keep the wall
+clock themselves (`self_pace`): the loops' thread sleeps until each step is due, with its state
+already waiting, and the consumer takes the rows in batches (`ready`) with the lateness the loops
+measured (`row_late_s`). That saves two thread wake-ups per step, most of a real-time run's CPU.
+By default the plant node
 runs in its own process: an FMU is native code, and a crash there must fail the run, not the caller.
 """
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -116,6 +121,12 @@ class _Loops(TypedDict):
     start_timeout_s: float
     keep: bool
     on_plant_event: Callable[[Event], None] | None
+    before_state: Callable[[int], None] | None
+
+
+# self_pace: the row queue holds this much wall time of rows on top of queue_rows, so a consumer
+# that takes them in batches never holds back the loops that keep the clock
+_PACED_QUEUE_S = 0.25
 
 
 class ZenohRun(RunCore):
@@ -133,8 +144,11 @@ class ZenohRun(RunCore):
         self.fmu_path, self.mapping = fmu_path, mapping
         # how the loops' thread ended: the controller's outcome, what it raised, or nothing yet
         self.outcome: RunOutcome | Exception | None = None
-        # telemetry rows, then _DONE
-        self._rows: queue.Queue[FloatArray | _End] = queue.Queue(maxsize=self.options.queue_rows)
+        # telemetry rows with their lateness (self-paced, else None), then _DONE
+        self._rows: queue.Queue[tuple[FloatArray, float | None] | _End] = queue.Queue(maxsize=self.options.queue_rows)
+        self._pace_s: float | None = None  # self_pace: wall seconds per step, kept by the loops
+        self._clock: float | None = None  # self-paced: perf_counter() when state 0 came; step k is due k pace later
+        self.row_late_s: float | None = None  # self-paced: how late the row step() returned last was made
         self._lock = threading.Lock()  # the schedule is read by the loops, extended by add_fault
         self._stop = threading.Event()
         self._state: PlantState | None = None
@@ -149,16 +163,33 @@ class ZenohRun(RunCore):
     def k(self) -> int:
         return self._k
 
+    def self_pace(self, step_wall_s: float) -> None:
+        """Before the first step: the loops keep the wall clock, one step per `step_wall_s`
+        (quadftc.engine.SelfPacing). Step k is due k step_wall_s after state 0 came; its row's
+        lateness is when the row was made minus that."""
+        if self._thread is not None:
+            raise RuntimeError("self_pace must be set before the first step")
+        if not (math.isfinite(step_wall_s) and step_wall_s > 0):
+            raise ValueError(f"step_wall_s must be > 0, got {step_wall_s!r}")
+        self._pace_s = step_wall_s
+        extra = math.ceil(_PACED_QUEUE_S / step_wall_s)
+        self._rows = queue.Queue(maxsize=self.options.queue_rows + extra)
+
+    def ready(self) -> bool:
+        """True when step() would return without waiting for the loops (or has yet to start them)."""
+        return self._thread is None or self.done or not self._rows.empty()
+
     def step(self) -> FloatArray | None:
         """The telemetry row of the next step, as soon as the loops produced it (None once done)."""
         if self.done:
             return None
         if self._thread is None:
             self._start()
-        item = self._rows.get()  # the loops' thread always ends with _DONE, whatever happens
-        if item is _DONE:
+        got = self._rows.get()  # the loops' thread always ends with _DONE, whatever happens
+        if got is _DONE:
             self._conclude()
             return None
+        item, self.row_late_s = got
         self.telemetry.append(item)
         self._k = int(item[0]) + 1
         if self.observe(item):  # lost: the run ends at this row, the loops are told to stop
@@ -252,6 +283,7 @@ class ZenohRun(RunCore):
             start_timeout_s=self.options.start_timeout_s,
             keep=False,  # the rows go into self.telemetry: the outcome need not hold every sample too
             on_plant_event=self._on_plant_event,
+            before_state=self._before_state if self._pace_s is not None else None,
         )
         if self.options.session is not None:
             return self._fly_on(self.options.session, request, loops)
@@ -283,9 +315,21 @@ class ZenohRun(RunCore):
             )
         return fly_on_session(session, request, plant=name, **loops)
 
+    def _before_state(self, k: int) -> None:
+        """Self-paced: sleep until step k is due (its state has come by then, the plant answers at
+        once). Not for the last state, which takes no command: its plant may be gone by then."""
+        clock, pace = self._clock, self._pace_s
+        if clock is None or pace is None or k >= self.n_steps:  # state 0: the clock starts when it comes
+            return
+        delay = clock + k * pace - time.perf_counter()
+        if delay > 0 and self._stop.wait(delay):
+            raise _Stopped()
+
     def _on_state(self, state: PlantState) -> None:
         if self._stop.is_set() or self.state_lost(state.k, state.p, state.v, state.q, state.omega):
             raise _Stopped()
+        if self._clock is None and self._pace_s is not None:
+            self._clock = time.perf_counter()
         self._state = state
 
     def _on_plant_event(self, event: Event) -> None:
@@ -324,9 +368,12 @@ class ZenohRun(RunCore):
             if self.observe(row):  # lost: the next state ends the loops
                 self._stop.set()
             return inner
+        late = None
+        if self._clock is not None and self._pace_s is not None and k > 0:
+            late = time.perf_counter() - (self._clock + k * self._pace_s)
         while True:
             try:
-                self._rows.put(row, timeout=0.1)
+                self._rows.put((row, late), timeout=0.1)
                 return inner
             except queue.Full:
                 if self._stop.is_set():
