@@ -64,10 +64,12 @@ def test_pacing_must_be_set_before_the_run_flies(quadrotor_fmu):
 
 def test_a_plant_process_does_not_import_the_controller():
     # what a spawned plant process imports to serve a run (quadftc.bus.embedded's entry point and
-    # the FMU factory): without quadftc.control and CasADi, each start costs a third less CPU
+    # the FMU factory): without the controller's loops and CasADi, each start costs a third less
+    # CPU (the controller's configuration, which the vehicle's description uses, is light)
     code = (
         "import sys, quadftc.bus.embedded, quadftc.plant.fmu_factory, quadftc.plant.runner; "
-        "print(sorted(m for m in sys.modules if m == 'casadi' or m.startswith('quadftc.control')))"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'casadi' or m.startswith("
+        "('quadftc.control.mpc', 'quadftc.control.outer', 'quadftc.control.inner', 'quadftc.control.controller'))))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "[]", out.stdout
