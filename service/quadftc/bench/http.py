@@ -67,11 +67,13 @@ class Served:
 
 
 @contextmanager
-def service(max_live_runs: int = 64) -> Iterator[Served]:
-    """`quadftc serve` in a child process, fresh data directory, no view."""
+def service(max_live_runs: int = 64, settings: dict[str, str] | None = None) -> Iterator[Served]:
+    """`quadftc serve` in a child process, fresh data directory, no view; `settings`: QUADFTC_*
+    variables of its environment beyond the defaults."""
     with tempfile.TemporaryDirectory(prefix="quadftc-bench-http-") as data:
         env = {k: v for k, v in os.environ.items() if not k.startswith("QUADFTC_") or k == "QUADFTC_CACHE"}
         env.update(QUADFTC_CONFIG=str(Path(data) / "none.toml"), QUADFTC_MAX_LIVE_RUNS=str(max_live_runs))
+        env.update(settings or {})
         cmd = [sys.executable, "-m", "quadftc.cli", "serve", "--port", "0", "--no-view", "--data", data]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         stdout = proc.stdout

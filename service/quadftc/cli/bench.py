@@ -1,4 +1,5 @@
-"""`quadftc bench [all|mpc|plant|cosim|pacing|http|bus|campaign|export|controller-fmu] [--json FILE] [--quick]`:
+"""`quadftc bench [all|mpc|plant|cosim|pacing|http|streams|bus|campaign|export|controller-fmu] [--json FILE]
+[--quick]`:
 run the benchmarks, print a readable summary and write all results as one JSON document.
 
 Each benchmark is a module with `run(quick) -> dict`, and optionally `summary_lines(result)` for
@@ -18,6 +19,7 @@ BENCHES = {  # name: module, in the order `quadftc bench all` runs them
     "cosim": "quadftc.bench.cosim",
     "pacing": "quadftc.bench.pacing",
     "http": "quadftc.bench.http",
+    "streams": "quadftc.bench.streams",
     "bus": "quadftc.bench.bus",
     "campaign": "quadftc.bench.campaign",
     "export": "quadftc.bench.export",
