@@ -13,7 +13,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from tests.fmu_controller.conftest import fly_fmpy, open_slave
+from tests.fmu_controller.conftest import STATE, fly_fmpy, open_slave
 
 from quadftc.control.config import ControllerConfig
 from quadftc.engine.inprocess import fly
@@ -60,6 +60,17 @@ def flight_metrics(flight, run_tel, cfg: ControllerConfig) -> dict:
     )
 
 
+def test_the_plant_declares_no_feedthrough_on_its_state_and_the_controller_feedthrough(quadrotor_fmu, controller_fmu):
+    """What an ordering master reads to sort the exchange: the plant's state outputs depend on no
+    input (so plant -> controller -> plant is no algebraic loop), the controller's commands on its
+    inputs (every input: no dependencies attribute)."""
+    plant = {u.variable.name: u.dependencies for u in read_model_description(str(quadrotor_fmu)).outputs}
+    assert all(plant[name] == [] for name in STATE)
+    assert plant["thrust"] is None  # the applied thrust follows the commands set at the same instant
+    ctrl = {u.variable.name: u.dependencies for u in read_model_description(str(controller_fmu)).outputs}
+    assert all(ctrl[name] is None for name in ("T1", "T2", "T3", "T4"))
+
+
 def test_controller_fmu_validates_and_declares_its_interface(controller_fmu):
     assert validate_fmu(str(controller_fmu)) == []
     md = read_model_description(str(controller_fmu))
@@ -91,10 +102,8 @@ def test_controller_fmu_validates_and_declares_its_interface(controller_fmu):
     finally:
         slave.freeInstance()
     assert var["reference_spiral"].causality == "parameter"
-    # the rotor commands are outputs that depend on the inputs (direct feedthrough)
-    outputs = {u.variable.name: u for u in md.outputs}
-    assert {"T1", "T2", "T3", "T4", "u_T", "mpc_iterations", "mpc_fallback", "mpc_solve_ms"} <= set(outputs)
-    assert outputs["T1"].dependencies is None or var["p_x"] in outputs["T1"].dependencies
+    outputs = {u.variable.name for u in md.outputs}
+    assert {"T1", "T2", "T3", "T4", "u_T", "mpc_iterations", "mpc_fallback", "mpc_solve_ms"} <= outputs
 
 
 def test_fmpy_zero_delay_flight_equals_quadftc_run(quadrotor_fmu, controller_fmu, run):

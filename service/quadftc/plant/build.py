@@ -36,10 +36,12 @@ from quadftc.plant.fmu_gen import (
 )
 from quadftc.plant.fmu_vars import QUADROTOR_IDENTIFIER, QUADROTOR_VARIABLES, FmuVar
 from quadftc.plant.interface import PlantError
+from quadftc.plant.mapping import STATE
 from quadftc.resources import cache_dir, fmu_source_dir
 
 # Bump when the build procedure changes in a way the hashed inputs do not show.
-BUILD_FORMAT = "1"
+# 2: outputs declared free of feedthrough (ModelSpec.no_feedthrough) in ModelStructure
+BUILD_FORMAT = "2"
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
@@ -62,6 +64,8 @@ class ModelSpec:
     step_size: float = INNER_PERIOD_S  # DefaultExperiment: the paper's inner-loop period [s]
     stop_time: float = FLIGHT_S  # DefaultExperiment: the paper's flight [s]
     headers: tuple[tuple[str, str], ...] = ()
+    # outputs no input reaches at the same instant (the state): declared so in ModelStructure
+    no_feedthrough: frozenset[str] = frozenset()
 
 
 def quadrotor_spec() -> ModelSpec:
@@ -71,6 +75,9 @@ def quadrotor_spec() -> ModelSpec:
         variables=QUADROTOR_VARIABLES,
         model_dir=fmu_source_dir() / QUADROTOR_IDENTIFIER,
         headers=(("allocation.h", allocation_header(ALLOCATION_CONST, ALLOCATION_PER_L)),),
+        # model_calculate_outputs copies the state and the mass; the applied wrench and the
+        # equivalent faults follow the commands and fault inputs set at the same instant
+        no_feedthrough=frozenset((*STATE, "mass")),
     )
 
 
@@ -142,6 +149,7 @@ def _plan(spec: ModelSpec, fmi: int = 2) -> _Plan:
         spec.variables,
         spec.step_size,
         spec.stop_time,
+        *([sorted(spec.no_feedthrough)] if spec.no_feedthrough else []),
         _compiler_identity(cc),
         cc,
         CFLAGS,
@@ -168,10 +176,17 @@ def _plan(spec: ModelSpec, fmi: int = 2) -> _Plan:
             c_files,
             step_size=spec.step_size,
             stop_time=spec.stop_time,
+            no_feedthrough=spec.no_feedthrough,
         )
     else:
         xml = model_description_xml_fmi3(
-            spec.identifier, spec.variables, guid, spec.description, step_size=spec.step_size, stop_time=spec.stop_time
+            spec.identifier,
+            spec.variables,
+            guid,
+            spec.description,
+            step_size=spec.step_size,
+            stop_time=spec.stop_time,
+            no_feedthrough=spec.no_feedthrough,
         )
         files["buildDescription.xml"] = build_description_xml(spec.identifier, c_files).encode()
     return _Plan(key=key, files=files, model_description=xml, c_files=c_files, fmi=fmi)

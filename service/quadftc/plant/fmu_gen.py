@@ -116,15 +116,21 @@ def _xml_variables(variables: tuple[FmuVar, ...]) -> list[str]:
     return [*lines, "  </ModelVariables>", ""]
 
 
-def _xml_structure(variables: tuple[FmuVar, ...]) -> list[str]:
-    """Every output is an output and an initial unknown (no dependencies declared: each may depend
-    on every input), and so is every calculatedParameter an initial unknown."""
+def _dependencies(v: FmuVar, no_feedthrough: frozenset[str]) -> str:
+    """' dependencies=""' for an output no input reaches at the same instant (a master may then
+    order the exchange without an algebraic loop); else nothing: it may depend on every input."""
+    return ' dependencies=""' if v.name in no_feedthrough else ""
+
+
+def _xml_structure(variables: tuple[FmuVar, ...], no_feedthrough: frozenset[str] = frozenset()) -> list[str]:
+    """Every output is an output and an initial unknown, and so is every calculatedParameter an
+    initial unknown; the outputs in `no_feedthrough` depend on no input."""
     outputs = [v for v in variables if v.causality == "output"]
     initial = [v for v in variables if v.causality in ("output", "calculatedParameter")]
     return [
         "  <ModelStructure>",
         "    <Outputs>",
-        *[f'      <Unknown index="{v.vr + 1}"/>' for v in outputs],
+        *[f'      <Unknown index="{v.vr + 1}"{_dependencies(v, no_feedthrough)}/>' for v in outputs],
         "    </Outputs>",
         "    <InitialUnknowns>",
         *[f'      <Unknown index="{v.vr + 1}"/>' for v in initial],
@@ -143,15 +149,17 @@ def model_description_xml(
     generation_tool: str = "quadftc",
     step_size: float = INNER_PERIOD_S,
     stop_time: float = FLIGHT_S,
+    no_feedthrough: frozenset[str] = frozenset(),
 ) -> str:
-    """FMI 2.0 Co-Simulation modelDescription.xml (index of a variable = vr + 1)."""
+    """FMI 2.0 Co-Simulation modelDescription.xml (index of a variable = vr + 1); the outputs in
+    `no_feedthrough` are declared to depend on no input."""
     lines = [
         *_xml_root(identifier, guid, description, generation_tool),
         *_xml_co_simulation(identifier, source_files),
         *_xml_units(variables),
         *_xml_logging_and_experiment(step_size, stop_time),
         *_xml_variables(variables),
-        *_xml_structure(variables),
+        *_xml_structure(variables, no_feedthrough),
         "</fmiModelDescription>",
         "",
     ]
@@ -181,12 +189,13 @@ def _xml3_variables(variables: tuple[FmuVar, ...]) -> list[str]:
     return [*lines, "  </ModelVariables>", ""]
 
 
-def _xml3_structure(variables: tuple[FmuVar, ...]) -> list[str]:
-    """Every output is an output and an initial unknown (no dependencies declared), by value reference."""
+def _xml3_structure(variables: tuple[FmuVar, ...], no_feedthrough: frozenset[str] = frozenset()) -> list[str]:
+    """Every output is an output and an initial unknown, by value reference; the outputs in
+    `no_feedthrough` depend on no input."""
     outputs = [v for v in variables if v.causality == "output"]
     return [
         "  <ModelStructure>",
-        *[f'    <Output valueReference="{v.vr}"/>' for v in outputs],
+        *[f'    <Output valueReference="{v.vr}"{_dependencies(v, no_feedthrough)}/>' for v in outputs],
         *[f'    <InitialUnknown valueReference="{v.vr}"/>' for v in outputs],
         "  </ModelStructure>",
         "",
@@ -201,6 +210,7 @@ def model_description_xml_fmi3(
     generation_tool: str = "quadftc",
     step_size: float = INNER_PERIOD_S,
     stop_time: float = FLIGHT_S,
+    no_feedthrough: frozenset[str] = frozenset(),
 ) -> str:
     """FMI 3.0 Co-Simulation modelDescription.xml from the same table as the FMI 2.0 one (the
     sources are listed in sources/buildDescription.xml, FMI 3.0's place for them)."""
@@ -223,7 +233,7 @@ def model_description_xml_fmi3(
         *_xml_units(variables),
         *_xml_logging_and_experiment(step_size, stop_time),
         *_xml3_variables(variables),
-        *_xml3_structure(variables),
+        *_xml3_structure(variables, no_feedthrough),
         "</fmiModelDescription>",
         "",
     ]
