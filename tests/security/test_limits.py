@@ -49,16 +49,35 @@ def test_without_pruning_a_run_past_the_limit_is_a_507_with_the_reason(tmp_path)
         assert c.post("/api/runs", json={"spec": short_spec(0.2)}).status_code == 201
 
 
-def test_database_space_is_bounded(tmp_path):
-    # a 20 s hover stores 1000 rows (50 Hz) of 64 float64 columns, about 512 KiB: past a 256 KiB limit
+def _stopped_at_the_limit(c: httpx.Client, run_id: str) -> dict:
+    run = wait_for(c, run_id, ended)
+    assert run["status"] == "stopped", run
+    assert "storage limit" in run["error"] and "max_stored_bytes" in run["error"], run["error"]
+    assert 0 < run["k"] < run["n_steps"], run  # stopped as it passed the limit, its rows so far kept
+    return run
+
+
+def test_database_space_is_bounded_while_a_run_grows(tmp_path):
+    # a 20 s hover stores 1000 rows (50 Hz) of 64 float64 columns, about 512 KiB: past a 256 KiB
+    # limit it is stopped on the way, and the next run is refused
     with (
         running_server(tmp_path, max_stored_bytes=256 * 1024, prune_oldest_runs=False, engine="inproc") as (url, _),
         httpx.Client(base_url=url, timeout=60) as c,
     ):
-        _flown(c, 20.0)
+        _stopped_at_the_limit(c, c.post("/api/runs", json={"spec": short_spec(20.0)}).json()["id"])
         r = c.post("/api/runs", json={"spec": short_spec(0.2)})
         assert r.status_code == 507, r.text
         assert "max_stored_bytes" in r.json()["detail"]
+
+
+def test_a_growing_run_prunes_the_oldest_ended_run_before_it_is_stopped(tmp_path):
+    with (
+        running_server(tmp_path, max_stored_bytes=256 * 1024, engine="inproc") as (url, _),
+        httpx.Client(base_url=url, timeout=60) as c,
+    ):
+        oldest = _flown(c)
+        _stopped_at_the_limit(c, c.post("/api/runs", json={"spec": short_spec(20.0)}).json()["id"])
+        assert c.get(f"/api/runs/{oldest}").status_code == 404
 
 
 def test_a_run_serves_a_bounded_number_of_streams(tmp_path):

@@ -3,7 +3,10 @@
 A worker builds its engine, then steps it (as fast as it can in lock-step mode, paced to wall clock
 x speed in real-time mode), hands the rows to the store in batches (every `flush_rows` rows or
 `flush_interval_s` of wall time), publishes rows and events to the live streams and the viewer, and
-recomputes the live metrics every `metrics_interval_s`. While a run flies, its engine's telemetry
+recomputes the live metrics every `metrics_interval_s`. After each batch it checks the disk budget
+(max_stored_bytes): a run whose rows pass it prunes the oldest ended runs, or is stopped when none
+is left to prune, so a long run cannot grow the database past the limit that its creation was
+checked against (one run of the longest duration writes about 100 MiB). While a run flies, its engine's telemetry
 is the one table of its rows in memory (live reads come from it: the last batch may not be on disk
 yet); once it has ended and its last batch is on disk, the database is its only record.
 
@@ -256,6 +259,10 @@ class Run:
                     m.store.insert_rows(self.id, np.array(pending))
                     m.store.update_run(self.id, k=self.k)
                     pending, last_flush = [], now
+                    full = m.room_for_rows()
+                    if full is not None and not self.stop_requested.is_set():
+                        log.warning("run %s stopped at step %d: %s", self.id, self.k, full)
+                        self.request_stop(full)
                 if now - last_metrics >= s.metrics_interval_s:
                     with self.lock:
                         self.metrics = finite_json(engine.metrics())
@@ -366,6 +373,7 @@ class RunManager:
         self.viewer_errors = 0
         self._runs: dict[str, Run] = {}  # runs whose worker has not yet ended
         self._lock = threading.Lock()
+        self._room_lock = threading.Lock()  # one pruning at a time: two runs never pick the same victim
         self._closing = False
 
     # -- publication (worker threads) ---------------------------------------------------------
@@ -431,24 +439,41 @@ class RunManager:
     def _make_room(self) -> None:
         """Keep the store within its limits before a run is added: the oldest ended runs are deleted
         (unless pruning is off), and a run that would pass a limit nothing can be pruned for is a 507."""
-        s = self.settings
-        while (over := self._over_limit()) is not None:
-            candidates = self.store.oldest_ended_runs(8) if s.prune_oldest_runs else []
-            victim = next((run_id for run_id in candidates if self._live(run_id) is None), None)
-            if victim is None:
-                hint = "" if s.prune_oldest_runs else ", or allow pruning (settings: prune_oldest_runs)"
-                raise NoRoom(f"{over}: delete ended runs (DELETE /api/runs/{{id}}) or raise the limit{hint}")
-            self.store.delete_run(victim).result()
-            log.info("pruned the oldest ended run %s to make room (%s)", victim, over)
+        over = self._prune_while(self._over_limit)
+        if over is not None:
+            hint = "" if self.settings.prune_oldest_runs else ", or allow pruning (settings: prune_oldest_runs)"
+            raise NoRoom(f"{over}: delete ended runs (DELETE /api/runs/{{id}}) or raise the limit{hint}")
+
+    def room_for_rows(self) -> str | None:
+        """After a flying run wrote rows: the oldest ended runs pruned while the database is over
+        max_stored_bytes (unless pruning is off); why the run must stop when it still is, else None."""
+        over = self._prune_while(self._over_bytes)
+        if over is None:
+            return None
+        return f"storage limit: {over}; the run was stopped there, its rows so far are kept"
+
+    def _prune_while(self, over_limit: Callable[[], str | None]) -> str | None:
+        """Delete the oldest ended runs while `over_limit` names a limit passed (only when pruning is
+        on); the limit still passed once nothing is left to delete, or None."""
+        with self._room_lock:
+            while (over := over_limit()) is not None:
+                candidates = self.store.oldest_ended_runs(8) if self.settings.prune_oldest_runs else []
+                victim = next((run_id for run_id in candidates if self._live(run_id) is None), None)
+                if victim is None:
+                    return over
+                self.store.delete_run(victim).result()
+                log.info("pruned the oldest ended run %s to make room (%s)", victim, over)
+            return None
 
     def _over_limit(self) -> str | None:
-        s = self.settings
         count = self.store.count_runs()
-        if count >= s.max_stored_runs:
+        if count >= self.settings.max_stored_runs:
             return f"the service stores {count} runs, its limit (settings: max_stored_runs)"
-        used = self.store.used_bytes()
-        if used >= s.max_stored_bytes:
-            limit = s.max_stored_bytes
+        return self._over_bytes()
+
+    def _over_bytes(self) -> str | None:
+        used, limit = self.store.used_bytes(), self.settings.max_stored_bytes
+        if used >= limit:
             return f"the runs use {used} bytes of the database, its limit is {limit} (settings: max_stored_bytes)"
         return None
 
