@@ -27,8 +27,9 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 
 def plant_children() -> set[int]:
-    """PIDs of this process's multiprocessing-spawn children (the plant nodes the service started)."""
-    out = set()
+    """PIDs of the plant nodes the service (this process) started: the children of its
+    multiprocessing fork server (the plant processes are forks of it)."""
+    procs = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
@@ -37,10 +38,9 @@ def plant_children() -> set[int]:
             cmdline = (entry / "cmdline").read_bytes()
         except OSError:
             continue
-        ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == os.getpid() and b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
-            out.add(int(entry.name))
-    return out
+        procs[int(entry.name)] = (int(stat.rsplit(")", 1)[1].split()[1]), cmdline)
+    servers = {pid for pid, (ppid, cmd) in procs.items() if ppid == os.getpid() and b"forkserver" in cmd}
+    return {pid for pid, (ppid, _) in procs.items() if ppid in servers}
 
 
 def rows(c: httpx.Client, run_id: str) -> list[dict]:

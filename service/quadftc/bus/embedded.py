@@ -9,10 +9,11 @@ session on the machine can neither join the run nor forge its faults or commands
 
     outcome = fly_embedded(request, factory, inner, N, outer=outer)
 
-The plant node runs in a thread of this process, or with separate_process=True in a fresh
-interpreter (multiprocessing spawn; `factory` must then be picklable: a module-level function or
-quadftc.plant.fmu_factory.FmuFactory). The Zenoh engine (quadftc.engine.zenoh) flies its runs
-through here; with remote endpoints, use ControllerRun on a session of your own BusConfig instead.
+The plant node runs in a thread of this process, or with separate_process=True in a process of
+its own (a fork of a server that has imported the plant's modules; `factory` must then be
+picklable: a module-level function or quadftc.plant.fmu_factory.FmuFactory). The Zenoh engine
+(quadftc.engine.zenoh) flies its runs through here; with remote endpoints, use ControllerRun on a
+session of your own BusConfig instead.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import replace
-from multiprocessing.context import SpawnProcess
+from multiprocessing.context import ForkServerProcess
 from typing import Any
 
 import zenoh
@@ -152,7 +153,7 @@ def _plant_thread(plant_cfg: BusConfig, name: str, factory: PlantFactory) -> Ite
 class _PlantProcess:
     """A spawned plant process and the pipe on which it reports the error that ended it."""
 
-    def __init__(self, process: SpawnProcess, errors: mp_connection.Connection):
+    def __init__(self, process: ForkServerProcess, errors: mp_connection.Connection):
         self.process, self.errors = process, errors
 
     def ending(self) -> str:
@@ -182,13 +183,36 @@ def _serve_plant_reporting(errors: mp_connection.Connection, scratch: str, *args
     os._exit(0)
 
 
+# What a plant process imports to serve a run: its fork server imports them once, and each plant
+# process is a fork of it. A fresh interpreter per run (spawn) took 0.4 s of CPU at every start,
+# and twenty runs started together made the runs already flying late. The server itself starts
+# as a spawned interpreter does, on the first plant process; it holds no thread or session.
+_PLANT_MODULES = ("quadftc.bus.embedded", "quadftc.plant.fmu_factory", "quadftc.plant.runner")
+
+
+def _plant_context() -> mp.context.ForkServerContext:
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(_PLANT_MODULES))  # read when the server starts, once
+    return ctx
+
+
+def _same_cpus(pid: int | None) -> None:
+    """A fork server's child has the server's CPUs: give it this process's, which a batch run may
+    have pinned (quadftc.bus.affinity) before it asked for the plant."""
+    if pid is not None and hasattr(os, "sched_setaffinity"):
+        try:
+            os.sched_setaffinity(pid, os.sched_getaffinity(0))
+        except OSError:  # it ended already: its sentinel says so
+            pass
+
+
 @contextmanager
 def _plant_process(
     plant_cfg: BusConfig, name: str, factory: PlantFactory, ready: threading.Event, start_timeout_s: float
 ) -> Iterator[_PlantProcess]:
     """A plant node serving one run in a fresh interpreter; `ready` is set if it exits within
     start_timeout_s, so a child that dies early ends the wait for its plant."""
-    ctx = mp.get_context("spawn")
+    ctx = _plant_context()
     receive, send = ctx.Pipe(duplex=False)
     # the child's temporary folder, removed here once it has ended: a plant that crashes leaves
     # no unpacked copy of its FMU behind
@@ -196,6 +220,7 @@ def _plant_process(
     child = ctx.Process(target=_serve_plant_reporting, args=(send, scratch, plant_cfg, name, factory, 1), daemon=True)
     try:
         child.start()
+        _same_cpus(child.pid)
         send.close()  # the child holds the sending end now
         sentinel = child.sentinel
 
