@@ -382,6 +382,9 @@ def test_a_plant_listening_beyond_loopback_needs_credentials_and_tls(tmp_path):
     assert no_cert.returncode == 2 and "--tls-certificate and --tls-key" in no_cert.stderr
     no_ca = plant("--connect", "tls/192.0.2.1:7447", "--credentials", str(creds))
     assert no_ca.returncode == 2 and "--tls-ca" in no_ca.stderr
+    rig = issue_plant_credentials(tmp_path / "service" / "credentials", "rig")  # rig's own pair
+    other_name = plant("--name", "real", "--connect", f"tcp/127.0.0.1:{free_tcp_port()}", "--credentials", str(rig))
+    assert other_name.returncode == 2 and "use --name rig" in other_name.stderr
 
 
 def test_a_plant_without_credentials_is_told_why_it_is_not_let_in(tmp_path):

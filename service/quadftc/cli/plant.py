@@ -127,6 +127,7 @@ def main(args: argparse.Namespace) -> int:
     from quadftc.bus import keys
     from quadftc.bus.chaos import ChaosConfig
     from quadftc.bus.plant_node import PlantNode
+    from quadftc.bus.security import SHARED_USER
     from quadftc.bus.session import DEFAULT_PLANT_ENDPOINT, block_termination_signals, open_session
     from quadftc.params import INNER_PERIOD_S
     from quadftc.plant.fmu_factory import FmuFactory
@@ -137,6 +138,11 @@ def main(args: argparse.Namespace) -> int:
         auth, tls = bus_options.security(args, listen, tuple(args.connect))
     except ValueError as exc:
         print(f"quadftc plant: {exc}", file=sys.stderr)
+        return 2
+    user = auth.credentials.user if auth is not None and auth.credentials is not None else SHARED_USER
+    if args.connect and user not in (SHARED_USER, args.name):  # the service would drop its announcement
+        hint = f"{args.credentials} holds plant {user!r}'s credentials: use --name {user}"
+        print(f"quadftc plant: {hint}", file=sys.stderr)
         return 2
     cfg = bus_config(listen, tuple(args.connect), auth, tls, args.name)
     factory = FmuFactory(args.fmu, args.mapping)
