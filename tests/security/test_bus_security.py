@@ -400,3 +400,19 @@ def test_a_plant_without_credentials_is_told_why_it_is_not_let_in(tmp_path):
         finally:
             node.send_signal(signal.SIGTERM)
             node.wait(timeout=10)
+
+
+def test_serve_gives_plants_users_of_their_own_from_the_command_line_or_the_environment(monkeypatch, tmp_path):
+    import argparse
+
+    from quadftc.cli import serve
+
+    monkeypatch.setenv("QUADFTC_CONFIG", str(tmp_path / "absent.toml"))
+    parser = argparse.ArgumentParser()
+    serve.configure(parser)
+    given = serve.settings(parser.parse_args(["--zenoh-plant", "rig", "--zenoh-plant", "real"]))
+    assert given.zenoh_plants == ["rig", "real"]
+    monkeypatch.setenv("QUADFTC_ZENOH_PLANTS", '["arm"]')
+    assert serve.settings(parser.parse_args([])).zenoh_plants == ["arm"]
+    with pytest.raises(BusUnavailable, match="plant name"):  # refused before a session opens
+        service_bus([], [], tmp_path / "bus", plants=["bad@name"])
