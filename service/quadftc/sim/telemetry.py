@@ -96,15 +96,19 @@ def span(name: str, n: int = 3) -> slice:
 
 
 class Telemetry:
-    """A growable float64 table with named columns (preallocated in chunks: appends are O(1))."""
+    """A growable float64 table with named columns (preallocated in chunks: appends are O(1)).
+
+    The space is reserved, not written (np.empty): only the filled rows are ever read, and filling
+    a whole run's table up front (19 MB for 600 s) held the interpreter for 5-25 ms at every start,
+    which the real-time runs already flying in a service felt as missed deadlines."""
 
     def __init__(self, capacity: int = 1024):
-        self._data = np.full((max(capacity, 1), len(COLUMNS)), np.nan)
+        self._data = np.empty((max(capacity, 1), len(COLUMNS)))
         self.n = 0
 
     def append(self, row: FloatArray) -> None:
         if self.n == self._data.shape[0]:
-            grown = np.full((2 * self.n, len(COLUMNS)), np.nan)
+            grown = np.empty((2 * self.n, len(COLUMNS)))
             grown[: self.n] = self._data
             self._data = grown
         self._data[self.n] = row
