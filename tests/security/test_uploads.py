@@ -228,8 +228,8 @@ def test_a_plant_process_killed_mid_run_leaves_no_unpacked_copy(tmp_path, monkey
         wait_for(c, run_id, lambda run: run["k"] >= 5)
         unpacked = [p for p in tmp.glob("quadftc-plant-*/*") if p.is_dir()]
         assert unpacked, list(tmp.rglob("*"))  # the plant process unpacked its FMU in its scratch folder
-        before = set(_children(os.getpid()))
-        plants = [pid for pid in before if b"multiprocessing" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        servers = [p for p in _children(os.getpid()) if b"forkserver" in Path(f"/proc/{p}/cmdline").read_bytes()]
+        plants = [pid for server in servers for pid in _children(server)]  # plant processes are its forks
         assert plants
         for pid in plants:
             os.kill(pid, signal.SIGKILL)  # as a crash in the FMU's native code would end it
