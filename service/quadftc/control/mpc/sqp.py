@@ -5,8 +5,13 @@ held through a Switch once converged (so later iterations cost nothing).
 Each iteration: the Hessian of the Lagrangian (exact where positive definite, else shifted by
 the least delta I of MPCConfig.hessian_shifts that makes it so, else Gauss-Newton), the QP by
 CasADi's active-set qrqp warm-started with the current multipliers, then a backtracking line
-search on the l1 merit function f + nu ||viol||_1 (Armijo, step 1, 1/2, ..., all candidates
-evaluated and the first acceptable one taken; the last is taken if none is).
+search on the l1 merit function f + nu ||viol||_1 (Armijo, step 1, 1/2, ..., the first
+acceptable one taken; the last is taken if none is), and the KKT residuals at the new iterate.
+
+What is not needed is not evaluated: a Hessian rung only when every earlier one failed, a
+line-search candidate only when every longer step failed (both through Switches), the KKT
+residuals once per iterate (carried along, also to the outputs). The results are those of
+evaluating everything and picking with if_else, bit for bit (see _plus_zero).
 
 The function is pure symbolic construction: whoever runs it decides whether to generate C for it
 (see backend.Solvers).
@@ -51,19 +56,63 @@ def positive_definite(H: Expr, margin: float) -> Expr:
     return ok
 
 
-def _hessian(cfg: ControllerConfig, z: Expr, p: Expr, lam_g: Expr, f: Expr, g: Expr) -> Expr:
-    """The Hessian each QP uses: exact if positive definite, else the least shift delta I from
-    the ladder that makes it so (Levenberg-Marquardt-like), else Gauss-Newton."""
+def _hessian_rungs(cfg: ControllerConfig, z: Expr, p: Expr, lam_g: Expr, f: Expr, g: Expr) -> list[ca.Function]:
+    """The Hessians each QP may use, tried in turn: exact if positive definite, else the least
+    shift delta I from the ladder that makes it so (Levenberg-Marquardt-like), else Gauss-Newton.
+    Rungs: first (z, p, lam_g) -> (exact H, 1 if accepted); then per shift H -> (H + delta I, 1
+    if accepted); last (z, p, lam_g) -> Gauss-Newton (always accepted). Separate functions, so
+    that a rung runs only when every earlier one failed (see _hessian_selector)."""
     m = cfg.mpc
-    h_gn = gauss_newton_hessian(cfg, z, p, lam_g)
+    gn = ca.Function("mpc_hess_gn", [z, p, lam_g], [gauss_newton_hessian(cfg, z, p, lam_g)])
     if m.hessian != "exact":
-        return h_gn
+        return [gn]
     h_ex, _ = ca.hessian(f + ca.dot(lam_g, g), z)
-    hess = h_gn
-    for delta in reversed((0.0,) + tuple(m.hessian_shifts)):
-        shifted = h_ex + delta * ca.SX.eye(z.shape[0]) if delta else h_ex
-        hess = ca.if_else(positive_definite(shifted, 1e-10), shifted, hess)
-    return hess
+    rungs = [ca.Function("mpc_hess_exact", [z, p, lam_g], [h_ex, positive_definite(h_ex, 1e-10)])]
+    h = ca.SX.sym("h", h_ex.sparsity())
+    for i, delta in enumerate(m.hessian_shifts):
+        shifted = h + delta * ca.SX.eye(z.shape[0])
+        rungs.append(ca.Function(f"mpc_hess_shift_{i}", [h], [shifted, positive_definite(shifted, 1e-10)]))
+    return [*rungs, gn]
+
+
+def _plus_zero(sp: ca.Sparsity) -> ca.Function:
+    """x -> x + 0 (a -0 entry becomes +0, all else unchanged), in a form CasADi cannot fold away:
+    what picking a rung by if_else, (c ? a : 0) + (c ? 0 : b), gives, so the QP sees the same bits
+    as when every rung was evaluated and the first accepted one picked that way."""
+    x, c = ca.SX.sym("x", sp), ca.SX.sym("c")
+    return ca.Function("mpc_plus_zero", [x, c], [ca.if_else(c, x, x)])  # (c ? x : 0) + (!c ? x : 0)
+
+
+def _hessian_selector(rungs: list[ca.Function]) -> ca.Function:
+    """(z, p, lam_g) -> the first accepted rung's matrix, a rung evaluated only if every earlier
+    one failed (a Switch per rung: the exact Hessian is almost always positive definite)."""
+    gn = rungs[-1]
+    z, p, lam_g = (ca.MX.sym(name, gn.sparsity_in(i)) for i, name in enumerate(("z", "p", "lam_g")))
+    if len(rungs) == 1:  # Gauss-Newton only: taken as it is
+        return ca.Function("mpc_hess", [z, p, lam_g], [gn(z, p, lam_g)])
+    sp = gn.sparsity_out(0)
+    if not all(r.sparsity_out(0) == sp for r in rungs):
+        raise ValueError("the Hessian rungs must share one sparsity (the QP is built for it)")
+    h_ex = ca.MX.sym("h_ex", sp)
+    args = [z, p, lam_g, h_ex]  # what the rungs after the exact one read
+    chosen = ca.Function("mpc_hess_from_gn", args, [gn(z, p, lam_g)])
+    for i in reversed(range(1, len(rungs) - 1)):
+        h, ok = rungs[i](h_ex)
+        chosen = ca.Function(f"mpc_hess_from_{i}", args, [_pick(f"{i}", args, h, ok, chosen, pass_h=False)])
+    h, ok = rungs[0](z, p, lam_g)
+    exact = _pick("0", [z, p, lam_g], h, ok, chosen, pass_h=True)  # the later rungs shift h
+    return ca.Function("mpc_hess", [z, p, lam_g], [_plus_zero(sp)(exact, 1)])
+
+
+def _pick(name: str, args: list[ca.MX], h: ca.MX, ok: ca.MX, after: ca.Function, pass_h: bool) -> ca.MX:
+    """h if ok, else after(*args) (after(*args, h) with pass_h), evaluated only then: a Switch
+    on ok (index 0: rejected)."""
+    h_sym = ca.MX.sym("h", h.sparsity())
+    inputs = [*args, h_sym]
+    later_args = inputs if pass_h else args
+    keep = ca.Function(f"mpc_hess_keep_{name}", inputs, [h_sym])
+    later = ca.Function(f"mpc_hess_later_{name}", inputs, [after(*later_args)])
+    return ca.Function.conditional(f"mpc_hess_pick_{name}", [later], keep)(ok, *args, h)
 
 
 def _kkt_function(
@@ -90,8 +139,9 @@ def _kkt_function(
     return ca.Function("mpc_kkt", [z, p, lam_g, lam_x], [pr, ca.fmax(du, ca.fmax(comp, bad_sign)), f])
 
 
-def _symbolic_parts(cfg: ControllerConfig, lay: Layout) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The SX functions an iteration calls: QP data, l1 merit and KKT residuals."""
+def _symbolic_parts(cfg: ControllerConfig, lay: Layout) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    """The functions an iteration calls: the Hessian (a selector over the ladder), the rest of the
+    QP data with the l1 infeasibility, the l1 merit and the KKT residuals."""
     z = ca.SX.sym("z", lay.nz)
     p = ca.SX.sym("p", lay.n_p)
     lam_g = ca.SX.sym("lam_g", lay.ng)
@@ -99,20 +149,21 @@ def _symbolic_parts(cfg: ControllerConfig, lay: Layout) -> tuple[ca.Function, ca
     f, g = nlp_expressions(cfg, z, p)
     grad_f = ca.gradient(f, z)
     jac_g = ca.jacobian(g, z)
-    hess = _hessian(cfg, z, p, lam_g, f, g)
-    qp_data = ca.Function("mpc_qp_data", [z, p, lam_g], [hess, grad_f, g, jac_g, f])
+    hess = _hessian_selector(_hessian_rungs(cfg, z, p, lam_g, f, g))
     # l1 infeasibility (the box on the thrusts is kept exactly by every QP step)
     _, _, _, ubg = bound_expressions(lay, p)
-    merit = ca.Function("mpc_merit", [z, p], [f, ca.sum1(ca.fmax(0, g - ubg))])
+    l1 = ca.sum1(ca.fmax(0, g - ubg))
+    qp_data = ca.Function("mpc_qp_data", [z, p, lam_g], [grad_f, g, jac_g, f, l1])
+    merit = ca.Function("mpc_merit", [z, p], [f, l1])
     kkt = _kkt_function(lay, z, p, lam_g, lam_x, f, g, grad_f, jac_g)
-    return qp_data, merit, kkt
+    return hess, qp_data, merit, kkt
 
 
-def _qp_solver(m: MPCConfig, qp_data: ca.Function) -> ca.Function:
+def _qp_solver(m: MPCConfig, hess: ca.Function, qp_data: ca.Function) -> ca.Function:
     return ca.conic(
         "mpc_qp",
         "qrqp",
-        {"h": qp_data.sparsity_out(0), "a": qp_data.sparsity_out(3)},
+        {"h": hess.sparsity_out(0), "a": qp_data.sparsity_out(2)},
         {
             "print_iter": False,
             "print_header": False,
@@ -123,8 +174,9 @@ def _qp_solver(m: MPCConfig, qp_data: ca.Function) -> ca.Function:
     )
 
 
-def _mx_symbols(lay: Layout) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
-    """(z, p, lam_g, lam_x, iteration count, merit penalty nu) as MX symbols."""
+def _mx_symbols(lay: Layout) -> tuple[ca.MX, ...]:
+    """(z, p, lam_g, lam_x, iteration count, merit penalty nu, pr, du, f) as MX symbols: the
+    iterate, then the KKT residuals and cost at it (evaluated once, where it was made)."""
     return (
         ca.MX.sym("z", lay.nz),
         ca.MX.sym("p", lay.n_p),
@@ -132,59 +184,73 @@ def _mx_symbols(lay: Layout) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
         ca.MX.sym("lam_x", lay.nz),
         ca.MX.sym("it"),
         ca.MX.sym("nu"),
+        ca.MX.sym("pr"),
+        ca.MX.sym("du"),
+        ca.MX.sym("f"),
     )
 
 
-def _iteration(m: MPCConfig, lay: Layout, qp_data: ca.Function, merit: ca.Function, kkt: ca.Function) -> ca.Function:
+def _iteration(
+    m: MPCConfig, lay: Layout, hess: ca.Function, qp_data: ca.Function, merit: ca.Function, kkt: ca.Function
+) -> ca.Function:
     """One SQP iteration as a Switch on `done`: index 0 steps (QP, line search), 1 holds."""
-    Z, P, LG, LX, IT, NU = _mx_symbols(lay)
+    Z, P, LG, LX, IT, NU, PR, DU, F0 = syms = _mx_symbols(lay)
     lbx, ubx, lbg, ubg = bound_expressions(lay, P)
-    H, gf, G, JG, F = qp_data(Z, P, LG)
-    sol = _qp_solver(m, qp_data)(
-        h=H, g=gf, a=JG, lba=lbg - G, uba=ubg - G, lbx=lbx - Z, ubx=ubx - Z, lam_x0=LX, lam_a0=LG
+    gf, G, JG, F, L1 = qp_data(Z, P, LG)
+    sol = _qp_solver(m, hess, qp_data)(
+        h=hess(Z, P, LG), g=gf, a=JG, lba=lbg - G, uba=ubg - G, lbx=lbx - Z, ubx=ubx - Z, lam_x0=LX, lam_a0=LG
     )
     dz, lg_qp, lx_qp = sol["x"], sol["lam_a"], sol["lam_x"]
     nu = ca.fmax(NU, 1.01 * ca.fmax(ca.norm_inf(lg_qp), ca.norm_inf(lx_qp)))
-    t = _line_search(m, merit, Z, P, F, gf, dz, nu)
+    phi0 = F + nu * L1
+    slope = ca.dot(gf, dz) - nu * L1  # directional derivative bound of the l1 merit
+    t = _line_search(m, lay, merit)(Z, P, dz, nu, phi0, slope)
     Zn = Z + t * dz
     LGn = (1 - t) * LG + t * lg_qp
     LXn = (1 - t) * LX + t * lx_qp
-    prn, dun, _ = kkt(Zn, P, LGn, LXn)
-    step = ca.Function("mpc_sqp_step", [Z, P, LG, LX, IT, NU], [Zn, LGn, LXn, IT + 1, nu, prn, dun])
-    hold = ca.Function("mpc_sqp_hold", [Z, P, LG, LX, IT, NU], [Z, LG, LX, IT, NU, 0, 0])
+    prn, dun, fn = kkt(Zn, P, LGn, LXn)
+    step = ca.Function("mpc_sqp_step", list(syms), [Zn, LGn, LXn, IT + 1, nu, prn, dun, fn])
+    hold = ca.Function("mpc_sqp_hold", list(syms), [Z, LG, LX, IT, NU, PR, DU, F0])
     return ca.Function.conditional("mpc_sqp_iter", [step], hold)
 
 
-def _line_search(m: MPCConfig, merit: ca.Function, Z: Expr, P: Expr, F: Expr, gf: Expr, dz: Expr, nu: Expr) -> Expr:
-    """The step length: the first of 1, 1/2, ... with Armijo decrease of the l1 merit, else the
-    last candidate."""
-    _, L1 = merit(Z, P)
-    phi0 = F + nu * L1
-    slope = ca.dot(gf, dz) - nu * L1  # directional derivative bound of the l1 merit
-    t = ca.MX(2.0 ** -(m.line_search_steps - 1))
-    for k in reversed(range(m.line_search_steps)):
+def _line_search(m: MPCConfig, lay: Layout, merit: ca.Function) -> ca.Function:
+    """(z, p, dz, nu, phi0, slope) -> the step length: the first of 1, 1/2, ... with Armijo
+    decrease of the l1 merit, else the last candidate. A Switch per candidate: the merit is
+    evaluated at a candidate only if every longer step failed, and never at the last one (taken
+    either way)."""
+    z, p, dz = ca.MX.sym("z", lay.nz), ca.MX.sym("p", lay.n_p), ca.MX.sym("dz", lay.nz)
+    nu, phi0, slope = ca.MX.sym("nu"), ca.MX.sym("phi0"), ca.MX.sym("slope")
+    args = [z, p, dz, nu, phi0, slope]
+    last = m.line_search_steps - 1
+    t_from = ca.Function(f"mpc_ls_from_{last}", args, [ca.MX(2.0**-last)])
+    for k in reversed(range(last)):
         tk = 2.0**-k
-        fk, l1k = merit(Z + tk * dz, P)
-        t = ca.if_else(fk + nu * l1k <= phi0 + 1e-4 * tk * slope, tk, t)
-    return t
+        fk, l1k = merit(z + tk * dz, p)
+        accept = fk + nu * l1k <= phi0 + 1e-4 * tk * slope
+        # Switch index accept: 0 tries the shorter steps, 1 takes this one
+        take = ca.Function(f"mpc_ls_take_{k}", args, [ca.MX(tk)])
+        pick = ca.Function.conditional(f"mpc_ls_pick_{k}", [t_from], take)
+        t_from = ca.Function(f"mpc_ls_from_{k}", args, [pick(accept, *args)])
+    return t_from
 
 
 def _unroll(m: MPCConfig, lay: Layout, iteration: ca.Function, kkt: ca.Function) -> ca.Function:
     """`max_iter` iterations in sequence, each one holding once the KKT residuals are <= tol."""
-    Z, P, LG, LX, _, _ = _mx_symbols(lay)
+    Z, P, LG, LX = _mx_symbols(lay)[:4]
     tol = m.tol
-    pr0, du0, _ = kkt(Z, P, LG, LX)
+    pr0, du0, f0 = kkt(Z, P, LG, LX)
     done = ca.logic_and(pr0 <= tol, du0 <= tol)
-    state = (Z, LG, LX, ca.MX(0), ca.MX(0))
+    state = (Z, LG, LX, ca.MX(0), ca.MX(0), pr0, du0, f0)
     for _ in range(m.max_iter):
-        zk, lgk, lxk, itk, nuk, prk, duk = iteration(done, state[0], P, state[1], state[2], state[3], state[4])
+        zk, lgk, lxk, itk, nuk, prk, duk, fk = iteration(done, state[0], P, *state[1:])
         done = ca.logic_or(done, ca.logic_and(prk <= tol, duk <= tol))
-        state = (zk, lgk, lxk, itk, nuk)
-    prf, duf, ff = kkt(state[0], P, state[1], state[2])
+        state = (zk, lgk, lxk, itk, nuk, prk, duk, fk)
+    zf, lgf, lxf, itf, _, prf, duf, ff = state
     return ca.Function(
         "quadftc_mpc_sqp",
         [Z, P, LG, LX],
-        [state[0], state[1], state[2], state[3], prf, duf, ff],
+        [zf, lgf, lxf, itf, prf, duf, ff],
         ["z0", "p", "lam_g0", "lam_x0"],
         ["z", "lam_g", "lam_x", "iter", "pr", "du", "f"],
     )
@@ -193,5 +259,5 @@ def _unroll(m: MPCConfig, lay: Layout, iteration: ca.Function, kkt: ca.Function)
 def sqp_function(cfg: ControllerConfig) -> ca.Function:
     """The whole SQP for `cfg` as one CasADi function (see the module docstring)."""
     lay = Layout(cfg.mpc.Np)
-    qp_data, merit, kkt = _symbolic_parts(cfg, lay)
-    return _unroll(cfg.mpc, lay, _iteration(cfg.mpc, lay, qp_data, merit, kkt), kkt)
+    hess, qp_data, merit, kkt = _symbolic_parts(cfg, lay)
+    return _unroll(cfg.mpc, lay, _iteration(cfg.mpc, lay, hess, qp_data, merit, kkt), kkt)
