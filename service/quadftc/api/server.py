@@ -98,13 +98,16 @@ def _print_bus(app: FastAPI) -> None:
         return
     print(f"  zenoh      {', '.join(bus.endpoints)}", flush=True)
     if bus.credentials_file is not None:  # the path, never the secret in it
-        hint = f"quadftc plant --connect {bus.endpoints[0]} --credentials {bus.credentials_file}"
+        endpoint = bus.endpoints[0]
+        # a plant refuses a tls/ endpoint without the CA to check the service against
+        tls = bus.cfg.tls
+        trust = f" --tls-ca {tls.ca}" if endpoint.startswith("tls/") and tls is not None and tls.ca else ""
+        hint = f"quadftc plant --connect {endpoint} --credentials {bus.credentials_file}{trust}"
         print(f"  plants     {hint}", flush=True)
         for name in bus.own_users:  # a plant's own file: that plant alone, confined to its runs
             own = plant_credentials_file(bus.credentials_file, name)
-            print(
-                f"             quadftc plant --connect {bus.endpoints[0]} --name {name} --credentials {own}", flush=True
-            )
+            line = f"quadftc plant --connect {endpoint} --name {name} --credentials {own}{trust}"
+            print(f"             {line}", flush=True)
 
 
 def _print_urls(server: Server) -> None:
