@@ -10,7 +10,8 @@ acceptable one taken; the last is taken if none is), and the KKT residuals at th
 
 What is not needed is not evaluated: a Hessian rung only when every earlier one failed, a
 line-search candidate only when every longer step failed (both through Switches), the KKT
-residuals once per iterate (carried along, also to the outputs). The results are those of
+residuals and the QP data once per iterate, together (carried to the next iteration and to the
+outputs). The results are those of
 evaluating everything and picking with if_else, bit for bit (see _plus_zero).
 
 The function is pure symbolic construction: whoever runs it decides whether to generate C for it
@@ -76,11 +77,12 @@ def _hessian_rungs(cfg: ControllerConfig, z: Expr, p: Expr, lam_g: Expr, f: Expr
 
 
 def _plus_zero(sp: ca.Sparsity) -> ca.Function:
-    """x -> x + 0 (a -0 entry becomes +0, all else unchanged), in a form CasADi cannot fold away:
-    what picking a rung by if_else, (c ? a : 0) + (c ? 0 : b), gives, so the QP sees the same bits
-    as when every rung was evaluated and the first accepted one picked that way."""
-    x, c = ca.SX.sym("x", sp), ca.SX.sym("c")
-    return ca.Function("mpc_plus_zero", [x, c], [ca.if_else(c, x, x)])  # (c ? x : 0) + (!c ? x : 0)
+    """(x, zero) -> x + zero, called with zero = 0 (a -0 entry becomes +0, all else unchanged; as
+    an argument the zero cannot be folded away): what picking a rung by if_else, (c ? a : 0) +
+    (c ? 0 : b), gives, so the QP sees the same bits as when every rung was evaluated and the first
+    accepted one picked that way."""
+    x, zero = ca.SX.sym("x", sp), ca.SX.sym("zero")
+    return ca.Function("mpc_plus_zero", [x, zero], [x + zero])
 
 
 def _hessian_selector(rungs: list[ca.Function]) -> ca.Function:
@@ -101,7 +103,7 @@ def _hessian_selector(rungs: list[ca.Function]) -> ca.Function:
         chosen = ca.Function(f"mpc_hess_from_{i}", args, [_pick(f"{i}", args, h, ok, chosen, pass_h=False)])
     h, ok = rungs[0](z, p, lam_g)
     exact = _pick("0", [z, p, lam_g], h, ok, chosen, pass_h=True)  # the later rungs shift h
-    return ca.Function("mpc_hess", [z, p, lam_g], [_plus_zero(sp)(exact, 1)])
+    return ca.Function("mpc_hess", [z, p, lam_g], [_plus_zero(sp)(exact, 0)])
 
 
 def _pick(name: str, args: list[ca.MX], h: ca.MX, ok: ca.MX, after: ca.Function, pass_h: bool) -> ca.MX:
@@ -118,9 +120,10 @@ def _pick(name: str, args: list[ca.MX], h: ca.MX, ok: ca.MX, after: ca.Function,
 def _kkt_function(
     lay: Layout, z: Expr, p: Expr, lam_g: Expr, lam_x: Expr, f: Expr, g: Expr, grad_f: Expr, jac_g: Expr
 ) -> ca.Function:
-    """(z, p, lam_g, lam_x) -> (primal infeasibility, dual residual, f). The dual residual is the
-    largest of stationarity (relative to the gradient), complementarity and the sign of the
-    multipliers (g has upper bounds only)."""
+    """(z, p, lam_g, lam_x) -> (primal infeasibility, dual residual, f, grad f, g, jac g, l1
+    infeasibility): the KKT residuals at an iterate and the QP data of the iteration that starts
+    from it. The dual residual is the largest of stationarity (relative to the gradient),
+    complementarity and the sign of the multipliers (g has upper bounds only)."""
     lbx, ubx, _, ubg = bound_expressions(lay, p)
     pr = ca.norm_inf(ca.vertcat(ca.fmax(0, g - ubg), ca.fmax(0, lbx - z), ca.fmax(0, z - ubx)))
     du = ca.norm_inf(grad_f + ca.mtimes(jac_g.T, lam_g) + lam_x) / ca.fmax(1.0, ca.norm_inf(grad_f))
@@ -136,34 +139,31 @@ def _kkt_function(
         )
     )
     bad_sign = ca.norm_inf(ca.fmin(0, lam_g))
-    return ca.Function("mpc_kkt", [z, p, lam_g, lam_x], [pr, ca.fmax(du, ca.fmax(comp, bad_sign)), f])
+    l1 = ca.sum1(ca.fmax(0, g - ubg))  # the box on the thrusts is kept exactly by every QP step
+    du_all = ca.fmax(du, ca.fmax(comp, bad_sign))
+    return ca.Function("mpc_kkt", [z, p, lam_g, lam_x], [pr, du_all, f, grad_f, g, jac_g, l1])
 
 
-def _symbolic_parts(cfg: ControllerConfig, lay: Layout) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
-    """The functions an iteration calls: the Hessian (a selector over the ladder), the rest of the
-    QP data with the l1 infeasibility, the l1 merit and the KKT residuals."""
+def _symbolic_parts(cfg: ControllerConfig, lay: Layout) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """The functions an iteration calls: the Hessian (a selector over the ladder), the l1 merit,
+    and the KKT residuals with the QP data (see _kkt_function)."""
     z = ca.SX.sym("z", lay.nz)
     p = ca.SX.sym("p", lay.n_p)
     lam_g = ca.SX.sym("lam_g", lay.ng)
     lam_x = ca.SX.sym("lam_x", lay.nz)
     f, g = nlp_expressions(cfg, z, p)
-    grad_f = ca.gradient(f, z)
-    jac_g = ca.jacobian(g, z)
     hess = _hessian_selector(_hessian_rungs(cfg, z, p, lam_g, f, g))
-    # l1 infeasibility (the box on the thrusts is kept exactly by every QP step)
     _, _, _, ubg = bound_expressions(lay, p)
-    l1 = ca.sum1(ca.fmax(0, g - ubg))
-    qp_data = ca.Function("mpc_qp_data", [z, p, lam_g], [grad_f, g, jac_g, f, l1])
-    merit = ca.Function("mpc_merit", [z, p], [f, l1])
-    kkt = _kkt_function(lay, z, p, lam_g, lam_x, f, g, grad_f, jac_g)
-    return hess, qp_data, merit, kkt
+    merit = ca.Function("mpc_merit", [z, p], [f, ca.sum1(ca.fmax(0, g - ubg))])
+    kkt = _kkt_function(lay, z, p, lam_g, lam_x, f, g, ca.gradient(f, z), ca.jacobian(g, z))
+    return hess, merit, kkt
 
 
-def _qp_solver(m: MPCConfig, hess: ca.Function, qp_data: ca.Function) -> ca.Function:
+def _qp_solver(m: MPCConfig, hess: ca.Function, kkt: ca.Function) -> ca.Function:
     return ca.conic(
         "mpc_qp",
         "qrqp",
-        {"h": hess.sparsity_out(0), "a": qp_data.sparsity_out(2)},
+        {"h": hess.sparsity_out(0), "a": kkt.sparsity_out(5)},
         {
             "print_iter": False,
             "print_header": False,
@@ -174,9 +174,10 @@ def _qp_solver(m: MPCConfig, hess: ca.Function, qp_data: ca.Function) -> ca.Func
     )
 
 
-def _mx_symbols(lay: Layout) -> tuple[ca.MX, ...]:
-    """(z, p, lam_g, lam_x, iteration count, merit penalty nu, pr, du, f) as MX symbols: the
-    iterate, then the KKT residuals and cost at it (evaluated once, where it was made)."""
+def _mx_symbols(lay: Layout, kkt: ca.Function) -> tuple[ca.MX, ...]:
+    """(z, p, lam_g, lam_x, iteration count, merit penalty nu) and what kkt returns at z (pr, du,
+    f, grad f, g, jac g, l1: evaluated once, where the iterate was made) as MX symbols."""
+    point = tuple(ca.MX.sym(kkt.name_out(i), kkt.sparsity_out(i)) for i in range(kkt.n_out()))
     return (
         ca.MX.sym("z", lay.nz),
         ca.MX.sym("p", lay.n_p),
@@ -184,20 +185,18 @@ def _mx_symbols(lay: Layout) -> tuple[ca.MX, ...]:
         ca.MX.sym("lam_x", lay.nz),
         ca.MX.sym("it"),
         ca.MX.sym("nu"),
-        ca.MX.sym("pr"),
-        ca.MX.sym("du"),
-        ca.MX.sym("f"),
+        *point,
     )
 
 
-def _iteration(
-    m: MPCConfig, lay: Layout, hess: ca.Function, qp_data: ca.Function, merit: ca.Function, kkt: ca.Function
-) -> ca.Function:
-    """One SQP iteration as a Switch on `done`: index 0 steps (QP, line search), 1 holds."""
-    Z, P, LG, LX, IT, NU, PR, DU, F0 = syms = _mx_symbols(lay)
+def _iteration(m: MPCConfig, lay: Layout, hess: ca.Function, merit: ca.Function, kkt: ca.Function) -> ca.Function:
+    """One SQP iteration as a Switch on `done`: index 0 steps (QP, line search), 1 holds. The
+    state is (z, lam_g, lam_x, it, nu, kkt at z)."""
+    syms = _mx_symbols(lay, kkt)
+    Z, P, LG, LX, IT, NU = syms[:6]
+    _, _, F, gf, G, JG, L1 = syms[6:]
     lbx, ubx, lbg, ubg = bound_expressions(lay, P)
-    gf, G, JG, F, L1 = qp_data(Z, P, LG)
-    sol = _qp_solver(m, hess, qp_data)(
+    sol = _qp_solver(m, hess, kkt)(
         h=hess(Z, P, LG), g=gf, a=JG, lba=lbg - G, uba=ubg - G, lbx=lbx - Z, ubx=ubx - Z, lam_x0=LX, lam_a0=LG
     )
     dz, lg_qp, lx_qp = sol["x"], sol["lam_a"], sol["lam_x"]
@@ -208,9 +207,8 @@ def _iteration(
     Zn = Z + t * dz
     LGn = (1 - t) * LG + t * lg_qp
     LXn = (1 - t) * LX + t * lx_qp
-    prn, dun, fn = kkt(Zn, P, LGn, LXn)
-    step = ca.Function("mpc_sqp_step", list(syms), [Zn, LGn, LXn, IT + 1, nu, prn, dun, fn])
-    hold = ca.Function("mpc_sqp_hold", list(syms), [Z, LG, LX, IT, NU, PR, DU, F0])
+    step = ca.Function("mpc_sqp_step", list(syms), [Zn, LGn, LXn, IT + 1, nu, *kkt(Zn, P, LGn, LXn)])
+    hold = ca.Function("mpc_sqp_hold", list(syms), [Z, LG, LX, IT, NU, *syms[6:]])
     return ca.Function.conditional("mpc_sqp_iter", [step], hold)
 
 
@@ -237,16 +235,15 @@ def _line_search(m: MPCConfig, lay: Layout, merit: ca.Function) -> ca.Function:
 
 def _unroll(m: MPCConfig, lay: Layout, iteration: ca.Function, kkt: ca.Function) -> ca.Function:
     """`max_iter` iterations in sequence, each one holding once the KKT residuals are <= tol."""
-    Z, P, LG, LX = _mx_symbols(lay)[:4]
+    Z, P, LG, LX = _mx_symbols(lay, kkt)[:4]
     tol = m.tol
-    pr0, du0, f0 = kkt(Z, P, LG, LX)
-    done = ca.logic_and(pr0 <= tol, du0 <= tol)
-    state = (Z, LG, LX, ca.MX(0), ca.MX(0), pr0, du0, f0)
+    point = kkt(Z, P, LG, LX)
+    done = ca.logic_and(point[0] <= tol, point[1] <= tol)
+    state: list[ca.MX] = [Z, LG, LX, ca.MX(0), ca.MX(0), *point]
     for _ in range(m.max_iter):
-        zk, lgk, lxk, itk, nuk, prk, duk, fk = iteration(done, state[0], P, *state[1:])
-        done = ca.logic_or(done, ca.logic_and(prk <= tol, duk <= tol))
-        state = (zk, lgk, lxk, itk, nuk, prk, duk, fk)
-    zf, lgf, lxf, itf, _, prf, duf, ff = state
+        state = list(iteration(done, state[0], P, *state[1:]))
+        done = ca.logic_or(done, ca.logic_and(state[5] <= tol, state[6] <= tol))
+    zf, lgf, lxf, itf, _, prf, duf, ff = state[:8]
     return ca.Function(
         "quadftc_mpc_sqp",
         [Z, P, LG, LX],
@@ -259,5 +256,5 @@ def _unroll(m: MPCConfig, lay: Layout, iteration: ca.Function, kkt: ca.Function)
 def sqp_function(cfg: ControllerConfig) -> ca.Function:
     """The whole SQP for `cfg` as one CasADi function (see the module docstring)."""
     lay = Layout(cfg.mpc.Np)
-    hess, qp_data, merit, kkt = _symbolic_parts(cfg, lay)
-    return _unroll(cfg.mpc, lay, _iteration(cfg.mpc, lay, hess, qp_data, merit, kkt), kkt)
+    hess, merit, kkt = _symbolic_parts(cfg, lay)
+    return _unroll(cfg.mpc, lay, _iteration(cfg.mpc, lay, hess, merit, kkt), kkt)
