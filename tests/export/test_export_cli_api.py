@@ -97,3 +97,21 @@ def test_run_writes_mcap(tmp_path, quadrotor_fmu):
     assert_same_table(table_from_mcap(mcap.read_bytes()), table_from_csv(tel.read_text()))
     logs = [m["message"] for _, m in read_messages(mcap.read_bytes())["/events"]]
     assert logs[0] == "k=750: rotor 1 bias +1.00 N" and len(logs) == 3
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "csv"])
+def test_cli_export_to_a_pipe(served_run, fmt):
+    client, data, run_id = served_run
+    cmd = [sys.executable, "-m", "quadftc.cli", "export", run_id, "--format", fmt, "--out", "-", "--data", str(data)]
+    whole = subprocess.run(cmd, capture_output=True, timeout=120, check=False)  # a pipe: no seeking
+    assert whole.returncode == 0, whole.stderr
+    expected = table_from_csv(client.get(f"/api/runs/{run_id}/telemetry", params={"format": "csv"}).text)
+    got = table_from_mcap(whole.stdout) if fmt == "mcap" else table_from_csv(whole.stdout.decode())
+    assert_same_table(got, expected)
+    # a reader that leaves early (`| head`): the export is still writing, more than a pipe holds
+    # (64 KiB) in the MCAP case, and ends without an error of its own
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.read(8) == (b"\x89MCAP0\r\n" if fmt == "mcap" else b"k,t,p_x,")
+    proc.stdout.close()
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0 and b"Traceback" not in stderr, stderr

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import io
+import os
 import sys
 from pathlib import Path
 
@@ -48,12 +50,21 @@ def main(args: argparse.Namespace) -> int:
 
 
 def write_log(log, fmt, out: str) -> int:
-    """Write the export to the file `out` ('-': stdout) and name it on stderr."""
+    """Write the export to the file `out` ('-': stdout) and name the file on stdout's last line."""
     from quadftc.export import write_run
 
     if out == "-":
-        write_run(log, fmt, sys.stdout.buffer)
-        sys.stdout.buffer.flush()
+        # made in memory first, as the API makes it (the rows are in memory already): MCAP's writer
+        # asks its stream where it is (tell), which a pipe cannot say
+        buffer = io.BytesIO()
+        write_run(log, fmt, buffer)
+        try:
+            sys.stdout.buffer.write(buffer.getbuffer())
+            sys.stdout.buffer.flush()
+        except BrokenPipeError:
+            # the reader took what it wanted and left (`| head`): no error of the export's; stdout
+            # goes to /dev/null so that the interpreter's last flush does not fail again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     try:
         with open(out, "wb") as fh:
