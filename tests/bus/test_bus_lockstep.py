@@ -124,18 +124,29 @@ def test_pacing_does_not_change_the_flight(pair):
 
 def _paced_wait_cpu_s(a, b, spin_s: float, run_id: str) -> tuple[float, dict]:
     """CPU seconds the plant node's own thread spent outside the plant's steps (waiting, receiving,
-    publishing) over one paced 1 s run, and its publish lateness."""
+    publishing) over one paced 1 s run, and its publish lateness. The steps' share is the CPU time
+    of the same 50 steps flown here: their wall times would count the time a loaded machine
+    descheduled the thread, which made the difference negative."""
+    request = RunRequest(run_id=run_id, dt=0.02, n_steps=50, initial=INITIAL, speed=1.0)
     with plant_node(a, spin_s=spin_s) as node:
         assert wait_for_plant(b, "toy", 5.0)
         assert node._thread is not None and node._thread.ident is not None
         clock = time.pthread_getcpuclockid(node._thread.ident)
         cpu0 = time.clock_gettime(clock)
-        request = RunRequest(run_id=run_id, dt=0.02, n_steps=50, initial=INITIAL, speed=1.0)
-        assert fly(b, request).phase is Phase.done
+        outcome = fly(b, request)
+        assert outcome.phase is Phase.done
         assert node.wait_finished(1, 5.0)
         cpu = time.clock_gettime(clock) - cpu0
-    stats = node.finished[0].stats
-    return cpu - sum(stats.step.all) / 1e6, stats.jitter.report(whole=True)
+    return cpu - _steps_cpu_s(request, outcome.commands), node.finished[0].stats.jitter.report(whole=True)
+
+
+def _steps_cpu_s(request: RunRequest, commands) -> float:
+    """CPU seconds of the toy plant's steps on these commands, on this thread."""
+    toy = toy_factory(request)
+    t0 = time.thread_time()
+    for command in commands:
+        toy.step(np.asarray(command.rotors, dtype=float))
+    return time.thread_time() - t0
 
 
 @pytest.mark.realtime
@@ -145,10 +156,10 @@ def test_a_paced_plant_sleeps_to_its_due_time_instead_of_spinning(pair):
     spin_cpu, _ = _paced_wait_cpu_s(a, b, 0.002, "spins")  # the old busy wait, as the measure's check
     assert late["n"] == 50 and late["min_us"] >= 0.0  # never published before it was due
     # Besides the toy's steps, the node's thread receives a command and publishes a state per step
-    # (about 20 ms of CPU in the 1 s run, measured); the busy wait adds up to 2 ms of every 20 ms
-    # step (100 ms), less only while the machine's load takes its core away. The bound of 40 ms
-    # (4 %) leaves room for a slower machine and still fails a spin.
-    assert sleep_cpu < 0.04, (sleep_cpu, spin_cpu)
+    # (31-37 ms of CPU in the 1 s run, measured on a quiet machine); the busy wait adds up to 2 ms of
+    # every 20 ms step (100 ms; 65-90 ms more measured), less only while the machine's load takes
+    # its core away. The bound of 60 ms (6 %) leaves room for a slower machine and still fails a spin.
+    assert sleep_cpu < 0.06, (sleep_cpu, spin_cpu)
     assert spin_cpu > sleep_cpu, (sleep_cpu, spin_cpu)
     # A timed sleep wakes within the kernel's timer slack (~50 us) on an idle core; here the node
     # shares the interpreter with the controller (one GIL), and the bound of 2 ms leaves room for
