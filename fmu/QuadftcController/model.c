@@ -215,13 +215,13 @@ static void compute(ModelInstance *comp) {
     d->computed_step = k;
 }
 
-/* The rules of quadftc.control.config for the parameters the master may set; 0 and a message if
- * one is broken. */
+/* The rules of quadftc.control.config for the parameters the master may set (the tables are
+ * generated from it into controller_dims.h); 0 and a message if one is broken. */
 static int config_valid(ModelInstance *comp) {
-    static const char *const positive[] = {"l", "Ixx", "Iyy", "Izz", "c_p", "c_q", "lambda_q", "T_bar", "tau_bar", "q_bar"};
-    static const int positive_vr[] = {vr_l, vr_Ixx, vr_Iyy, vr_Izz, vr_c_p, vr_c_q, vr_lambda_q, vr_T_bar, vr_tau_bar, vr_q_bar};
-    static const char *const nonnegative[] = {"kappa_p", "kappa_p0", "kappa_q", "kappa_q0", "sigma_T0_bar", "sigma_tau0_bar"};
-    static const int nonnegative_vr[] = {vr_kappa_p, vr_kappa_p0, vr_kappa_q, vr_kappa_q0, vr_sigma_T0_bar, vr_sigma_tau0_bar};
+    static const int positive_vr[] = CTRL_POSITIVE_VRS, nonnegative_vr[] = CTRL_NONNEGATIVE_VRS;
+    static const int unit_vr[] = CTRL_UNIT_INTERVAL_VRS, below_vr[][2] = CTRL_BELOW_VRS;
+    static const char *const positive[] = CTRL_POSITIVE_NAMES, *const nonnegative[] = CTRL_NONNEGATIVE_NAMES;
+    static const char *const unit[] = CTRL_UNIT_INTERVAL_NAMES, *const below[][2] = CTRL_BELOW_NAMES;
     size_t i;
     for (i = 0; i < sizeof(positive_vr) / sizeof(positive_vr[0]); i++)
         if (!(isfinite(comp->v[positive_vr[i]]) && comp->v[positive_vr[i]] > 0.0)) {
@@ -235,15 +235,17 @@ static int config_valid(ModelInstance *comp) {
                         nonnegative[i], comp->v[nonnegative_vr[i]]);
             return 0;
         }
-    if (!(V(eps) > 0.0 && V(eps) <= 1.0)) {
-        log_message(comp, fmi2Error, "logStatusError", "eps must lie in (0, 1], got %g.", V(eps));
-        return 0;
-    }
-    if (!(V(sigma_T0_bar) < V(T_bar) && V(sigma_tau0_bar) < V(tau_bar))) {
-        log_message(comp, fmi2Error, "logStatusError",
-                    "the tightening (6) must leave a non-empty input set: sigma_T0_bar < T_bar, sigma_tau0_bar < tau_bar.");
-        return 0;
-    }
+    for (i = 0; i < sizeof(unit_vr) / sizeof(unit_vr[0]); i++)
+        if (!(comp->v[unit_vr[i]] > 0.0 && comp->v[unit_vr[i]] <= 1.0)) {
+            log_message(comp, fmi2Error, "logStatusError", "%s must lie in (0, 1], got %g.", unit[i], comp->v[unit_vr[i]]);
+            return 0;
+        }
+    for (i = 0; i < sizeof(below_vr) / sizeof(below_vr[0]); i++)
+        if (!(comp->v[below_vr[i][0]] < comp->v[below_vr[i][1]])) {
+            log_message(comp, fmi2Error, "logStatusError",
+                        "the tightening (6) must leave a non-empty input set: %s < %s.", below[i][0], below[i][1]);
+            return 0;
+        }
     return 1;
 }
 

@@ -17,6 +17,8 @@ from tests.fmu_controller.conftest import STATE, fly_fmpy, open_slave
 
 from quadftc.control.config import ControllerConfig
 from quadftc.engine.inprocess import fly
+from quadftc.plant.interface import MappingError
+from quadftc.plant.mapping import Mapping
 from quadftc.sim.binding import constraint_limits
 from quadftc.sim.metrics import compute_metrics
 from quadftc.sim.presets import PAPER_FAULT_S, preset
@@ -104,6 +106,37 @@ def test_controller_fmu_validates_and_declares_its_interface(controller_fmu):
     assert var["reference_spiral"].causality == "parameter"
     outputs = {u.variable.name for u in md.outputs}
     assert {"T1", "T2", "T3", "T4", "u_T", "mpc_iterations", "mpc_fallback", "mpc_solve_ms"} <= outputs
+
+
+# One broken value per rule table of quadftc.control.config (positive, non-negative, (0, 1], the
+# tightening below its bound) and of Table 1 (positive, as a vehicle's mapping is checked), and
+# the unchanged defaults: the FMU's start refuses what Python refuses, its C checks being
+# generated from the same tables.
+RULE_CASES = [("c_p", -1.0), ("Ixx", 0.0), ("kappa_q", -0.1), ("eps", 1.5), ("sigma_T0_bar", 2.0), (None, None)]
+
+
+def test_the_fmu_refuses_what_controller_config_refuses(controller_fmu):
+    cfg = ControllerConfig.paper()
+    for name, value in RULE_CASES:
+        slave, vr = open_slave(controller_fmu, f"rule-{name}")
+        try:
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            if name is None:
+                slave.exitInitializationMode()  # the defaults are valid
+                continue
+            slave.setReal([vr[name]], [value])
+            with pytest.raises(FMICallException):
+                slave.exitInitializationMode()
+        finally:
+            slave.freeInstance()
+        if name == "Ixx":
+            with pytest.raises(MappingError):
+                Mapping.from_dict({"parameters": {name: value}})
+            continue
+        part = cfg.gains if hasattr(cfg.gains, name) else cfg.bounds
+        with pytest.raises(ValueError):
+            type(part)(**{**vars(part), name: value})
 
 
 def test_fmpy_zero_delay_flight_equals_quadftc_run(quadrotor_fmu, controller_fmu, run):

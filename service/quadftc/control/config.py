@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -31,6 +31,16 @@ def _check_nonnegative(owner: str, **values: float) -> None:
     for name, value in values.items():
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
             raise ValueError(f"{owner}.{name} must be a finite non-negative number, got {value!r}")
+
+
+def _check_rules(owner: str, obj: Any) -> None:
+    """The sign and range rules a class states in POSITIVE, NONNEGATIVE and UNIT_INTERVAL."""
+    _check_positive(owner, **{n: getattr(obj, n) for n in getattr(obj, "POSITIVE", ())})
+    _check_nonnegative(owner, **{n: getattr(obj, n) for n in getattr(obj, "NONNEGATIVE", ())})
+    for name in getattr(obj, "UNIT_INTERVAL", ()):
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and 0 < value <= 1):
+            raise ValueError(f"{owner}.{name} must lie in (0, 1], got {value!r}")
 
 
 def _check_vec(owner: str, name: str, value: tuple[float, ...], n: int, positive: bool = False) -> None:
@@ -56,13 +66,14 @@ class Gains:
     kappa_q0: float = 5.0  # (27d)
     eps: float = 0.2  # (8) singular-perturbation parameter epsilon in (0, 1]
 
+    # The fields' rules, in one home: checked here, and generated into the controller FMU's C
+    # (quadftc.plant.controller_build), which checks the parameters a master sets by them.
+    POSITIVE: ClassVar[tuple[str, ...]] = ("lambda_p", "lambda_q", "c_p", "c_q")
+    NONNEGATIVE: ClassVar[tuple[str, ...]] = ("kappa_p", "kappa_p0", "kappa_q", "kappa_q0")
+    UNIT_INTERVAL: ClassVar[tuple[str, ...]] = ("eps",)  # in (0, 1]
+
     def __post_init__(self) -> None:
-        _check_positive("Gains", lambda_p=self.lambda_p, lambda_q=self.lambda_q, c_p=self.c_p, c_q=self.c_q)
-        _check_nonnegative(
-            "Gains", kappa_p=self.kappa_p, kappa_p0=self.kappa_p0, kappa_q=self.kappa_q, kappa_q0=self.kappa_q0
-        )
-        if not 0 < self.eps <= 1:
-            raise ValueError(f"Gains.eps must lie in (0, 1], got {self.eps!r}")
+        _check_rules("Gains", self)
 
 
 @dataclass(frozen=True)
@@ -77,10 +88,15 @@ class Bounds:
     sigma_T0_bar: float = 0.5
     sigma_tau0_bar: float = 0.0  # (6b) CHOICE: no torque tightening  [N m]
 
+    # The fields' rules (see Gains): (small, large) pairs are "small < large", the tightening (6)
+    # leaving a non-empty input set.
+    POSITIVE: ClassVar[tuple[str, ...]] = ("T_bar", "tau_bar", "q_bar")
+    NONNEGATIVE: ClassVar[tuple[str, ...]] = ("sigma_T0_bar", "sigma_tau0_bar")
+    BELOW: ClassVar[tuple[tuple[str, str], ...]] = (("sigma_T0_bar", "T_bar"), ("sigma_tau0_bar", "tau_bar"))
+
     def __post_init__(self) -> None:
-        _check_positive("Bounds", T_bar=self.T_bar, tau_bar=self.tau_bar, q_bar=self.q_bar)
-        _check_nonnegative("Bounds", sigma_T0_bar=self.sigma_T0_bar, sigma_tau0_bar=self.sigma_tau0_bar)
-        if self.sigma_T0_bar >= self.T_bar or self.sigma_tau0_bar >= self.tau_bar:
+        _check_rules("Bounds", self)
+        if any(getattr(self, small) >= getattr(self, large) for small, large in self.BELOW):
             raise ValueError("Bounds: the tightening (6) must leave a non-empty input set")
 
     @property

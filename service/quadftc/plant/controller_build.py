@@ -16,10 +16,10 @@ import numpy as np
 
 from quadftc.codegen import generate_c
 from quadftc.control.casadi_tunable import Tunable
-from quadftc.control.config import ControllerConfig
+from quadftc.control.config import Bounds, ControllerConfig, Gains
 from quadftc.control.controller_casadi import controller_functions
 from quadftc.control.mpc.layout import Layout
-from quadftc.params import FLIGHT_S
+from quadftc.params import FLIGHT_S, TABLE1
 from quadftc.plant.build import ModelSpec, build_model
 from quadftc.plant.controller_vars import CONTROLLER_IDENTIFIER, controller_variables
 from quadftc.plant.fmu_gen import _num
@@ -57,11 +57,33 @@ def dims_header(cfg: ControllerConfig, functions: tuple[object, ...]) -> str:
             "/* the generated functions' `config` input, entry by entry: the parameters' value references */",
             f"#define CTRL_N_CONFIG {len(Tunable.names())}",
             "#define CTRL_CONFIG_VRS {" + ", ".join(f"vr_{n}" for n in Tunable.names()) + "}",
+            *_rules_lines(),
             "",
             f"#endif /* {guard} */",
             "",
         ]
     )
+
+
+def _rules_lines() -> list[str]:
+    """The rules of the parameters a master may set, as quadftc.control.config states them (and
+    Table 1's: physical magnitudes, positive, the rule a vehicle's mapping is checked by): the C
+    checks each parameter by these tables, so the two languages cannot disagree."""
+    settable = set(Tunable.names())
+    tables = {
+        "POSITIVE": [p.name for p in TABLE1] + [*Gains.POSITIVE, *Bounds.POSITIVE],
+        "NONNEGATIVE": [*Gains.NONNEGATIVE, *Bounds.NONNEGATIVE],
+        "UNIT_INTERVAL": list(Gains.UNIT_INTERVAL),
+    }
+    lines = ["/* the rules of quadftc.control.config for the parameters a master may set */"]
+    for rule, names in tables.items():
+        names = [n for n in names if n in settable]
+        lines.append(f"#define CTRL_{rule}_VRS {{" + ", ".join(f"vr_{n}" for n in names) + "}")
+        lines.append(f"#define CTRL_{rule}_NAMES {{" + ", ".join(f'"{n}"' for n in names) + "}")
+    below = [(a, b) for a, b in Bounds.BELOW if a in settable and b in settable]
+    lines.append("#define CTRL_BELOW_VRS {" + ", ".join(f"{{vr_{a}, vr_{b}}}" for a, b in below) + "}")
+    lines.append("#define CTRL_BELOW_NAMES {" + ", ".join(f'{{"{a}", "{b}"}}' for a, b in below) + "}")
+    return lines
 
 
 def controller_spec(cfg: ControllerConfig | None = None) -> ModelSpec:
