@@ -16,7 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from quadftc.control.config import ControllerConfig
+from quadftc.control.config import Bounds, ControllerConfig
 from quadftc.control.mixer import Mixer
 
 
@@ -88,12 +88,12 @@ class Tunable:
     @property
     def uT_halfwidth(self) -> Any:
         """Omega_T of (6a), as Bounds.uT_halfwidth."""
-        return self.T_bar - self.sigma_T0_bar
+        return Bounds.tightened(self.T_bar, self.sigma_T0_bar)
 
     @property
     def tau_max(self) -> Any:
         """Omega_tau of (6b), as Bounds.tau_max."""
-        return self.tau_bar - self.sigma_tau0_bar
+        return Bounds.tightened(self.tau_bar, self.sigma_tau0_bar)
 
     def bound_values(self, hover_thrust: float) -> Any:
         """(u_T_min, u_T_max, q_bar^2), the NLP's bound parameters, as mpc.nlp.bound_values."""

@@ -99,15 +99,21 @@ class Bounds:
         if any(getattr(self, small) >= getattr(self, large) for small, large in self.BELOW):
             raise ValueError("Bounds: the tightening (6) must leave a non-empty input set")
 
+    @staticmethod
+    def tightened(bar: Any, sigma0_bar: Any) -> Any:
+        """(6): an input bound tightened by the additive fault's bound; floats, or the CasADi
+        symbols of a generated controller (quadftc.control.casadi_tunable)."""
+        return bar - sigma0_bar
+
     @property
     def uT_halfwidth(self) -> float:
         """Omega_T of (6a): |u_T - m g| <= T_bar - sigma_T0_bar  [N]."""
-        return self.T_bar - self.sigma_T0_bar
+        return float(self.tightened(self.T_bar, self.sigma_T0_bar))
 
     @property
     def tau_max(self) -> float:
         """Omega_tau of (6b): ||u_tau|| <= tau_bar - sigma_tau0_bar  [N m]."""
-        return self.tau_bar - self.sigma_tau0_bar
+        return float(self.tightened(self.tau_bar, self.sigma_tau0_bar))
 
 
 @dataclass(frozen=True)
