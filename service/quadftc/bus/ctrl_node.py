@@ -101,6 +101,9 @@ class RunOutcome:
     inner_samples: tuple[object, ...] = ()  # what the inner loop returned at each step, as it returned it
 
 
+LOST_GRACE_S = 0.25  # how long a vanished plant's final status may trail its liveliness DELETE [s]
+
+
 class _PlantWatch:
     """Liveliness + status + events of the plant of one run, from Zenoh callbacks."""
 
@@ -131,6 +134,15 @@ class _PlantWatch:
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
+            # A plant that fails publishes its status, then leaves: the two come on different keys,
+            # and the DELETE can be handed over first. Its own account is the one to report, so
+            # the loss waits a moment for it (a plant that said it was done may leave freely).
+            timer = threading.Timer(LOST_GRACE_S, self._lost)
+            timer.daemon = True
+            timer.start()
+
+    def _lost(self) -> None:
+        if not self._final.is_set():
             self._problem("plant_lost")
 
     def _on_status(self, sample: zenoh.Sample) -> None:
