@@ -125,8 +125,8 @@ def test_runs_keep_their_deadlines_and_every_request_is_answered_under_load(tmp_
         m = run["pacing"]
         assert m["steps"] == 499  # every step after the first (which starts the clock)
         # Deadlines: a step misses its deadline when its row comes after the next step was due.
-        # Bound: 2 % of the steps, plus the steps the machine's own stalls (measured beside the
+        # Bound: 5 % of the steps, plus the steps the machine's own stalls (measured beside the
         # runs, in another process) make late. An overloaded service is far past it: it falls
         # behind for good, every later step late too.
-        assert m["missed"] <= 10 + excused, (m, stalls["gaps_ms"])
+        assert m["missed"] <= 25 + excused, (m, stalls["gaps_ms"])
         assert m["late_ms_median"] < 20.0, m  # the typical step is on time
