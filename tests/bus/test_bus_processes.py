@@ -148,7 +148,7 @@ def test_a_plant_process_that_dies_at_start_reports_its_own_error():
     with open_session(BusConfig(listen=(loopback_endpoint(),))) as session:
         t0 = time.monotonic()
         with pytest.raises(PlantUnavailable) as caught:
-            with _embedded_plant(session, unreachable, "doomed", FmuFactory(), True, 30.0):
+            with _embedded_plant(session, unreachable, "doomed", FmuFactory(), 30.0):
                 pass
     assert time.monotonic() - t0 < 20.0  # the child's end ended the wait, not the 30 s timeout
     message = str(caught.value)

@@ -9,9 +9,15 @@ session on the machine can neither join the run nor forge its faults or commands
 
     outcome = fly_embedded(request, factory, inner, N, outer=outer)
 
-The plant node runs in a thread of this process, or with separate_process=True in a process of
-its own (a fork of a server that has imported the plant's modules; `factory` must then be
-picklable: a module-level function or quadftc.plant.fmu_factory.FmuFactory). The Zenoh engine
+The plant node runs in a thread of this process on the controller's own session, or with
+separate_process=True in a process of its own (a fork of a server that has imported the plant's
+modules; `factory` must then be picklable: a module-level function or
+quadftc.plant.fmu_factory.FmuFactory). In a thread, every command, state, status and liveliness
+token is still a Zenoh sample on the run's key expressions through the same codec; Zenoh hands it
+to the subscriber inside the session, without a socket. That is what a plant in the same process
+is to Zenoh, and it is most of the cost of a lock-step step gone (a batch of flights in worker
+processes flies this way); a session that listens on nothing also has nothing to secure. A plant
+process is a peer on loopback with the run's secret, as above. The Zenoh engine
 (quadftc.engine.zenoh) flies its runs through here; with remote endpoints, use ControllerRun on a
 session of your own BusConfig instead.
 """
@@ -62,8 +68,12 @@ def fly_embedded(
     plant_status is the plant's final status when it arrived in time). With `outer_participant`
     (and outer None) the outer loop is a participant of its own (an OuterNode on this session)
     that follows the plant state and publishes the outer samples the inner loop waits for."""
-    endpoint = loopback_endpoint()
     name = f"embedded-{request.run_id}"
+    loops = (inner, N, outer, name, faults_at, on_state, start_timeout_s, outer_participant, keep)
+    if not separate_process:
+        with open_session(BusConfig()) as session, _embedded_plant(session, None, name, factory, start_timeout_s):
+            return fly_on_session(session, request, *loops, on_plant_event, before_state)
+    endpoint = loopback_endpoint()
     with run_secrets() as secrets:
         listener = BusConfig(
             listen=(endpoint,),
@@ -73,24 +83,10 @@ def fly_embedded(
         plant_cfg = loopback_peer(endpoint, auth=secrets.plant_side())
         with (
             open_session(listener) as session,
-            _embedded_plant(session, plant_cfg, name, factory, separate_process, start_timeout_s) as child,
+            _embedded_plant(session, plant_cfg, name, factory, start_timeout_s) as child,
         ):
             # the same run on this session, against the plant just started: every argument passes through
-            outcome = fly_on_session(
-                session,
-                request,
-                inner,
-                N,
-                outer,
-                name,
-                faults_at,
-                on_state,
-                start_timeout_s,
-                outer_participant,
-                keep,
-                on_plant_event,
-                before_state,
-            )
+            outcome = fly_on_session(session, request, *loops, on_plant_event, before_state)
             return _with_ending(outcome, child)
 
 
@@ -109,19 +105,18 @@ def _with_ending(outcome: RunOutcome, child: _PlantProcess | None) -> RunOutcome
 @contextmanager
 def _embedded_plant(
     session: zenoh.Session,
-    plant_cfg: BusConfig,
+    plant_cfg: BusConfig | None,
     name: str,
     factory: PlantFactory,
-    separate_process: bool,
     start_timeout_s: float,
 ) -> Iterator[_PlantProcess | None]:
-    """The plant node `name` on `plant_cfg`, seen from `session` before the body runs and gone
-    after it; its process (None: a thread of this one)."""
+    """The plant node `name` in a process of its own on `plant_cfg` (None: in a thread of this
+    one, on `session`), seen from `session` before the body runs and gone after it; its process."""
     ready = threading.Event()  # set early when a plant process dies before it is seen
     plant: AbstractContextManager[_PlantProcess | None] = (
-        _plant_process(plant_cfg, name, factory, ready, start_timeout_s)
-        if separate_process
-        else _plant_thread(plant_cfg, name, factory)
+        _plant_thread(session, name, factory)
+        if plant_cfg is None
+        else _plant_process(plant_cfg, name, factory, ready, start_timeout_s)
     )
     with plant as child:
         if not wait_for_plant(session, name, start_timeout_s, also=ready):
@@ -137,17 +132,13 @@ def _embedded_plant(
 
 
 @contextmanager
-def _plant_thread(plant_cfg: BusConfig, name: str, factory: PlantFactory) -> Iterator[None]:
-    """A PlantNode in a thread of this process, on a peer session of its own."""
-    plant_session = open_session(plant_cfg)
-    node = None
+def _plant_thread(session: zenoh.Session, name: str, factory: PlantFactory) -> Iterator[None]:
+    """A PlantNode in a thread of this process, on the controller's session."""
+    node = PlantNode(session, name, factory).start()
     try:
-        node = PlantNode(plant_session, name, factory).start()
         yield None
     finally:
-        if node is not None:
-            node.close()
-        plant_session.close()
+        node.close()
 
 
 class _PlantProcess:
