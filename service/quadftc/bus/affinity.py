@@ -46,6 +46,12 @@ def pinned(cpu: int | None) -> Iterator[None]:
         _set(before)
 
 
+def pin_process(cpu: int) -> None:
+    """Pin every thread of this process, and what it starts from now on, to `cpu` for good."""
+    if hasattr(os, "sched_setaffinity"):
+        _set({cpu})
+
+
 def default_cpu() -> int | None:
     """The CPU a batch lock-step run pins to: the first one this process may use."""
     return min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None

@@ -13,6 +13,9 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Self
 
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from quadftc.bus.affinity import pin_process
 from quadftc.campaign.shipping import ShipFiles
 
 CONNECT_TIMEOUT_S = 30.0
@@ -24,6 +27,22 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
         return max(1, os.cpu_count() or 1)
+
+
+class PinWorkers(WorkerPlugin):
+    """Each worker of the embedded cluster on a CPU of its own (worker i on the i-th usable CPU,
+    round robin). A lock-step flight over Zenoh hands every step from the controller to the plant
+    and back; across CPUs each hand-off is a wake-up on another core, which on a small machine
+    costs more than the step (quadftc.bus.affinity), and two unpinned workers also trade cores.
+    Only for the local cluster: the workers of a running scheduler are placed by whoever started
+    them."""
+
+    name = "quadftc-pin-workers"
+
+    def setup(self, worker) -> None:
+        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        if isinstance(worker.name, int) and cpus:
+            pin_process(cpus[worker.name % len(cpus)])
 
 
 class DaskEngine:
@@ -49,6 +68,7 @@ class DaskEngine:
                 silence_logs=logging.ERROR,
             )
             self.client = Client(self.cluster)
+            self.client.register_plugin(PinWorkers())
 
     def __enter__(self) -> Self:
         return self

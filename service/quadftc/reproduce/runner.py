@@ -26,8 +26,9 @@ from quadftc.types import FloatArray
 NOTES = {
     "inproc": "in-process driver (quadftc.engine.inprocess.fly), as requested",
     "zenoh": "Zenoh lock-step co-simulation (quadftc.engine.zenoh.fly_zenoh): the loops "
-    "and the plant node as Zenoh peers on loopback, the plant node in a thread of each worker "
-    "process (the worker already is a process of its own)",
+    "and the plant node on one Zenoh session in each worker process (the worker already is a "
+    "process of its own, pinned to a CPU of its own), every command and state a Zenoh sample "
+    "handed over inside the session, without a socket",
 }
 default_jobs = default_workers  # the reproduction's name for it
 
