@@ -91,7 +91,9 @@ def print_ready(fig: Figure) -> Figure:
             text.set_fontsize(floor)
     if fig.get_layout_engine() is None:
         fig.tight_layout()
-    fig.canvas.draw()  # lays the panels out, so the titles are measured against their real widths
+    # lays the panels out, so the titles are measured against their real widths; no pixels are
+    # drawn (savefig draws them), which made this a third of the reproduction's figure time
+    fig.draw_without_rendering()
     _wrap_titles(fig)
     return fig
 
@@ -122,7 +124,7 @@ def _wrap_titles(fig: Figure) -> None:
             title.set_text("\n".join(lines))
             wrapped = True
     if wrapped:
-        fig.canvas.draw()  # the layout again, around the wrapped titles
+        fig.draw_without_rendering()  # the layout again, around the wrapped titles
 
 
 def save(fig: Figure, path: Path, dpi: int, palette: bool = False) -> Path:
