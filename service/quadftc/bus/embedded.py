@@ -177,13 +177,21 @@ def _serve_plant_reporting(errors: mp_connection.Connection, scratch: str, *args
 # What a plant process imports to serve a run: its fork server imports them once, and each plant
 # process is a fork of it. A fresh interpreter per run (spawn) took 0.4 s of CPU at every start,
 # and twenty runs started together made the runs already flying late. The server itself starts
-# as a spawned interpreter does, on the first plant process; it holds no thread or session.
-_PLANT_MODULES = ("quadftc.bus.embedded", "quadftc.plant.fmu_factory", "quadftc.plant.runner")
+# as a spawned interpreter does, on the first plant process; it holds no thread or session. A
+# process has one fork server: what else forks from it adds its modules (preload_in_fork_server)
+# when it is imported, before the server starts.
+_PRELOAD = ["quadftc.bus.embedded", "quadftc.plant.fmu_factory", "quadftc.plant.runner"]
 
 
-def _plant_context() -> mp.context.ForkServerContext:
+def preload_in_fork_server(*modules: str) -> None:
+    """Have the fork server import `modules` too (no effect once it has started)."""
+    _PRELOAD.extend(m for m in modules if m not in _PRELOAD)
+
+
+def fork_server_context() -> mp.context.ForkServerContext:
+    """The multiprocessing context whose processes are forks of the preloaded server."""
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(list(_PLANT_MODULES))  # read when the server starts, once
+    ctx.set_forkserver_preload(list(_PRELOAD))  # read when the server starts, once
     return ctx
 
 
@@ -203,7 +211,7 @@ def _plant_process(
 ) -> Iterator[_PlantProcess]:
     """A plant node serving one run in a fresh interpreter; `ready` is set if it exits within
     start_timeout_s, so a child that dies early ends the wait for its plant."""
-    ctx = _plant_context()
+    ctx = fork_server_context()
     receive, send = ctx.Pipe(duplex=False)
     # the child's temporary folder, removed here once it has ended: a plant that crashes leaves
     # no unpacked copy of its FMU behind
