@@ -39,7 +39,7 @@ from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
 from quadftc.api.view_proxy import router as view_router
 from quadftc.api.view_proxy import session_router as view_session_router
-from quadftc.engine import ENGINES, EngineFactory
+from quadftc.engine import ENGINES, REALTIME_ENGINES, EngineFactory
 from quadftc.store import Store
 from quadftc.store.sqlite import finite_json, private_folder
 
@@ -71,7 +71,9 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         hub = StreamHub(asyncio.get_running_loop(), max_per_run=s.max_stream_subscribers)
         stack.callback(hub.close)
         plant_registry = PlantRegistry(s, store, bus)
-        manager = RunManager(s, store, hub, app.state.engine_factory, plant_registry.ref, viewer)
+        manager = RunManager(
+            s, store, hub, app.state.engine_factory, plant_registry.ref, viewer, app.state.realtime_engine_factory
+        )
         if viewer is not None and hasattr(viewer, "actions") and app.state.viewer_actions is not None:
             viewer.actions = app.state.viewer_actions(manager)
         stack.push_async_callback(asyncio.to_thread, manager.shutdown)
@@ -111,6 +113,9 @@ def create_app(
     )
     app.state.settings = settings
     app.state.engine_factory = engine_factory or ENGINES[settings.engine]
+    # a given factory flies every run; the process engine has its own way for real-time runs
+    default_process = engine_factory is None and settings.engine == "process"
+    app.state.realtime_engine_factory = REALTIME_ENGINES[settings.realtime_loops] if default_process else None
     app.state.viewer = viewer
     app.state.viewer_factory = viewer_factory
     app.state.viewer_actions = viewer_actions

@@ -193,7 +193,8 @@ class Run:
     def _work(self) -> None:
         m = self.manager
         try:
-            engine = m.engine_factory(self.spec, self.plant)
+            factory = m.realtime_engine_factory if self.mode == "realtime" else m.engine_factory
+            engine = factory(self.spec, self.plant)
         except Exception as exc:  # the run ends as failed with the reason; the service goes on
             log.exception("run %s: engine could not be built", self.id)
             self._finish(RunStatus.failed, f"could not start: {type(exc).__name__}: {exc}")
@@ -363,12 +364,14 @@ class RunManager:
         engine_factory: EngineFactory,
         plant_ref: Callable[[str], PlantRef],
         viewer: Viewer | None = None,
+        realtime_engine_factory: EngineFactory | None = None,
     ):
         self.settings = settings
         self.store = store
         self.plant_ref = plant_ref
         self.hub = hub
         self.engine_factory = engine_factory
+        self.realtime_engine_factory = realtime_engine_factory or engine_factory  # for mode "realtime"
         self.viewer = viewer
         self.viewer_errors = 0
         self._runs: dict[str, Run] = {}  # runs whose worker has not yet ended

@@ -82,12 +82,18 @@ class Settings(BaseSettings):
     engine: Literal["process", "inproc"] = Field(
         "process", description="process: each run's plant node in its own process over Zenoh; inproc: in a thread"
     )
+    realtime_loops: Literal["own-process", "service"] = Field(
+        "own-process",
+        description="with the process engine, where a real-time run's controller loops run: own-process: "
+        "with its plant in a process of their own (the service's interpreter only takes the rows); service: "
+        "in the service's interpreter (one core for the loops of every run)",
+    )
     max_live_runs: int = Field(
         20,
         ge=MAX_LIVE_RUNS_RANGE[0],
         le=MAX_LIVE_RUNS_RANGE[1],
-        description="runs flying at once; a POST /api/runs beyond it is a 409 (each live run is a plant "
-        "process and the run's loops in the service)",
+        description="runs flying at once; a POST /api/runs beyond it is a 409 (each live run is a process "
+        "of its own: its plant, and for a real-time run its loops too)",
     )
     max_body_bytes: int = Field(1 * MIB, ge=1024, description="largest JSON request body")
     max_upload_bytes: int = Field(64 * MIB, ge=1024, description="largest FMU upload (the file; base64 is 4/3 of it)")

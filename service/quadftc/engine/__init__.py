@@ -7,7 +7,9 @@ serialises it with `step()` under the run's lock, so an engine needs no locking 
 An `EngineFactory` builds one engine for a scenario and a plant; it is called in the run's worker
 thread (building a controller or loading an FMU may take seconds). `ENGINES` names the two the
 service offers: the process engine (the plant node in a process of its own, over Zenoh) and the
-in-process engine (controller and FMU in that thread). Both fly over quadftc.sim.core.RunCore.
+in-process engine (controller and FMU in that thread). The process engine flies real-time runs as
+`REALTIME_ENGINES` says: by default loops and plant together in a process of their own. All fly
+over quadftc.sim.core.RunCore.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from quadftc.engine.inprocess import InProcessRun
+from quadftc.engine.run_process import ProcessRun
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.telemetry import Telemetry
@@ -111,4 +114,15 @@ def process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
     return ZenohRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping, options=options)
 
 
+def run_process_engine(spec: ScenarioSpec, plant: PlantRef) -> RunEngine:
+    """A real-time run's loops and plant in a process of their own (quadftc.engine.run_process),
+    out of the service's interpreter; a remote plant node's run keeps its loops in the service
+    (its plant is elsewhere already)."""
+    if plant.remote is not None:
+        return process_engine(spec, plant)
+    return ProcessRun(spec, fmu_path=plant.fmu_path, mapping=plant.mapping)
+
+
 ENGINES: dict[str, EngineFactory] = {"process": process_engine, "inproc": in_process_engine}
+# where the process engine flies real-time runs (Settings.realtime_loops)
+REALTIME_ENGINES: dict[str, EngineFactory] = {"own-process": run_process_engine, "service": process_engine}

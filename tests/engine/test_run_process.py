@@ -1,0 +1,80 @@
+"""A real-time run in a process of its own (quadftc.engine.run_process): the real fork-server
+child with its Zenoh session and the built-in FMU, the rows over the pipe."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from quadftc.engine.inprocess import InProcessRun
+from quadftc.engine.run_process import ProcessRun
+from quadftc.sim.core import RunStatus
+from quadftc.sim.presets import preset
+from quadftc.sim.scenario import RotorLoE
+from quadftc.sim.telemetry import INDEX
+
+pytestmark = pytest.mark.realtime
+STEP_S = 0.02  # speed 1: the paper's inner step of wall time per step
+
+
+def hover(duration_s: float):
+    return preset("hover").model_copy(update={"duration_s": duration_s})
+
+
+def fly(run: ProcessRun) -> None:
+    while run.step() is not None:
+        pass
+    run.close()
+
+
+def test_it_flies_the_in_process_rows_and_times_them():
+    spec = hover(1.0)
+    run = ProcessRun(spec)
+    run.self_pace(STEP_S)
+    t0 = time.perf_counter()
+    fly(run)
+    wall = time.perf_counter() - t0
+    ref = InProcessRun(spec).run()
+    assert run.status is RunStatus.finished and run.error is None
+    got, want = run.telemetry.data, ref.telemetry.data
+    timing = INDEX["mpc_solve_ms"]  # a wall time, the one column that differs between two flights
+    assert got.shape == want.shape == (50, len(INDEX))
+    assert np.array_equal(np.delete(got, timing, axis=1), np.delete(want, timing, axis=1))
+    # paced: 50 steps of 20 ms take a second; starting the child and its plant takes more
+    assert wall >= 0.98, wall
+    assert run.row_late_s is not None and run.row_late_s < 0.5  # the child timed its rows
+
+
+def test_faults_are_answered_with_rows_waiting_and_keep_their_order():
+    run = ProcessRun(hover(3.0))
+    run.self_pace(STEP_S)
+    for _ in range(30):
+        run.step()
+    time.sleep(0.3)  # rows pile up in the pipe while nobody takes them (once, this hung add_fault)
+    with pytest.raises(ValueError, match="in the past"):
+        run.add_fault(RotorLoE(kind="rotor_loe", rotor=1, effectiveness=0.9, at_s=0.0))
+    event = run.add_fault(RotorLoE(kind="rotor_loe", rotor=1, effectiveness=0.9))
+    assert event["k"] >= 30  # "now" is the child's next step, at or past what was taken here
+    fly(run)
+    ks = run.telemetry.data[: run.telemetry.n, INDEX["k"]]
+    assert np.array_equal(ks, np.arange(len(ks))) and len(ks) == 150  # none lost, none twice
+    assert [e["k"] for e in run.events if e["kind"] == "rotor_loe"] == [event["k"]]
+    assert run.status is RunStatus.finished
+
+
+def test_a_killed_run_process_fails_the_run_saying_so():
+    run = ProcessRun(hover(60.0))
+    run.self_pace(STEP_S)
+    for _ in range(10):
+        run.step()
+    os.kill(run._process.pid, signal.SIGKILL)  # as a crash in the FMU's native code would
+    t0 = time.monotonic()
+    fly(run)
+    assert time.monotonic() - t0 < 5.0  # the pipe closes with the process: no timeout to wait for
+    assert run.status is RunStatus.failed
+    assert run.error == "the plant process ended while the run flew (killed by SIGKILL)"
+    assert 10 <= run.telemetry.n < 3000  # what came before it stays
