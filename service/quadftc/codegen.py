@@ -43,20 +43,34 @@ def compile_function(fn: ca.Function) -> tuple[ca.Function, BuildInfo]:
         return fn, BuildInfo(False, "", note, time.perf_counter() - t0)
 
 
+def is_compiled(fn: ca.Function) -> bool:
+    """Whether the cache holds `fn`'s shared library already (nothing is compiled to find out)."""
+    folder = cache_dir() / "mpc"
+    if not folder.is_dir():
+        return False
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        return _library_path(fn, Path(tmp), folder).exists()
+
+
+def _library_path(fn: ca.Function, tmp: Path, folder: Path) -> Path:
+    """Where `fn`'s library is (or goes) in `folder`, named by the hash of the C it generates in `tmp`."""
+    gen = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
+    gen.add(fn)
+    gen.generate(str(tmp) + os.sep)
+    src = (tmp / (fn.name() + ".c")).read_bytes()
+    version = ca.__version__  # type: ignore[attr-defined]  # set at import, absent from the stubs
+    digest = hashlib.sha256(src + " ".join([os.environ.get("CC", "cc"), *_FLAGS, version]).encode()).hexdigest()[:16]
+    return folder / f"{fn.name()}_{digest}.so"
+
+
 def _compiled_library(fn: ca.Function) -> Path:
     """The shared library of `fn` in the cache, compiled by $CC (default cc) if not there yet."""
     folder = cache_dir() / "mpc"
     folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        gen = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
-        gen.add(fn)
-        gen.generate(tmp + os.sep)
+        lib = _library_path(fn, Path(tmp), folder)
         src_path = Path(tmp) / (fn.name() + ".c")
-        src = src_path.read_bytes()
-        version = ca.__version__  # type: ignore[attr-defined]  # set at import, absent from the stubs
-        digest = hashlib.sha256(src + " ".join([cc, *_FLAGS, version]).encode()).hexdigest()[:16]
-        lib = folder / f"{fn.name()}_{digest}.so"
         if not lib.exists():
             tmp_lib = Path(tmp) / "out.so"
             subprocess.run(

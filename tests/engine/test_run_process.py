@@ -78,3 +78,21 @@ def test_a_killed_run_process_fails_the_run_saying_so():
     assert run.status is RunStatus.failed
     assert run.error == "the plant process ended while the run flew (killed by SIGKILL)"
     assert 10 <= run.telemetry.n < 3000  # what came before it stays
+
+
+def test_the_fork_server_warm_up_finds_compiled_solvers_without_compiling(tmp_path, monkeypatch):
+    """run_warm builds only what the cache holds: is_compiled tells without compiling anything."""
+    import casadi as ca
+
+    from quadftc import codegen
+
+    monkeypatch.setenv("QUADFTC_CACHE", str(tmp_path))  # an empty cache of its own
+    x = ca.SX.sym("x")
+    fn = ca.Function("quadftc_warm_probe", [x], [x * x + 1])
+    assert not codegen.is_compiled(fn)
+    assert not list(tmp_path.rglob("*.so"))  # asking compiled nothing
+    compiled, info = codegen.compile_function(fn)
+    assert info.compiled and codegen.is_compiled(fn)
+    assert float(compiled(3.0)) == 10.0
+    other = ca.Function("quadftc_warm_probe", [x], [x * x + 2])  # same name, other code
+    assert not codegen.is_compiled(other)

@@ -39,7 +39,8 @@ from quadftc.sim.core import RunCore, RunStatus
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.types import FloatArray
 
-preload_in_fork_server(__name__)  # the run's process is a fork of a server that has imported this
+# the run's process is a fork of a server that has imported this, and built the usual solver
+preload_in_fork_server(__name__, "quadftc.engine.run_warm")
 
 CLOSE_S = 5.0  # a stopped child's last words and exit
 _ROW, _MESSAGE = b"r", b"m"  # the first byte of what the child sends: a row, or a pickled tuple
