@@ -25,8 +25,10 @@ import collections
 import math
 import os
 import pickle
+import shutil
 import signal
 import struct
+import tempfile
 import threading
 from pathlib import Path
 from typing import Any
@@ -55,10 +57,13 @@ class _ChildRun(ZenohRun):
 
 
 def _serve_run(
-    conn: Any, spec: ScenarioSpec, fmu_path: str | None, mapping: str | None, pace_s: float, faults: list
+    conn: Any, scratch: str, spec: ScenarioSpec, fmu_path: str | None, mapping: str | None, pace_s: float, faults: list
 ) -> None:
     """The child: fly `spec` self-paced, one step per pace_s, sending every row; `faults` are those
-    added before it started (in order, as the parent scheduled them)."""
+    added before it started (in order, as the parent scheduled them). Its temporary files (the
+    FMU it unpacks) go into `scratch`, which the parent removes once the child has ended, however
+    it ended."""
+    tempfile.tempdir = scratch
     run = _ChildRun(spec, fmu_path=fmu_path, mapping=mapping, options=ZenohOptions(separate_process=False))
     run.self_pace(pace_s)
     for fault in faults:
@@ -114,6 +119,7 @@ class ProcessRun(RunCore):
         self._queued: list = []  # faults added before the child started
         self._process: Any = None
         self._conn: Any = None
+        self._scratch: str | None = None
         self._pending: collections.deque[tuple] = collections.deque()
         self._k = 0
 
@@ -193,6 +199,8 @@ class ProcessRun(RunCore):
             process.kill()
             process.join()
         self._conn.close()
+        if self._scratch is not None:
+            shutil.rmtree(self._scratch, ignore_errors=True)
 
     # -- the pipe --------------------------------------------------------------------------
     def _start(self) -> None:
@@ -200,7 +208,10 @@ class ProcessRun(RunCore):
             raise RuntimeError("a run in its own process flies in real time: call self_pace first")
         ctx = fork_server_context()
         self._conn, child_end = ctx.Pipe(duplex=True)
-        args = (child_end, self.spec, self.fmu_path, self.mapping, self._pace_s, self._queued)
+        # the child's temporary folder, as a plant process has (quadftc.bus.embedded): a run whose
+        # process was killed leaves no unpacked copy of its FMU behind
+        self._scratch = tempfile.mkdtemp(prefix="quadftc-plant-")
+        args = (child_end, self._scratch, self.spec, self.fmu_path, self.mapping, self._pace_s, self._queued)
         self._process = ctx.Process(target=_serve_run, args=args, name=f"quadftc-run-{self.spec.name}", daemon=True)
         self._process.start()
         child_end.close()
