@@ -38,7 +38,9 @@ def test_http_bench_parts_measure_a_real_service():
         # kernel counts both in 10 ms ticks, per thread and per process, read a moment apart, so over
         # a window of about a second they may differ by a few ticks (seen: 2)
         ticks = 100.0 * 0.01 * 4 / cpu["window_s"]  # four ticks, in percent of a core over the window
-        assert 0 < cpu["service_interpreter_cpu_percent"] <= cpu["service_cpu_percent_per_run"] * step["runs"] + ticks
+        # zero is a measure too: with real-time runs' loops in their own processes, the service's Python
+        # threads may take less than one 10 ms tick in a 1 s window
+        assert 0 <= cpu["service_interpreter_cpu_percent"] <= cpu["service_cpu_percent_per_run"] * step["runs"] + ticks
         assert cpu["service_cpu_percent_per_run"] > 0 and cpu["plants_cpu_percent_per_run"] > 0
         assert cpu["cpu_percent_per_run"] == pytest.approx(
             cpu["service_cpu_percent_per_run"] + cpu["plants_cpu_percent_per_run"], rel=1e-9
