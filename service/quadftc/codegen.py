@@ -49,17 +49,18 @@ def is_compiled(fn: ca.Function) -> bool:
     if not folder.is_dir():
         return False
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        return _library_path(fn, Path(tmp), folder).exists()
+        return _library_path(fn, Path(tmp), folder, os.environ.get("CC", "cc")).exists()
 
 
-def _library_path(fn: ca.Function, tmp: Path, folder: Path) -> Path:
-    """Where `fn`'s library is (or goes) in `folder`, named by the hash of the C it generates in `tmp`."""
+def _library_path(fn: ca.Function, tmp: Path, folder: Path, cc: str) -> Path:
+    """Where `fn`'s library is (or goes) in `folder`, named by the hash of the C it generates in
+    `tmp` and of the compiler `cc` that builds it."""
     gen = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
     gen.add(fn)
     gen.generate(str(tmp) + os.sep)
     src = (tmp / (fn.name() + ".c")).read_bytes()
     version = ca.__version__  # type: ignore[attr-defined]  # set at import, absent from the stubs
-    digest = hashlib.sha256(src + " ".join([os.environ.get("CC", "cc"), *_FLAGS, version]).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(src + " ".join([cc, *_FLAGS, version]).encode()).hexdigest()[:16]
     return folder / f"{fn.name()}_{digest}.so"
 
 
@@ -69,7 +70,7 @@ def _compiled_library(fn: ca.Function) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        lib = _library_path(fn, Path(tmp), folder)
+        lib = _library_path(fn, Path(tmp), folder, cc)
         src_path = Path(tmp) / (fn.name() + ".c")
         if not lib.exists():
             tmp_lib = Path(tmp) / "out.so"

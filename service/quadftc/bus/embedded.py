@@ -141,6 +141,17 @@ def _plant_thread(session: zenoh.Session, name: str, factory: PlantFactory) -> I
         node.close()
 
 
+def exit_description(code: int | None) -> str:
+    """A process's end as a user reads it: "killed by SIGSEGV", "exit code 1"."""
+    return f"killed by {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+
+
+def plant_scratch() -> str:
+    """A fresh folder for a plant's process to keep its temporary files in (the FMU it unpacks);
+    whoever started the process removes it once the process has ended, however it ended."""
+    return tempfile.mkdtemp(prefix="quadftc-plant-")
+
+
 class _PlantProcess:
     """A spawned plant process and the pipe on which it reports the error that ended it."""
 
@@ -149,8 +160,7 @@ class _PlantProcess:
 
     def ending(self) -> str:
         """How it ended, in its own words when it could still say (an exception), else its exit."""
-        code = self.process.exitcode
-        how = f"killed by {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+        how = exit_description(self.process.exitcode)
         try:
             said = self.errors.recv() if self.errors.poll() else None
         except (EOFError, OSError):
@@ -215,7 +225,7 @@ def _plant_process(
     receive, send = ctx.Pipe(duplex=False)
     # the child's temporary folder, removed here once it has ended: a plant that crashes leaves
     # no unpacked copy of its FMU behind
-    scratch = tempfile.mkdtemp(prefix="quadftc-plant-")
+    scratch = plant_scratch()
     child = ctx.Process(target=_serve_plant_reporting, args=(send, scratch, plant_cfg, name, factory, 1), daemon=True)
     try:
         child.start()

@@ -26,16 +26,16 @@ import math
 import os
 import pickle
 import shutil
-import signal
 import struct
 import tempfile
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from quadftc.bus.embedded import fork_server_context, preload_in_fork_server
+from quadftc.bus.embedded import exit_description, fork_server_context, plant_scratch, preload_in_fork_server
 from quadftc.engine.zenoh import ZenohOptions, ZenohRun
 from quadftc.sim.core import RunCore, RunStatus
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
@@ -57,7 +57,13 @@ class _ChildRun(ZenohRun):
 
 
 def _serve_run(
-    conn: Any, scratch: str, spec: ScenarioSpec, fmu_path: str | None, mapping: str | None, pace_s: float, faults: list
+    conn: Any,
+    scratch: str,
+    spec: ScenarioSpec,
+    fmu_path: str | None,
+    mapping: str | None,
+    pace_s: float,
+    faults: list[FaultSpec],
 ) -> None:
     """The child: fly `spec` self-paced, one step per pace_s, sending every row; `faults` are those
     added before it started (in order, as the parent scheduled them). Its temporary files (the
@@ -116,7 +122,7 @@ class ProcessRun(RunCore):
         self.mapping = None if mapping is None else str(mapping)
         self.row_late_s: float | None = None
         self._pace_s: float | None = None
-        self._queued: list = []  # faults added before the child started
+        self._queued: list[FaultSpec] = []  # faults added before the child started
         self._process: Any = None
         self._conn: Any = None
         self._scratch: str | None = None
@@ -186,14 +192,13 @@ class ProcessRun(RunCore):
         if process is None:
             return
         self._send(("stop",))
-        deadline = CLOSE_S
-        while process.is_alive() and deadline > 0:  # drain, so a child blocked on a full pipe ends
+        deadline = time.monotonic() + CLOSE_S
+        while process.is_alive() and time.monotonic() < deadline:  # drain: a child blocked on a full pipe ends
             try:
                 if self._conn.poll(0.05) and (self._recv() or ("end",))[0] == "end":
                     break
             except (EOFError, OSError):
                 break
-            deadline -= 0.05
         process.join(CLOSE_S)
         if process.is_alive():
             process.kill()
@@ -210,7 +215,7 @@ class ProcessRun(RunCore):
         self._conn, child_end = ctx.Pipe(duplex=True)
         # the child's temporary folder, as a plant process has (quadftc.bus.embedded): a run whose
         # process was killed leaves no unpacked copy of its FMU behind
-        self._scratch = tempfile.mkdtemp(prefix="quadftc-plant-")
+        self._scratch = plant_scratch()
         args = (child_end, self._scratch, self.spec, self.fmu_path, self.mapping, self._pace_s, self._queued)
         self._process = ctx.Process(target=_serve_run, args=args, name=f"quadftc-run-{self.spec.name}", daemon=True)
         self._process.start()
@@ -245,7 +250,7 @@ class ProcessRun(RunCore):
         self.row_late_s = message[2]
         self.telemetry.append(row)
         self._k = int(row[0]) + 1
-        if self.observe(row):  # lost at this row: the child sees the same and ends
+        if self.observe(row):  # lost at this row: the child does not watch, it is told to stop
             self._send(("stop",))
         return row
 
@@ -264,9 +269,5 @@ class ProcessRun(RunCore):
             self.fail(error or f"ended at step {self._k} of {self.n_steps}")
 
     def _ending(self) -> str:
-        process = self._process
-        process.join(1.0)
-        code = process.exitcode
-        if code is not None and code < 0:
-            return f"killed by {signal.Signals(-code).name}"
-        return f"exit code {code}"
+        self._process.join(1.0)  # its pipe closed as it ended: reap it for its exit code
+        return exit_description(self._process.exitcode)
