@@ -109,6 +109,9 @@ class Hover(_Base):
     def __post_init__(self) -> None:
         object.__setattr__(self, "p", _vec3(self.p, "Hover.p"))
 
+    def eval(self, t: float) -> Triple:  # the loops call it every step: no tiling for one sample
+        return np.array(self.p), np.zeros(3), np.zeros(3)
+
     def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)
         p = np.tile(np.array(self.p), (t.size, 1))
@@ -127,6 +130,9 @@ class Step(_Base):
     def __post_init__(self) -> None:
         object.__setattr__(self, "p0", _vec3(self.p0, "Step.p0"))
         object.__setattr__(self, "p1", _vec3(self.p1, "Step.p1"))
+
+    def eval(self, t: float) -> Triple:  # the loops call it every step
+        return np.array(self.p1 if float(t) >= self.t_step else self.p0), np.zeros(3), np.zeros(3)
 
     def eval_many(self, ts: np.ndarray) -> Triple:
         t = np.asarray(ts, dtype=float).reshape(-1)

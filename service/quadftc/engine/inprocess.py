@@ -45,10 +45,12 @@ class InProcessRun(RunCore):
         if self.state_lost(k, state.p, state.v, state.q, state.omega):
             return None
         faults = self.schedule.faults_at(k)
-        key = faults.key()
-        if key != self._faults_key:
-            self.plant.set_faults(faults)
-            self._faults_key, self._faults = key, faults
+        if faults is not self._faults:  # the schedule answers with the same object while nothing changes
+            key = faults.key()
+            if key != self._faults_key:
+                self.plant.set_faults(faults)
+                self._faults_key = key
+            self._faults = faults
         ctrl = self.controller.step(k, state.p, state.v, state.q, state.omega)
         row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
         self.telemetry.append(row)
