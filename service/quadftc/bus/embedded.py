@@ -201,7 +201,8 @@ def preload_in_fork_server(*modules: str) -> None:
 def fork_server_context() -> mp.context.ForkServerContext:
     """The multiprocessing context whose processes are forks of the preloaded server."""
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(list(_PRELOAD))  # read when the server starts, once
+    # read when the server starts, once; the last one freezes what the others made
+    ctx.set_forkserver_preload([*_PRELOAD, "quadftc.bus.fork_frozen"])
     return ctx
 
 

@@ -1,12 +1,14 @@
 """Imported by the plant fork server alone (quadftc.engine.run_process adds it to the server's
-preload): builds the paper configuration's MPC solver there, once, so that every run process, a
-fork of the server, finds it built. Building it takes a fresh process 0.6 s of CPU (the SQP's
-symbolic form, the hash of its C), and twenty real-time runs starting together took that CPU from
-the runs already flying, which then missed steps.
+preload): builds the paper configuration's MPC solver there, once, and opens the built-in FMU once,
+so that every run process, a fork of the server, finds both done. Building the solver takes a
+fresh process 0.6 s of CPU (the SQP's symbolic form, the hash of its C); opening the FMU the first
+time 90 ms (fmpy's and the FMU build's modules, the compiler's identity, which runs `cc --version`).
+Twenty real-time runs starting together took that CPU from the runs already flying, which then
+missed steps.
 
-Only a solver whose library the cache holds already is built (the service has compiled it for a
-run by the time the server starts): the server never compiles, which can take minutes. Any
-failure leaves the runs to build their solver themselves, as they would without this module.
+Only what the cache holds already is used (the service has compiled the solver and built the FMU
+for a run by the time the server starts): the server never compiles, which can take minutes. Any
+failure leaves the runs to do it themselves, as they would without this module.
 """
 
 from __future__ import annotations
@@ -25,7 +27,17 @@ def _warm() -> None:
         build(cfg, SOLVERS)
 
 
-try:
-    _warm()
-except Exception:  # an exception here would end the fork server, and with it every plant process
-    logging.getLogger(__name__).warning("could not build the MPC solver in the fork server", exc_info=True)
+def _warm_plant() -> None:
+    from quadftc.plant.build import built_model, quadrotor_spec
+    from quadftc.plant.runner import FmuPlant
+
+    path = built_model(quadrotor_spec())
+    if path is not None:
+        FmuPlant(path).close()
+
+
+for _what, _step in (("build the MPC solver", _warm), ("open the built-in FMU", _warm_plant)):
+    try:
+        _step()
+    except Exception:  # an exception here would end the fork server, and with it every plant process
+        logging.getLogger(__name__).warning("could not %s in the fork server", _what, exc_info=True)

@@ -250,11 +250,9 @@ def build_model(
     if fmi not in FMI_VERSIONS:
         raise PlantError(f"FMI version {fmi}: the FMUs are built as FMI {' or '.join(map(str, FMI_VERSIONS))}")
     plan = _plan(spec, fmi)
-    root = Path(cache) if cache is not None else cache_dir()
-    fmu_dir = root / "fmu"
-    fmu_dir.mkdir(parents=True, exist_ok=True)
-    version = "" if fmi == 2 else f"fmi{fmi}-"
-    cached = fmu_dir / f"{spec.identifier}-{version}{plan.key[:16]}.fmu"
+    cached = _cache_entry(spec, plan, fmi, cache)
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    fmu_dir = cached.parent
     if force or not cached.is_file():
         with tempfile.TemporaryDirectory(prefix=f".build-{spec.identifier}-", dir=fmu_dir) as tmp:
             staging = Path(tmp) / "fmu"
@@ -270,6 +268,18 @@ def build_model(
     target.parent.mkdir(parents=True, exist_ok=True)
     _atomic_copy(cached, target)
     return target.resolve()
+
+
+def _cache_entry(spec: ModelSpec, plan: _Plan, fmi: int, cache: Path | None) -> Path:
+    root = Path(cache) if cache is not None else cache_dir()
+    version = "" if fmi == 2 else f"fmi{fmi}-"
+    return root / "fmu" / f"{spec.identifier}-{version}{plan.key[:16]}.fmu"
+
+
+def built_model(spec: ModelSpec, fmi: int = 2) -> Path | None:
+    """The cache's build of `spec`, or None when it has none (this compiles nothing)."""
+    cached = _cache_entry(spec, _plan(spec, fmi), fmi, None)
+    return cached if cached.is_file() else None
 
 
 def build_fmu(out: str | Path | None = None, force: bool = False, fmi: int = 2) -> Path:
