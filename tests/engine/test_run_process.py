@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quadftc.engine.inprocess import InProcessRun
-from quadftc.engine.run_process import ProcessRun
+from quadftc.engine.run_process import WATCHDOG_S, ProcessRun
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
 from quadftc.sim.scenario import RotorLoE
@@ -77,6 +77,23 @@ def test_a_killed_run_process_fails_the_run_saying_so():
     assert time.monotonic() - t0 < 5.0  # the pipe closes with the process: no timeout to wait for
     assert run.status is RunStatus.failed
     assert run.error == "the plant process ended while the run flew (killed by SIGKILL)"
+    assert 10 <= run.telemetry.n < 3000  # what came before it stays
+
+
+def test_a_run_process_that_hangs_is_stopped_and_the_run_fails_saying_so():
+    run = ProcessRun(hover(60.0))
+    run.self_pace(STEP_S)
+    for _ in range(10):
+        run.step()
+    pid = run._process.pid
+    os.kill(pid, signal.SIGSTOP)  # as an FMU or a solver that never returns: alive, and silent
+    t0 = time.monotonic()
+    fly(run)
+    waited = time.monotonic() - t0
+    assert WATCHDOG_S <= waited < WATCHDOG_S + 3.0, waited  # its watchdog, then no longer than a kill takes
+    assert run.status is RunStatus.failed
+    assert run.error == "the run's process sent nothing for 5 s (the FMU or the solver hung): it was stopped"
+    assert not run._process.is_alive()
     assert 10 <= run.telemetry.n < 3000  # what came before it stays
 
 

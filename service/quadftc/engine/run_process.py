@@ -1,6 +1,5 @@
-"""A real-time run in a process of its own: the controller's loops and the plant node together
-there, on one Zenoh session (quadftc.bus.embedded: the plant in a thread, each sample handed over
-inside the session), and in the service only the rows.
+"""A real-time run in a process of its own: the controller and the plant together there, in one
+thread (the in-process engine, quadftc.engine.inprocess), and in the service only the rows.
 
 Why: in the service's interpreter the loops of every live run take turns for one GIL, and twenty
 real-time runs needed more of it than one core gives (their steps then waited for it, late by
@@ -8,15 +7,22 @@ tens of milliseconds). Each run's process has an interpreter of its own, and the
 the service's process: a crash in the FMU's native code ends the run's process, the run fails
 saying so, the service flies on.
 
+Why no Zenoh between loops and plant there: a session in the run's process would listen on
+nothing, so its samples reach no one else, and handing each command and state across it (three
+thread wake-ups per step) was most of the process's CPU. The in-process engine flies the same rows
+(the reference the Zenoh engine reproduces sample for sample).
+
 The process is a fork of the plant fork server (its modules already imported). Parent and child
-speak over a pipe. Each step's row goes as raw bytes (a tag, its lateness, the row's floats: no
-pickling, which was a fifth of the child's CPU); the rest are pickled tuples:
+speak over a pipe. Rows go in batches, every SEND_EVERY_S, as raw bytes (a tag, then per row its
+lateness and its floats: no pickling, which was a fifth of the child's CPU, and one read for a
+batch where a read per row was most of the service's share); the rest are pickled tuples:
   child -> parent: ("fault", event, None | reason) answering a fault, ("end", status, error) when
   the run ended;
   parent -> child: ("fault", FaultSpec), ("stop",).
 The parent keeps the run's record (telemetry, events, the watch, metrics) from the rows as they
-come. It alone watches for a lost vehicle, and stops the child when it is: the child's loops fly
-on for the few steps the stop takes, rows nobody takes.
+come. It alone watches for a lost vehicle, and stops the child when it is: the child flies on for
+the few steps the stop takes, rows nobody takes. A child that sends nothing for WATCHDOG_S (an FMU
+or a solver that hangs) is killed, and the run fails saying so.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import collections
 import math
 import os
 import pickle
+import select
 import shutil
 import struct
 import tempfile
@@ -36,24 +43,116 @@ from typing import Any
 import numpy as np
 
 from quadftc.bus.embedded import exit_description, fork_server_context, plant_scratch, preload_in_fork_server
-from quadftc.engine.zenoh import ZenohOptions, ZenohRun
+from quadftc.engine.inprocess import InProcessRun
+from quadftc.plant.interface import PlantError
 from quadftc.sim.core import RunCore, RunStatus
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.telemetry import COLUMNS
 from quadftc.types import FloatArray
 
 # the run's process is a fork of a server that has imported this, and built the usual solver
 preload_in_fork_server(__name__, "quadftc.engine.run_warm")
 
 CLOSE_S = 5.0  # a stopped child's last words and exit
-_ROW, _MESSAGE = b"r", b"m"  # the first byte of what the child sends: a row, or a pickled tuple
-_LATE = struct.Struct("<d")  # a row's lateness [s] after its tag; NaN: not timed (the first row)
+# Once the child flies: this long without a row or a word from it, it hangs (the plant's own
+# watchdog in the Zenoh engine waits as long); added to the wall time of a step.
+WATCHDOG_S = 5.0
+# The child sends the rows it made at most this long ago, at once. The service takes a real-time
+# run's rows in batches anyway (its worker wakes every 50 ms): rows sent a step apart would only
+# cost it a read each.
+SEND_EVERY_S = 0.04
+STOP_POLL_S = 0.1  # the longest a stop waits for a sleeping child (steps are 20 ms at speed 1)
+_ROWS, _MESSAGE = b"r", b"m"  # the first byte of what the child sends: rows, or a pickled tuple
+# after _ROWS, per row: its lateness [s] (NaN: not timed, the first row), then the row's floats
+_LATE = struct.Struct("<d")
 
 
-class _ChildRun(ZenohRun):
+class _ChildRun(InProcessRun):
     """The child's run: the parent watches the rows (one watch, not two)."""
 
     def observe(self, row: FloatArray) -> bool:
         return False
+
+
+class _Child:
+    """The child's side: flies the run self-paced, one step per pace_s, and answers the parent."""
+
+    def __init__(self, conn: Any, pace_s: float):
+        self.conn, self.pace_s = conn, pace_s
+        self.run: _ChildRun | None = None
+        self.stop = threading.Event()
+        self.send_lock = threading.Lock()  # rows from the flight, answers from the listener
+        self.run_lock = threading.Lock()  # the schedule: read by a step, extended by a fault
+        self.unsent: list[bytes] = []  # rows made since the last batch (under send_lock)
+        self.sent_at = -math.inf
+
+    def send(self, message: tuple) -> None:
+        """A message, after the rows made before it (under send_lock: they stay in order)."""
+        data = pickle.dumps(message)
+        with self.send_lock:
+            self._send_rows()
+            self.conn.send_bytes(_MESSAGE + data)
+
+    def add_row(self, row: FloatArray, late: float | None, now: float) -> None:
+        with self.send_lock:
+            self.unsent.append(_LATE.pack(math.nan if late is None else late) + row.tobytes())
+            if now - self.sent_at >= SEND_EVERY_S:
+                self._send_rows()
+                self.sent_at = now
+
+    def _send_rows(self) -> None:
+        if self.unsent:
+            self.conn.send_bytes(_ROWS + b"".join(self.unsent))
+            self.unsent.clear()
+
+    def listen(self) -> None:
+        while True:
+            try:
+                message = self.conn.recv()
+            except (EOFError, OSError):  # the service is gone: nobody reads the rows any more
+                self.stop.set()
+                return
+            if message[0] == "stop":
+                self.stop.set()
+            elif message[0] == "fault":
+                self.send(self.fault(message[1]))
+
+    def fault(self, spec: FaultSpec) -> tuple:
+        assert self.run is not None, "the listener starts once the run is built"
+        try:
+            with self.run_lock:
+                return ("fault", self.run.add_fault(spec), None)
+        except ValueError as exc:
+            return ("fault", None, str(exc))
+
+    def _sleep_until(self, due: float) -> bool:
+        """Sleep until `due` (perf_counter); True if told to stop meanwhile. time.sleep, in slices
+        of at most STOP_POLL_S, because a timed Event.wait costs half as much again per wake-up,
+        and the run wakes at every step."""
+        while (delay := due - time.perf_counter()) > 0:
+            if self.stop.is_set():
+                return True
+            time.sleep(min(delay, STOP_POLL_S))
+        return self.stop.is_set()
+
+    def fly(self, run: _ChildRun) -> None:
+        """Step k is due k pace_s after the row of step 0 was made; a row's lateness is when it
+        was made minus that."""
+        clock: float | None = None
+        while not run.done and not self.stop.is_set():
+            k = run.k
+            if clock is not None and self._sleep_until(clock + k * self.pace_s):
+                break
+            with self.run_lock:
+                row = run.step()
+            if row is None:
+                break
+            now = time.perf_counter()
+            if clock is None:
+                clock, late = now, None
+            else:
+                late = now - (clock + k * self.pace_s)
+            self.add_row(row, late, now)
 
 
 def _serve_run(
@@ -70,45 +169,25 @@ def _serve_run(
     FMU it unpacks) go into `scratch`, which the parent removes once the child has ended, however
     it ended."""
     tempfile.tempdir = scratch
-    run = _ChildRun(spec, fmu_path=fmu_path, mapping=mapping, options=ZenohOptions(separate_process=False))
-    run.self_pace(pace_s)
-    for fault in faults:
-        run.add_fault(fault)
-    lock = threading.Lock()
-
-    def send(message: tuple) -> None:
-        data = pickle.dumps(message)
-        with lock:
-            conn.send_bytes(_MESSAGE + data)
-
-    def listen() -> None:
-        while True:
-            try:
-                message = conn.recv()
-            except (EOFError, OSError):  # the service is gone: nobody reads the rows any more
-                run.stop()
-                return
-            if message[0] == "stop":
-                run.stop()
-            elif message[0] == "fault":
-                try:
-                    send(("fault", run.add_fault(message[1]), None))
-                except ValueError as exc:
-                    send(("fault", None, str(exc)))
-
-    def send_row(row: FloatArray, late: float | None) -> None:
-        data = _ROW + _LATE.pack(math.nan if late is None else late) + row.tobytes()
-        with lock:
-            conn.send_bytes(data)
-
-    threading.Thread(target=listen, name="quadftc-run-commands", daemon=True).start()
-    run.on_row = send_row  # from the loops' own thread: no hand-over to another per step
-    try:
-        run.run()
+    child = _Child(conn, pace_s)
+    status, error = RunStatus.failed.value, None
+    try:  # what the parent sends meanwhile waits in the pipe
+        run = child.run = _ChildRun(spec, fmu_path=fmu_path, mapping=mapping)
+        for fault in faults:
+            run.add_fault(fault)
+        threading.Thread(target=child.listen, name="quadftc-run-commands", daemon=True).start()
+        child.fly(run)
+        status, error = RunStatus(run.status).value, run.error
+    except PlantError as exc:  # the FMU would not load or set up
+        error = f"the plant could not start: {exc}"
+    except Exception as exc:  # reported, never a process that ends without a word
+        error = f"{type(exc).__name__}: {exc}"
     finally:
-        send(("end", RunStatus(run.status).value, run.error))
-        conn.close()
-        os._exit(0)  # the interpreter's teardown (Zenoh, fmpy, CasADi finalisers) only costs time
+        try:
+            child.send(("end", status, error))
+        finally:
+            conn.close()
+            os._exit(0)  # the interpreter's teardown (fmpy, CasADi finalisers) only costs time
 
 
 class ProcessRun(RunCore):
@@ -126,8 +205,10 @@ class ProcessRun(RunCore):
         self._process: Any = None
         self._conn: Any = None
         self._scratch: str | None = None
-        self._pending: collections.deque[tuple] = collections.deque()
+        self._pending: collections.deque[tuple | None] = collections.deque()
         self._k = 0
+        self._flying = False  # a row came: from now on the child's silence is watched
+        self._poller: Any = None
 
     @property
     def k(self) -> int:
@@ -143,10 +224,7 @@ class ProcessRun(RunCore):
     def ready(self) -> bool:
         if self._process is None or self.done or self._pending:
             return True
-        try:
-            return bool(self._conn.poll())
-        except (EOFError, OSError):
-            return True  # step() finds out what ended it
+        return self._readable(0.0)  # or closed: step() finds out what ended it
 
     def step(self) -> FloatArray | None:
         if self.done:
@@ -168,14 +246,15 @@ class ProcessRun(RunCore):
             return self.record_fault(spec, k)
         self._send(("fault", spec))
         while True:
-            message = self._read()  # the pipe itself: what is pending stays pending, in order
+            messages = self._read()  # the pipe itself: what is pending stays pending, in order
+            message = messages[0]
+            if len(messages) > 1 or (message is not None and message[0] == "row"):
+                self._pending.extend(messages)  # rows that came first: step() takes them in order
+                continue
             if message is None or message[0] == "end":
                 if message is not None:
                     self._pending.append(message)
                 raise ValueError("the run ended before the fault could be applied")
-            if message[0] != "fault":
-                self._pending.append(message)  # a row that came first: step() takes it in order
-                continue
             _, event, refused = message
             if refused is not None:
                 raise ValueError(refused)
@@ -220,6 +299,8 @@ class ProcessRun(RunCore):
         self._process = ctx.Process(target=_serve_run, args=args, name=f"quadftc-run-{self.spec.name}", daemon=True)
         self._process.start()
         child_end.close()
+        self._poller = select.poll()  # one for the run: Connection.poll builds a selector per call
+        self._poller.register(self._conn.fileno(), select.POLLIN)
         self.status = RunStatus.running
 
     def _send(self, message: tuple) -> None:
@@ -231,22 +312,41 @@ class ProcessRun(RunCore):
             pass
 
     def _recv(self) -> tuple | None:
-        """The next message: one read ahead (by add_fault), else the pipe's; None once it closed."""
-        return self._pending.popleft() if self._pending else self._read()
+        """The next message: one read ahead (a batch's next row, what add_fault read), else the
+        pipe's; None once it closed."""
+        if not self._pending:
+            self._pending.extend(self._read())
+        return self._pending.popleft()
 
-    def _read(self) -> tuple | None:
+    def _readable(self, timeout_s: float) -> bool:
+        """Something to read (or the pipe closed) within timeout_s."""
+        return bool(self._poller.poll(timeout_s * 1e3))
+
+    def _read(self) -> list[tuple | None]:
+        """What the child sent next: its rows ("row", row, late) in order, or one message; [None]
+        once the pipe closed."""
         try:
+            if self._flying and not self._readable(WATCHDOG_S + (self._pace_s or 0.0)):
+                return [self._hung()]
             data = self._conn.recv_bytes()
         except (EOFError, OSError):
-            return None
-        if data[:1] == _ROW:
-            (late,) = _LATE.unpack_from(data, 1)
-            return ("row", data[1 + _LATE.size :], None if math.isnan(late) else late)
+            return [None]
+        if data[:1] == _ROWS:
+            self._flying = True
+            batch = np.frombuffer(data, dtype=float, offset=1).reshape(-1, 1 + len(COLUMNS)).copy()
+            return [("row", record[1:], None if math.isnan(record[0]) else float(record[0])) for record in batch]
         message: tuple = pickle.loads(data[1:])  # from our own child, over its private pipe
-        return message
+        return [message]
+
+    def _hung(self) -> tuple:
+        """The child said nothing for the watchdog's time: it is stopped, the run fails saying why."""
+        self._process.kill()
+        self._process.join(CLOSE_S)
+        reason = f"the run's process sent nothing for {WATCHDOG_S:g} s (the FMU or the solver hung): it was stopped"
+        return ("end", RunStatus.failed.value, reason)
 
     def _take(self, message: tuple) -> FloatArray:
-        row: FloatArray = np.frombuffer(message[1], dtype=float).copy()
+        row: FloatArray = message[1]
         self.row_late_s = message[2]
         self.telemetry.append(row)
         self._k = int(row[0]) + 1
