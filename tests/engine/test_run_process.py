@@ -1,10 +1,11 @@
 """A real-time run in a process of its own (quadftc.engine.run_process): the real fork-server
-child with its Zenoh session and the built-in FMU, the rows over the pipe."""
+child flying the built-in FMU, the rows over the pipe."""
 
 from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
 
 import numpy as np
@@ -15,6 +16,7 @@ from quadftc.engine.run_process import WATCHDOG_S, ProcessRun
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
 from quadftc.sim.scenario import RotorLoE
+from quadftc.sim.status import RunEnded
 from quadftc.sim.telemetry import INDEX
 
 pytestmark = pytest.mark.realtime
@@ -64,6 +66,46 @@ def test_faults_are_answered_with_rows_waiting_and_keep_their_order():
     assert np.array_equal(ks, np.arange(len(ks))) and len(ks) == 150  # none lost, none twice
     assert [e["k"] for e in run.events if e["kind"] == "rotor_loe"] == [event["k"]]
     assert run.status is RunStatus.finished
+
+
+def test_ready_may_be_asked_while_a_fault_is_added():
+    """The service's worker asks ready() outside the run's lock while a request adds a fault
+    under it (once, the two polled one poll object at once: RuntimeError, a 500)."""
+    run = ProcessRun(hover(3.0))
+    run.self_pace(STEP_S)
+    run.step()
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def ask() -> None:
+        try:
+            while not done.is_set():
+                run.ready()
+        except BaseException as exc:  # what the worker thread would have died of
+            errors.append(exc)
+
+    asker = threading.Thread(target=ask)
+    asker.start()
+    try:
+        events = [run.add_fault(RotorLoE(kind="rotor_loe", rotor=1 + i % 4, effectiveness=0.99)) for i in range(40)]
+    finally:
+        done.set()
+        asker.join()
+    assert not errors, errors
+    assert [e["k"] for e in events] == sorted(e["k"] for e in events)
+    fly(run)
+    assert run.status is RunStatus.finished
+
+
+def test_a_fault_that_comes_as_the_run_ends_says_the_run_ended():
+    run = ProcessRun(hover(0.3))
+    run.self_pace(STEP_S)
+    run.step()
+    run._process.join(10.0)  # it flew its 15 steps and ended; its rows and last word wait in the pipe
+    with pytest.raises(RunEnded, match="the run ended before the fault could be applied"):
+        run.add_fault(RotorLoE(kind="rotor_loe", rotor=1, effectiveness=0.9))
+    fly(run)  # the rows read past on the way are still taken, in order
+    assert run.status is RunStatus.finished and run.telemetry.n == 15
 
 
 def test_a_killed_run_process_fails_the_run_saying_so():

@@ -37,6 +37,7 @@ from quadftc.engine import EngineFactory, PlantRef, RunEngine, SelfPacing
 from quadftc.sim.core import LIVE_STATUSES, RunStatus, start_refusal
 from quadftc.sim.faults import refusal
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec, VehicleSpec
+from quadftc.sim.status import RunEnded
 from quadftc.sim.telemetry import COLUMNS
 from quadftc.store import Store
 from quadftc.store.sqlite import finite_json
@@ -179,6 +180,8 @@ class Run:
                 raise Conflict(f"run {self.id} is {self.status.value}: no faults can be added")
             try:
                 engine.add_fault(spec)
+            except RunEnded as exc:  # it ended as the fault came
+                raise Conflict(f"run {self.id}: {exc}") from None
             except ValueError as exc:  # e.g. a fault in the past; the engine applied nothing
                 raise Invalid(str(exc)) from None
             new = self._sync_events(engine, source="api")

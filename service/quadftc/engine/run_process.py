@@ -47,6 +47,7 @@ from quadftc.engine.inprocess import InProcessRun
 from quadftc.plant.interface import PlantError
 from quadftc.sim.core import RunCore, RunStatus
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
+from quadftc.sim.status import RunEnded
 from quadftc.sim.telemetry import COLUMNS
 from quadftc.types import FloatArray
 
@@ -208,7 +209,8 @@ class ProcessRun(RunCore):
         self._pending: collections.deque[tuple | None] = collections.deque()
         self._k = 0
         self._flying = False  # a row came: from now on the child's silence is watched
-        self._poller: Any = None
+        self._ready_poll: Any = None
+        self._read_poll: Any = None
 
     @property
     def k(self) -> int:
@@ -224,7 +226,7 @@ class ProcessRun(RunCore):
     def ready(self) -> bool:
         if self._process is None or self.done or self._pending:
             return True
-        return self._readable(0.0)  # or closed: step() finds out what ended it
+        return bool(self._ready_poll.poll(0))  # or closed: step() finds out what ended it
 
     def step(self) -> FloatArray | None:
         if self.done:
@@ -254,7 +256,7 @@ class ProcessRun(RunCore):
             if message is None or message[0] == "end":
                 if message is not None:
                     self._pending.append(message)
-                raise ValueError("the run ended before the fault could be applied")
+                raise RunEnded("the run ended before the fault could be applied")
             _, event, refused = message
             if refused is not None:
                 raise ValueError(refused)
@@ -299,8 +301,12 @@ class ProcessRun(RunCore):
         self._process = ctx.Process(target=_serve_run, args=args, name=f"quadftc-run-{self.spec.name}", daemon=True)
         self._process.start()
         child_end.close()
-        self._poller = select.poll()  # one for the run: Connection.poll builds a selector per call
-        self._poller.register(self._conn.fileno(), select.POLLIN)
+        # Connection.poll builds a selector per call; a poll object may not be polled by two
+        # threads at once: ready() has one (the worker's, outside the run's lock), the reads
+        # another (under it: step() and add_fault() take turns)
+        self._ready_poll, self._read_poll = select.poll(), select.poll()
+        for poller in (self._ready_poll, self._read_poll):
+            poller.register(self._conn.fileno(), select.POLLIN)
         self.status = RunStatus.running
 
     def _send(self, message: tuple) -> None:
@@ -318,15 +324,11 @@ class ProcessRun(RunCore):
             self._pending.extend(self._read())
         return self._pending.popleft()
 
-    def _readable(self, timeout_s: float) -> bool:
-        """Something to read (or the pipe closed) within timeout_s."""
-        return bool(self._poller.poll(timeout_s * 1e3))
-
     def _read(self) -> list[tuple | None]:
         """What the child sent next: its rows ("row", row, late) in order, or one message; [None]
         once the pipe closed."""
         try:
-            if self._flying and not self._readable(WATCHDOG_S + (self._pace_s or 0.0)):
+            if self._flying and not self._read_poll.poll((WATCHDOG_S + (self._pace_s or 0.0)) * 1e3):
                 return [self._hung()]
             data = self._conn.recv_bytes()
         except (EOFError, OSError):

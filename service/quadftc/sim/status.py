@@ -18,3 +18,8 @@ class RunStatus(StrEnum):
 
 
 LIVE_STATUSES = (RunStatus.created.value, RunStatus.running.value)  # a run not yet ended
+
+
+class RunEnded(ValueError):
+    """A fault came as the run ended: nothing was applied. A conflict with the run's state, not a
+    bad fault (an engine's add_fault raises plain ValueError for those)."""
