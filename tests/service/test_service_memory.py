@@ -14,7 +14,8 @@ from tests.service.helpers import end_process, ended, start_cli_server, wait_for
 from quadftc.sim.telemetry import COLUMNS
 
 MIB = 1024 * 1024
-DURATION_S = 600.0
+# long enough that the bug this guards against (eight tables' worth, 59 MiB) is 1.7 times the bound below
+DURATION_S = 300.0
 TABLE_MIB = DURATION_S / 0.02 * len(COLUMNS) * 8 / MIB  # one full table of the run's rows
 
 

@@ -157,8 +157,6 @@ class ZenohRun(RunCore):
         self._k = 0
         self._thread: threading.Thread | None = None
         self._direct = False  # run(): the loops append rows themselves, no consumer thread
-        # run(): called by the loops with each row as it is made and its lateness (self-paced; else None)
-        self.on_row: Callable[[FloatArray, float | None], None] | None = None
 
     # -- the engine surface ---------------------------------------------------------------
     @property
@@ -372,8 +370,6 @@ class ZenohRun(RunCore):
             self._k = k + 1
             if self.observe(row):  # lost: the next state ends the loops
                 self._stop.set()
-            if self.on_row is not None:
-                self.on_row(row, late)
             return inner
         while True:
             try:

@@ -74,7 +74,8 @@ def fig_sensitivity(rows: list[dict]) -> Figure:
         ax.set_xscale("log")
         ax.set_xlabel(unit)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8, loc="lower right")
+        if ax.get_legend_handles_labels()[0]:  # a quick study may have no finished flight to mark
+            ax.legend(fontsize=8, loc="lower right")
     axes[0].set_yticks(range(len(params)), params)
     axes[0].invert_yaxis()
     fig.suptitle("Sensitivity of the paper fault to each parameter (one at a time; half and twice)", fontsize=11)
