@@ -6,7 +6,11 @@ Measured in one process with time.perf_counter_ns:
   * controller_fmu.inner_step_us / outer_step_us: the controller FMU's step as a master pays for
     it, fmi2SetReal (the measured state) + fmi2GetReal (the rotor commands, computed there:
     direct feedthrough) + fmi2DoStep, along paper-fault flown with the plant FMU in an ordered
-    exchange loop; outer steps are those with an MPC solve (k % N == 0);
+    exchange loop; outer steps are those with an MPC solve (k % N == 0). The three calls go to
+    the FMU's own entry points (ctypes, preallocated arrays), as a C master calls them;
+  * controller_fmu_via_fmpy: the same steps through fmpy's Python wrappers of those functions
+    (each looks the function up, checks its status and offers it to a call logger: about a
+    microsecond a call that the FMU does not spend), one flight;
   * python.inner_step_us / outer_step_us (baseline): DualRateController.step with the compiled
     SQP, fed the same measured states in the same run;
   * libcosim: the 30 s paper-fault scenario with both FMUs connected in libcosim
@@ -66,9 +70,26 @@ class _Slave:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _fly_fmus(plant_fmu: Path, controller_fmu: Path, n: int, cfg: ControllerConfig) -> tuple[np.ndarray, list[int]]:
+def _entry_points(slave: _Slave) -> tuple:
+    """fmi2SetReal, fmi2GetReal, fmi2DoStep of the FMU's library itself, typed as FMI 2.0 says."""
+    from ctypes import POINTER, c_int, c_size_t, c_void_p
+
+    from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2ValueReference
+
+    dll = slave.fmu.dll
+    set_real, get_real, do_step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+    for fn in (set_real, get_real):
+        fn.argtypes, fn.restype = [c_void_p, POINTER(fmi2ValueReference), c_size_t, POINTER(fmi2Real)], c_int
+    do_step.argtypes, do_step.restype = [c_void_p, fmi2Real, fmi2Real, fmi2Boolean], c_int
+    return set_real, get_real, do_step
+
+
+def _fly_fmus(
+    plant_fmu: Path, controller_fmu: Path, n: int, cfg: ControllerConfig, via_fmpy: bool = False
+) -> tuple[np.ndarray, list[int]]:
     """paper-fault with both FMUs in an ordered exchange loop: (the measured states (n, 12), the
-    time of each controller FMU step [ns])."""
+    time of each controller FMU step [ns]); the controller's calls to its entry points, or
+    `via_fmpy` through fmpy's wrappers."""
     from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
 
     plant, ctrl = _Slave(plant_fmu, "plant"), _Slave(controller_fmu, "controller")
@@ -84,6 +105,7 @@ def _fly_fmus(plant_fmu: Path, controller_fmu: Path, n: int, cfg: ControllerConf
         r_p = (fmi2ValueReference * 4)(*[plant.vr[k] for k in ROTORS])
         x, rot = (fmi2Real * 12)(), (fmi2Real * 4)()
         p, c = plant.fmu, ctrl.fmu
+        set_real, get_real, do_step = (c.fmi2SetReal, c.fmi2GetReal, c.fmi2DoStep) if via_fmpy else _entry_points(ctrl)
         k_fault = int(round(PAPER_FAULT_S / cfg.dt))
         states, times = [], []
         for k in range(n):
@@ -92,10 +114,11 @@ def _fly_fmus(plant_fmu: Path, controller_fmu: Path, n: int, cfg: ControllerConf
             p.fmi2GetReal(p.component, x_p, 12, x)
             states.append(list(x))
             t0 = time.perf_counter_ns()
-            c.fmi2SetReal(c.component, x_c, 12, x)
-            c.fmi2GetReal(c.component, r_c, 4, rot)
-            c.fmi2DoStep(c.component, k * cfg.dt, cfg.dt, fmi2True)
+            failed = set_real(c.component, x_c, 12, x) | get_real(c.component, r_c, 4, rot)
+            failed |= do_step(c.component, k * cfg.dt, cfg.dt, fmi2True)
             times.append(time.perf_counter_ns() - t0)
+            if failed:  # fmpy's wrappers raise; the entry points answer a status, checked outside the timing
+                raise RuntimeError(f"the controller FMU's step {k} answered an FMI status other than OK")
             p.fmi2SetReal(p.component, r_p, 4, rot)
             p.fmi2DoStep(p.component, k * cfg.dt, cfg.dt, fmi2True)
         return np.array(states), times
@@ -184,12 +207,14 @@ def run(quick: bool = False) -> dict:
             states, times = _fly_fmus(plant_fmu, controller_fmu, n, cfg)
             fmu_ns += times
             py_ns += _time_python(states, cfg)
+        _, fmpy_ns = _fly_fmus(plant_fmu, controller_fmu, n, cfg, via_fmpy=True)
     finally:
         gc.enable()
     outer_all = np.tile(outer, reps)
-    fmu_t, py_t = np.array(fmu_ns), np.array(py_ns)
+    fmu_t, py_t, fmpy_t = np.array(fmu_ns), np.array(py_ns), np.array(fmpy_ns)
     res_fmu = {"inner_step_us": _stats(list(fmu_t[~outer_all])), "outer_step_us": _stats(list(fmu_t[outer_all]))}
     res_py = {"inner_step_us": _stats(list(py_t[~outer_all])), "outer_step_us": _stats(list(py_t[outer_all]))}
+    res_fmpy = {"inner_step_us": _stats(list(fmpy_t[~outer])), "outer_step_us": _stats(list(fmpy_t[outer]))}
     libcosim = _libcosim(plant_fmu, controller_fmu, cfg, reps)
     ratios = {key: res_py[key]["median"] / res_fmu[key]["median"] for key in ("inner_step_us", "outer_step_us")}
     meets = {
@@ -201,6 +226,7 @@ def run(quick: bool = False) -> dict:
         "what": "controller FMU step against the Python controller's, and paper-fault in libcosim",
         "steps": n * reps,
         "controller_fmu": res_fmu,
+        "controller_fmu_via_fmpy": res_fmpy,
         "python": res_py,
         "ratio_python_over_fmu": ratios,
         "libcosim": libcosim,
@@ -216,6 +242,7 @@ def summary_lines(res: dict) -> list[str]:
         lines.append(
             f"  {label:14s} FMU {f[key]['median']:8.1f} / {f[key]['p99']:8.1f}"
             f"   Python {p[key]['median']:8.1f} / {p[key]['p99']:8.1f}   Python/FMU {r[key]:.1f}x"
+            f"   (through fmpy's wrappers {res['controller_fmu_via_fmpy'][key]['median']:.1f})"
         )
     if "skipped" in lc:
         lines.append(f"  libcosim: skipped, {lc['skipped']}")
