@@ -21,7 +21,7 @@ def test_controller_fmu_bench_reports_both_controllers_and_libcosim(controller_f
             assert 0.0 < s["median"] <= s["p99"]
     via = res["controller_fmu_via_fmpy"]  # one flight of the same steps through fmpy's wrappers
     assert via["inner_step_us"]["n"] + via["outer_step_us"]["n"] == n  # quick: one repetition
-    assert all(0.0 < via[key]["median"] for key in via)
+    assert all(via[key]["median"] > 0.0 for key in via)
     lc = res["libcosim"]
     assert lc["realtime_factor"] == pytest.approx(lc["flight_s"] / lc["wall_s_median"])
     assert lc["plant_only_wall_s_median"] > 0.0
