@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from quadftc.engine import run_process
 from quadftc.engine.inprocess import InProcessRun
 from quadftc.engine.run_process import WATCHDOG_S, ProcessRun
 from quadftc.sim.core import RunStatus
@@ -137,6 +138,28 @@ def test_a_run_process_that_hangs_is_stopped_and_the_run_fails_saying_so():
     assert run.error == "the run's process sent nothing for 5 s (the FMU or the solver hung): it was stopped"
     assert not run._process.is_alive()
     assert 10 <= run.telemetry.n < 3000  # what came before it stays
+
+
+def test_a_plant_that_does_not_come_up_is_stopped_and_the_run_fails_saying_so(monkeypatch):
+    monkeypatch.setattr(run_process, "START_S", 1.0)  # the parent's bound: the child knows none
+    for _ in range(5):  # stop the child before it has said its FMU is up (it takes it ~40 ms)
+        run = ProcessRun(hover(60.0))
+        run.self_pace(STEP_S)
+        assert not run.ready()  # ready() starts the child: a consumer waits there, where a stop can end it
+        os.kill(run._process.pid, signal.SIGSTOP)  # as an FMU whose instantiation never returns
+        if not run._read_poll.poll(100):  # it said nothing yet: the start is what hangs
+            break
+        os.kill(run._process.pid, signal.SIGKILL)  # it was quicker than the stop: again
+        run.close()
+    else:
+        pytest.fail("the child said its FMU was up before it could be stopped, five times")
+    t0 = time.monotonic()
+    assert run.step() is None
+    assert time.monotonic() - t0 < 1.0 + 3.0  # its bound, then no longer than a kill takes
+    assert run.status is RunStatus.failed
+    assert run.error == "the plant did not come up within 1 s: its process was stopped"
+    assert not run._process.is_alive() and run.telemetry.n == 0
+    run.close()
 
 
 def test_the_fork_server_warm_up_finds_compiled_solvers_without_compiling(tmp_path, monkeypatch):

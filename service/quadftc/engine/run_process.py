@@ -16,8 +16,8 @@ The process is a fork of the plant fork server (its modules already imported). P
 speak over a pipe. Rows go in batches, every SEND_EVERY_S, as raw bytes (a tag, then per row its
 lateness and its floats: no pickling, which was a fifth of the child's CPU, and one read for a
 batch where a read per row was most of the service's share); the rest are pickled tuples:
-  child -> parent: ("fault", event, None | reason) answering a fault, ("end", status, error) when
-  the run ended;
+  child -> parent: ("plant",) once its FMU is up, ("fault", event, None | reason) answering a
+  fault, ("end", status, error) when the run ended;
   parent -> child: ("fault", FaultSpec), ("stop",).
 The parent keeps the run's record (telemetry, events, the watch, metrics) from the rows as they
 come. It alone watches for a lost vehicle, and stops the child when it is: the child flies on for
@@ -44,8 +44,9 @@ import numpy as np
 
 from quadftc.bus.embedded import exit_description, fork_server_context, plant_scratch, preload_in_fork_server
 from quadftc.engine.inprocess import InProcessRun
+from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import PlantError
-from quadftc.sim.core import RunCore, RunStatus
+from quadftc.sim.core import RunCore, RunStatus, initial_state
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.status import RunEnded
 from quadftc.sim.telemetry import COLUMNS
@@ -55,6 +56,10 @@ from quadftc.types import FloatArray
 preload_in_fork_server(__name__, "quadftc.engine.run_warm")
 
 CLOSE_S = 5.0  # a stopped child's last words and exit
+# The child opens its FMU first, and says so: an FMU not up within START_S hangs (a plant node
+# has as long to come up in the Zenoh engine). Building the controller comes next and has no
+# bound (it may compile the MPC solver, which takes minutes), but a stop ends the wait.
+START_S = 30.0
 # Once the child flies: this long without a row or a word from it, it hangs (the plant's own
 # watchdog in the Zenoh engine waits as long); added to the wall time of a step.
 WATCHDOG_S = 5.0
@@ -125,6 +130,8 @@ class _Child:
                 return ("fault", self.run.add_fault(spec), None)
         except ValueError as exc:
             return ("fault", None, str(exc))
+        except Exception as exc:  # answered all the same: the parent waits for an answer
+            return ("fault", None, f"{type(exc).__name__}: {exc}")
 
     def _sleep_until(self, due: float) -> bool:
         """Sleep until `due` (perf_counter); True if told to stop meanwhile. time.sleep, in slices
@@ -173,7 +180,9 @@ def _serve_run(
     child = _Child(conn, pace_s)
     status, error = RunStatus.failed.value, None
     try:  # what the parent sends meanwhile waits in the pipe
-        run = child.run = _ChildRun(spec, fmu_path=fmu_path, mapping=mapping)
+        plant = FmuFactory(fmu_path, mapping).open(spec.controller_config.dt, initial_state(spec))
+        child.send(("plant",))
+        run = child.run = _ChildRun(spec, plant=plant)
         for fault in faults:
             run.add_fault(fault)
         threading.Thread(target=child.listen, name="quadftc-run-commands", daemon=True).start()
@@ -208,6 +217,7 @@ class ProcessRun(RunCore):
         self._scratch: str | None = None
         self._pending: collections.deque[tuple | None] = collections.deque()
         self._k = 0
+        self._plant_up = False  # the child said its FMU is up
         self._flying = False  # a row came: from now on the child's silence is watched
         self._ready_poll: Any = None
         self._read_poll: Any = None
@@ -224,8 +234,12 @@ class ProcessRun(RunCore):
         self._pace_s = step_wall_s
 
     def ready(self) -> bool:
-        if self._process is None or self.done or self._pending:
+        """Starts the child if it has not started (so that a consumer that asks first waits for its
+        first row here, where a stop can end the wait); True when step() returns without waiting."""
+        if self.done or self._pending:
             return True
+        if self._process is None:
+            self._start()
         return bool(self._ready_poll.poll(0))  # or closed: step() finds out what ended it
 
     def step(self) -> FloatArray | None:
@@ -328,11 +342,14 @@ class ProcessRun(RunCore):
         """What the child sent next: its rows ("row", row, late) in order, or one message; [None]
         once the pipe closed."""
         try:
-            if self._flying and not self._read_poll.poll((WATCHDOG_S + (self._pace_s or 0.0)) * 1e3):
-                return [self._hung()]
-            data = self._conn.recv_bytes()
+            data = self._next_bytes()
         except (EOFError, OSError):
             return [None]
+        if data is None:
+            return [self._hung()]
+        if data[:1] == _MESSAGE and pickle.loads(data[1:]) == ("plant",):
+            self._plant_up = True
+            return self._read()
         if data[:1] == _ROWS:
             self._flying = True
             batch = np.frombuffer(data, dtype=float, offset=1).reshape(-1, 1 + len(COLUMNS)).copy()
@@ -340,11 +357,26 @@ class ProcessRun(RunCore):
         message: tuple = pickle.loads(data[1:])  # from our own child, over its private pipe
         return [message]
 
+    def _next_bytes(self) -> bytes | None:
+        """The child's next message as sent; None when it said nothing for as long as its watchdog
+        allows at this stage."""
+        if self._flying:
+            limit_s: float | None = WATCHDOG_S + (self._pace_s or 0.0)
+        else:
+            limit_s = None if self._plant_up else START_S
+        if limit_s is not None and not self._read_poll.poll(limit_s * 1e3):
+            return None
+        data: bytes = self._conn.recv_bytes()
+        return data
+
     def _hung(self) -> tuple:
         """The child said nothing for the watchdog's time: it is stopped, the run fails saying why."""
         self._process.kill()
         self._process.join(CLOSE_S)
-        reason = f"the run's process sent nothing for {WATCHDOG_S:g} s (the FMU or the solver hung): it was stopped"
+        if self._flying:
+            reason = f"the run's process sent nothing for {WATCHDOG_S:g} s (the FMU or the solver hung): it was stopped"
+        else:
+            reason = f"the plant did not come up within {START_S:g} s: its process was stopped"
         return ("end", RunStatus.failed.value, reason)
 
     def _take(self, message: tuple) -> FloatArray:
