@@ -58,6 +58,11 @@ def test_non_finite_top_level_fields_are_422(open_service):
         {"spec": short_spec(1.0, faults=[{"kind": "rotor_loe", "rotor": 2, "effectiveness": 0.0, "at_s": 0.5}])},
         {"spec": short_spec(1.0, reference={"kind": "circle", "period": 1e-300})},
         {"spec": short_spec(1.0, reference={"kind": "circle", "radius": 1e300})},
+        # a path at the float limit: its legs' lengths overflowed to an infinite duration
+        {"spec": short_spec(1.0, reference={"kind": "waypoints", "waypoints": [[1e300, 0, 0], [-1e300, 0, 0]]})},
+        {"spec": short_spec(1.0, reference={"kind": "waypoints", "waypoints": [[0, 0, 1], [1, 0, 1]], "speed": 1e-9})},
+        {"spec": short_spec(1.0, reference={"kind": "hover", "center": [0.0, 0.0, 1e300]})},
+        {"spec": short_spec(1.0, initial={"p": [1e300, 0.0, 1.0]})},
     ],
 )
 def test_a_value_the_flight_would_divide_by_zero_or_overflow_on_is_a_422(open_service, body):

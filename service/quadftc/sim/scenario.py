@@ -18,6 +18,13 @@ from quadftc.control.config import ControllerConfig, ControllerKind, Profile
 from quadftc.params import FLIGHT_S, TABLE1, QuadrotorParams
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+# A point in space [m], each coordinate within 1,000 km: the path's legs, errors and costs are
+# squares of differences of points, and a coordinate near the float limit made them overflow to
+# infinity (a waypoints path at 1e300 m got an infinite duration instead of a refusal).
+POSITION_LIMIT_M = 1e6
+Position = Annotated[
+    list[Annotated[float, Field(ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M)]], Field(min_length=3, max_length=3)
+]
 
 
 # The one configuration of every model a client sends (specs, faults, the API's request bodies): no
@@ -34,15 +41,16 @@ class ReferenceSpec(_Model):
     """The desired path. `paper-spiral` is the CHOICE of docs/paper-notes.md (Section 6 gives none)."""
 
     kind: Literal["paper-spiral", "hover", "step", "circle", "figure-eight", "waypoints"] = "paper-spiral"
-    center: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0], description="hover point / circle centre [m]")
+    center: Position = Field(default_factory=lambda: [0.0, 0.0, 1.0], description="hover point / circle centre [m]")
     # Bounded so that the path's acceleration (radius (2 pi / period)^2) stays a finite number the
     # controller can work with: a far smaller period overflows, a far larger radius ends in NaN commands.
     radius: float = Field(default=1.0, gt=0, le=10_000.0, description="circle / figure-eight size [m]")
     period: float = Field(default=10.0, ge=0.1, description="circle / figure-eight period [s]")
-    step: Vec3 = Field(default_factory=lambda: [1.0, 0.0, 0.0], description="step size [m]")
+    step: Position = Field(default_factory=lambda: [1.0, 0.0, 0.0], description="step size [m]")
     step_time: float = Field(default=1.0, ge=0, description="time of the step [s]")
-    waypoints: list[Vec3] = Field(default_factory=list, description="waypoints [m], flown at constant speed")
-    speed: float = Field(default=1.0, gt=0, description="waypoint speed [m/s]")
+    waypoints: list[Position] = Field(default_factory=list, description="waypoints [m], flown at constant speed")
+    # at least 1 mm/s: a leg of up to 2,000 km over a smaller speed is no longer a finite time
+    speed: float = Field(default=1.0, ge=1e-3, description="waypoint speed [m/s]")
 
     @model_validator(mode="after")
     def _waypoints_needed(self) -> Self:
@@ -52,7 +60,7 @@ class ReferenceSpec(_Model):
 
 
 class InitialSpec(_Model):
-    p: Vec3 = Field(default_factory=lambda: [11.0, 0.0, 20.0])
+    p: Position = Field(default_factory=lambda: [11.0, 0.0, 20.0])
     v: Vec3 = Field(default_factory=lambda: [0.0, 2.0, 0.0])
     q: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     omega: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
