@@ -107,10 +107,14 @@ def test_demo_flies_the_paper_fault_in_real_time_and_prints_where_to_look(tmp_pa
         assert last_word["API"] == f"{url}/docs" and last_word["live"].endswith("/stream")
         with httpx.Client(timeout=60) as c:
             run = c.get(last_word["run"]).json()
+            assert c.get(f"{url}/view/").status_code == 200  # the proxy asks the view's own server
         assert (run["name"], run["mode"]) == ("paper-fault", "realtime")
         assert run["status"] in ("created", "running")
     finally:
-        end_process(demo, signal.SIGINT)
+        demo.send_signal(signal.SIGINT)
+        rest = demo.communicate(timeout=60)[0]
+    private = [line for line in rest.splitlines() if ("http://" in line or "ws://" in line) and url not in line]
+    assert not private, private  # nor by the proxy's requests to it, once the view is opened
 
 
 def test_a_second_service_on_the_same_data_directory_is_refused(tmp_path):

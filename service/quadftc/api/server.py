@@ -133,7 +133,10 @@ def serve(settings: Settings, demo: bool = False, **app_options: Any) -> int:
     """Serve until SIGINT/SIGTERM; app_options go to create_app (e.g. the view: viewer_factory,
     viewer_actions). The exit status."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("websockets.server").setLevel(logging.WARNING)  # the 3D view's private port, not for users
+    # the 3D view's private port, not for users: viser's websockets server, and the /view/ proxy's
+    # requests to it
+    for name in ("websockets.server", "httpx"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     if settings.host not in ("127.0.0.1", "localhost", "::1") and not settings.auth_enabled:
         log.warning(
             "listening on %s without a token: anyone who reaches it can start and stop runs (set QUADFTC_TOKEN)",
