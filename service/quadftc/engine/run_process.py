@@ -341,21 +341,21 @@ class ProcessRun(RunCore):
     def _read(self) -> list[tuple | None]:
         """What the child sent next: its rows ("row", row, late) in order, or one message; [None]
         once the pipe closed."""
-        try:
-            data = self._next_bytes()
-        except (EOFError, OSError):
-            return [None]
-        if data is None:
-            return [self._hung()]
-        if data[:1] == _MESSAGE and pickle.loads(data[1:]) == ("plant",):
-            self._plant_up = True
-            return self._read()
-        if data[:1] == _ROWS:
-            self._flying = True
-            batch = np.frombuffer(data, dtype=float, offset=1).reshape(-1, 1 + len(COLUMNS)).copy()
-            return [("row", record[1:], None if math.isnan(record[0]) else float(record[0])) for record in batch]
-        message: tuple = pickle.loads(data[1:])  # from our own child, over its private pipe
-        return [message]
+        while True:
+            try:
+                data = self._next_bytes()
+            except (EOFError, OSError):
+                return [None]
+            if data is None:
+                return [self._hung()]
+            if data[:1] == _ROWS:
+                self._flying = True
+                batch = np.frombuffer(data, dtype=float, offset=1).reshape(-1, 1 + len(COLUMNS)).copy()
+                return [("row", record[1:], None if math.isnan(record[0]) else float(record[0])) for record in batch]
+            message: tuple = pickle.loads(data[1:])  # from our own child, over its private pipe
+            if message != ("plant",):
+                return [message]
+            self._plant_up = True  # said once, before any row: read on
 
     def _next_bytes(self) -> bytes | None:
         """The child's next message as sent; None when it said nothing for as long as its watchdog

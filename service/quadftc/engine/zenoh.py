@@ -362,15 +362,15 @@ class ZenohRun(RunCore):
         state = self._state
         assert state is not None, "on_state has given the state of step k before its inner step"
         row = telemetry_row(k, self.dt, state, ctrl, self.reference, self._faults, self.cfg)
-        late = None
-        if self._clock is not None and self._pace_s is not None and k > 0:
-            late = time.perf_counter() - (self._clock + k * self._pace_s)
         if self._direct:
             self.telemetry.append(row)
             self._k = k + 1
             if self.observe(row):  # lost: the next state ends the loops
                 self._stop.set()
             return inner
+        late = None
+        if self._clock is not None and self._pace_s is not None and k > 0:
+            late = time.perf_counter() - (self._clock + k * self._pace_s)
         while True:
             try:
                 self._rows.put((row, late), timeout=0.1)
