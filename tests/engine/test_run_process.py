@@ -178,3 +178,59 @@ def test_the_fork_server_warm_up_finds_compiled_solvers_without_compiling(tmp_pa
     assert float(compiled(3.0)) == 10.0
     other = ca.Function("quadftc_warm_probe", [x], [x * x + 2])  # same name, other code
     assert not codegen.is_compiled(other)
+
+
+class _SlowPlant:
+    """The real FMU, each step taking SLOW_S more: as a step with a long solve would."""
+
+    SLOW_S = 0.008
+
+    def __init__(self, plant):
+        self._plant = plant
+
+    def step(self, rotors):
+        time.sleep(self.SLOW_S)
+        return self._plant.step(rotors)
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+
+def test_a_step_is_computed_ahead_and_its_row_comes_when_it_is_due():
+    """Rows are held to their due time, not made then: a step that costs 8 ms of a 20 ms period
+    makes no row late (made at its due time, every row would be at least 8 ms late)."""
+    from multiprocessing import Pipe
+
+    from quadftc.plant.fmu_factory import FmuFactory
+    from quadftc.sim.core import initial_state
+
+    spec = hover(0.5)
+    plant = _SlowPlant(FmuFactory(None, None).open(spec.controller_config.dt, initial_state(spec)))
+    ours, theirs = Pipe(duplex=True)
+    child = run_process._Child(theirs, STEP_S)
+    child.fly(run_process._ChildRun(spec, plant=plant))
+    child.send(("end",))  # after the rows not sent yet, as the child's last word
+    late = []
+    while (data := ours.recv_bytes())[:1] == run_process._ROWS:
+        late.extend(np.frombuffer(data, offset=1).reshape(-1, 1 + len(INDEX))[:, 0])
+    plant.close()
+    assert len(late) == 25 and np.isnan(late[0])  # the first row starts the clock
+    # 4 ms: half the step's cost, and many times what a wake-up takes even on a loaded machine
+    assert np.median(late[1:]) < _SlowPlant.SLOW_S / 2, late
+
+
+def test_the_run_process_asks_for_a_short_slice():
+    """It wakes on the tick beside the service's threads (see quadftc.bus.timeslice): where the
+    kernel reports slices (Linux 6.12 on), the child's is the short one it asked for."""
+    from quadftc.bus.timeslice import MIN_SLICE_NS
+
+    run = ProcessRun(hover(2.0))
+    run.self_pace(STEP_S)
+    run.step()
+    with open(f"/proc/{run._process.pid}/sched") as f:
+        slices = [line.split(":")[1].strip() for line in f if line.startswith("se.slice")]
+    run.stop()
+    fly(run)
+    if not slices:
+        pytest.skip("this kernel reports no slice (before 6.6): nothing to ask for")
+    assert slices == [str(MIN_SLICE_NS)]

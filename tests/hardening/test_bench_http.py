@@ -46,4 +46,11 @@ def test_http_bench_parts_measure_a_real_service():
             cpu["service_cpu_percent_per_run"] + cpu["plants_cpu_percent_per_run"], rel=1e-9
         )
     assert set(cap["realtime_cpu_percent"]) == {"1", "2"}
+    for step in cap["ramp"]:  # a 1 s window: every flight shorter than the recent 10 s, all of it recent
+        assert 0 < step["recent"]["seconds"] < 10.0
+        assert step["recent"]["late_ms_p99_max"] == step["late_ms_p99_max"], step
+        assert cap["late_ms_p99_max"][str(step["runs"])] == {
+            "flight": step["late_ms_p99_max"],
+            "recent": step["recent"]["late_ms_p99_max"],
+        }
     assert big["requests"] > 0 and big["errors"] == 0 and big["runs_finished"] == 1

@@ -113,6 +113,9 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     assert run["ended_at"] - run["started_at"] >= 1.95
     assert run["pacing"]["steps"] >= 199
     assert run["pacing"]["late_ms_median"] < 20.0  # under one period (10 ms at speed 2) twice over
+    recent = run["pacing"]["recent"]  # the last 10 s: all of this 2 s flight
+    assert recent["steps"] == run["pacing"]["steps"] and recent["seconds"] == pytest.approx(recent["steps"] * 0.01)
+    assert recent["late_ms_p99"] == run["pacing"]["late_ms_p99"]
     page = client.get(f"/api/runs/{run_id}/telemetry", params={"limit": 1000}).json()
     assert page["total"] == page["count"] == 200 and page["next"] is None
     rows = page["rows"]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import builtins
 import logging
+import math
 import threading
 import time
 import uuid
@@ -30,7 +31,7 @@ from quadftc.api.errors import Conflict, Invalid, NoRoom, NotFound
 from quadftc.api.event_text import describe, with_description
 from quadftc.api.parts import Viewer
 from quadftc.api.plants import in_user_terms
-from quadftc.api.schemas import RunCreate, row_json
+from quadftc.api.schemas import PACING_RECENT_S, RunCreate, row_json
 from quadftc.api.settings import Settings
 from quadftc.api.streams import StreamHub
 from quadftc.engine import EngineFactory, PlantRef, RunEngine, SelfPacing
@@ -68,7 +69,8 @@ class Pacing:
     step k is due to start at t0 + (k - k0) dt / speed, its lateness is when its row was out minus
     that. A step whose row came after the next step was due (lateness > one period) missed its
     deadline. The run's `pacing` field: {steps, missed, first_missed (the first ten, as steps after
-    the first), late_ms_median, late_ms_p99, late_ms_max}.
+    the first), late_ms_median, late_ms_p99, late_ms_max, recent}; `recent` has the same figures
+    (but first_missed) for the steps of the last PACING_RECENT_S seconds, and `seconds`.
     """
 
     def __init__(self, period_s: float):
@@ -76,6 +78,7 @@ class Pacing:
         self.late_s: list[float] = []
         self.missed = 0
         self.first_missed: list[int] = []
+        self.recent_steps = max(1, math.ceil(PACING_RECENT_S / period_s))
 
     def add(self, late_s: float) -> None:
         self.late_s.append(late_s)
@@ -86,15 +89,26 @@ class Pacing:
 
     def report(self) -> dict:
         late = np.asarray(self.late_s) * 1e3
-        stat = (lambda f: float(f(late))) if late.size else (lambda f: None)
+        recent = late[-self.recent_steps :]
         return {
-            "steps": int(late.size),
-            "missed": self.missed,
+            **_late_figures(late, self.missed),
             "first_missed": list(self.first_missed),
-            "late_ms_median": stat(np.median),
-            "late_ms_p99": stat(lambda x: np.percentile(x, 99)),
-            "late_ms_max": stat(np.max),
+            "recent": {
+                "seconds": min(PACING_RECENT_S, recent.size * self.period_s),
+                **_late_figures(recent, int(np.count_nonzero(recent > self.period_s * 1e3))),
+            },
         }
+
+
+def _late_figures(late_ms: np.ndarray, missed: int) -> dict:
+    stat = (lambda f: float(f(late_ms))) if late_ms.size else (lambda f: None)
+    return {
+        "steps": int(late_ms.size),
+        "missed": missed,
+        "late_ms_median": stat(np.median),
+        "late_ms_p99": stat(lambda x: np.percentile(x, 99)),
+        "late_ms_max": stat(np.max),
+    }
 
 
 class Run:

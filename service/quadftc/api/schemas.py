@@ -26,6 +26,10 @@ from quadftc.sim.scenario import (
 )
 from quadftc.sim.telemetry import COLUMNS
 
+# The pacing of a real-time run's last this many seconds, beside that of its whole flight: a stall
+# at its start (other runs starting, a slow first solve) stays in the whole flight's figures for good.
+PACING_RECENT_S = 10.0
+
 log = logging.getLogger(__name__)
 
 RunMode = Literal["lockstep", "realtime"]
@@ -107,7 +111,8 @@ class RunPublic(BaseModel):
     pacing: dict[str, Any] | None = Field(
         None,
         description="real-time runs: steps, missed deadlines, lateness median/p99/max [ms] against the "
-        "wall clock (a step misses its deadline when its row comes after the next step was due)",
+        "wall clock (a step misses its deadline when its row comes after the next step was due); `recent`: "
+        f"the same over the last {PACING_RECENT_S:g} s",
     )
     spec: ScenarioSpec | None = Field(description="the spec flown; null when its stored record no longer validates")
 

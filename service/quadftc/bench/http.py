@@ -17,7 +17,9 @@ the idle baseline measured in the same run (the machine's load moves both alike)
   service's own misses. `largest_without_missed_deadline` is the largest count with none of its
   own, every smaller count clean too. `realtime_cpu_percent` {"1": ..., "20": ...}: the CPU of one
   real-time run, the service process and the plant processes together, in percent of one core,
-  over the window in which all runs flew (at 1 and at 20 concurrent runs).
+  over the window in which all runs flew (at 1 and at 20 concurrent runs). `late_ms_p99_max`
+  {"20": {"flight": ..., "recent": ...}, ...}: the worst run's late p99 over its whole flight (the
+  other runs' starts included) and over its last 10 s (RunPublic.pacing.recent: the window alone).
 - load: real-time runs fly while client threads send reads and fault injections as fast as they
   are answered, for a bounded time and number of requests: requests/s, errors, latency, deadlines.
 """
@@ -41,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from quadftc.api.schemas import PACING_RECENT_S
 from quadftc.bench.stalls import StallMonitor, excused_steps, within
 from quadftc.sim.core import LIVE_STATUSES, RunStatus
 
@@ -304,6 +307,13 @@ def _ramp_step(c, n: int, seconds: float, pid: int | None) -> dict:
         "late_ms_median": statistics.median(p.get("late_ms_median") or 0.0 for p in pacing),
         "late_ms_p99_max": max((p.get("late_ms_p99") or 0.0) for p in pacing),
         "late_ms_max": max((p.get("late_ms_max") or 0.0) for p in pacing),
+        # the last PACING_RECENT_S of each flight: all n fly then when `seconds` is at least that
+        "recent": {
+            "seconds": min(((p.get("recent") or {}).get("seconds") or 0.0) for p in pacing),
+            "missed": [(p.get("recent") or {}).get("missed") for p in pacing],
+            "late_ms_median": statistics.median(((p.get("recent") or {}).get("late_ms_median") or 0.0) for p in pacing),
+            "late_ms_p99_max": max(((p.get("recent") or {}).get("late_ms_p99") or 0.0) for p in pacing),
+        },
         "machine_stalls": {"priority": stalls["priority"], "gaps_ms": gaps},
         "cpu": used,
     }
@@ -330,14 +340,18 @@ def capacity(url: str, seconds: float, largest: int, pid: int | None = None, cpu
             if clean_so_far:
                 best = n
     cpu = {str(s["runs"]): s["cpu"]["cpu_percent_per_run"] for s in steps if s["cpu"] and s["runs"] in cpu_at}
+    late = {str(s["runs"]): {"flight": s["late_ms_p99_max"], "recent": s["recent"]["late_ms_p99_max"]} for s in steps}
     return {
         "seconds_each": seconds,
         "largest_without_missed_deadline": best,
         "realtime_cpu_percent": cpu,
+        "late_ms_p99_max": late,
         "ramp": steps,
         "note": "misses are the service's own: a run's missed deadlines less the steps the machine's own "
         "stalls (a FIFO-priority sleep loop beside the runs) excuse; cpu: percent of one core per run, the "
-        "service process and the plant processes together, over the window in which all runs flew",
+        "service process and the plant processes together, over the window in which all runs flew; "
+        "late_ms_p99_max: the worst run's late p99 over its whole flight (the others' starts included) and "
+        f"over its last {PACING_RECENT_S:g} s (all runs flying when seconds_each is at least that)",
     }
 
 
@@ -428,7 +442,7 @@ def run(quick: bool = False) -> dict:
         lat = latency(url, n=200 if quick else 1000, lockstep=1 if quick else 2, realtime=1 if quick else 2)
         cap = capacity(
             url,
-            seconds=3.0 if quick else 10.0,
+            seconds=3.0 if quick else PACING_RECENT_S,  # the runs' recent pacing: just the window
             largest=2 if quick else 32,
             pid=served.pid,
             cpu_at=(1, 2) if quick else CPU_AT,

@@ -12,6 +12,11 @@ nothing, so its samples reach no one else, and handing each command and state ac
 thread wake-ups per step) was most of the process's CPU. The in-process engine flies the same rows
 (the reference the Zenoh engine reproduces sample for sample).
 
+Each step is computed ahead and its row held until it is due (see _Child.fly), and the process
+asks for a short scheduler slice (quadftc.bus.timeslice), so a row comes out on its tick whatever
+its step cost and whatever the service's threads do meanwhile. A fault asked for "now" takes effect
+at the step after the one computed ahead (its event says which).
+
 The process is a fork of the plant fork server (its modules already imported). Parent and child
 speak over a pipe. Rows go in batches, every SEND_EVERY_S, as raw bytes (a tag, then per row its
 lateness and its floats: no pickling, which was a fifth of the child's CPU, and one read for a
@@ -43,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from quadftc.bus.embedded import exit_description, fork_server_context, plant_scratch, preload_in_fork_server
+from quadftc.bus.timeslice import ask_slice
 from quadftc.engine.inprocess import InProcessRun
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import PlantError
@@ -144,16 +150,19 @@ class _Child:
         return self.stop.is_set()
 
     def fly(self, run: _ChildRun) -> None:
-        """Step k is due k pace_s after the row of step 0 was made; a row's lateness is when it
-        was made minus that."""
+        """Step k is due k pace_s after the row of step 0 was made. Each step is computed ahead, as
+        soon as the row before it is out, and its row held until it is due: the wait, not the
+        controller's solve, fills the period, so a row comes when it is due whatever its step cost
+        (a step with an MPC solve costs ten inner ones). A row's lateness is when it came out
+        minus when it was due."""
         clock: float | None = None
         while not run.done and not self.stop.is_set():
             k = run.k
-            if clock is not None and self._sleep_until(clock + k * self.pace_s):
-                break
             with self.run_lock:
                 row = run.step()
             if row is None:
+                break
+            if clock is not None and self._sleep_until(clock + k * self.pace_s):
                 break
             now = time.perf_counter()
             if clock is None:
@@ -177,6 +186,7 @@ def _serve_run(
     FMU it unpacks) go into `scratch`, which the parent removes once the child has ended, however
     it ended."""
     tempfile.tempdir = scratch
+    ask_slice()  # woken on the tick, it takes the CPU from the service's threads' bursts at once
     child = _Child(conn, pace_s)
     status, error = RunStatus.failed.value, None
     try:  # what the parent sends meanwhile waits in the pipe
