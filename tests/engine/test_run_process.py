@@ -234,3 +234,30 @@ def test_the_run_process_asks_for_a_short_slice():
     if not slices:
         pytest.skip("this kernel reports no slice (before 6.6): nothing to ask for")
     assert slices == [str(MIN_SLICE_NS)]
+
+
+def test_steps_are_computed_in_bursts_and_never_more_than_ahead_steps_ahead():
+    """Up to AHEAD_STEPS computed ahead of the rows out (a fault "now" waits no longer than that),
+    and more than one at times: the bursts that spare the process a cold wake per step."""
+    from multiprocessing import Pipe
+
+    from quadftc.plant.fmu_factory import FmuFactory
+    from quadftc.sim.core import initial_state
+
+    spec = hover(1.0)
+    plant = FmuFactory(None, None).open(spec.controller_config.dt, initial_state(spec))
+    run = run_process._ChildRun(spec, plant=plant)
+    _ours, theirs = Pipe(duplex=True)  # kept open: the child's batches wait in it
+    child = run_process._Child(theirs, STEP_S)
+    leads = []
+    add_row = child.add_row
+
+    def counted(row, late, now):
+        leads.append(run.k - (int(row[0]) + 1))  # steps computed beyond the row now out
+        add_row(row, late, now)
+
+    child.add_row = counted
+    child.fly(run)
+    plant.close()
+    assert len(leads) == 50 and run.status is RunStatus.finished
+    assert max(leads) <= run_process.AHEAD_STEPS - 1 and max(leads) >= 2, leads

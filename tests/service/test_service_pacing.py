@@ -1,4 +1,5 @@
-"""A real-time run's pacing report: the whole flight's figures and its last seconds' apart."""
+"""A real-time run's pacing report (the whole flight's figures and its last seconds' apart) and when a
+run's live metrics are recomputed."""
 
 from __future__ import annotations
 
@@ -45,3 +46,12 @@ def test_a_short_flight_is_all_recent_and_an_empty_one_has_no_figures():
         pacing.add(0.002)
     assert pacing.report()["recent"]["seconds"] == pytest.approx(1.0)
     assert pacing.report()["recent"]["late_ms_median"] == pytest.approx(2.0)
+
+
+def test_live_metrics_come_less_often_only_once_they_cost_more_than_their_share():
+    from quadftc.api.runs import METRICS_SHARE, next_metrics_at
+
+    assert next_metrics_at(100.0, 0.001, 1.0) == 101.0  # a short flight's: every interval
+    # a long flight's, 10 ms a recomputation: no more than its share of the worker's time
+    assert next_metrics_at(100.0, 0.010, 1.0) == pytest.approx(100.0 + 0.010 / METRICS_SHARE)
+    assert next_metrics_at(100.0, 0.010, 1.0) > 101.0

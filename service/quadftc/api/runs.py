@@ -3,7 +3,8 @@
 A worker builds its engine, then steps it (as fast as it can in lock-step mode, paced to wall clock
 x speed in real-time mode), hands the rows to the store in batches (every `flush_rows` rows or
 `flush_interval_s` of wall time), publishes rows and events to the live streams and the viewer, and
-recomputes the live metrics every `metrics_interval_s`. After each batch it checks the disk budget
+recomputes the live metrics every `metrics_interval_s` (less often once that costs more than
+METRICS_SHARE of the worker's time). After each batch it checks the disk budget
 (max_stored_bytes): a run whose rows pass it prunes the oldest ended runs, or is stopped when none
 is left to prune, so a long run cannot grow the database past the limit that its creation was
 checked against (one run of the longest duration writes about 100 MiB). While a run flies, its engine's telemetry
@@ -49,6 +50,15 @@ SHUTDOWN_REASON = "service shutting down"
 # a real-time run whose engine keeps the clock itself (quadftc.engine.SelfPacing): how long its
 # worker sleeps when no row is ready, so it wakes for a batch of rows rather than for every one
 ROW_BATCH_S = 0.05
+# The live metrics are recomputed over every row flown, so their cost grows with the flight (10 ms
+# at 30,000 rows, a 10-minute flight): they are recomputed every metrics_interval_s, or less often
+# where that would take more than this share of the worker's wall time.
+METRICS_SHARE = 0.005
+
+
+def next_metrics_at(now: float, cost_s: float, interval_s: float) -> float:
+    """When to recompute the live metrics next, after a recomputation at `now` that took `cost_s`."""
+    return now + max(interval_s, cost_s / METRICS_SHARE)
 
 
 @dataclass(frozen=True)
@@ -75,20 +85,24 @@ class Pacing:
 
     def __init__(self, period_s: float):
         self.period_s = period_s
-        self.late_s: list[float] = []
+        self._late_ms = np.empty(1024)  # grown by doubling: a report reads a view, never a copy of a list
+        self.n = 0
         self.missed = 0
         self.first_missed: list[int] = []
         self.recent_steps = max(1, math.ceil(PACING_RECENT_S / period_s))
 
     def add(self, late_s: float) -> None:
-        self.late_s.append(late_s)
+        if self.n == self._late_ms.size:
+            self._late_ms = np.concatenate([self._late_ms, np.empty(self.n)])
+        self._late_ms[self.n] = late_s * 1e3
+        self.n += 1
         if late_s > self.period_s:
             self.missed += 1
             if len(self.first_missed) < 10:
-                self.first_missed.append(len(self.late_s))  # steps after the first
+                self.first_missed.append(self.n)  # steps after the first
 
     def report(self) -> dict:
-        late = np.asarray(self.late_s) * 1e3
+        late = self._late_ms[: self.n]
         recent = late[-self.recent_steps :]
         return {
             **_late_figures(late, self.missed),
@@ -101,13 +115,17 @@ class Pacing:
 
 
 def _late_figures(late_ms: np.ndarray, missed: int) -> dict:
-    stat = (lambda f: float(f(late_ms))) if late_ms.size else (lambda f: None)
+    if not late_ms.size:
+        median = p99 = top = None
+    else:  # one partition for both quantiles
+        median, p99 = (float(x) for x in np.percentile(late_ms, (50, 99)))
+        top = float(late_ms.max())
     return {
         "steps": int(late_ms.size),
         "missed": missed,
-        "late_ms_median": stat(np.median),
-        "late_ms_p99": stat(lambda x: np.percentile(x, 99)),
-        "late_ms_max": stat(np.max),
+        "late_ms_median": median,
+        "late_ms_p99": p99,
+        "late_ms_max": top,
     }
 
 
@@ -234,7 +252,8 @@ class Run:
     def _fly(self, engine: RunEngine) -> tuple[RunStatus, str | None]:
         m, s = self.manager, self.manager.settings
         pending: list[np.ndarray] = []
-        last_flush = last_metrics = time.perf_counter()
+        last_flush = time.perf_counter()
+        next_metrics = last_flush + s.metrics_interval_s
         k0 = engine.k
         pace = engine.dt / self.speed if self.mode == "realtime" else 0.0
         pacing = Pacing(pace) if pace else None
@@ -281,12 +300,12 @@ class Run:
                     if full is not None and not self.stop_requested.is_set():
                         log.warning("run %s stopped at step %d: %s", self.id, self.k, full)
                         self.request_stop(full)
-                if now - last_metrics >= s.metrics_interval_s:
+                if now >= next_metrics:
                     with self.lock:
                         self.metrics = finite_json(engine.metrics())
                     if pacing is not None:
                         self.pacing_report = pacing.report()
-                    last_metrics = now
+                    next_metrics = next_metrics_at(now, time.perf_counter() - now, s.metrics_interval_s)
                 if engine.done:
                     break
             status, error = RunStatus(engine.status), engine.error

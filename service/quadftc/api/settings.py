@@ -115,7 +115,11 @@ class Settings(BaseSettings):
     )
     flush_rows: int = Field(50, ge=1, description="telemetry rows per database batch")
     flush_interval_s: float = Field(1.0, gt=0, description="longest wall time between database batches [s]")
-    metrics_interval_s: float = Field(1.0, gt=0, description="how often live metrics are recomputed [s]")
+    metrics_interval_s: float = Field(
+        1.0,
+        gt=0,
+        description="how often live metrics are recomputed [s] (less often in long flights, where that costs more)",
+    )
     fmu_check_timeout_s: float = Field(120.0, gt=0, description="time allowed to load an uploaded FMU [s]")
     campaign_scheduler: str | None = Field(
         None, description="Dask scheduler the campaigns fly on, e.g. tcp://host:8786 (None: a local cluster)"

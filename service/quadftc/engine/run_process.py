@@ -12,10 +12,11 @@ nothing, so its samples reach no one else, and handing each command and state ac
 thread wake-ups per step) was most of the process's CPU. The in-process engine flies the same rows
 (the reference the Zenoh engine reproduces sample for sample).
 
-Each step is computed ahead and its row held until it is due (see _Child.fly), and the process
-asks for a short scheduler slice (quadftc.bus.timeslice), so a row comes out on its tick whatever
-its step cost and whatever the service's threads do meanwhile. A fault asked for "now" takes effect
-at the step after the one computed ahead (its event says which).
+Steps are computed ahead, in bursts, and each row held until it is due (see _Child.fly), and the
+process asks for a short scheduler slice (quadftc.bus.timeslice), so a row comes out on its tick
+whatever its step cost and whatever the service's threads do meanwhile, and the process wakes with
+warm caches for most of its work. A fault asked for "now" takes effect at the first step not yet
+computed, up to AHEAD_STEPS after the last row out (its event says which).
 
 The process is a fork of the plant fork server (its modules already imported). Parent and child
 speak over a pipe. Rows go in batches, every SEND_EVERY_S, as raw bytes (a tag, then per row its
@@ -73,6 +74,9 @@ WATCHDOG_S = 5.0
 # run's rows in batches anyway (its worker wakes every 50 ms): rows sent a step apart would only
 # cost it a read each.
 SEND_EVERY_S = 0.04
+# The steps computed ahead of the rows out at most: a fault asked for "now" takes effect up to
+# this many steps after the last row out.
+AHEAD_STEPS = 6
 STOP_POLL_S = 0.1  # the longest a stop waits for a sleeping child (steps are 20 ms at speed 1)
 _ROWS, _MESSAGE = b"r", b"m"  # the first byte of what the child sends: rows, or a pickled tuple
 # after _ROWS, per row: its lateness [s] (NaN: not timed, the first row), then the row's floats
@@ -150,26 +154,49 @@ class _Child:
         return self.stop.is_set()
 
     def fly(self, run: _ChildRun) -> None:
-        """Step k is due k pace_s after the row of step 0 was made. Each step is computed ahead, as
-        soon as the row before it is out, and its row held until it is due: the wait, not the
-        controller's solve, fills the period, so a row comes when it is due whatever its step cost
-        (a step with an MPC solve costs ten inner ones). A row's lateness is when it came out
-        minus when it was due."""
+        """Step k is due k pace_s after the row of step 0 was made; a row's lateness is when it
+        came out minus when it was due. Steps are computed ahead and their rows held until they
+        are due, so the wait, not the step's work, fills the period (a step with an MPC solve costs
+        ten inner ones). They are computed in bursts: once one row is left, up to AHEAD_STEPS, as
+        long as one more step fits before that row is due. A process that wakes for every step
+        pays for it in cold caches (hover, paced: 845 us of CPU a step computed as it comes, 500 us
+        in bursts of 5, against 260 us back to back)."""
+        ahead: collections.deque[FloatArray] = collections.deque()  # computed, not out yet
+        costs: collections.deque[float] = collections.deque(maxlen=AHEAD_STEPS)  # the last steps' [s]
         clock: float | None = None
-        while not run.done and not self.stop.is_set():
-            k = run.k
-            with self.run_lock:
-                row = run.step()
-            if row is None:
-                break
-            if clock is not None and self._sleep_until(clock + k * self.pace_s):
-                break
+        refill = True
+        while not self.stop.is_set():
+            if not ahead and not self._compute(run, ahead, costs):
+                return  # flown to its end, every row out
+            due = None if clock is None else clock + int(ahead[0][0]) * self.pace_s
+            room = refill and len(ahead) < AHEAD_STEPS and not run.done
+            # a step computed ahead may be slowed by the others' on a busy machine: half a period spare
+            if due is not None and room and time.perf_counter() + max(costs) < due - self.pace_s / 2:
+                self._compute(run, ahead, costs)
+                refill = len(ahead) < AHEAD_STEPS  # full: no more until one row is left
+                continue
+            if due is not None and self._sleep_until(due):
+                return
             now = time.perf_counter()
             if clock is None:
                 clock, late = now, None
             else:
-                late = now - (clock + k * self.pace_s)
-            self.add_row(row, late, now)
+                late = now - (clock + int(ahead[0][0]) * self.pace_s)
+            self.add_row(ahead.popleft(), late, now)
+            refill = refill or len(ahead) <= 1
+
+    def _compute(self, run: _ChildRun, ahead: collections.deque[FloatArray], costs: collections.deque[float]) -> bool:
+        """One more step into `ahead`; False when the run has none left (done, or it failed)."""
+        if run.done:
+            return False
+        t0 = time.perf_counter()
+        with self.run_lock:
+            row = run.step()
+        costs.append(time.perf_counter() - t0)
+        if row is None:
+            return False
+        ahead.append(row)
+        return True
 
 
 def _serve_run(
