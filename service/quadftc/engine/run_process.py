@@ -158,9 +158,10 @@ class _Child:
         came out minus when it was due. Steps are computed ahead and their rows held until they
         are due, so the wait, not the step's work, fills the period (a step with an MPC solve costs
         ten inner ones). They are computed in bursts: once one row is left, up to AHEAD_STEPS, as
-        long as one more step fits before that row is due. A process that wakes for every step
-        pays for it in cold caches (hover, paced: 845 us of CPU a step computed as it comes, 500 us
-        in bursts of 5, against 260 us back to back)."""
+        long as one more step fits with half a period to spare before that row is due (a step
+        computed ahead may be slowed by the others' on a busy machine). A process that wakes for
+        every step pays for it in cold caches (hover, paced: 845 us of CPU a step computed as it
+        comes, 500 us in bursts of 5, against 260 us back to back)."""
         ahead: collections.deque[FloatArray] = collections.deque()  # computed, not out yet
         costs: collections.deque[float] = collections.deque(maxlen=AHEAD_STEPS)  # the last steps' [s]
         clock: float | None = None
@@ -170,7 +171,6 @@ class _Child:
                 return  # flown to its end, every row out
             due = None if clock is None else clock + int(ahead[0][0]) * self.pace_s
             room = refill and len(ahead) < AHEAD_STEPS and not run.done
-            # a step computed ahead may be slowed by the others' on a busy machine: half a period spare
             if due is not None and room and time.perf_counter() + max(costs) < due - self.pace_s / 2:
                 self._compute(run, ahead, costs)
                 refill = len(ahead) < AHEAD_STEPS  # full: no more until one row is left
@@ -178,10 +178,8 @@ class _Child:
             if due is not None and self._sleep_until(due):
                 return
             now = time.perf_counter()
-            if clock is None:
-                clock, late = now, None
-            else:
-                late = now - (clock + int(ahead[0][0]) * self.pace_s)
+            late = None if due is None else now - due
+            clock = now if clock is None else clock
             self.add_row(ahead.popleft(), late, now)
             refill = refill or len(ahead) <= 1
 
