@@ -161,7 +161,9 @@ class _Child:
         long as one more step fits with half a period to spare before that row is due (a step
         computed ahead may be slowed by the others' on a busy machine). A process that wakes for
         every step pays for it in cold caches (hover, paced: 845 us of CPU a step computed as it
-        comes, 500 us in bursts of 5, against 260 us back to back)."""
+        comes, 500 us in bursts of 5, against 260 us back to back). Between two steps of a burst
+        it yields the CPU: on its short slice the scheduler still lets a burst run until its next
+        tick or wake-up check, and the rows of other runs due meanwhile waited behind it."""
         ahead: collections.deque[FloatArray] = collections.deque()  # computed, not out yet
         costs: collections.deque[float] = collections.deque(maxlen=AHEAD_STEPS)  # the last steps' [s]
         clock: float | None = None
@@ -172,6 +174,7 @@ class _Child:
             due = None if clock is None else clock + int(ahead[0][0]) * self.pace_s
             room = refill and len(ahead) < AHEAD_STEPS and not run.done
             if due is not None and room and time.perf_counter() + max(costs) < due - self.pace_s / 2:
+                os.sched_yield()  # the burst gives way between its steps to runs whose rows are due
                 self._compute(run, ahead, costs)
                 refill = len(ahead) < AHEAD_STEPS  # full: no more until one row is left
                 continue
