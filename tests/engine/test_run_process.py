@@ -16,7 +16,7 @@ from quadftc.engine.inprocess import InProcessRun
 from quadftc.engine.run_process import WATCHDOG_S, ProcessRun
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import preset
-from quadftc.sim.scenario import RotorLoE
+from quadftc.sim.scenario import RotorLoE, WrenchFault
 from quadftc.sim.status import RunEnded
 from quadftc.sim.telemetry import INDEX
 
@@ -67,6 +67,37 @@ def test_faults_are_answered_with_rows_waiting_and_keep_their_order():
     assert np.array_equal(ks, np.arange(len(ks))) and len(ks) == 150  # none lost, none twice
     assert [e["k"] for e in run.events if e["kind"] == "rotor_loe"] == [event["k"]]
     assert run.status is RunStatus.finished
+
+
+def test_a_fault_asked_for_a_step_computed_but_not_shown_takes_effect_at_the_first_one_not_computed():
+    """What the service shows is what the parent took; the child has flown on (rows in the pipe,
+    steps computed ahead). A fault at a step shown is in the past; one after them but already
+    computed cannot change what was computed, so it takes effect at the first step that was not,
+    and its event says what was asked; one not computed yet takes effect as asked."""
+    run = ProcessRun(hover(3.0))
+    run.self_pace(STEP_S)
+    for _ in range(30):
+        run.step()
+    time.sleep(0.3)  # 15 more steps' rows out, and some computed ahead, none of them taken
+    with pytest.raises(ValueError, match=r"in the past \(the run is at 0\.600 s\)"):
+        run.add_fault(WrenchFault(kind="wrench", sigma_T=0.95, at_s=29 * STEP_S))
+    moved = run.add_fault(WrenchFault(kind="wrench", sigma_T=0.95, at_s=30 * STEP_S))
+    as_asked = run.add_fault(RotorLoE(kind="rotor_loe", rotor=1, effectiveness=0.97, at_s=2.0))
+    # 0.3 s of flight after the 30 taken: the child was well past step 30 (10 steps of slack for
+    # a slow start of its rows)
+    assert moved["k"] > 35 and moved["t"] == pytest.approx(moved["k"] * STEP_S, abs=1e-12)
+    assert moved["requested_t"] == 30 * STEP_S
+    assert as_asked["k"] == 100 and "requested_t" not in as_asked
+    fly(run)
+    assert run.status is RunStatus.finished  # mild faults: the hover at 0.5 m stays off the ground
+    # the flight is the one with the faults where the events say, exactly
+    ref = InProcessRun(hover(3.0))
+    ref.add_fault(WrenchFault(kind="wrench", sigma_T=0.95, at_s=moved["t"]))
+    ref.add_fault(RotorLoE(kind="rotor_loe", rotor=1, effectiveness=0.97, at_s=2.0))
+    ref.run()
+    timing = INDEX["mpc_solve_ms"]
+    got, want = run.telemetry.data[: run.telemetry.n], ref.telemetry.data[: ref.telemetry.n]
+    assert np.array_equal(np.delete(got, timing, axis=1), np.delete(want, timing, axis=1))
 
 
 def test_ready_may_be_asked_while_a_fault_is_added():

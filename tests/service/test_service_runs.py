@@ -100,6 +100,23 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     assert event["params"] == {"rotor": 1, "effectiveness": 0.9}
     assert 25 <= event["k"] < 200 and event["t"] == pytest.approx(event["k"] * 0.02)
 
+    # The step of that event: computed by now, perhaps not shown. A fault asked for it takes effect
+    # at the first step not computed, saying what was asked; or at it, if not computed yet; or it is
+    # refused, if the service has shown that step by the time it asks.
+    asked_s = round(event["k"] * 0.02, 2)
+    again = client.post(
+        f"/api/runs/{run_id}/faults", json={"kind": "rotor_bias", "rotor": 2, "bias_n": 0.0, "at_s": asked_s}
+    )
+    if again.status_code == 201:
+        moved = again.json()
+        assert moved["k"] >= event["k"] and moved["t"] == pytest.approx(moved["k"] * 0.02)
+        assert moved["requested_t"] == (asked_s if moved["k"] > event["k"] else None)
+        listed = client.get(f"/api/runs/{run_id}/events").json()
+        assert [e.get("requested_t") for e in listed if e["id"] == moved["id"]] == [moved["requested_t"]]
+    else:
+        assert again.status_code == 422 and "in the past (the run is at" in again.text, again.text
+    print(f"\na fault at a step computed ahead: {again.status_code} {again.json()}")
+
     later_s = round((event["k"] + 40) * 0.02, 2)
     later = client.post(f"/api/runs/{run_id}/faults", json={"kind": "clear", "at_s": later_s})
     assert later.status_code == 201, later.text
@@ -132,7 +149,8 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     assert cleared == event["k"] + 40
 
     kinds = [(e["kind"], e["k"]) for e in client.get(f"/api/runs/{run_id}/events").json()]
-    assert kinds == [("rotor_loe", event["k"]), ("clear", event["k"] + 40)]
+    biased = [("rotor_bias", again.json()["k"])] if again.status_code == 201 else []  # a bias of 0 N: no effect
+    assert kinds == [("rotor_loe", event["k"]), *biased, ("clear", event["k"] + 40)]
 
 
 def test_several_runs_fly_at_once_and_list(client):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from quadftc.sim.faults import FaultSchedule, gust_force
+from quadftc.sim.faults import FaultSchedule, at_first_free_step, gust_force
 from quadftc.sim.metrics import AppliedFault, ConstraintLimits, constraint_violations, fault_windows, recovery_time
 from quadftc.sim.presets import PRESETS, preset
 from quadftc.sim.scenario import ClearFaults, Gust, RotorLoE, ScenarioSpec
@@ -45,6 +45,19 @@ def test_a_fault_in_the_past_is_refused():
     sched = FaultSchedule([], dt=0.02)
     with pytest.raises(ValueError, match="past"):
         sched.add(RotorLoE(rotor=1, effectiveness=0.5, at_s=1.0), now_k=100)
+
+
+def test_a_fault_at_a_step_computed_but_not_shown_moves_to_the_first_step_not_computed():
+    """Steps 0..99 shown, 100..105 computed ahead: a fault asked at 101 flies at 106 ('now')."""
+    loe = RotorLoE(rotor=1, effectiveness=0.5, at_s=101 * 0.02)
+    moved = at_first_free_step(loe, seen_k=100, next_k=106, dt=0.02)
+    assert moved.at_s is None and moved.model_copy(update={"at_s": loe.at_s}) == loe
+    on_time = RotorLoE(rotor=1, effectiveness=0.5, at_s=106 * 0.02)
+    assert at_first_free_step(on_time, seen_k=100, next_k=106, dt=0.02) is on_time
+    now = RotorLoE(rotor=1, effectiveness=0.5)
+    assert at_first_free_step(now, seen_k=100, next_k=106, dt=0.02) is now
+    with pytest.raises(ValueError, match=r"in the past \(the run is at 2\.000 s\)"):
+        at_first_free_step(RotorLoE(rotor=1, effectiveness=0.5, at_s=99 * 0.02), seen_k=100, next_k=106, dt=0.02)
 
 
 @pytest.mark.parametrize(

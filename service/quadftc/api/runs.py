@@ -348,6 +348,8 @@ class Run:
             "source": raw.get("source", source),  # an engine may name it (e.g. "bus": a fault from outside the run)
             "created_at": time.time(),
         }
+        if raw.get("requested_t") is not None:  # it takes effect later than the request asked
+            event["requested_t"] = float(raw["requested_t"])
         event["description"] = describe(event)
         self.events.append(event)
         self.manager.publish_event(self.id, event)

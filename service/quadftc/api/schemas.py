@@ -13,6 +13,7 @@ from typing import Any, Literal, Self
 import numpy as np
 from pydantic import BaseModel, Field, PrivateAttr, ValidationError, model_validator
 
+from quadftc.engine.run_process import AHEAD_STEPS
 from quadftc.sim.core import RunStatus
 from quadftc.sim.presets import PRESETS
 from quadftc.sim.scenario import (
@@ -195,6 +196,12 @@ class EventPublic(BaseModel):
     )
     k: int = Field(description="inner step at which it takes effect")
     t: float = Field(description="sim time at which it takes effect [s] (k * dt)")
+    requested_t: float | None = Field(
+        None,
+        description="the at_s a fault was asked for, when it takes effect later (t): a real-time run "
+        f"computes up to {AHEAD_STEPS} steps before they are due and shown, and a fault cannot change "
+        "the steps computed; null otherwise",
+    )
     params: dict[str, Any]
     description: str = Field(description="what it does, in words, e.g. 'rotor 1 bias +1.00 N'")
     source: Literal["scenario", "api", "engine", "service", "bus"] = Field(

@@ -16,15 +16,16 @@ Steps are computed ahead, in bursts, and each row held until it is due (see _Chi
 process asks for a short scheduler slice (quadftc.bus.timeslice), so a row comes out on its tick
 whatever its step cost and whatever the service's threads do meanwhile, and the process wakes with
 warm caches for most of its work. A fault asked for "now" takes effect at the first step not yet
-computed, up to AHEAD_STEPS after the last row out (its event says which).
+computed, up to AHEAD_STEPS after the last row out (its event says which); so does one asked for a
+time the service has not shown yet but the child has computed (its event says what was asked).
 
 The process is a fork of the plant fork server (its modules already imported). Parent and child
 speak over a pipe. Rows go in batches, every SEND_EVERY_S, as raw bytes (a tag, then per row its
 lateness and its floats: no pickling, which was a fifth of the child's CPU, and one read for a
 batch where a read per row was most of the service's share); the rest are pickled tuples:
-  child -> parent: ("plant",) once its FMU is up, ("fault", event, None | reason) answering a
-  fault, ("end", status, error) when the run ended;
-  parent -> child: ("fault", FaultSpec), ("stop",).
+  child -> parent: ("plant",) once its FMU is up, ("fault", event, None | reason, the fault as
+  flown) answering a fault, ("end", status, error) when the run ended;
+  parent -> child: ("fault", FaultSpec, the steps the parent has taken), ("stop",).
 The parent keeps the run's record (telemetry, events, the watch, metrics) from the rows as they
 come. It alone watches for a lost vehicle, and stops the child when it is: the child flies on for
 the few steps the stop takes, rows nobody takes. A child that sends nothing for WATCHDOG_S (an FMU
@@ -54,6 +55,7 @@ from quadftc.engine.inprocess import InProcessRun
 from quadftc.plant.fmu_factory import FmuFactory
 from quadftc.plant.interface import PlantError
 from quadftc.sim.core import RunCore, RunStatus, initial_state
+from quadftc.sim.faults import at_first_free_step
 from quadftc.sim.scenario import FaultSpec, ScenarioSpec
 from quadftc.sim.status import RunEnded
 from quadftc.sim.telemetry import COLUMNS
@@ -131,17 +133,20 @@ class _Child:
             if message[0] == "stop":
                 self.stop.set()
             elif message[0] == "fault":
-                self.send(self.fault(message[1]))
+                self.send(self.fault(message[1], message[2]))
 
-    def fault(self, spec: FaultSpec) -> tuple:
+    def fault(self, spec: FaultSpec, seen_k: int) -> tuple:
+        """("fault", event, None, the fault as flown) or ("fault", None, reason, None); `seen_k`:
+        the steps whose rows the parent had taken when it was asked."""
         assert self.run is not None, "the listener starts once the run is built"
         try:
             with self.run_lock:
-                return ("fault", self.run.add_fault(spec), None)
+                flown = at_first_free_step(spec, seen_k, self.run.k, self.run.dt)
+                return ("fault", self.run.add_fault(flown), None, flown)
         except ValueError as exc:
-            return ("fault", None, str(exc))
+            return ("fault", None, str(exc), None)
         except Exception as exc:  # answered all the same: the parent waits for an answer
-            return ("fault", None, f"{type(exc).__name__}: {exc}")
+            return ("fault", None, f"{type(exc).__name__}: {exc}", None)
 
     def _sleep_until(self, due: float) -> bool:
         """Sleep until `due` (perf_counter); True if told to stop meanwhile. time.sleep, in slices
@@ -298,7 +303,7 @@ class ProcessRun(RunCore):
             k = self.schedule.add(spec, now_k=0)
             self._queued.append(spec)
             return self.record_fault(spec, k)
-        self._send(("fault", spec))
+        self._send(("fault", spec, self._k))
         while True:
             messages = self._read()  # the pipe itself: what is pending stays pending, in order
             message = messages[0]
@@ -309,11 +314,15 @@ class ProcessRun(RunCore):
                 if message is not None:
                     self._pending.append(message)
                 raise RunEnded("the run ended before the fault could be applied")
-            _, event, refused = message
+            _, event, refused, flown = message
             if refused is not None:
                 raise ValueError(refused)
-            self.schedule.add(spec, now_k=int(event["k"]))
-            return self.record_fault(spec, int(event["k"]))
+            k = int(event["k"])
+            self.schedule.add(flown, now_k=k)
+            recorded = self.record_fault(flown, k)
+            if flown.at_s != spec.at_s:  # later than asked: say what was asked
+                recorded["requested_t"] = spec.at_s
+            return recorded
 
     def stop(self) -> None:
         self._send(("stop",))

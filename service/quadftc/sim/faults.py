@@ -38,6 +38,19 @@ def step_of(t: float, dt: float) -> int:
     return int(round(t / dt))
 
 
+def at_first_free_step(spec: FaultSpec, seen_k: int, next_k: int, dt: float) -> FaultSpec:
+    """`spec` as a run can fly it that has computed its steps before `next_k` and shown only those
+    before `seen_k` (a real-time run computes ahead of its rows). A fault asked for a step in
+    between takes effect at `next_k`, as one asked for "now": the steps computed cannot change, and
+    the one asking has not seen them. One before `seen_k` lies in the past (ValueError)."""
+    if spec.at_s is None:
+        return spec
+    k = step_of(spec.at_s, dt)
+    if k < seen_k:
+        raise ValueError(f"fault at {spec.at_s} s lies in the past (the run is at {seen_k * dt:.3f} s)")
+    return spec.model_copy(update={"at_s": None}) if k < next_k else spec
+
+
 def apply(faults: Faults, spec: FaultSpec) -> Faults:
     """The fault inputs after `spec` (not a gust: gusts are time-varying, see FaultSchedule)."""
     if isinstance(spec, RotorLoE):

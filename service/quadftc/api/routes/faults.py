@@ -18,7 +18,10 @@ FAULT_KINDS = ("rotor_loe", "rotor_bias", "wrench", "gust", "mass_rate", "clear"
 @router.post("", status_code=201, dependencies=[Authorized])
 def inject_fault(run_id: str, fault: Annotated[FaultSpec, Body()], manager: Manager) -> EventPublic:
     """Schedule a fault at `at_s` (sim time, s) or, with `at_s: null`, at the next step. The answer is the
-    event, with the step `k` at which the fault takes effect. A fault in the past is refused (422)."""
+    event, with the step `k` and time `t` at which the fault takes effect. A real-time run computes a few
+    steps before they are due: there the next step may come a few after the last one shown, and a fault
+    asked for a step already computed takes effect at the first one not (`requested_t` then says what
+    was asked). A fault before the last step shown is refused (422)."""
     return EventPublic.model_validate(manager.add_fault(run_id, fault))
 
 
