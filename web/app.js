@@ -441,7 +441,8 @@ async function onFault(ev) {
   try {
     const e = await api.post(`/runs/${encodeURIComponent(state.selected)}/faults`, body);
     addEvents([e]);
-    msg.className = "msg ok"; msg.textContent = `${e.kind} takes effect at k = ${e.k} (t = ${e.t.toFixed(2)} s)`;
+    const asked = e.requested_t == null ? "" : `, not ${e.requested_t.toFixed(2)} s as asked: the run had computed that far`;
+    msg.className = "msg ok"; msg.textContent = `${e.kind} takes effect at k = ${e.k} (t = ${e.t.toFixed(2)} s${asked})`;
   } catch (err) { msg.className = "msg error"; msg.textContent = err.message; }
 }
 
