@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 import casadi as ca
 
 from quadftc.control.mpc import BuildInfo
-from quadftc.resources import cache_dir
+from quadftc.resources import c_compiler, cache_dir
 
 T = TypeVar("T")
 _log = logging.getLogger(__name__)
@@ -49,10 +49,10 @@ def is_compiled(fn: ca.Function) -> bool:
     if not folder.is_dir():
         return False
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        return _library_path(fn, Path(tmp), folder, os.environ.get("CC", "cc")).exists()
+        return _library_path(fn, Path(tmp), folder, c_compiler()).exists()
 
 
-def _library_path(fn: ca.Function, tmp: Path, folder: Path, cc: str) -> Path:
+def _library_path(fn: ca.Function, tmp: Path, folder: Path, cc: list[str]) -> Path:
     """Where `fn`'s library is (or goes) in `folder`, named by the hash of the C it generates in
     `tmp` and of the compiler `cc` that builds it."""
     gen = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
@@ -60,7 +60,7 @@ def _library_path(fn: ca.Function, tmp: Path, folder: Path, cc: str) -> Path:
     gen.generate(str(tmp) + os.sep)
     src = (tmp / (fn.name() + ".c")).read_bytes()
     version = ca.__version__  # type: ignore[attr-defined]  # set at import, absent from the stubs
-    digest = hashlib.sha256(src + " ".join([cc, *_FLAGS, version]).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(src + " ".join([*cc, *_FLAGS, version]).encode()).hexdigest()[:16]
     return folder / f"{fn.name()}_{digest}.so"
 
 
@@ -68,14 +68,14 @@ def _compiled_library(fn: ca.Function) -> Path:
     """The shared library of `fn` in the cache, compiled by $CC (default cc) if not there yet."""
     folder = cache_dir() / "mpc"
     folder.mkdir(parents=True, exist_ok=True)
-    cc = os.environ.get("CC", "cc")
+    cc = c_compiler()
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         lib = _library_path(fn, Path(tmp), folder, cc)
         src_path = Path(tmp) / (fn.name() + ".c")
         if not lib.exists():
             tmp_lib = Path(tmp) / "out.so"
             subprocess.run(
-                [cc, *_FLAGS, str(src_path), "-o", str(tmp_lib), "-lm"],
+                [*cc, *_FLAGS, str(src_path), "-o", str(tmp_lib), "-lm"],
                 check=True,
                 capture_output=True,
                 timeout=300,

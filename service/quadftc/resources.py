@@ -1,8 +1,10 @@
-"""Where the shipped non-Python files (FMU sources, dashboard) are, installed or in a checkout."""
+"""Where the shipped non-Python files (FMU sources, dashboard) are, installed or in a checkout, where
+builds are cached, and which C compiler builds them."""
 
 from __future__ import annotations
 
 import os
+import shlex
 from pathlib import Path
 
 _PKG = Path(__file__).resolve().parent
@@ -36,3 +38,8 @@ def cache_dir() -> Path:
     path = Path(root)
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def c_compiler() -> list[str]:
+    """The C compiler's command: $CC as make reads it (it may carry words, e.g. "ccache gcc"), else cc."""
+    return shlex.split(os.environ.get("CC") or "cc")

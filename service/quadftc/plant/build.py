@@ -37,7 +37,7 @@ from quadftc.plant.fmu_gen import (
 from quadftc.plant.fmu_vars import QUADROTOR_IDENTIFIER, QUADROTOR_VARIABLES, FmuVar
 from quadftc.plant.interface import PlantError
 from quadftc.plant.mapping import STATE
-from quadftc.resources import cache_dir, fmu_source_dir
+from quadftc.resources import c_compiler, cache_dir, fmu_source_dir
 
 # Bump when the build procedure changes in a way the hashed inputs do not show.
 # 2: outputs declared free of feedthrough (ModelSpec.no_feedthrough) in ModelStructure
@@ -99,10 +99,6 @@ def _binary_dir(fmi: int) -> str:
     return str(fmpy.platform if fmi == 2 else fmpy.platform_tuple)
 
 
-def _compiler() -> list[str]:
-    return shlex.split(os.environ.get("CC") or "cc")
-
-
 @lru_cache(maxsize=8)
 def _compiler_identity(cc: tuple[str, ...]) -> str:
     try:
@@ -139,7 +135,7 @@ class _Plan:
 
 def _plan(spec: ModelSpec, fmi: int = 2) -> _Plan:
     files = _sources(spec, fmi)
-    cc = tuple(_compiler())
+    cc = tuple(c_compiler())
     h = hashlib.sha256()
     # the model folder's location is not part of the key: the same sources give the same FMU
     what: tuple[object, ...] = (
@@ -203,7 +199,7 @@ def _compile_into(spec: ModelSpec, plan: _Plan, staging: Path) -> None:
     lib = bindir / (spec.identifier + fmpy.sharedLibraryExtension)
     # Compile from the staged sources/ only: proves the shipped sources are self-sufficient.
     cmd = [
-        *_compiler(),
+        *c_compiler(),
         *CFLAGS,
         "-I",
         str(src),
