@@ -17,6 +17,7 @@ Run: quadftc bench campaign [--quick]
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 from typing import Any
@@ -74,17 +75,17 @@ def _compare(c: Campaign, warm: Campaign) -> dict[int, dict[str, Any]]:
     """The same batch on 1 and on 2 workers, in the order 1, 2, 2, 1 (both clusters up all
     along): a load that drifts while the bench runs weighs on both alike."""
     todo = tasks(c, flights(c), plant_paths(c, Path(".")))
-    engines = {w: _engine(w, c, warm) for w in (1, 2)}
     walls: dict[int, list[float]] = {1: [], 2: []}
     rows: dict[int, list[dict[str, Any]]] = {1: [], 2: []}
-    try:
+    # Closed last-opened first: a local cluster quiets distributed's logs while it is up and puts
+    # back the level it found when it closes, so closing the first one first let the second one's
+    # shutdown print a screenful of INFO lines.
+    with contextlib.ExitStack() as stack:
+        engines = {w: stack.enter_context(_engine(w, c, warm)) for w in (1, 2)}
         for w in (1, 2, 2, 1):
             wall, got = _batch(engines[w], todo)
             walls[w].append(wall)
             rows[w] += got
-    finally:
-        for engine in engines.values():
-            engine.close()
     return {w: _figures(w, walls[w], rows[w]) for w in (1, 2)}
 
 
