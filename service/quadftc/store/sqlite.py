@@ -66,6 +66,7 @@ CREATE TABLE IF NOT EXISTS events (
     params      TEXT NOT NULL,            -- JSON
     source      TEXT NOT NULL,            -- scenario | api | engine | service
     created_at  REAL NOT NULL,
+    requested_t REAL,                     -- a fault's at_s when it took effect later (t); NULL otherwise
     PRIMARY KEY (run_id, id)
 ) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS telemetry (
@@ -107,10 +108,19 @@ _RUN_FIELDS = (
 )
 _JSON_RUN_FIELDS = ("spec", "request", "columns", "metrics", "pacing")
 # Columns added to a table after a database was first made (still schema version 1): added at open.
-_ADDED_COLUMNS = {"runs": (("pacing", "TEXT"),)}
+_ADDED_COLUMNS = {"runs": (("pacing", "TEXT"),), "events": (("requested_t", "REAL"),)}
 _INSERT_EVENT = (
-    "INSERT INTO events (run_id, id, kind, k, t, params, source, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"
+    "INSERT INTO events (run_id, id, kind, k, t, params, source, created_at, requested_t) "
+    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
+
+
+def _event_record(row: sqlite3.Row) -> dict:
+    """An event as the run kept it: `requested_t` only where a fault took effect later than asked."""
+    event = {**dict(row), "params": json.loads(row["params"])}
+    if event["requested_t"] is None:
+        del event["requested_t"]
+    return event
 
 
 class StoreClosed(RuntimeError):
@@ -259,7 +269,7 @@ class Store:
             )
             conn.execute(
                 _INSERT_EVENT,
-                (run_id, next_id, "run_failed", k, k * dt, _dumps({"reason": RESTART_REASON}), "service", now),
+                (run_id, next_id, "run_failed", k, k * dt, _dumps({"reason": RESTART_REASON}), "service", now, None),
             )
         conn.execute("COMMIT")
         if ids:
@@ -329,7 +339,17 @@ class Store:
 
     def insert_events(self, run_id: str, events: list[dict]) -> Future:
         values = [
-            (run_id, e["id"], e["kind"], e["k"], e["t"], _dumps(e["params"]), e["source"], e["created_at"])
+            (
+                run_id,
+                e["id"],
+                e["kind"],
+                e["k"],
+                e["t"],
+                _dumps(e["params"]),
+                e["source"],
+                e["created_at"],
+                e.get("requested_t"),
+            )
             for e in events
         ]
         return self._submit(lambda conn: conn.executemany(_INSERT_EVENT, values))
@@ -435,13 +455,13 @@ class Store:
         rows = (
             self._reader()
             .execute(
-                "SELECT id, kind, k, t, params, source, created_at FROM events WHERE run_id = ? AND id >= ? "
-                "ORDER BY id LIMIT ?",
+                "SELECT id, kind, k, t, params, source, created_at, requested_t FROM events "
+                "WHERE run_id = ? AND id >= ? ORDER BY id LIMIT ?",
                 (run_id, start, -1 if limit is None else limit),
             )
             .fetchall()
         )
-        return [{**dict(r), "params": json.loads(r["params"])} for r in rows]
+        return [_event_record(r) for r in rows]
 
     def list_plants(self) -> list[dict]:
         rows = self._reader().execute("SELECT * FROM plants ORDER BY created_at, id").fetchall()
