@@ -148,9 +148,11 @@ def test_a_fault_injected_now_acts_at_the_step_of_its_event(client):
     cleared = int(next(row["k"] for row in rows[last_healthy + 1 :] if not faulty(row))) - 1
     assert cleared == event["k"] + 40
 
-    kinds = [(e["kind"], e["k"]) for e in client.get(f"/api/runs/{run_id}/events").json()]
+    events = client.get(f"/api/runs/{run_id}/events").json()  # the run has ended: from the database
+    kinds = [(e["kind"], e["k"]) for e in events]
     biased = [("rotor_bias", again.json()["k"])] if again.status_code == 201 else []  # a bias of 0 N: no effect
     assert kinds == [("rotor_loe", event["k"]), *biased, ("clear", event["k"] + 40)]
+    assert [e["requested_t"] for e in events] == [None, *([again.json()["requested_t"]] if biased else []), None]
 
 
 def test_several_runs_fly_at_once_and_list(client):
