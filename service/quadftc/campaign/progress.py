@@ -27,6 +27,7 @@ class Bar:
     def __init__(self, enabled: bool, what: str = "reproduce"):
         self._bar = None
         self._plain: _TextBar | None = None
+        self._tqdm = None  # tqdm's class, the bar made at the first batch: a bar of no total draws "0run"
         if not enabled:
             return
         try:
@@ -34,10 +35,12 @@ class Bar:
         except ImportError:
             self._plain = _TextBar(what=what)
         else:
-            self._bar = tqdm(total=0, desc=what, unit="run", file=sys.stderr, dynamic_ncols=True)
+            self._tqdm = tqdm
 
     def grow(self, n: int, what: str) -> None:
-        if self._bar is not None:
+        if self._bar is None and self._tqdm is not None:
+            self._bar = self._tqdm(total=n, desc=what, unit="run", file=sys.stderr, dynamic_ncols=True)
+        elif self._bar is not None:
             self._bar.total += n
             self._bar.set_description(what)
             self._bar.refresh()
