@@ -319,10 +319,7 @@ class ProcessRun(RunCore):
                 raise ValueError(refused)
             k = int(event["k"])
             self.schedule.add(flown, now_k=k)
-            recorded = self.record_fault(flown, k)
-            if flown.at_s != spec.at_s:  # later than asked: say what was asked
-                recorded["requested_t"] = spec.at_s
-            return recorded
+            return self.record_fault(flown, k, requested_t=spec.at_s if flown.at_s != spec.at_s else None)
 
     def stop(self) -> None:
         self._send(("stop",))

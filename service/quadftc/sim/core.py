@@ -67,9 +67,13 @@ def start_refusal(spec: ScenarioSpec, missing_initial: Iterable[str], plant: str
     )
 
 
-def fault_event(spec: FaultSpec, k: int, dt: float) -> dict[str, Any]:
-    """The event record of a fault taking effect at step k."""
-    return {"kind": spec.kind, "k": k, "t": k * dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
+def fault_event(spec: FaultSpec, k: int, dt: float, requested_t: float | None = None) -> dict[str, Any]:
+    """The event record of a fault taking effect at step k; `requested_t`: the at_s it was asked
+    for, where it takes effect later than that."""
+    event = {"kind": spec.kind, "k": k, "t": k * dt, "params": spec.model_dump(exclude={"kind", "at_s"})}
+    if requested_t is not None:
+        event["requested_t"] = requested_t
+    return event
 
 
 def telemetry_metrics(
@@ -159,9 +163,9 @@ class RunCore(ABC):
     def done(self) -> bool:
         return self.status not in LIVE_STATUSES
 
-    def record_fault(self, spec: FaultSpec, k: int) -> dict[str, Any]:
+    def record_fault(self, spec: FaultSpec, k: int, requested_t: float | None = None) -> dict[str, Any]:
         """Log a fault scheduled at step k (by the spec or while flying); its event record."""
-        event = fault_event(spec, k, self.dt)
+        event = fault_event(spec, k, self.dt, requested_t)
         self.events.append(event)
         # a scheduled time stays as given (the window opens where the spec says); a fault "now"
         # opens at its step's time

@@ -46,9 +46,14 @@ def at_first_free_step(spec: FaultSpec, seen_k: int, next_k: int, dt: float) -> 
     if spec.at_s is None:
         return spec
     k = step_of(spec.at_s, dt)
-    if k < seen_k:
-        raise ValueError(f"fault at {spec.at_s} s lies in the past (the run is at {seen_k * dt:.3f} s)")
+    _refuse_past(spec, k, seen_k, dt)
     return spec.model_copy(update={"at_s": None}) if k < next_k else spec
+
+
+def _refuse_past(spec: FaultSpec, k: int, now_k: int, dt: float) -> None:
+    """ValueError, in the user's terms, for a fault at step k before the run's step now_k."""
+    if k < now_k:
+        raise ValueError(f"fault at {spec.at_s} s lies in the past (the run is at {now_k * dt:.3f} s)")
 
 
 def apply(faults: Faults, spec: FaultSpec) -> Faults:
@@ -104,8 +109,7 @@ class FaultSchedule:
     def add(self, spec: FaultSpec, now_k: int) -> int:
         """Schedule `spec` (at its at_s, or at `now_k` if at_s is None); returns its step."""
         k = now_k if spec.at_s is None else step_of(spec.at_s, self.dt)
-        if k < now_k:
-            raise ValueError(f"fault at {spec.at_s} s lies in the past (now {now_k * self.dt:.3f} s)")
+        _refuse_past(spec, k, now_k, self.dt)
         self._events.append(_Active(k, spec))
         self._events.sort(key=lambda e: e.k)  # stable: same-step faults keep their order
         return k
